@@ -1,0 +1,58 @@
+# What the controller believes about the robot (VMC node, planner node, calibration).
+# ROS 2 parameter-file format: the `/**` section applies to every node that loads this file.
+# Sources: link lengths, gear ratio, peak torque, control period and g' are from the paper
+# (Controllable Height Hopping of a Parallel Legged Robot, sections 2, 3.2, 5.1). Everything the
+# paper does not state is an engineering estimate, with its reasoning next to it; see README.
+/**:
+  ros__parameters:
+    joints: ["joint1", "joint2"]
+    control_period_s: 0.002            # paper: 2 ms control period over CAN
+    leg:
+      l1_m: 0.35                       # thigh, driven by joint1 (paper: L1)
+      l2_m: 0.35                       # shank, parallel to the crank of joint2 (paper: L2)
+      l3_m: 0.35                       # coupler, parallel to the thigh (paper: L3 = L1)
+      l4_m: 0.285                      # crank of joint2 = knee-to-coupler distance on the shank (paper: L4)
+      min_length_m: 0.22               # folded limit used by the controller (links 0.35 m, keep knees clear)
+      max_length_m: 0.66               # strictly below l1+l2 = 0.70 m, where J_P is singular
+      max_angle_rad: 0.6               # |leg angle| from the downward vertical accepted as a target
+    mass:
+      trunk_kg: 5.2                    # paper: leg mass 5.2 kg, lumped at the hip (point A)
+      foot_kg: 0.2                     # estimate: aluminium toe and the lower half of the carbon shank
+    gravity_m_s2: 9.81
+    rail:
+      friction_n: 6.5                  # Coulomb friction of the guide rail; gives g' = g + f/(M+m) = 11.0 m/s^2 (paper 5.1)
+      friction_velocity_eps_m_s: 0.01  # smoothing of sign(v) in tanh(v/eps)
+    actuator:
+      gear_ratio: 31.0                 # paper: harmonic drive 1:31
+      torque_constant_nm_per_a: 0.1    # motor side; 31 * 0.1 * 40 A = 124 N m (paper's peak torque)
+      max_current_a: 40.0              # peak phase current of the drive setting
+      rated_current_a: 15.0            # continuous current (for diagnostics and soft limits)
+      max_torque_nm: 124.0             # paper: 124 N m peak output torque
+      rotor_inertia_kgm2: 3.0e-5       # motor side, rotor + wave generator (estimate); 31^2 * 3e-5 = 0.029 kg m^2 at the joint
+      viscous_friction_nms_per_rad: 0.35  # output side (B in eq. 3), harmonic-drive damping (estimate, tuned so the map matches the paper's range)
+      static_friction_nm: 1.5          # output side (S in eq. 1), paper Fig. 2b shows an offset of this order
+      friction_velocity_eps_rad_s: 0.05
+      static_friction_compensation: 1.0   # fraction of S the controller adds to its current (paper eq. 4: tau_S = C i + f_S)
+      viscous_friction_compensation: 0.0  # fraction of B*qdot the controller adds
+    vmc:
+      angle_stiffness_nm_per_rad: 100.0   # torsional spring keeping the leg vertical (estimate)
+      angle_damping_nms_per_rad: 4.0
+    flight_vmc:                        # paper 5.2: flight and touchdown VMC
+      leg_length_m: 0.5
+      k_length_n_per_m: 1000.0
+      c_length_ns_per_m: 30.0
+    takeoff_vmc:                       # paper 5.2: takeoff VMC; k comes from the height map
+      leg_length_m: 0.6
+      c_length_ns_per_m: 0.0
+      min_k_n_per_m: 800.0
+      max_k_n_per_m: 3000.0
+    state_machine:
+      touchdown_compression_m: 0.004   # touchdown when l < flight length - this
+      bottom_speed_m_s: 0.01           # paper 4.2: |toe velocity| below 0.01 m/s ...
+      bottom_dwell_s: 0.004            # ... for this long
+      liftoff_length_m: 0.595          # liftoff when the leg has extended to this length
+      min_flight_s: 0.05               # ignore touchdown right after liftoff (leg still oscillating)
+      touchdown_timeout_s: 1.0         # no bottom found: take off anyway
+      takeoff_timeout_s: 0.6           # no liftoff: give up thrust, back to flight VMC
+    summit:
+      g_prime_m_s2: 11.0               # paper 5.1: equivalent deceleration on the rail

@@ -1,0 +1,1 @@
+"""Hopping height planner: state machine, summit estimator, height map and the planner node."""

@@ -1,0 +1,127 @@
+"""The hopping state machine (paper section 4.2, Fig. 6) as data. Pure Python.
+
+    FLIGHT --leg compressed below flight length - threshold--> TOUCHDOWN
+    TOUCHDOWN --|trunk rate| < v_bottom for the dwell time, or the trunk rising again--> BOTTOM
+    TOUCHDOWN --no bottom within touchdown_timeout_s--> BOTTOM
+    BOTTOM --next sample (the planner picks k here)--> TAKEOFF
+    TAKEOFF --leg extended to liftoff_length_m--> LIFTOFF
+    TAKEOFF --no liftoff within takeoff_timeout_s--> TOUCHDOWN (thrust abandoned, flight VMC holds)
+    LIFTOFF --next sample--> FLIGHT
+
+Only encoder data enter: the leg length and the trunk's rate relative to the toe (-p_z_dot in the
+hip frame, equal to the trunk's velocity while the toe stands on the ground). `step` is pure:
+step(state, inputs, params) -> state. The dwell on a slow trunk is the paper's bottom rule; the
+"rising again" guard catches the turning point when it is crossed between two 2 ms samples, which
+at ~25 m/s^2 of stance acceleration happens more often than a 0.01 m/s window is sampled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from enum import Enum
+from typing import Callable
+
+import math
+
+
+class Phase(str, Enum):
+    FLIGHT = "flight"
+    TOUCHDOWN = "touchdown"
+    BOTTOM = "bottom"
+    TAKEOFF = "takeoff"
+    LIFTOFF = "liftoff"
+
+
+@dataclass(frozen=True)
+class StateMachineParams:
+    """Thresholds [m, m/s] and times [s] of the transitions."""
+
+    flight_length_m: float = 0.5
+    touchdown_compression_m: float = 0.004
+    bottom_speed_m_s: float = 0.01
+    bottom_dwell_s: float = 0.004
+    liftoff_length_m: float = 0.595
+    min_flight_s: float = 0.05
+    touchdown_timeout_s: float = 1.0
+    takeoff_timeout_s: float = 0.6
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not math.isfinite(value) or value < 0.0:
+                raise ValueError(f"StateMachineParams.{f.name} must be finite and >= 0, got {value}")
+        if self.liftoff_length_m <= self.flight_length_m:
+            raise ValueError(f"StateMachineParams.liftoff_length_m ({self.liftoff_length_m}) must exceed "
+                             f"flight_length_m ({self.flight_length_m})")
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """One sample of what the encoders tell."""
+
+    t_s: float
+    leg_length_m: float
+    trunk_rate_m_s: float
+
+
+@dataclass(frozen=True)
+class MachineState:
+    phase: Phase = Phase.FLIGHT
+    entered_s: float = 0.0
+    slow_since_s: float | None = None
+
+
+Guard = Callable[[MachineState, Inputs, StateMachineParams], bool]
+
+
+def _touched_down(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
+    return (x.t_s - s.entered_s >= p.min_flight_s
+            and x.leg_length_m < p.flight_length_m - p.touchdown_compression_m)
+
+
+def _at_bottom(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
+    dwelled = s.slow_since_s is not None and x.t_s - s.slow_since_s >= p.bottom_dwell_s
+    return dwelled or x.trunk_rate_m_s > p.bottom_speed_m_s
+
+
+def _touchdown_timed_out(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
+    return x.t_s - s.entered_s >= p.touchdown_timeout_s
+
+
+def _lifted_off(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
+    return x.leg_length_m >= p.liftoff_length_m
+
+
+def _takeoff_timed_out(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
+    return x.t_s - s.entered_s >= p.takeoff_timeout_s
+
+
+def _always(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
+    return True
+
+
+#: phase -> ordered (guard, next phase); the first guard that holds fires.
+TRANSITIONS: dict[Phase, tuple[tuple[Guard, Phase], ...]] = {
+    Phase.FLIGHT: ((_touched_down, Phase.TOUCHDOWN),),
+    Phase.TOUCHDOWN: ((_at_bottom, Phase.BOTTOM), (_touchdown_timed_out, Phase.BOTTOM)),
+    Phase.BOTTOM: ((_always, Phase.TAKEOFF),),
+    Phase.TAKEOFF: ((_lifted_off, Phase.LIFTOFF), (_takeoff_timed_out, Phase.TOUCHDOWN)),
+    Phase.LIFTOFF: ((_always, Phase.FLIGHT),),
+}
+
+
+def step(state: MachineState, inputs: Inputs, params: StateMachineParams) -> MachineState:
+    """The next state after one sample; a new phase starts with entered_s = inputs.t_s."""
+    if not (math.isfinite(inputs.t_s) and math.isfinite(inputs.leg_length_m)
+            and math.isfinite(inputs.trunk_rate_m_s)):
+        return state  # a non-finite sample carries no information; keep the phase
+    for guard, nxt in TRANSITIONS[state.phase]:
+        if guard(state, inputs, params):
+            return MachineState(phase=nxt, entered_s=inputs.t_s, slow_since_s=None)
+    if state.phase is Phase.TOUCHDOWN:
+        slow = abs(inputs.trunk_rate_m_s) < params.bottom_speed_m_s
+        if slow and state.slow_since_s is None:
+            return replace(state, slow_since_s=inputs.t_s)
+        if not slow and state.slow_since_s is not None:
+            return replace(state, slow_since_s=None)
+    return state

@@ -1,0 +1,126 @@
+"""Simulated takeoffs, from the bottom at rest to the apex, vectorised (paper section 5.1, Fig. 7).
+
+Each sample starts standing at hip height h_B with the leg vertical and at rest, switches to the
+takeoff VMC (stiffness k, damping c_takeoff, rest length l0_takeoff) and is simulated with the
+full dynamics of dynamics.py until the apex of the flight that follows. The controller runs as it
+does on the robot: it samples the joints every control period, and its current is applied one
+period later (zero-order hold). When the sampled leg length passes the planner's liftoff length
+the flight VMC takes over, as the planner does. The summit height is the rise of the trunk from
+the true liftoff (ground force vanished) to the apex.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hop_vmc.config import RobotModel
+from hop_vmc.vmc import vmc_step
+from hop_sim.dynamics import GroundParams, PlantState, rest_state_on_ground, step
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TakeoffSetup:
+    """The controller around one takeoff and the integration settings."""
+
+    takeoff_length_m: float = 0.6
+    takeoff_damping_ns_per_m: float = 0.0
+    flight_length_m: float = 0.5
+    flight_k_n_per_m: float = 1000.0
+    flight_c_ns_per_m: float = 30.0
+    angle_k_nm_per_rad: float = 100.0
+    angle_c_nms_per_rad: float = 4.0
+    liftoff_length_m: float = 0.595
+    dt_s: float = 1.0e-4
+    max_time_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not np.isfinite(value) or value < 0.0:
+                raise ValueError(f"TakeoffSetup.{f.name} must be finite and >= 0, got {value}")
+        if self.dt_s <= 0.0:
+            raise ValueError("TakeoffSetup.dt_s must be > 0")
+
+
+class TakeoffResult(NamedTuple):
+    """Per sample; NaN where the leg never left the ground."""
+
+    rise_m: FloatArray
+    liftoff_speed_m_s: FloatArray
+    liftoff_time_s: FloatArray
+    liftoff_height_m: FloatArray
+    apex_height_m: FloatArray
+    peak_current_a: FloatArray
+    lifted: NDArray[np.bool_]
+
+
+def simulate_takeoff(model: RobotModel, ground: GroundParams, setup: TakeoffSetup,
+                     k_n_per_m: FloatArray, h_b_m: FloatArray) -> TakeoffResult:
+    """Simulate len(k) takeoffs at once (k and h_B broadcast to one flat batch)."""
+    k_arr, hb_arr = np.broadcast_arrays(np.asarray(k_n_per_m, float), np.asarray(h_b_m, float))
+    k_arr, hb_arr = k_arr.ravel(), hb_arr.ravel()
+    n = k_arr.size
+    state = rest_state_on_ground(model, ground, hb_arr)
+    takeoff_gains = np.stack((np.full(n, setup.takeoff_length_m), np.zeros(n), k_arr,
+                              np.full(n, setup.takeoff_damping_ns_per_m),
+                              np.full(n, setup.angle_k_nm_per_rad), np.full(n, setup.angle_c_nms_per_rad)), -1)
+    flight_gains = np.array([setup.flight_length_m, 0.0, setup.flight_k_n_per_m, setup.flight_c_ns_per_m,
+                             setup.angle_k_nm_per_rad, setup.angle_c_nms_per_rad])
+    substeps = max(1, int(round(model.control_period_s / setup.dt_s)))
+    dt = model.control_period_s / substeps
+    nan = np.full(n, np.nan)
+    lo_speed, lo_time, lo_height, apex = nan.copy(), nan.copy(), nan.copy(), nan.copy()
+    peak = np.zeros(n)
+    lifted_all = np.zeros(n, dtype=bool)
+    done_all = np.zeros(n, dtype=bool)
+    # Work on the unfinished samples only: `idx` maps the working batch to the full one.
+    idx = np.arange(n)
+    switched = np.zeros(n, dtype=bool)
+    lifted = np.zeros(n, dtype=bool)
+    # At the bottom the flight VMC was still on: that command is the one in the pipe.
+    applied = vmc_step(model.geometry, model.actuator, state.q_rad, state.qd_rad_s,
+                       np.broadcast_to(flight_gains, (n, 6))).current_a
+    periods = int(np.ceil(setup.max_time_s / model.control_period_s))
+    t = 0.0
+    for _ in range(periods):
+        gains = np.where(switched[:, None], flight_gains, takeoff_gains[idx])
+        out = vmc_step(model.geometry, model.actuator, state.q_rad, state.qd_rad_s, gains)
+        switched |= out.leg.length_m >= setup.liftoff_length_m
+        peak[idx] = np.maximum(peak[idx], np.abs(applied).max(axis=-1))
+        done = np.zeros(idx.size, dtype=bool)
+        for _ in range(substeps):
+            state, info = step(model, ground, state, applied, dt)
+            t += dt
+            first = info.liftoff & ~lifted
+            if np.any(first):
+                where = idx[first]
+                lo_speed[where] = state.zd_m_s[first]
+                lo_time[where] = t
+                lo_height[where] = state.z_m[first]
+                lifted |= first
+            # a foot that lands again before the apex (a stumble) is not a takeoff
+            lifted &= ~info.touchdown
+            at_apex = lifted & ~done & (state.zd_m_s <= 0.0)
+            apex[idx[at_apex]] = state.z_m[at_apex]
+            done |= at_apex
+        applied = out.current_a
+        if np.any(done):
+            done_all[idx[done]] = True
+            lifted_all[idx[done]] = lifted[done]
+            keep = ~done
+            idx, switched, lifted, applied = idx[keep], switched[keep], lifted[keep], applied[keep]
+            state = PlantState(state.z_m[keep], state.zd_m_s[keep], state.q_rad[keep], state.qd_rad_s[keep],
+                               state.contact[keep], state.anchor_x_m[keep])
+            if idx.size == 0:
+                break
+    done, lifted = done_all, lifted_all
+    ok = done & lifted
+    rise = np.where(ok, apex - lo_height, np.nan)
+    return TakeoffResult(rise, np.where(ok, lo_speed, np.nan), np.where(ok, lo_time, np.nan),
+                         np.where(ok, lo_height, np.nan), np.where(ok, apex, np.nan), peak, ok)

@@ -1,0 +1,114 @@
+"""Actuator model: BLDC motor behind a 1:N harmonic drive (paper eq. 1, 3, 4). Pure numpy.
+
+All torques, inertias and frictions are expressed at the joint (output) side:
+
+    tau_out = N C i - I_r q_ddot - B q_dot - S sgn(q_dot)          (eq. 1 moved to the output)
+    tau_S   = N C i                                                  (eq. 4: the "static" torque)
+
+with C the motor torque constant [N m/A], I_r = N^2 J_rotor the reflected inertia, B the viscous
+and S the static (Coulomb) friction; sgn is smoothed as tanh(q_dot / eps). The controller turns a
+desired joint torque into a current with optional friction compensation and saturates it at the
+current and torque limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ActuatorParams:
+    """One joint's actuator; values at the output side unless the name says motor side."""
+
+    gear_ratio: float = 31.0
+    torque_constant_nm_per_a: float = 0.1
+    max_current_a: float = 40.0
+    rated_current_a: float = 15.0
+    max_torque_nm: float = 124.0
+    rotor_inertia_kgm2: float = 3.0e-5
+    viscous_friction_nms_per_rad: float = 0.35
+    static_friction_nm: float = 1.5
+    friction_velocity_eps_rad_s: float = 0.05
+    static_friction_compensation: float = 1.0
+    viscous_friction_compensation: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not np.isfinite(value) or value < 0.0:
+                raise ValueError(f"ActuatorParams.{f.name} must be finite and >= 0, got {value}")
+        for name in ("gear_ratio", "torque_constant_nm_per_a", "max_current_a", "max_torque_nm",
+                     "friction_velocity_eps_rad_s"):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"ActuatorParams.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("static_friction_compensation", "viscous_friction_compensation"):
+            if getattr(self, name) > 1.0:
+                raise ValueError(f"ActuatorParams.{name} must be in [0, 1], got {getattr(self, name)}")
+
+    @property
+    def torque_per_amp_nm_per_a(self) -> float:
+        """N C: output torque per ampere of motor current."""
+        return self.gear_ratio * self.torque_constant_nm_per_a
+
+    @property
+    def reflected_inertia_kgm2(self) -> float:
+        """I_r = N^2 J_rotor, the rotor inertia seen at the joint."""
+        return self.gear_ratio ** 2 * self.rotor_inertia_kgm2
+
+    @property
+    def current_limit_a(self) -> float:
+        """The tighter of the current limit and the current that gives the torque limit."""
+        return min(self.max_current_a, self.max_torque_nm / self.torque_per_amp_nm_per_a)
+
+
+class CurrentCommand(NamedTuple):
+    """Motor currents [A] and whether each one hit the limit."""
+
+    current_a: FloatArray
+    saturated: NDArray[np.bool_]
+
+
+def friction_torque_nm(params: ActuatorParams, qd_rad_s: FloatArray) -> FloatArray:
+    """Friction at the output: B q_dot + S tanh(q_dot / eps) [N m], opposing the motion when subtracted."""
+    qd = np.asarray(qd_rad_s, dtype=float)
+    return (params.viscous_friction_nms_per_rad * qd
+            + params.static_friction_nm * np.tanh(qd / params.friction_velocity_eps_rad_s))
+
+
+def motor_torque_nm(params: ActuatorParams, current_a: FloatArray) -> FloatArray:
+    """tau_S = N C i [N m], the electromagnetic torque at the output (eq. 4), current saturated."""
+    limit = params.current_limit_a
+    return params.torque_per_amp_nm_per_a * np.clip(np.asarray(current_a, dtype=float), -limit, limit)
+
+
+def estimated_output_torque_nm(params: ActuatorParams, current_a: FloatArray,
+                               qd_rad_s: FloatArray) -> FloatArray:
+    """Output torque estimated from the measured current, without the unknown inertial term:
+    tau = N C i - B q_dot - S sgn(q_dot) [N m]. This is the `effort` of /joint_states."""
+    return motor_torque_nm(params, current_a) - friction_torque_nm(params, qd_rad_s)
+
+
+def current_for_torque(params: ActuatorParams, tau_nm: FloatArray, qd_rad_s: FloatArray) -> CurrentCommand:
+    """Current [A] that makes the actuator deliver tau_nm at the output, saturated.
+
+    i = (tau + a_S S tanh(q_dot/eps) + a_B B q_dot) / (N C), clipped to +-current_limit_a, where
+    a_S and a_B are the friction-compensation fractions. NaN in gives 0 A and saturated=True, so a
+    bad torque never reaches a motor.
+    """
+    tau = np.asarray(tau_nm, dtype=float)
+    qd = np.asarray(qd_rad_s, dtype=float)
+    comp = (params.static_friction_compensation * params.static_friction_nm
+            * np.tanh(qd / params.friction_velocity_eps_rad_s)
+            + params.viscous_friction_compensation * params.viscous_friction_nms_per_rad * qd)
+    raw = (tau + comp) / params.torque_per_amp_nm_per_a
+    limit = params.current_limit_a
+    finite = np.isfinite(raw)
+    raw = np.where(finite, raw, 0.0)
+    saturated = (np.abs(raw) > limit) | ~finite
+    return CurrentCommand(np.clip(raw, -limit, limit), saturated)

@@ -1,0 +1,175 @@
+"""Finding and reading the YAML files in config/. Pure Python, no ROS.
+
+The files are ROS 2 parameter files (`<node or /**>: ros__parameters: {...}`), so the same file
+feeds `--ros-args --params-file` and the pure core. Nested keys become dotted parameter names
+(`leg.l1_m`), as rclpy names them.
+
+Where config/ is:
+1. `$HOP_CONFIG_DIR` if set;
+2. `share/<pkg>/config` of an installed package (colcon install tree, or `pip install .` with
+   `AMENT_PREFIX_PATH` set), found through the ament index;
+3. the repository's `config/`, found by walking up from this file (editable installs, where
+   `pip install -e` does not install data_files and the ament index knows nothing).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from hop_vmc.actuator import ActuatorParams
+from hop_vmc.kinematics import LegGeometry
+from hop_vmc.vmc import VmcLimits
+
+CONFIG_ENV = "HOP_CONFIG_DIR"
+MARKER_FILE = "robot.yaml"
+PACKAGES = ("hop_vmc", "hop_height", "hop_sim", "hop_driver")
+
+
+class ConfigError(ValueError):
+    """A config file that is missing, malformed or holds a value out of range."""
+
+
+def _share_config_dir(package: str) -> Path | None:
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    except ImportError:  # the core also runs without any ROS package installed
+        return None
+    try:
+        path = Path(get_package_share_directory(package)) / "config"
+    except (PackageNotFoundError, ValueError, LookupError, OSError):  # OSError: no AMENT_PREFIX_PATH
+        return None
+    return path if (path / MARKER_FILE).is_file() else None
+
+
+def find_config_dir(package: str = "hop_vmc") -> Path:
+    """The directory holding robot.yaml, sim.yaml, height_map.yaml (see module docstring)."""
+    env = os.environ.get(CONFIG_ENV)
+    if env:
+        path = Path(env)
+        if not (path / MARKER_FILE).is_file():
+            raise ConfigError(f"${CONFIG_ENV}={env} has no {MARKER_FILE}")
+        return path
+    share = _share_config_dir(package)
+    if share is not None:
+        return share
+    for parent in Path(__file__).resolve().parents:
+        candidate = parent / "config"
+        if (candidate / MARKER_FILE).is_file():
+            return candidate
+    raise ConfigError(
+        f"cannot find config/{MARKER_FILE}: set ${CONFIG_ENV}, build with colcon, or run from the repository")
+
+
+def config_path(name: str, package: str = "hop_vmc") -> Path:
+    return find_config_dir(package) / name
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """{'leg': {'l1_m': 0.35}} -> {'leg.l1_m': 0.35}."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, f"{name}."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_parameters(path: Path | str, node_name: str | None = None) -> dict[str, Any]:
+    """Flat parameters of a ROS 2 parameter file: the `/**` section, overlaid by `node_name`'s."""
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise ConfigError(f"cannot read parameter file {path}: {err}") from err
+    if not isinstance(document, Mapping):
+        raise ConfigError(f"{path} is not a ROS 2 parameter file (no top-level mapping)")
+    flat: dict[str, Any] = {}
+    for section in ("/**", node_name, f"/{node_name}" if node_name else None):
+        if section and section in document:
+            body = document[section]
+            if not isinstance(body, Mapping) or "ros__parameters" not in body:
+                raise ConfigError(f"{path}: section {section!r} has no ros__parameters")
+            flat.update(flatten(body["ros__parameters"]))
+    return flat
+
+
+def _pick(flat: Mapping[str, Any], prefix: str, cls: type) -> Any:
+    """Build dataclass `cls` from the keys `prefix.<field>` present in flat."""
+    kwargs = {}
+    for name in cls.__dataclass_fields__:
+        key = f"{prefix}{name}"
+        if key in flat:
+            kwargs[name] = float(flat[key])
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"parameters {prefix}*: {err}") from err
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """The physical model of the leg on its rail: what the controller believes (robot.yaml),
+    or the plant that the simulator integrates (sim.yaml)."""
+
+    geometry: LegGeometry
+    actuator: ActuatorParams
+    trunk_mass_kg: float
+    foot_mass_kg: float
+    gravity_m_s2: float
+    rail_friction_n: float
+    rail_friction_velocity_eps_m_s: float
+    control_period_s: float
+
+    def __post_init__(self) -> None:
+        for name in ("trunk_mass_kg", "gravity_m_s2", "rail_friction_velocity_eps_m_s", "control_period_s"):
+            if not getattr(self, name) > 0.0:
+                raise ConfigError(f"RobotModel.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("foot_mass_kg", "rail_friction_n"):
+            if not getattr(self, name) >= 0.0:
+                raise ConfigError(f"RobotModel.{name} must be >= 0, got {getattr(self, name)}")
+
+    @property
+    def total_mass_kg(self) -> float:
+        return self.trunk_mass_kg + self.foot_mass_kg
+
+    @property
+    def g_up_m_s2(self) -> float:
+        """Deceleration while rising: g + f_rail / (M + m) (paper eq. 9: g')."""
+        return self.gravity_m_s2 + self.rail_friction_n / self.total_mass_kg
+
+    @property
+    def g_down_m_s2(self) -> float:
+        """Acceleration while falling: g - f_rail / (M + m)."""
+        return self.gravity_m_s2 - self.rail_friction_n / self.total_mass_kg
+
+    @classmethod
+    def from_parameters(cls, flat: Mapping[str, Any]) -> "RobotModel":
+        try:
+            return cls(
+                geometry=_pick(flat, "leg.", LegGeometry),
+                actuator=_pick(flat, "actuator.", ActuatorParams),
+                trunk_mass_kg=float(flat["mass.trunk_kg"]),
+                foot_mass_kg=float(flat["mass.foot_kg"]),
+                gravity_m_s2=float(flat["gravity_m_s2"]),
+                rail_friction_n=float(flat["rail.friction_n"]),
+                rail_friction_velocity_eps_m_s=float(flat["rail.friction_velocity_eps_m_s"]),
+                control_period_s=float(flat["control_period_s"]),
+            )
+        except KeyError as err:
+            raise ConfigError(f"missing parameter {err}") from err
+
+
+def vmc_limits_from_parameters(flat: Mapping[str, Any]) -> VmcLimits:
+    return _pick(flat, "vmc_limits.", VmcLimits)
+
+
+def load_robot_model(path: Path | str | None = None, node_name: str | None = None) -> RobotModel:
+    """The RobotModel in robot.yaml (default) or another parameter file."""
+    return RobotModel.from_parameters(load_parameters(path or config_path("robot.yaml"), node_name))

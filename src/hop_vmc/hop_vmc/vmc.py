@@ -1,0 +1,117 @@
+"""Virtual model control of the leg (paper eq. 11, 12). Pure numpy.
+
+The leg behaves as a polar spring-damper:
+
+    f_l     = k_l (l0 - l) - c_l l_dot                (radial force along the leg [N])
+    tau_th  = k_th (th0 - th) - c_th th_dot           (torque about the hip [N m])
+    tau_S   = J_P^T [f_l, tau_th]                     (joint torques [N m], eq. 12)
+
+and the joint torques become motor currents through the actuator model, saturated at its limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hop_vmc.actuator import ActuatorParams, current_for_torque
+from hop_vmc.kinematics import LegGeometry, LegPolar, check_in_workspace, leg_polar, polar_jacobian
+
+FloatArray = NDArray[np.float64]
+
+#: Field order of /hop/vmc_target (also the labels of its layout).
+VMC_TARGET_FIELDS: tuple[str, ...] = (
+    "leg_length_m", "leg_angle_rad", "k_length_n_per_m", "c_length_ns_per_m",
+    "k_angle_nm_per_rad", "c_angle_nms_per_rad",
+)
+
+
+@dataclass(frozen=True)
+class VmcLimits:
+    """Largest gains a target may ask for (a guard against typos and corrupt messages)."""
+
+    max_k_length_n_per_m: float = 5000.0
+    max_c_length_ns_per_m: float = 200.0
+    max_k_angle_nm_per_rad: float = 500.0
+    max_c_angle_nms_per_rad: float = 50.0
+
+
+@dataclass(frozen=True)
+class VmcTarget:
+    """Set point and gains of the virtual spring-damper (one row of /hop/vmc_target)."""
+
+    leg_length_m: float
+    leg_angle_rad: float
+    k_length_n_per_m: float
+    c_length_ns_per_m: float
+    k_angle_nm_per_rad: float
+    c_angle_nms_per_rad: float
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not np.isfinite(value):
+                raise ValueError(f"VmcTarget.{f.name} must be finite, got {value}")
+        for name in VMC_TARGET_FIELDS[2:]:
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"VmcTarget.{name} must be >= 0, got {getattr(self, name)}")
+
+    def as_tuple(self) -> tuple[float, ...]:
+        return tuple(float(getattr(self, name)) for name in VMC_TARGET_FIELDS)
+
+    @classmethod
+    def from_sequence(cls, values: "list[float] | tuple[float, ...] | FloatArray") -> "VmcTarget":
+        if len(values) != len(VMC_TARGET_FIELDS):
+            raise ValueError(f"a VMC target has {len(VMC_TARGET_FIELDS)} values "
+                             f"{VMC_TARGET_FIELDS}, got {len(values)}")
+        return cls(*(float(v) for v in values))
+
+
+def validate_target(target: VmcTarget, geometry: LegGeometry, limits: VmcLimits) -> None:
+    """Raise ValueError (WorkspaceError for the pose) if the target is not safe to apply."""
+    check_in_workspace(geometry, target.leg_length_m, target.leg_angle_rad)
+    pairs = (("k_length_n_per_m", limits.max_k_length_n_per_m),
+             ("c_length_ns_per_m", limits.max_c_length_ns_per_m),
+             ("k_angle_nm_per_rad", limits.max_k_angle_nm_per_rad),
+             ("c_angle_nms_per_rad", limits.max_c_angle_nms_per_rad))
+    for name, limit in pairs:
+        if getattr(target, name) > limit:
+            raise ValueError(f"VmcTarget.{name} = {getattr(target, name)} above the limit {limit}")
+
+
+class VmcOutput(NamedTuple):
+    """Everything one VMC evaluation yields."""
+
+    leg: LegPolar
+    force_length_n: FloatArray
+    torque_angle_nm: FloatArray
+    tau_joint_nm: FloatArray
+    current_a: FloatArray
+    saturated: NDArray[np.bool_]
+
+
+def virtual_force(leg: LegPolar, gains: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """f_l and tau_th of eq. 11 for gains = (..., 6) in VMC_TARGET_FIELDS order."""
+    f_l = gains[..., 2] * (gains[..., 0] - leg.length_m) - gains[..., 3] * leg.length_rate_m_s
+    tau_th = gains[..., 4] * (gains[..., 1] - leg.angle_rad) - gains[..., 5] * leg.angle_rate_rad_s
+    return f_l, tau_th
+
+
+def vmc_step(geometry: LegGeometry, actuator: ActuatorParams, q_rad: FloatArray,
+             qd_rad_s: FloatArray, gains: FloatArray) -> VmcOutput:
+    """One VMC evaluation, vectorised: q, qd (..., 2), gains (..., 6) -> currents (..., 2).
+
+    tau = J_P^T f (eq. 12), then i = current_for_torque(tau) saturated at the actuator's limit.
+    """
+    q = np.asarray(q_rad, dtype=float)
+    qd = np.asarray(qd_rad_s, dtype=float)
+    leg = leg_polar(geometry, q, qd)
+    f_l, tau_th = virtual_force(leg, np.asarray(gains, dtype=float))
+    jac_p = polar_jacobian(geometry, q)
+    f = np.stack((f_l, tau_th), axis=-1)
+    tau = (np.swapaxes(jac_p, -1, -2) @ f[..., None])[..., 0]
+    command = current_for_torque(actuator, tau, qd)
+    return VmcOutput(leg, f_l, tau_th, tau, command.current_a, command.saturated)

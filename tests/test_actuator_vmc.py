@@ -1,0 +1,99 @@
+"""Actuator model (eq. 1, 3, 4) and the VMC law (eq. 11, 12)."""
+
+import numpy as np
+import pytest
+
+from hop_vmc.actuator import (
+    ActuatorParams, current_for_torque, estimated_output_torque_nm, friction_torque_nm, motor_torque_nm)
+from hop_vmc.kinematics import WorkspaceError, inverse_kinematics, leg_polar, polar_jacobian
+from hop_vmc.vmc import VmcLimits, VmcTarget, validate_target, vmc_step
+
+
+def test_peak_torque_matches_the_paper(robot_model):
+    act = robot_model.actuator
+    assert act.gear_ratio == 31.0
+    assert act.torque_per_amp_nm_per_a * act.current_limit_a == pytest.approx(124.0)
+
+
+@pytest.mark.parametrize("tau,qd", [(10.0, 0.0), (-35.0, 2.0), (60.0, -3.0), (0.0, 0.5)])
+def test_current_for_torque_inverts_the_model_with_full_compensation(tau, qd):
+    act = ActuatorParams(static_friction_compensation=1.0, viscous_friction_compensation=1.0)
+    cmd = current_for_torque(act, tau, qd)
+    assert not cmd.saturated
+    assert estimated_output_torque_nm(act, cmd.current_a, qd) == pytest.approx(tau, abs=1e-9)
+
+
+def test_current_is_saturated_and_flagged():
+    act = ActuatorParams()
+    cmd = current_for_torque(act, np.array([500.0, -500.0, 1.0]), np.zeros(3))
+    np.testing.assert_allclose(cmd.current_a, [act.current_limit_a, -act.current_limit_a, 1.0 / 3.1])
+    assert cmd.saturated.tolist() == [True, True, False]
+    assert abs(motor_torque_nm(act, 1e6)) == pytest.approx(act.max_torque_nm)
+
+
+def test_nan_torque_gives_zero_current_and_a_flag():
+    cmd = current_for_torque(ActuatorParams(), np.array([np.nan, np.inf]), np.zeros(2))
+    np.testing.assert_array_equal(cmd.current_a, [0.0, 0.0])
+    assert cmd.saturated.all()
+
+
+def test_friction_opposes_motion_and_is_odd():
+    act = ActuatorParams()
+    v = np.linspace(-3, 3, 13)
+    f = friction_torque_nm(act, v)
+    np.testing.assert_allclose(f, -friction_torque_nm(act, -v))
+    assert np.all(f[v > 0] > 0)
+
+
+@pytest.mark.parametrize("kwargs", [{"gear_ratio": 0.0}, {"max_current_a": -1.0},
+                                    {"static_friction_compensation": 1.5}, {"rotor_inertia_kgm2": float("nan")}])
+def test_bad_actuator_params_are_rejected(kwargs):
+    with pytest.raises(ValueError):
+        ActuatorParams(**kwargs)
+
+
+def _gains(l0, k, c, th0=0.0, kt=100.0, ct=4.0):
+    return np.array([l0, th0, k, c, kt, ct])
+
+
+def test_vmc_is_silent_at_its_rest_point(robot_model):
+    geo, act = robot_model.geometry, ActuatorParams(static_friction_compensation=0.0)
+    q = inverse_kinematics(geo, 0.5, 0.0)
+    out = vmc_step(geo, act, q, np.zeros(2), _gains(0.5, 1000.0, 30.0))
+    np.testing.assert_allclose(out.current_a, 0.0, atol=1e-12)
+
+
+def test_vmc_force_is_a_spring_damper_and_maps_through_jp(robot_model):
+    geo, act = robot_model.geometry, ActuatorParams(static_friction_compensation=0.0)
+    q = inverse_kinematics(geo, 0.4, 0.1)
+    qd = np.array([1.0, -0.5])
+    out = vmc_step(geo, act, q, qd, _gains(0.5, 1000.0, 30.0, 0.0, 100.0, 4.0))
+    leg = leg_polar(geo, q, qd)
+    assert out.force_length_n == pytest.approx(1000.0 * (0.5 - 0.4) - 30.0 * leg.length_rate_m_s)
+    assert out.torque_angle_nm == pytest.approx(100.0 * (0.0 - 0.1) - 4.0 * leg.angle_rate_rad_s)
+    tau = polar_jacobian(geo, q).T @ [out.force_length_n, out.torque_angle_nm]
+    np.testing.assert_allclose(out.tau_joint_nm, tau)
+    np.testing.assert_allclose(out.current_a, tau / act.torque_per_amp_nm_per_a)
+
+
+def test_vmc_saturates_and_flags_a_stiff_compressed_leg(robot_model):
+    geo, act = robot_model.geometry, robot_model.actuator
+    q = inverse_kinematics(geo, 0.25, 0.0)
+    out = vmc_step(geo, act, q, np.zeros(2), _gains(0.6, 2500.0, 0.0))
+    assert out.saturated.all()
+    assert np.all(np.abs(out.current_a) <= act.current_limit_a)
+
+
+def test_vmc_target_validation(robot_model):
+    geo = robot_model.geometry
+    validate_target(VmcTarget(0.5, 0.0, 1000, 30, 100, 4), geo, VmcLimits())
+    with pytest.raises(WorkspaceError):
+        validate_target(VmcTarget(0.69, 0.0, 1000, 30, 100, 4), geo, VmcLimits())
+    with pytest.raises(ValueError, match="above the limit"):
+        validate_target(VmcTarget(0.5, 0.0, 1e6, 30, 100, 4), geo, VmcLimits())
+    with pytest.raises(ValueError, match="finite"):
+        VmcTarget(0.5, float("nan"), 1000, 30, 100, 4)
+    with pytest.raises(ValueError, match=">= 0"):
+        VmcTarget(0.5, 0.0, -1.0, 30, 100, 4)
+    with pytest.raises(ValueError, match="6 values"):
+        VmcTarget.from_sequence([0.5, 0.0])

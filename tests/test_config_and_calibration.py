@@ -1,0 +1,117 @@
+"""config/ discovery, parameter files, the calibration tool, and the colcon build of the workspace."""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from hop_vmc.config import ConfigError, RobotModel, find_config_dir, load_parameters
+from hop_sim.calibrate import load_height_map
+
+from conftest import CONFIG, REPO
+
+
+def test_config_is_found_in_the_repository(monkeypatch):
+    monkeypatch.delenv("HOP_CONFIG_DIR", raising=False)
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    assert find_config_dir() == CONFIG
+
+
+def test_config_dir_can_be_overridden(monkeypatch, tmp_path):
+    shutil.copy(CONFIG / "robot.yaml", tmp_path / "robot.yaml")
+    monkeypatch.setenv("HOP_CONFIG_DIR", str(tmp_path))
+    assert find_config_dir() == tmp_path
+    monkeypatch.setenv("HOP_CONFIG_DIR", str(tmp_path / "nowhere"))
+    with pytest.raises(ConfigError, match="robot.yaml"):
+        find_config_dir()
+
+
+def test_parameter_files_merge_wildcard_and_node_sections(tmp_path):
+    path = tmp_path / "p.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    a: {b: 1.0}\n    c: 2.0\nnode:\n  ros__parameters:\n    c: 3.0\n")
+    assert load_parameters(path, "node") == {"a.b": 1.0, "c": 3.0}
+    assert load_parameters(path) == {"a.b": 1.0, "c": 2.0}
+    path.write_text("- just a list\n")
+    with pytest.raises(ConfigError, match="parameter file"):
+        load_parameters(path)
+
+
+def test_robot_model_rejects_bad_values(tmp_path):
+    flat = load_parameters(CONFIG / "robot.yaml")
+    RobotModel.from_parameters(flat)
+    with pytest.raises(ConfigError, match="trunk_mass_kg"):
+        RobotModel.from_parameters({**flat, "mass.trunk_kg": -1.0})
+    with pytest.raises(ConfigError, match="l1_m"):
+        RobotModel.from_parameters({**flat, "leg.l1_m": float("nan")})
+    with pytest.raises(ConfigError, match="missing"):
+        RobotModel.from_parameters({k: v for k, v in flat.items() if k != "gravity_m_s2"})
+
+
+def test_g_prime_of_the_default_model_is_the_papers(robot_model):
+    assert robot_model.g_up_m_s2 == pytest.approx(11.0, abs=0.05)
+
+
+def test_committed_height_map_is_a_good_fit_in_the_papers_range():
+    hm = load_height_map(CONFIG / "height_map.yaml")
+    assert hm.r_squared >= 0.999
+    assert hm.samples >= 5000
+    doc = yaml.safe_load((CONFIG / "height_map.yaml").read_text())
+    assert doc["provenance"]["simulations"] >= 5000
+    lo, hi = doc["provenance"]["paper_domain"]["ours_m"]
+    plo, phi = doc["provenance"]["paper_domain"]["paper_map_m"]
+    assert abs(lo - plo) < 0.15 and abs(hi - phi) < 0.3  # the same range as the paper's map
+
+
+def test_calibration_tool_end_to_end_on_a_small_grid(tmp_path, venv_bin):
+    out, png = tmp_path / "map.yaml", tmp_path / "map.png"
+    proc = subprocess.run(
+        [str(venv_bin / "hop-calibrate"), "--k-count", "8", "--h-b-count", "6", "--no-paper-domain",
+         "--output", str(out), "--plot", str(png)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "R^2" in proc.stdout and "p5" in proc.stdout
+    hm = load_height_map(out)
+    assert hm.samples == 48 and hm.r_squared > 0.99
+    assert png.stat().st_size > 10_000
+    # the file says where it came from
+    doc = yaml.safe_load(out.read_text())
+    assert doc["provenance"]["model"]["trunk_mass_kg"] == 5.2
+    assert doc["provenance"]["grid"]["k_n_per_m"][2] == 8
+
+
+def test_calibration_tool_reports_a_bad_config(tmp_path, venv_bin):
+    bad = tmp_path / "robot.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    leg: {l1_m: -1}\n")
+    proc = subprocess.run([str(venv_bin / "hop-calibrate"), "--robot", str(bad)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "hop-calibrate:" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_workspace_builds_with_colcon(tmp_path, venv_bin):
+    """As on the robot's PC: colcon build, then the executables and config are in the install tree."""
+    env = {**os.environ, "PATH": f"{venv_bin}{os.pathsep}{os.environ['PATH']}"}
+    proc = subprocess.run(
+        [str(venv_bin / "colcon"), "--log-base", str(tmp_path / "log"), "build", "--base-paths", str(REPO / "src"),
+         "--build-base", str(tmp_path / "build"), "--install-base", str(tmp_path / "install")],
+        capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    install = tmp_path / "install"
+    for pkg in ("hop_vmc", "hop_height", "hop_sim", "hop_driver"):
+        assert (install / pkg / "share/ament_index/resource_index/packages" / pkg).is_file()
+        assert (install / pkg / "share" / pkg / "config/robot.yaml").is_file()
+        assert (install / pkg / "share" / pkg / "package.xml").is_file()
+    assert os.access(install / "hop_sim/lib/hop_sim/hop-calibrate", os.X_OK)
+    # from the install tree, config/ comes through the ament index
+    site = sorted(install.glob("*/lib/python3*/site-packages"))
+    probe = subprocess.run(
+        [sys.executable, "-c", "from hop_vmc.config import find_config_dir; print(find_config_dir())"],
+        capture_output=True, text=True, timeout=60, cwd=tmp_path,
+        env={**env, "AMENT_PREFIX_PATH": os.pathsep.join(str(p) for p in install.iterdir() if p.is_dir()),
+             "PYTHONPATH": os.pathsep.join(str(p) for p in site), "PYTHONNOUSERSITE": "1"})
+    assert probe.returncode == 0, probe.stderr
+    assert Path(probe.stdout.strip()) == install / "hop_vmc/share/hop_vmc/config"

@@ -1,0 +1,167 @@
+"""Dynamics model (eq. 5-10): analytic cross-checks with the losses switched off, eq. 8's B_eq,
+the inelastic touchdown, ballistic flight on the rail, and the vectorised batch."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hop_vmc.kinematics import cartesian_jacobian, inverse_kinematics, leg_polar
+from hop_vmc.vmc import vmc_step
+from hop_sim.dynamics import (
+    GroundParams, PlantState, _terms, flight_state, ground_energy_j, impact_velocity, lossless,
+    mechanical_energy_j, rest_state_on_ground, step, toe_world)
+
+STIFF = GroundParams(stiffness_n_per_m=1e5, damping_ns_per_m=0.0, tangential_damping_ns_per_m=0.0)
+
+
+def _run_continuous(model, ground, state, gains, dt, t_end, record=None):
+    """Integrate with the VMC evaluated at every step (a continuous controller)."""
+    t = 0.0
+    while t < t_end:
+        cur = vmc_step(model.geometry, model.actuator, state.q_rad, state.qd_rad_s, gains).current_a
+        state, info = step(model, ground, state, cur, dt)
+        t += dt
+        if record is not None:
+            record(t, state, info)
+    return state
+
+
+def _vmc_energy(model, state, gains):
+    leg = leg_polar(model.geometry, state.q_rad, state.qd_rad_s)
+    return (0.5 * gains[:, 2] * (gains[:, 0] - leg.length_m) ** 2
+            + 0.5 * gains[:, 4] * (gains[:, 1] - leg.angle_rad) ** 2)
+
+
+def test_energy_is_conserved_through_a_takeoff_and_flight_with_losses_off(robot_model):
+    model = lossless(robot_model)
+    ks = np.array([700.0, 900.0, 1100.0])
+    # start pressed into the ground by the spring force, so the foot does not vibrate on it
+    state = rest_state_on_ground(model, STIFF, np.full(3, 0.42), penetration_m=ks * 0.18 / STIFF.stiffness_n_per_m)
+    gains = np.stack([np.full(3, 0.6), np.zeros(3), ks, np.zeros(3), np.full(3, 50.0), np.zeros(3)], -1)
+
+    def total(s):
+        return mechanical_energy_j(model, s) + ground_energy_j(STIFF, model, s) + _vmc_energy(model, s, gains)
+
+    e0 = total(state)
+    worst = np.zeros(3)
+    lifted = np.zeros(3, dtype=bool)
+
+    def record(t, s, info):
+        nonlocal worst, lifted
+        lifted |= info.liftoff
+        worst = np.maximum(worst, np.abs(total(s) - e0))
+
+    final = _run_continuous(model, STIFF, state, gains, 2e-5, 0.25, record)
+    assert lifted.all() and not final.contact.any(), "every leg must have taken off"
+    assert np.all(worst < 2e-3 * e0), f"energy drift {worst} J of {e0} J"
+
+
+def test_takeoff_speed_of_an_ideal_spring(robot_model):
+    """Massless leg, no losses: 1/2 M v^2 = 1/2 k (l0 - h_B)^2 - M g (l0 - h_B + d) + 1/2 k_g d^2,
+    with d the initial compression of the ground spring under the leg's force."""
+    act = replace(robot_model.actuator, rotor_inertia_kgm2=1e-8, viscous_friction_nms_per_rad=0.0,
+                  static_friction_nm=0.0)
+    model = replace(lossless(robot_model), actuator=act, foot_mass_kg=0.01)
+    k, h_b, l0 = np.array([600.0, 800.0, 1000.0]), 0.4, 0.6
+    depth = k * (l0 - h_b) / STIFF.stiffness_n_per_m
+    state = rest_state_on_ground(model, STIFF, np.full(3, h_b), penetration_m=depth)
+    gains = np.stack([np.full(3, l0), np.zeros(3), k, np.zeros(3), np.full(3, 20.0), np.zeros(3)], -1)
+    speed = np.full(3, np.nan)
+
+    def record(t, s, info):
+        speed[info.liftoff] = s.zd_m_s[info.liftoff]
+
+    _run_continuous(model, STIFF, state, gains, 1e-5, 0.4, record)
+    m_total, g, x = model.total_mass_kg, model.gravity_m_s2, l0 - h_b
+    energy = 0.5 * k * x ** 2 - m_total * g * (x + depth) + 0.5 * STIFF.stiffness_n_per_m * depth ** 2
+    expected = np.sqrt(2 * energy / m_total)
+    np.testing.assert_allclose(speed, expected, rtol=0.01)
+
+
+def test_ballistic_flight_on_the_rail_matches_the_closed_form(robot_model):
+    """The centre of mass decelerates by g + f/M rising and accelerates by g - f/M falling."""
+    model = robot_model
+    v0 = 3.0
+    state = flight_state(model, np.array([1.0]), 0.5, v0)
+    gains = np.array([[0.5, 0.0, 1000.0, 30.0, 100.0, 4.0]])
+    m, mt = model.foot_mass_kg, model.total_mass_kg
+
+    def com(s):
+        return (model.trunk_mass_kg * s.z_m + m * toe_world(model, s)[:, 1]) / mt
+
+    c0 = com(state)[0]
+    times, heights = [], []
+    _run_continuous(model, GroundParams(height_m=-10.0), state, gains, 1e-4, 0.75,
+                    lambda t, s, i: (times.append(t), heights.append(com(s)[0])))
+    times, heights = np.array(times), np.array(heights)
+    g_up, g_down = model.g_up_m_s2, model.g_down_m_s2
+    apex = int(np.argmax(heights))
+    assert times[apex] == pytest.approx(v0 / g_up, abs=1e-3)
+    assert heights[apex] - c0 == pytest.approx(v0 ** 2 / (2 * g_up), abs=1e-3)
+    back = apex + int(np.argmax(heights[apex:] <= c0))
+    assert times[back] - times[apex] == pytest.approx(np.sqrt(v0 ** 2 / (g_up * g_down)), abs=2e-3)
+
+
+@pytest.mark.parametrize("height", [0.3, 0.45, 0.6])
+def test_joint_friction_seen_at_the_hip_is_the_papers_b_eq(robot_model, height):
+    """Eq. 8: with the toe on the ground, B q_dot . q_dot = B_eq z_dot^2, B_eq = 2B / (4 L1^2 - z^2)."""
+    geo, b = robot_model.geometry, robot_model.actuator.viscous_friction_nms_per_rad
+    q = inverse_kinematics(geo, height, 0.0)
+    zd = 0.7
+    qd = np.linalg.solve(cartesian_jacobian(geo, q), [0.0, -zd])  # toe fixed while the hip moves
+    power = b * qd @ qd
+    assert power == pytest.approx(2 * b / (4 * geo.l1_m ** 2 - height ** 2) * zd ** 2, rel=1e-9)
+
+
+def test_touchdown_is_a_completely_inelastic_impact(robot_model):
+    model = robot_model
+    state = flight_state(model, np.array([0.5, 0.7]), 0.5, np.array([-3.0, -2.0]))
+    state = replace(state, qd_rad_s=np.array([[0.5, -0.2], [-1.0, 1.0]]))
+    t = _terms(model, state)
+    sd = np.stack((state.zd_m_s, state.qd_rad_s[:, 0], state.qd_rad_s[:, 1]), -1)
+    after = impact_velocity(t.mass, t.jac_f, sd)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", t.jac_f, after), 0.0, atol=1e-12)
+    ke = lambda v: 0.5 * np.einsum("ni,nij,nj->n", v, t.mass, v)
+    assert np.all(ke(after) < ke(sd))
+    assert np.all(after[:, 0] < 0)  # the trunk keeps moving down
+
+
+def test_a_dropped_leg_lands_and_the_ground_pushes_back(robot_model):
+    ground = GroundParams()
+    state = flight_state(robot_model, np.array([0.6]), 0.5)
+    gains = np.array([[0.5, 0.0, 1000.0, 30.0, 100.0, 4.0]])
+    events = {"touchdown": None}
+
+    def record(t, s, info):
+        if info.touchdown[0] and events["touchdown"] is None:
+            events["touchdown"] = t
+
+    final = _run_continuous(robot_model, ground, state, gains, 1e-4, 0.6, record)
+    v = np.sqrt(2 * robot_model.g_down_m_s2 * 0.1)
+    assert events["touchdown"] == pytest.approx(0.1 * 2 / v, abs=3e-3)
+    assert final.contact[0]
+    # standing on the spring: hip above the ground by the leg's static deflection M g / k below 0.5
+    assert final.z_m[0] == pytest.approx(0.5 - robot_model.total_mass_kg * 9.81 / 1000.0, abs=0.02)
+
+
+def test_batch_equals_one_by_one(robot_model):
+    ground = GroundParams()
+    lengths = np.array([0.26, 0.3, 0.38])
+    batch = rest_state_on_ground(robot_model, ground, lengths)
+    cur = np.array([[20.0, -20.0], [30.0, -30.0], [5.0, -5.0]])
+    for _ in range(50):
+        batch, _ = step(robot_model, ground, batch, cur, 1e-4)
+    for i, length in enumerate(lengths):
+        single = rest_state_on_ground(robot_model, ground, np.array([length]))
+        for _ in range(50):
+            single, _ = step(robot_model, ground, single, cur[i:i + 1], 1e-4)
+        assert single.z_m[0] == pytest.approx(batch.z_m[i], abs=1e-12)
+        np.testing.assert_allclose(single.q_rad[0], batch.q_rad[i], atol=1e-12)
+
+
+def test_bad_ground_is_rejected():
+    with pytest.raises(ValueError, match="stiffness"):
+        GroundParams(stiffness_n_per_m=0.0)
+    with pytest.raises(ValueError, match="finite"):
+        GroundParams(height_m=float("nan"))
