@@ -56,3 +56,16 @@
       takeoff_timeout_s: 0.6           # no liftoff: give up thrust, back to flight VMC
     summit:
       g_prime_m_s2: 11.0               # paper 5.1: equivalent deceleration on the rail
+    vmc_limits:                        # the VMC node rejects targets above these
+      max_k_length_n_per_m: 5000.0
+      max_c_length_ns_per_m: 200.0
+      max_k_angle_nm_per_rad: 500.0
+      max_c_angle_nms_per_rad: 50.0
+    planner:
+      initial_target_m: 0.5
+      min_target_m: 0.25               # narrowed further to what the height map reaches
+      max_target_m: 1.0
+      estimator: "asymmetric"          # summit estimator: "asymmetric" (g_up, g_down from the rail model) or "eq13"
+      correction_gain: 0.7             # online relative correction of the map per hop (0 = the paper's open loop)
+      max_correction_ratio: 0.5        # |r| at most: the map is asked for h_d (1 + r)
+      outlier_m: 0.15                  # a hop this far from its target is not learned from (ground moved)

@@ -9,7 +9,7 @@ import pytest
 from hop_vmc.kinematics import cartesian_jacobian, inverse_kinematics, leg_polar
 from hop_vmc.vmc import vmc_step
 from hop_sim.dynamics import (
-    GroundParams, PlantState, _terms, flight_state, ground_energy_j, impact_velocity, lossless,
+    GroundParams, PlantState, _kinematics, _mass, flight_state, ground_energy_j, impact_velocity, lossless,
     mechanical_energy_j, rest_state_on_ground, step, toe_world)
 
 STIFF = GroundParams(stiffness_n_per_m=1e5, damping_ns_per_m=0.0, tangential_damping_ns_per_m=0.0)
@@ -117,14 +117,35 @@ def test_joint_friction_seen_at_the_hip_is_the_papers_b_eq(robot_model, height):
 def test_touchdown_is_a_completely_inelastic_impact(robot_model):
     model = robot_model
     state = flight_state(model, np.array([0.5, 0.7]), 0.5, np.array([-3.0, -2.0]))
-    state = replace(state, qd_rad_s=np.array([[0.5, -0.2], [-1.0, 1.0]]))
-    t = _terms(model, state)
-    sd = np.stack((state.zd_m_s, state.qd_rad_s[:, 0], state.qd_rad_s[:, 1]), -1)
-    after = impact_velocity(t.mass, t.jac_f, sd)
-    np.testing.assert_allclose(np.einsum("nij,nj->ni", t.jac_f, after), 0.0, atol=1e-12)
-    ke = lambda v: 0.5 * np.einsum("ni,nij,nj->n", v, t.mass, v)
-    assert np.all(ke(after) < ke(sd))
-    assert np.all(after[:, 0] < 0)  # the trunk keeps moving down
+    state = replace(state, qd1_rad_s=np.array([0.5, -1.0]), qd2_rad_s=np.array([-0.2, 1.0]))
+    zd, qd1, qd2 = impact_velocity(model, state)
+    after = replace(state, zd_m_s=zd, qd1_rad_s=qd1, qd2_rad_s=qd2)
+    k = _kinematics(model, after)
+    np.testing.assert_allclose([k.xd, k.zd], 0.0, atol=1e-12)
+    assert np.all(mechanical_energy_j(model, after) < mechanical_energy_j(model, state))
+    assert np.all(zd < 0)  # the trunk keeps moving down
+    # the impulse acts only at the foot: the momentum of the trunk-leg system along z changes by
+    # exactly the foot's vertical impulse, and generalised momentum orthogonal to J_f is kept
+    mm = _mass(model, k)
+    p_before = mm.a * state.zd_m_s + mm.b * state.qd1_rad_s + mm.c * state.qd2_rad_s
+    p_after = mm.a * zd + mm.b * qd1 + mm.c * qd2
+    assert np.all(p_after > p_before)  # the ground pushed up
+
+
+def test_single_robot_scalars_match_the_batch(robot_model):
+    ground = GroundParams()
+    batch = flight_state(robot_model, np.array([0.52, 0.53]), 0.5, np.array([-1.0, -1.5]))
+    one = batch.scalar(1)
+    gains = np.array([0.5, 0.0, 1000.0, 30.0, 100.0, 4.0])
+    touched = False
+    for _ in range(800):  # through touchdown and into stance
+        cur = vmc_step(robot_model.geometry, robot_model.actuator, batch.q_rad, batch.qd_rad_s, gains).current_a
+        batch, info = step(robot_model, ground, batch, cur, 1e-4)
+        one, _ = step(robot_model, ground, one, cur[1], 1e-4)
+        touched |= bool(info.touchdown[1])
+    assert touched and np.ndim(one.z_m) == 0 and bool(one.contact)
+    assert float(one.z_m) == pytest.approx(batch.z_m[1], abs=1e-12)
+    assert float(one.qd2_rad_s) == pytest.approx(batch.qd2_rad_s[1], abs=1e-9)
 
 
 def test_a_dropped_leg_lands_and_the_ground_pushes_back(robot_model):
@@ -134,7 +155,7 @@ def test_a_dropped_leg_lands_and_the_ground_pushes_back(robot_model):
     events = {"touchdown": None}
 
     def record(t, s, info):
-        if info.touchdown[0] and events["touchdown"] is None:
+        if np.any(info.touchdown) and events["touchdown"] is None:
             events["touchdown"] = t
 
     final = _run_continuous(robot_model, ground, state, gains, 1e-4, 0.6, record)

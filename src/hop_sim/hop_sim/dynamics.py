@@ -27,19 +27,24 @@ Hybrid events, checked after every step:
 
 Integration is semi-implicit (symplectic) Euler at a fixed step; the motor current is an input
 held over the step, saturated by the actuator model.
+
+Everything is written column-wise with elementwise operations only, so one implementation serves
+both a batch (every field an (n,) array, for the calibration) and a single robot (every field a
+numpy scalar, for the simulator node, where a (1,)-array version spent its time in numpy's
+per-call overhead: 130 us per step against ~15 us this way).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hop_vmc.actuator import friction_torque_nm, motor_torque_nm
 from hop_vmc.config import RobotModel
-from hop_vmc.kinematics import forward_kinematics, inverse_kinematics
+from hop_vmc.kinematics import inverse_kinematics
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -69,33 +74,56 @@ class GroundParams:
 
 @dataclass(frozen=True)
 class PlantState:
-    """State of n simulated legs. Arrays: (n,) or (n, 2) for the joints."""
+    """State of n simulated legs: every field an (n,) array, or a numpy scalar for one leg."""
 
-    z_m: FloatArray
-    zd_m_s: FloatArray
-    q_rad: FloatArray
-    qd_rad_s: FloatArray
-    contact: BoolArray
-    anchor_x_m: FloatArray
+    z_m: Any
+    zd_m_s: Any
+    q1_rad: Any
+    q2_rad: Any
+    qd1_rad_s: Any
+    qd2_rad_s: Any
+    contact: Any
+    anchor_x_m: Any
+
+    @property
+    def q_rad(self) -> FloatArray:
+        return np.stack((self.q1_rad, self.q2_rad), axis=-1)
+
+    @property
+    def qd_rad_s(self) -> FloatArray:
+        return np.stack((self.qd1_rad_s, self.qd2_rad_s), axis=-1)
 
     @property
     def n(self) -> int:
-        return int(self.z_m.shape[0])
+        return int(np.size(self.z_m))
+
+    @classmethod
+    def from_joints(cls, z_m: Any, zd_m_s: Any, q_rad: FloatArray, qd_rad_s: FloatArray, contact: Any,
+                    anchor_x_m: Any) -> "PlantState":
+        q, qd = np.asarray(q_rad, float), np.asarray(qd_rad_s, float)
+        return cls(z_m, zd_m_s, q[..., 0], q[..., 1], qd[..., 0], qd[..., 1], contact, anchor_x_m)
+
+    def take(self, index: Any) -> "PlantState":
+        """The samples at `index` (a mask or indices) of a batch."""
+        return PlantState(*(getattr(self, f.name)[index] for f in fields(self)))
+
+    def scalar(self, i: int = 0) -> "PlantState":
+        """Sample i of a batch as a single-robot state of numpy scalars."""
+        return PlantState(*(getattr(self, f.name)[i] for f in fields(self)))
 
 
 class StepInfo(NamedTuple):
-    """What happened during one step (arrays of shape (n,) or (n, 2))."""
+    """What happened during one step."""
 
-    grf_n: FloatArray          # ground reaction on the foot (x, z) [N] during the step
-    tau_motor_nm: FloatArray   # N C i after saturation
-    touchdown: BoolArray
-    liftoff: BoolArray
+    grf_z_n: Any        # normal ground reaction on the foot during the step [N]
+    touchdown: Any
+    liftoff: Any
 
 
 def toe_world(model: RobotModel, state: PlantState) -> FloatArray:
-    """Toe position in the world (X, Z) [m], shape (n, 2)."""
-    p = forward_kinematics(model.geometry, state.q_rad)
-    return np.stack((p[:, 0], state.z_m + p[:, 1]), axis=-1)
+    """Toe position in the world (X, Z) [m], shape (..., 2)."""
+    k = _kinematics(model, state)
+    return np.stack((k.x, k.z), axis=-1)
 
 
 def rest_state_on_ground(model: RobotModel, ground: GroundParams, leg_length_m: FloatArray,
@@ -105,9 +133,9 @@ def rest_state_on_ground(model: RobotModel, ground: GroundParams, leg_length_m: 
     length = np.atleast_1d(np.asarray(leg_length_m, dtype=float))
     n = length.shape[0]
     q = inverse_kinematics(model.geometry, length, np.zeros(n))
-    return PlantState(
-        z_m=ground.height_m - np.asarray(penetration_m, dtype=float) + length, zd_m_s=np.broadcast_to(np.asarray(zd_m_s, float), (n,)).copy(),
-        q_rad=q, qd_rad_s=np.zeros((n, 2)), contact=np.ones(n, dtype=bool), anchor_x_m=np.zeros(n))
+    z = ground.height_m - np.asarray(penetration_m, dtype=float) + length
+    return PlantState.from_joints(z, np.broadcast_to(np.asarray(zd_m_s, float), (n,)).copy(), q,
+                                  np.zeros((n, 2)), np.ones(n, dtype=bool), np.zeros(n))
 
 
 def flight_state(model: RobotModel, z_m: FloatArray, leg_length_m: float,
@@ -116,157 +144,152 @@ def flight_state(model: RobotModel, z_m: FloatArray, leg_length_m: float,
     z = np.atleast_1d(np.asarray(z_m, dtype=float))
     n = z.shape[0]
     q = inverse_kinematics(model.geometry, np.full(n, leg_length_m), np.zeros(n))
-    return PlantState(z_m=z.copy(), zd_m_s=np.broadcast_to(np.asarray(zd_m_s, float), (n,)).copy(),
-                      q_rad=q, qd_rad_s=np.zeros((n, 2)), contact=np.zeros(n, dtype=bool),
-                      anchor_x_m=np.zeros(n))
+    return PlantState.from_joints(z.copy(), np.broadcast_to(np.asarray(zd_m_s, float), (n,)).copy(), q,
+                                  np.zeros((n, 2)), np.zeros(n, dtype=bool), np.zeros(n))
 
 
-class _Terms(NamedTuple):
-    mass: FloatArray       # (n, 3, 3) symmetric
-    jac_f: FloatArray      # (n, 2, 3)
-    toe: FloatArray        # (n, 2)
-    toe_vel: FloatArray    # (n, 2)
-    jdot_qdot: FloatArray  # (n, 2)
+class _Kin(NamedTuple):
+    """Toe Jacobian columns (d toe / d q_i = (jx_i, jz_i)), toe position and velocity."""
+
+    jx1: Any
+    jx2: Any
+    jz1: Any
+    jz2: Any
+    x: Any
+    z: Any
+    xd: Any
+    zd: Any
 
 
-def _toe_kinematics(model: RobotModel, state: PlantState) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Toe (X, Z), its velocity, and J_f (n, 2, 3) with the sines and cosines reused."""
-    geo = model.geometry
-    q1, q2 = state.q_rad[:, 0], state.q_rad[:, 1]
-    s1, c1, s2, c2 = np.sin(q1), np.cos(q1), np.sin(q2), np.cos(q2)
-    l1, l2 = geo.l1_m, geo.l2_m
-    jac_f = np.empty((state.n, 2, 3))
-    jac_f[:, 0, 0] = 0.0
-    jac_f[:, 1, 0] = 1.0
-    jac_f[:, 0, 1] = l1 * c1
-    jac_f[:, 0, 2] = l2 * c2
-    jac_f[:, 1, 1] = l1 * s1
-    jac_f[:, 1, 2] = l2 * s2
-    qd1, qd2 = state.qd_rad_s[:, 0], state.qd_rad_s[:, 1]
-    toe = np.stack((l1 * s1 + l2 * s2, state.z_m - l1 * c1 - l2 * c2), axis=-1)
-    toe_vel = np.stack((l1 * c1 * qd1 + l2 * c2 * qd2, state.zd_m_s + l1 * s1 * qd1 + l2 * s2 * qd2), axis=-1)
-    return toe, toe_vel, jac_f
+def _kinematics(model: RobotModel, s: PlantState) -> _Kin:
+    l1, l2 = model.geometry.l1_m, model.geometry.l2_m
+    s1, c1, s2, c2 = np.sin(s.q1_rad), np.cos(s.q1_rad), np.sin(s.q2_rad), np.cos(s.q2_rad)
+    jx1, jx2, jz1, jz2 = l1 * c1, l2 * c2, l1 * s1, l2 * s2
+    return _Kin(jx1, jx2, jz1, jz2, jz1 + jz2, s.z_m - jx1 - jx2,
+                jx1 * s.qd1_rad_s + jx2 * s.qd2_rad_s, s.zd_m_s + jz1 * s.qd1_rad_s + jz2 * s.qd2_rad_s)
 
 
-def _terms(model: RobotModel, state: PlantState) -> _Terms:
-    """Mass matrix M = m J_f^T J_f + diag(M, I_r, I_r) and the velocity-product term J_dot q_dot."""
-    toe, toe_vel, jac_f = _toe_kinematics(model, state)
+class _Mass(NamedTuple):
+    """The symmetric mass matrix [[a, b, c], [b, d, e], [c, e, f]]."""
+
+    a: Any
+    b: Any
+    c: Any
+    d: Any
+    e: Any
+    f: Any
+
+
+def _mass(model: RobotModel, k: _Kin) -> _Mass:
+    """M = m J_f^T J_f + diag(M_trunk, I_r, I_r) with J_f = [[0, jx1, jx2], [1, jz1, jz2]]."""
     m = model.foot_mass_kg
     inertia = model.actuator.reflected_inertia_kgm2
     l1, l2 = model.geometry.l1_m, model.geometry.l2_m
-    q1, q2 = state.q_rad[:, 0], state.q_rad[:, 1]
-    mass = np.empty((state.n, 3, 3))
-    mass[:, 0, 0] = model.trunk_mass_kg + m
-    mass[:, 0, 1] = mass[:, 1, 0] = m * jac_f[:, 1, 1]
-    mass[:, 0, 2] = mass[:, 2, 0] = m * jac_f[:, 1, 2]
-    mass[:, 1, 1] = m * l1 * l1 + inertia
-    mass[:, 2, 2] = m * l2 * l2 + inertia
-    mass[:, 1, 2] = mass[:, 2, 1] = m * l1 * l2 * np.cos(q1 - q2)
-    w1, w2 = state.qd_rad_s[:, 0] ** 2, state.qd_rad_s[:, 1] ** 2
-    jdot_qdot = np.stack((-(jac_f[:, 1, 1] * w1 + jac_f[:, 1, 2] * w2),
-                          jac_f[:, 0, 1] * w1 + jac_f[:, 0, 2] * w2), axis=-1)
-    return _Terms(mass, jac_f, toe, toe_vel, jdot_qdot)
+    return _Mass(model.trunk_mass_kg + m, m * k.jz1, m * k.jz2, m * l1 * l1 + inertia,
+                 m * (k.jx1 * k.jx2 + k.jz1 * k.jz2), m * l2 * l2 + inertia)
 
 
-def solve_symmetric3(mass: FloatArray, rhs: FloatArray) -> FloatArray:
-    """x = M^-1 r for a batch of symmetric 3x3 matrices (n, 3, 3) by the adjugate (n, 3).
-
-    Several times faster than a batched np.linalg.solve for this size; M is positive definite
-    here (trunk, foot and rotor masses are all > 0), so the determinant never vanishes.
-    """
-    a, b, c = mass[:, 0, 0], mass[:, 0, 1], mass[:, 0, 2]
-    d, e, f = mass[:, 1, 1], mass[:, 1, 2], mass[:, 2, 2]
-    c00 = d * f - e * e
-    c01 = c * e - b * f
-    c02 = b * e - c * d
-    c11 = a * f - c * c
-    c12 = b * c - a * e
-    c22 = a * d - b * b
-    det = a * c00 + b * c01 + c * c02
-    r0, r1, r2 = rhs[:, 0], rhs[:, 1], rhs[:, 2]
-    return np.stack((c00 * r0 + c01 * r1 + c02 * r2,
-                     c01 * r0 + c11 * r1 + c12 * r2,
-                     c02 * r0 + c12 * r1 + c22 * r2), axis=-1) / det[:, None]
+def solve_symmetric3(mm: _Mass, r0: Any, r1: Any, r2: Any) -> tuple[Any, Any, Any]:
+    """x = M^-1 r for symmetric 3x3 M by the adjugate, elementwise over the batch. M is positive
+    definite here (trunk, foot and rotor masses are all > 0), so the determinant never vanishes."""
+    a, b, c, d, e, f = mm
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+    inv_det = 1.0 / (a * c00 + b * c01 + c * c02)
+    return ((c00 * r0 + c01 * r1 + c02 * r2) * inv_det, (c01 * r0 + c11 * r1 + c12 * r2) * inv_det,
+            (c02 * r0 + c12 * r1 + c22 * r2) * inv_det)
 
 
-def ground_force_n(ground: GroundParams, contact: BoolArray, anchor_x_m: FloatArray,
-                   toe: FloatArray, toe_vel: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Ground reaction (F_x, F_z) on the foot [N] and the unclipped normal force k d + c d_dot."""
-    depth = ground.height_m - toe[:, 1]
-    normal_raw = ground.stiffness_n_per_m * depth - ground.damping_ns_per_m * toe_vel[:, 1]
-    f_z = np.where(contact, np.maximum(normal_raw, 0.0), 0.0)
-    f_x = -(ground.tangential_stiffness_n_per_m * (toe[:, 0] - anchor_x_m)
-            + ground.tangential_damping_ns_per_m * toe_vel[:, 0])
+def ground_force_n(ground: GroundParams, contact: Any, anchor_x_m: Any, k: _Kin) -> tuple[Any, Any]:
+    """Ground reaction (F_x, F_z) on the foot [N]: max(0, k d - c Z_dot) normal, a tangential
+    spring-damper to the touchdown point capped at mu F_z; zero without contact."""
+    depth = ground.height_m - k.z
+    f_z = contact * np.maximum(ground.stiffness_n_per_m * depth - ground.damping_ns_per_m * k.zd, 0.0)
+    f_x = -(ground.tangential_stiffness_n_per_m * (k.x - anchor_x_m) + ground.tangential_damping_ns_per_m * k.xd)
     cap = ground.friction_coefficient * f_z
-    f_x = np.where(contact, np.clip(f_x, -cap, cap), 0.0)
-    return np.stack((f_x, f_z), axis=-1), normal_raw
+    return contact * np.minimum(np.maximum(f_x, -cap), cap), f_z
 
 
 def accelerations(model: RobotModel, ground: GroundParams, state: PlantState,
-                  current_a: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, _Terms, FloatArray]:
-    """s_dd (n, 3), ground force (n, 2), motor torque (n, 2), the terms, unclipped normal force."""
-    t = _terms(model, state)
-    grf, normal_raw = ground_force_n(ground, state.contact, state.anchor_x_m, t.toe, t.toe_vel)
+                  current_a: FloatArray) -> tuple[Any, Any, Any, Any]:
+    """(z_dd, q1_dd, q2_dd, F_z) for the motor currents (..., 2) held over the step."""
+    k = _kinematics(model, state)
+    f_x, f_z = ground_force_n(ground, state.contact, state.anchor_x_m, k)
     m, g = model.foot_mass_kg, model.gravity_m_s2
-    tau = motor_torque_nm(model.actuator, current_a)
-    tau = np.clip(tau, -model.actuator.max_torque_nm, model.actuator.max_torque_nm)
-    friction = friction_torque_nm(model.actuator, state.qd_rad_s)
+    act = model.actuator
+    cur = np.asarray(current_a)
+    tau1 = motor_torque_nm(act, cur[..., 0]) - friction_torque_nm(act, state.qd1_rad_s)
+    tau2 = motor_torque_nm(act, cur[..., 1]) - friction_torque_nm(act, state.qd2_rad_s)
+    w1, w2 = state.qd1_rad_s * state.qd1_rad_s, state.qd2_rad_s * state.qd2_rad_s
+    # foot force less the foot's velocity-product inertia m J_dot q_dot, with J_dot q_dot = (-(jz.w), jx.w)
+    fx = f_x + m * (k.jz1 * w1 + k.jz2 * w2)
+    fz = f_z - m * g - m * (k.jx1 * w1 + k.jx2 * w2)
     rail = model.rail_friction_n * np.tanh(state.zd_m_s / model.rail_friction_velocity_eps_m_s)
-    foot_force = grf - m * t.jdot_qdot
-    foot_force[:, 1] -= m * g
-    rhs = (np.swapaxes(t.jac_f, 1, 2) @ foot_force[:, :, None])[:, :, 0]
-    rhs[:, 0] += -model.trunk_mass_kg * g - rail
-    rhs[:, 1:] += tau - friction
-    sdd = solve_symmetric3(t.mass, rhs)
-    return sdd, grf, tau, t, normal_raw
+    r0 = fz - model.trunk_mass_kg * g - rail
+    r1 = tau1 + k.jx1 * fx + k.jz1 * fz
+    r2 = tau2 + k.jx2 * fx + k.jz2 * fz
+    zdd, q1dd, q2dd = solve_symmetric3(_mass(model, k), r0, r1, r2)
+    return zdd, q1dd, q2dd, f_z
 
 
-def impact_velocity(mass: FloatArray, jac_f: FloatArray, sd: FloatArray) -> FloatArray:
-    """Velocities after a completely inelastic impact of the foot (its velocity becomes zero)."""
-    m_inv_jt = np.linalg.solve(mass, np.swapaxes(jac_f, 1, 2))                  # (k, 3, 2)
-    lam = np.linalg.solve(jac_f @ m_inv_jt, (jac_f @ sd[:, :, None]))           # (k, 2, 1)
-    return sd - (m_inv_jt @ lam)[:, :, 0]
+def impact_velocity(model: RobotModel, state: PlantState) -> tuple[Any, Any, Any]:
+    """Velocities (z_d, q1_d, q2_d) after a completely inelastic impact that stops the foot:
+    s_d+ = s_d - M^-1 J_f^T (J_f M^-1 J_f^T)^-1 J_f s_d."""
+    k = _kinematics(model, state)
+    mm = _mass(model, k)
+    ux = solve_symmetric3(mm, 0.0, k.jx1, k.jx2)      # M^-1 times the X row of J_f
+    uz = solve_symmetric3(mm, 1.0, k.jz1, k.jz2)      # M^-1 times the Z row
+    a_xx = k.jx1 * ux[1] + k.jx2 * ux[2]
+    a_xz = k.jx1 * uz[1] + k.jx2 * uz[2]
+    a_zz = uz[0] + k.jz1 * uz[1] + k.jz2 * uz[2]
+    inv_det = 1.0 / (a_xx * a_zz - a_xz * a_xz)
+    lam_x = (a_zz * k.xd - a_xz * k.zd) * inv_det
+    lam_z = (a_xx * k.zd - a_xz * k.xd) * inv_det
+    return (state.zd_m_s - ux[0] * lam_x - uz[0] * lam_z,
+            state.qd1_rad_s - ux[1] * lam_x - uz[1] * lam_z,
+            state.qd2_rad_s - ux[2] * lam_x - uz[2] * lam_z)
 
 
 def step(model: RobotModel, ground: GroundParams, state: PlantState, current_a: FloatArray,
          dt_s: float) -> tuple[PlantState, StepInfo]:
-    """Advance n legs by dt_s with the motor currents held (semi-implicit Euler plus events)."""
-    sdd, grf, tau, _, _ = accelerations(model, ground, state, current_a)
-    zd = state.zd_m_s + dt_s * sdd[:, 0]
-    qd = state.qd_rad_s + dt_s * sdd[:, 1:]
-    z = state.z_m + dt_s * zd
-    q = state.q_rad + dt_s * qd
-    toe, toe_vel, _ = _toe_kinematics(model, PlantState(z, zd, q, qd, state.contact, state.anchor_x_m))
-    depth = ground.height_m - toe[:, 1]
-    liftoff = state.contact & (depth <= 0.0)
-    touchdown = ~state.contact & (depth > 0.0) & (toe_vel[:, 1] < 0.0)
-    contact = (state.contact & ~liftoff) | touchdown
-    anchor = state.anchor_x_m
+    """Advance by dt_s with the motor currents held (semi-implicit Euler plus events)."""
+    zdd, q1dd, q2dd, f_z = accelerations(model, ground, state, current_a)
+    zd = state.zd_m_s + dt_s * zdd
+    qd1 = state.qd1_rad_s + dt_s * q1dd
+    qd2 = state.qd2_rad_s + dt_s * q2dd
+    new = PlantState(state.z_m + dt_s * zd, zd, state.q1_rad + dt_s * qd1, state.q2_rad + dt_s * qd2,
+                     qd1, qd2, state.contact, state.anchor_x_m)
+    k = _kinematics(model, new)
+    depth = ground.height_m - k.z
+    liftoff = np.logical_and(state.contact, depth <= 0.0)
+    touchdown = np.logical_and(np.logical_not(state.contact), np.logical_and(depth > 0.0, k.zd < 0.0))
+    contact = np.logical_or(np.logical_and(state.contact, np.logical_not(liftoff)), touchdown)
     if np.any(touchdown):
-        idx = np.flatnonzero(touchdown)
-        t = _terms(model, PlantState(z[idx], zd[idx], q[idx], qd[idx], contact[idx], anchor[idx]))
-        sd_plus = impact_velocity(t.mass, t.jac_f, np.stack((zd[idx], qd[idx, 0], qd[idx, 1]), axis=-1))
-        zd, qd, anchor = zd.copy(), qd.copy(), anchor.copy()
-        zd[idx] = sd_plus[:, 0]
-        qd[idx] = sd_plus[:, 1:]
-        anchor[idx] = toe[idx, 0]
-    new = PlantState(z, zd, q, qd, contact, anchor)
-    return new, StepInfo(grf, tau, touchdown, liftoff)
+        zd_p, qd1_p, qd2_p = impact_velocity(model, new)
+        new = PlantState(new.z_m, np.where(touchdown, zd_p, zd), new.q1_rad, new.q2_rad,
+                         np.where(touchdown, qd1_p, qd1), np.where(touchdown, qd2_p, qd2), contact,
+                         np.where(touchdown, k.x, state.anchor_x_m))
+        if np.ndim(state.z_m) == 0:
+            new = PlantState(*(v[()] for v in (new.z_m, new.zd_m_s, new.q1_rad, new.q2_rad, new.qd1_rad_s,
+                                               new.qd2_rad_s, new.contact, new.anchor_x_m)))
+    else:
+        new = replace(new, contact=contact)
+    return new, StepInfo(f_z, touchdown, liftoff)
 
 
-def mechanical_energy_j(model: RobotModel, state: PlantState) -> FloatArray:
+def mechanical_energy_j(model: RobotModel, state: PlantState) -> Any:
     """Kinetic plus gravitational energy of trunk, foot and rotors [J] (no spring terms)."""
-    t = _terms(model, state)
-    sd = np.stack((state.zd_m_s, state.qd_rad_s[:, 0], state.qd_rad_s[:, 1]), axis=-1)
-    kinetic = 0.5 * np.einsum("ni,nij,nj->n", sd, t.mass, sd)
-    g = model.gravity_m_s2
-    return kinetic + g * (model.trunk_mass_kg * state.z_m + model.foot_mass_kg * t.toe[:, 1])
+    k = _kinematics(model, state)
+    a, b, c, d, e, f = _mass(model, k)
+    v0, v1, v2 = state.zd_m_s, state.qd1_rad_s, state.qd2_rad_s
+    kinetic = 0.5 * (a * v0 * v0 + d * v1 * v1 + f * v2 * v2) + b * v0 * v1 + c * v0 * v2 + e * v1 * v2
+    return kinetic + model.gravity_m_s2 * (model.trunk_mass_kg * state.z_m + model.foot_mass_kg * k.z)
 
 
-def ground_energy_j(ground: GroundParams, model: RobotModel, state: PlantState) -> FloatArray:
+def ground_energy_j(ground: GroundParams, model: RobotModel, state: PlantState) -> Any:
     """Energy stored in the ground spring under feet in contact [J]."""
-    depth = np.maximum(ground.height_m - toe_world(model, state)[:, 1], 0.0)
-    return np.where(state.contact, 0.5 * ground.stiffness_n_per_m * depth ** 2, 0.0)
+    depth = np.maximum(ground.height_m - _kinematics(model, state).z, 0.0)
+    return state.contact * 0.5 * ground.stiffness_n_per_m * depth ** 2
 
 
 def lossless(model: RobotModel) -> RobotModel:

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from hop_vmc.config import RobotModel
 from hop_vmc.vmc import vmc_step
-from hop_sim.dynamics import GroundParams, PlantState, rest_state_on_ground, step
+from hop_sim.dynamics import GroundParams, rest_state_on_ground, step
 
 FloatArray = NDArray[np.float64]
 
@@ -115,8 +115,7 @@ def simulate_takeoff(model: RobotModel, ground: GroundParams, setup: TakeoffSetu
             lifted_all[idx[done]] = lifted[done]
             keep = ~done
             idx, switched, lifted, applied = idx[keep], switched[keep], lifted[keep], applied[keep]
-            state = PlantState(state.z_m[keep], state.zd_m_s[keep], state.q_rad[keep], state.qd_rad_s[keep],
-                               state.contact[keep], state.anchor_x_m[keep])
+            state = state.take(keep)
             if idx.size == 0:
                 break
     done, lifted = done_all, lifted_all

@@ -1,0 +1,40 @@
+# The simulated plant (hop_sim). Deliberately NOT what the controller believes (robot.yaml):
+# 10 % more trunk mass and 30 % more friction everywhere, as a test of the height control.
+/**:
+  ros__parameters:
+    joints: ["joint1", "joint2"]
+    control_period_s: 0.002
+    leg: {l1_m: 0.35, l2_m: 0.35, l3_m: 0.35, l4_m: 0.285, min_length_m: 0.22, max_length_m: 0.66, max_angle_rad: 0.6}
+    mass:
+      trunk_kg: 5.72                   # robot.yaml 5.2 kg + 10 %
+      foot_kg: 0.2
+    gravity_m_s2: 9.81
+    rail:
+      friction_n: 8.45                 # 6.5 N + 30 %
+      friction_velocity_eps_m_s: 0.01
+    actuator:
+      gear_ratio: 31.0
+      torque_constant_nm_per_a: 0.1
+      max_current_a: 40.0
+      rated_current_a: 15.0
+      max_torque_nm: 124.0
+      rotor_inertia_kgm2: 3.0e-5
+      viscous_friction_nms_per_rad: 0.455   # 0.35 + 30 %
+      static_friction_nm: 1.95              # 1.5 + 30 %
+      friction_velocity_eps_rad_s: 0.05
+      static_friction_compensation: 0.0     # the plant compensates nothing
+      viscous_friction_compensation: 0.0
+    ground:
+      height_m: 0.0
+      stiffness_n_per_m: 1.0e5
+      damping_ns_per_m: 300.0
+      tangential_stiffness_n_per_m: 1.0e5
+      tangential_damping_ns_per_m: 300.0
+      friction_coefficient: 1.0
+    sim:
+      dt_s: 1.0e-4                     # internal integration step
+      initial_hip_height_m: 0.8        # dropped from here at start, leg at the flight length
+      initial_leg_length_m: 0.5
+      encoder_counts_per_rev: 524288   # 19-bit absolute encoder at the joint; 0 = no quantisation
+      encoder_noise_rad: 0.0           # std of white noise on the joint angles
+      velocity_noise_rad_s: 0.0

@@ -1,0 +1,280 @@
+"""The hopping planner: state machine, bottom height, summit estimate and stiffness. Pure Python.
+
+One `planner_step(params, state, sample)` per joint-state sample returns the new state and what to
+publish. Per hop:
+
+- FLIGHT: flight VMC (l0 = 0.5 m, k = 1000 N/m, c = 30 N s/m in the paper).
+- TOUCHDOWN: the leg compressed; the time of contact is back-dated from the first compressed
+  sample with the compression rate, t_td = t - (l_hold - l) / (-l_dot), which removes most of the
+  up-to-2 ms sampling error from the flight time. The flight that just ended gives the summit
+  height (eq. 13, or the asymmetric estimator) and one hop report.
+- BOTTOM: h_B is the lowest hip height seen in stance; the stiffness for the next takeoff is
+  k = S(h_d + c, h_B) from the height map, where c is a per-hop correction (below).
+- TAKEOFF: takeoff VMC (k, c = 0, l0 = 0.6 m) until the leg reaches the liftoff length.
+- LIFTOFF: back to the flight VMC.
+
+The correction is relative: the map is asked for h_d (1 + r), and after every hop
+r += gain (h_d - h_measured) / h_d, clamped, skipping hops whose error is an outlier (the ground
+moved, as in the paper's stool experiment, where the measured height is meaningless). A plant that
+differs from the model (mass, friction) misses every target by about the same fraction, so r
+carries over from one target to the next, where an offset would not. This is the online
+rectification the paper proposes in its discussion; with gain 0 the planner is the paper's open loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping, NamedTuple
+
+from hop_height.height_map import HeightMap, solve_stiffness
+from hop_height.state_machine import Inputs, MachineState, Phase, StateMachineParams, step
+from hop_height.summit import summit_asymmetric, summit_from_flight_time
+
+#: Labels of /hop/hop_report, in order.
+HOP_REPORT_FIELDS: tuple[str, ...] = (
+    "target_m", "predicted_m", "measured_m", "k_n_per_m", "h_b_m", "t_touchdown_s", "t_bottom_s",
+    "t_liftoff_s", "peak_current_a", "correction_m",
+)
+
+
+class TargetRejected(ValueError):
+    """A target height that the planner will not take."""
+
+
+@dataclass(frozen=True)
+class Gains:
+    """One VMC set point, in the order of /hop/vmc_target."""
+
+    leg_length_m: float
+    leg_angle_rad: float
+    k_length_n_per_m: float
+    c_length_ns_per_m: float
+    k_angle_nm_per_rad: float
+    c_angle_nms_per_rad: float
+
+    def as_tuple(self) -> tuple[float, ...]:
+        return (self.leg_length_m, self.leg_angle_rad, self.k_length_n_per_m, self.c_length_ns_per_m,
+                self.k_angle_nm_per_rad, self.c_angle_nms_per_rad)
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    machine: StateMachineParams
+    height_map: HeightMap
+    flight_k_n_per_m: float = 1000.0
+    flight_c_ns_per_m: float = 30.0
+    takeoff_length_m: float = 0.6
+    takeoff_c_ns_per_m: float = 0.0
+    angle_k_nm_per_rad: float = 100.0
+    angle_c_nms_per_rad: float = 4.0
+    k_min_n_per_m: float = 800.0
+    k_max_n_per_m: float = 3000.0
+    g_up_m_s2: float = 11.0
+    g_down_m_s2: float = 8.6
+    estimator: str = "asymmetric"          # or "eq13" (one g' = g_up)
+    min_target_m: float = 0.2
+    max_target_m: float = 1.0
+    correction_gain: float = 0.7
+    max_correction_ratio: float = 0.5
+    outlier_m: float = 0.15
+
+    def __post_init__(self) -> None:
+        if self.estimator not in ("asymmetric", "eq13"):
+            raise ValueError(f"PlannerParams.estimator must be 'asymmetric' or 'eq13', got {self.estimator!r}")
+        if not 0.0 <= self.correction_gain <= 1.0:
+            raise ValueError(f"PlannerParams.correction_gain must be in [0, 1], got {self.correction_gain}")
+        if not 0.0 < self.min_target_m < self.max_target_m:
+            raise ValueError(f"PlannerParams needs 0 < min_target_m < max_target_m, got "
+                             f"{self.min_target_m}, {self.max_target_m}")
+        if not 0.0 < self.k_min_n_per_m < self.k_max_n_per_m:
+            raise ValueError("PlannerParams needs 0 < k_min_n_per_m < k_max_n_per_m")
+
+    @property
+    def flight_gains(self) -> Gains:
+        return Gains(self.machine.flight_length_m, 0.0, self.flight_k_n_per_m, self.flight_c_ns_per_m,
+                     self.angle_k_nm_per_rad, self.angle_c_nms_per_rad)
+
+    def takeoff_gains(self, k_n_per_m: float) -> Gains:
+        return Gains(self.takeoff_length_m, 0.0, k_n_per_m, self.takeoff_c_ns_per_m,
+                     self.angle_k_nm_per_rad, self.angle_c_nms_per_rad)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """What the planner needs from one joint state: time and the hip's height above the toe."""
+
+    t_s: float
+    leg_length_m: float
+    hip_height_m: float         # -p_z: the hip above the toe
+    trunk_rate_m_s: float       # -p_z_dot: the hip's velocity relative to the toe
+    leg_length_rate_m_s: float
+    current_abs_max_a: float = 0.0
+
+
+@dataclass(frozen=True)
+class PlannerState:
+    machine: MachineState = field(default_factory=MachineState)
+    target_m: float = 0.5
+    correction_ratio: float = 0.0
+    prev: Sample | None = None
+    h_b_m: float = math.inf
+    t_touchdown_s: float = math.nan
+    hip_touchdown_m: float = math.nan
+    t_bottom_s: float = math.nan
+    t_liftoff_s: float = math.nan
+    hip_liftoff_m: float = math.nan
+    k_n_per_m: float = math.nan
+    takeoff_target_m: float = math.nan
+    predicted_m: float = math.nan
+    peak_current_a: float = 0.0
+    hops: int = 0
+    gains: Gains | None = None
+
+
+class PlannerOutput(NamedTuple):
+    phase: Phase | None            # set when the phase changed
+    gains: Gains | None            # set when the VMC target changed
+    summit_m: float | None         # set once per touchdown after a flight
+    report: tuple[float, ...] | None
+    notes: tuple[str, ...]         # warnings for the log
+
+
+def check_target(params: PlannerParams, target_m: float) -> float:
+    """The target if it is acceptable, else TargetRejected with the reason."""
+    if not math.isfinite(target_m):
+        raise TargetRejected(f"target height must be finite, got {target_m}")
+    if not params.min_target_m <= target_m <= params.max_target_m:
+        raise TargetRejected(f"target height {target_m:.3f} m outside the reachable range "
+                             f"[{params.min_target_m:.3f}, {params.max_target_m:.3f}] m")
+    return float(target_m)
+
+
+def reachable_range_m(height_map: HeightMap, k_min: float, k_max: float) -> tuple[float, float]:
+    """Targets the map reaches from some bottom height of its domain with k in [k_min, k_max]
+    (where a given bottom height cannot, the planner clamps k and says so)."""
+    lo_hb, hi_hb = height_map.h_b_range_m
+    grid = [lo_hb + i * (hi_hb - lo_hb) / 20 for i in range(21)]
+    lows = [float(height_map.predict(k_min, h)) for h in grid]
+    highs = [float(height_map.predict(k_max, h)) for h in grid]
+    return min(lows), max(highs)
+
+
+def _summit(params: PlannerParams, flight_s: float, drop_m: float) -> float:
+    if params.estimator == "eq13":
+        return float(summit_from_flight_time(flight_s, drop_m, params.g_up_m_s2))
+    return float(summit_asymmetric(flight_s, drop_m, params.g_up_m_s2, params.g_down_m_s2))
+
+
+def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple[PlannerState, PlannerOutput]:
+    """Advance the planner by one joint-state sample."""
+    notes: list[str] = []
+    if state.gains is None:  # first sample: start compliant
+        state = replace(state, gains=params.flight_gains, machine=MachineState(Phase.FLIGHT, x.t_s))
+        first_gains: Gains | None = params.flight_gains
+    else:
+        first_gains = None
+    machine = step(state.machine, Inputs(x.t_s, x.leg_length_m, x.trunk_rate_m_s), params.machine)
+    peak = max(state.peak_current_a, x.current_abs_max_a if math.isfinite(x.current_abs_max_a) else 0.0)
+    s = replace(state, machine=machine, prev=x, peak_current_a=peak)
+    phase, gains, summit, report = None, first_gains, None, None
+    if machine.phase is not state.machine.phase:
+        phase = machine.phase
+        if phase is Phase.TOUCHDOWN and state.machine.phase is Phase.FLIGHT:
+            s, summit, report = _on_touchdown(params, s, state.prev, x, notes)
+        elif phase is Phase.TOUCHDOWN:  # takeoff abandoned
+            notes.append("no liftoff within the takeoff timeout: thrust abandoned")
+            gains = params.flight_gains
+        elif phase is Phase.BOTTOM:
+            s, gains = _on_bottom(params, s, x, notes)
+        elif phase is Phase.LIFTOFF:
+            s = replace(s, t_liftoff_s=x.t_s, hip_liftoff_m=x.hip_height_m)
+            gains = params.flight_gains
+    if machine.phase is Phase.TOUCHDOWN:
+        s = replace(s, h_b_m=min(s.h_b_m, x.hip_height_m))
+    if gains is not None:
+        s = replace(s, gains=gains)
+    return s, PlannerOutput(phase, gains, summit, report, tuple(notes))
+
+
+def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x: Sample,
+                  notes: list[str]) -> tuple[PlannerState, float | None, tuple[float, ...] | None]:
+    hold = prev.leg_length_m if prev is not None else params.machine.flight_length_m
+    rate = x.leg_length_rate_m_s
+    t_td = x.t_s
+    if rate < 0.0 and prev is not None:
+        t_td = min(max(x.t_s - (hold - x.leg_length_m) / -rate, prev.t_s), x.t_s)
+    hip_td = prev.hip_height_m if prev is not None else x.hip_height_m
+    summit = None
+    report = None
+    if math.isfinite(s.t_liftoff_s):
+        flight = t_td - s.t_liftoff_s
+        drop = s.hip_liftoff_m - hip_td
+        measured = _summit(params, flight, drop) if flight > 0 else math.nan
+        if math.isfinite(measured):
+            summit = measured
+            error = s.takeoff_target_m - measured
+            ratio = s.correction_ratio
+            # the planner expected to measure its target
+            if abs(error) > params.outlier_m:
+                notes.append(f"hop {s.hops + 1}: measured {measured:.3f} m for a target of {s.takeoff_target_m:.3f} m: "
+                             "outlier (ground moved?), not used for the correction")
+            elif math.isfinite(error):
+                ratio = min(max(ratio + params.correction_gain * error / s.takeoff_target_m,
+                                -params.max_correction_ratio), params.max_correction_ratio)
+            report = (s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
+                      s.t_bottom_s, s.t_liftoff_s, s.peak_current_a, s.takeoff_target_m * s.correction_ratio)
+            s = replace(s, correction_ratio=ratio, hops=s.hops + 1)
+        else:
+            notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")
+    return replace(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,
+                   t_liftoff_s=math.nan, peak_current_a=0.0), summit, report
+
+
+def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[str]) -> tuple[PlannerState, Gains]:
+    h_b = s.h_b_m if math.isfinite(s.h_b_m) else x.hip_height_m
+    goal = s.target_m * (1.0 + s.correction_ratio)
+    lo, hi = params.height_map.h_b_range_m
+    if not lo <= h_b <= hi:
+        notes.append(f"bottom height {h_b:.3f} m outside the map's domain [{lo:.3f}, {hi:.3f}] m")
+    sol = solve_stiffness(params.height_map, goal, h_b, params.k_min_n_per_m, params.k_max_n_per_m)
+    if not sol.reachable:
+        notes.append(f"{goal:.3f} m not reachable from h_B = {h_b:.3f} m: k clamped to {sol.k_n_per_m:.0f} N/m")
+    s = replace(s, t_bottom_s=x.t_s, h_b_m=h_b, k_n_per_m=sol.k_n_per_m, takeoff_target_m=s.target_m,
+                predicted_m=sol.predicted_height_m)
+    return s, params.takeoff_gains(sol.k_n_per_m)
+
+
+def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMap) -> PlannerParams:
+    """PlannerParams from robot.yaml's flat parameters; the target range is narrowed to what the
+    map can reach."""
+    from hop_vmc.config import ConfigError, RobotModel
+
+    model = RobotModel.from_parameters(flat)
+    try:
+        machine = StateMachineParams(
+            flight_length_m=float(flat["flight_vmc.leg_length_m"]),
+            **{name: float(flat[f"state_machine.{name}"]) for name in StateMachineParams.__dataclass_fields__
+               if f"state_machine.{name}" in flat})
+        k_min, k_max = float(flat["takeoff_vmc.min_k_n_per_m"]), float(flat["takeoff_vmc.max_k_n_per_m"])
+        lo, hi = reachable_range_m(height_map, k_min, k_max)
+        return PlannerParams(
+            machine=machine, height_map=height_map,
+            flight_k_n_per_m=float(flat["flight_vmc.k_length_n_per_m"]),
+            flight_c_ns_per_m=float(flat["flight_vmc.c_length_ns_per_m"]),
+            takeoff_length_m=float(flat["takeoff_vmc.leg_length_m"]),
+            takeoff_c_ns_per_m=float(flat["takeoff_vmc.c_length_ns_per_m"]),
+            angle_k_nm_per_rad=float(flat["vmc.angle_stiffness_nm_per_rad"]),
+            angle_c_nms_per_rad=float(flat["vmc.angle_damping_nms_per_rad"]),
+            k_min_n_per_m=k_min, k_max_n_per_m=k_max,
+            g_up_m_s2=model.g_up_m_s2, g_down_m_s2=model.g_down_m_s2,
+            estimator=str(flat.get("planner.estimator", "asymmetric")),
+            min_target_m=max(float(flat["planner.min_target_m"]), lo),
+            max_target_m=min(float(flat["planner.max_target_m"]), hi),
+            correction_gain=float(flat["planner.correction_gain"]),
+            max_correction_ratio=float(flat["planner.max_correction_ratio"]),
+            outlier_m=float(flat["planner.outlier_m"]))
+    except KeyError as err:
+        raise ConfigError(f"missing parameter {err}") from err
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
