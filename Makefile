@@ -39,8 +39,16 @@ test-inner:
 calibrate: venv
 	$(BIN)/hop-calibrate --plot docs/height_map.png
 
+# The paper's experiments in simulation, against a plant with 10 % more mass and 30 % more
+# friction than the controller assumes (config/sim.yaml): hopping at 0.5 m on a 0.48 m stool, the
+# stool removed, then a sequence of targets between 0.3 and 0.7 m.
+DEMO_TARGETS ?= 0.5@0,0.3@9,0.7@15,0.4@21,0.6@27,0.5@33
+DEMO_GROUNDS ?= 0.48@0,0@4
+DEMO_DURATION ?= 39
+
 demo: venv
-	$(BIN)/hop-calibrate --output build/demo/height_map.yaml --plot build/demo/height_map.png
+	$(BIN)/python launch/sim.py --lockstep --duration $(DEMO_DURATION) --targets $(DEMO_TARGETS) \
+	  --grounds $(DEMO_GROUNDS) --report build/demo/report.json
 
 clean:
 	rm -rf build install log $(VENV)

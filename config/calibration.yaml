@@ -22,8 +22,8 @@ hop_calibrate:
       max_time_s: 2.0
     ground:
       height_m: 0.0
-      stiffness_n_per_m: 1.0e5
+      stiffness_n_per_m: 100000.0
       damping_ns_per_m: 300.0
-      tangential_stiffness_n_per_m: 1.0e5
+      tangential_stiffness_n_per_m: 100000.0
       tangential_damping_ns_per_m: 300.0
       friction_coefficient: 1.0

@@ -26,15 +26,20 @@
       viscous_friction_compensation: 0.0
     ground:
       height_m: 0.0
-      stiffness_n_per_m: 1.0e5
+      stiffness_n_per_m: 100000.0
       damping_ns_per_m: 300.0
-      tangential_stiffness_n_per_m: 1.0e5
+      tangential_stiffness_n_per_m: 100000.0
       tangential_damping_ns_per_m: 300.0
       friction_coefficient: 1.0
     sim:
       dt_s: 1.0e-4                     # internal integration step
       initial_hip_height_m: 0.8        # dropped from here at start, leg at the flight length
       initial_leg_length_m: 0.5
-      encoder_counts_per_rev: 524288   # 19-bit absolute encoder at the joint; 0 = no quantisation
+      encoder_counts_per_rev: 524288.0   # 19-bit absolute encoder at the joint; 0 = no quantisation
       encoder_noise_rad: 0.0           # std of white noise on the joint angles
       velocity_noise_rad_s: 0.0
+      clock_mode: "lockstep"           # or "realtime" (wall clock at 500 Hz)
+      lockstep_timeout_s: 0.05         # wall time to wait for each step's command before going on
+      lockstep_wait_for_planner: true  # also wait for the planner's tick, so its VMC target is in time
+      seed: 1.0
+      fall_height_m: 0.2               # hip this low above the ground: the leg has collapsed

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from hop_vmc.config import ConfigError, RobotModel, find_config_dir, load_parameters
-from hop_sim.calibrate import load_height_map
+from hop_height.height_map import load_height_map
 
 from conftest import CONFIG, REPO
 

@@ -27,7 +27,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            
+            "planner_node = hop_height.node:main",
+            "hop-target = hop_height.target:main",
         ],
     },
 )

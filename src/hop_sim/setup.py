@@ -27,7 +27,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            'hop-calibrate = hop_sim.calibrate:main'
+            "sim_node = hop_sim.node:main",
+            "hop-calibrate = hop_sim.calibrate:main",
+            "hop-scenario = hop_sim.scenario:main",
         ],
     },
 )

@@ -27,7 +27,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            
+            "vmc_node = hop_vmc.node:main",
         ],
     },
 )

@@ -10,6 +10,7 @@ dh/dk > 0 (more stiffness, higher hop), clamped to the stiffness limits.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Mapping, NamedTuple
 
 import numpy as np
@@ -154,3 +155,20 @@ def solve_stiffness(height_map: HeightMap, target_height_m: float, h_b_m: float,
         k = inside[0] if inside else min(roots, key=lambda r: abs(r - 0.5 * (k_min_n_per_m + k_max_n_per_m)))
     k = float(np.clip(k, k_min_n_per_m, k_max_n_per_m))
     return StiffnessSolution(k, float(height_map.predict(k, h_b_m)), True, False)
+
+
+#: The node whose section of height_map.yaml holds the map.
+HEIGHT_MAP_SECTION = "hop_planner"
+
+
+def load_height_map(path: Path | str | None = None) -> HeightMap:
+    """The HeightMap in a height_map.yaml (default: the one in config/)."""
+    from hop_vmc.config import ConfigError, config_path, load_parameters
+
+    path = path or config_path("height_map.yaml")
+    flat = load_parameters(path, HEIGHT_MAP_SECTION)
+    data = {k.removeprefix("height_map."): v for k, v in flat.items() if k.startswith("height_map.")}
+    try:
+        return HeightMap.from_dict(data)
+    except ValueError as err:
+        raise ConfigError(f"{path}: {err}") from err

@@ -27,14 +27,20 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, NamedTuple
 
+import numpy as np
+
+from hop_vmc.kinematics import LegGeometry, cartesian_jacobian, forward_kinematics
 from hop_height.height_map import HeightMap, solve_stiffness
 from hop_height.state_machine import Inputs, MachineState, Phase, StateMachineParams, step
 from hop_height.summit import summit_asymmetric, summit_from_flight_time
 
-#: Labels of /hop/hop_report, in order.
+#: Labels of /hop/hop_report, in order: the hop's target, the map's prediction for the k used
+#: (for the corrected goal), the measured summit (eq. 13 / asymmetric), k, h_B, the times of the
+#: stance's touchdown, bottom and liftoff, the time of the landing that ended the flight, the peak
+#: |current| commanded in the hop, and the correction the map was asked to add.
 HOP_REPORT_FIELDS: tuple[str, ...] = (
     "target_m", "predicted_m", "measured_m", "k_n_per_m", "h_b_m", "t_touchdown_s", "t_bottom_s",
-    "t_liftoff_s", "peak_current_a", "correction_m",
+    "t_liftoff_s", "t_landing_s", "peak_current_a", "correction_m",
 )
 
 
@@ -140,6 +146,16 @@ class PlannerOutput(NamedTuple):
     notes: tuple[str, ...]         # warnings for the log
 
 
+def sample_from_joints(geometry: LegGeometry, q_rad: np.ndarray, qd_rad_s: np.ndarray, t_s: float,
+                       current_abs_max_a: float = 0.0) -> Sample:
+    """The planner's view of one joint sample: leg length, the hip's height above the toe (-p_z)
+    and its rate, from the encoders only."""
+    p = forward_kinematics(geometry, q_rad)
+    pd = cartesian_jacobian(geometry, q_rad) @ qd_rad_s
+    length = math.hypot(float(p[0]), float(p[1]))
+    return Sample(t_s, length, float(-p[1]), float(-pd[1]), float(p @ pd) / length, current_abs_max_a)
+
+
 def check_target(params: PlannerParams, target_m: float) -> float:
     """The target if it is acceptable, else TargetRejected with the reason."""
     if not math.isfinite(target_m):
@@ -223,7 +239,7 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
                 ratio = min(max(ratio + params.correction_gain * error / s.takeoff_target_m,
                                 -params.max_correction_ratio), params.max_correction_ratio)
             report = (s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
-                      s.t_bottom_s, s.t_liftoff_s, s.peak_current_a, s.takeoff_target_m * s.correction_ratio)
+                      s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.takeoff_target_m * s.correction_ratio)
             s = replace(s, correction_ratio=ratio, hops=s.hops + 1)
         else:
             notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")

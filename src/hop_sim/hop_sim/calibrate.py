@@ -21,7 +21,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
-from hop_height.height_map import PAPER_COEFFICIENTS, HeightMap, fit_height_map
+from hop_height.height_map import HEIGHT_MAP_SECTION, PAPER_COEFFICIENTS, HeightMap, fit_height_map, load_height_map
 from hop_vmc.config import ConfigError, RobotModel, config_path, load_parameters
 from hop_sim.dynamics import GroundParams
 from hop_sim.takeoff import TakeoffResult, TakeoffSetup, simulate_takeoff
@@ -69,21 +69,11 @@ def run_grid(model: RobotModel, ground: GroundParams, setup: TakeoffSetup, k_val
 
 
 def write_height_map(path: Path, height_map: HeightMap, provenance: Mapping[str, Any]) -> None:
-    document = {"hop_planner": {"ros__parameters": {"height_map": height_map.to_dict()}},
+    document = {HEIGHT_MAP_SECTION: {"ros__parameters": {"height_map": height_map.to_dict()}},
                 "provenance": dict(provenance)}
     header = ("# Written by hop-calibrate; do not edit by hand, run `make calibrate`.\n"
               "# h = p0 + p1 k + p2 h_B + p3 k^2 + p4 k h_B + p5 h_B^2  (paper eq. 17), k [N/m], h_B, h [m]\n")
     path.write_text(header + yaml.safe_dump(document, sort_keys=False))
-
-
-def load_height_map(path: Path | str | None = None) -> HeightMap:
-    """The HeightMap in height_map.yaml (default: config/)."""
-    flat = load_parameters(path or config_path("height_map.yaml"), "hop_planner")
-    data = {key.removeprefix("height_map."): value for key, value in flat.items() if key.startswith("height_map.")}
-    try:
-        return HeightMap.from_dict(data)
-    except ValueError as err:
-        raise ConfigError(f"{path or 'height_map.yaml'}: {err}") from err
 
 
 def plot(path: Path, k: np.ndarray, h_b: np.ndarray, h: np.ndarray, height_map: HeightMap) -> None:

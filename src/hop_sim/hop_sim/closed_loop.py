@@ -14,20 +14,9 @@ from typing import Callable, Sequence
 import numpy as np
 
 from hop_vmc.config import RobotModel
-from hop_vmc.kinematics import cartesian_jacobian, forward_kinematics
 from hop_vmc.vmc import vmc_step
-from hop_height.planner import PlannerParams, PlannerState, Sample, planner_step
+from hop_height.planner import PlannerParams, PlannerState, planner_step, sample_from_joints
 from hop_sim.dynamics import GroundParams, PlantState, flight_state, step
-
-
-def encoder_sample(model: RobotModel, q_rad: np.ndarray, qd_rad_s: np.ndarray, t_s: float,
-                   current_a: np.ndarray) -> Sample:
-    """The planner's view of one joint sample (hip height above the toe and its rate)."""
-    p = forward_kinematics(model.geometry, q_rad)
-    pd = cartesian_jacobian(model.geometry, q_rad) @ qd_rad_s
-    length = float(math.hypot(p[0], p[1]))
-    rate = float((p @ pd) / length)
-    return Sample(t_s, length, float(-p[1]), float(-pd[1]), rate, float(np.max(np.abs(current_a))))
 
 
 @dataclass
@@ -63,7 +52,7 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         while grounds and grounds[0][0] <= t + 1e-9:
             ground = replace(ground, height_m=grounds.pop(0)[1])
         q, qd = state.q_rad, state.qd_rad_s
-        x = encoder_sample(controller, q, qd, t, applied)
+        x = sample_from_joints(controller.geometry, q, qd, t, float(np.max(np.abs(applied))))
         planner, out = planner_step(params, planner, x)
         if out.summit_m is not None:
             trace.summits.append((t, out.summit_m))

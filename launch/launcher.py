@@ -1,0 +1,111 @@
+"""Process management for the plain-Python launchers (no `ros2 launch`).
+
+Each node runs as its own process: `ros2 run <pkg> <exe>` where the `ros2` command exists, the
+installed executable otherwise. ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST unless the user
+set it. Ctrl-C (SIGINT) or SIGTERM to the launcher is forwarded to every node by PID; if a node dies,
+the others are stopped and the launcher exits non-zero.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+STOP_GRACE_S = 5.0
+POLL_S = 0.1
+
+
+@dataclass
+class Proc:
+    name: str
+    argv: list[str]
+    main: bool = False            # the launcher ends when this one ends, with its exit code
+    popen: subprocess.Popen | None = field(default=None, repr=False)
+
+
+def executable(package: str, exe: str) -> list[str]:
+    """The command that runs one node."""
+    if shutil.which("ros2") and os.environ.get("AMENT_PREFIX_PATH"):
+        return ["ros2", "run", package, exe]
+    local = Path(sys.executable).parent / exe
+    if local.exists():
+        return [str(local)]
+    found = shutil.which(exe)
+    if found:
+        return [found]
+    raise SystemExit(f"launcher: cannot find the executable {exe!r} of {package} (run `make venv` or colcon build)")
+
+
+def environment(domain_id: int | None = None) -> dict[str, str]:
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+class Launcher:
+    def __init__(self, procs: list[Proc], env: dict[str, str]) -> None:
+        self.procs = procs
+        self.env = env
+        self._stopping = False
+
+    def _signal(self, signum: int, frame: object) -> None:
+        self._stopping = True
+
+    def run(self, timeout_s: float | None = None) -> int:
+        signal.signal(signal.SIGINT, self._signal)
+        signal.signal(signal.SIGTERM, self._signal)
+        for p in self.procs:
+            # a session of its own: a terminal's Ctrl-C reaches the launcher only, which forwards it
+            p.popen = subprocess.Popen(p.argv, env=self.env, start_new_session=True)
+            print(f"launcher: started {p.name} (pid {p.popen.pid})", flush=True)
+        code = 0
+        start = time.monotonic()
+        try:
+            while not self._stopping:
+                for p in self.procs:
+                    rc = p.popen.poll()
+                    if rc is None:
+                        continue
+                    if p.main:
+                        code = rc
+                    else:
+                        print(f"launcher: {p.name} exited with {rc}; stopping the others", file=sys.stderr, flush=True)
+                        code = rc or 1
+                    self._stopping = True
+                    break
+                if timeout_s is not None and time.monotonic() - start > timeout_s:
+                    print(f"launcher: time-out after {timeout_s:.0f} s", file=sys.stderr, flush=True)
+                    code, self._stopping = 124, True
+                if not self._stopping:
+                    time.sleep(POLL_S)
+        finally:
+            self.stop()
+        return code
+
+    def stop(self) -> None:
+        """SIGINT to every node still running (by PID), then SIGTERM, then SIGKILL."""
+        alive = [p for p in self.procs if p.popen is not None and p.popen.poll() is None]
+        # the main process first, so that it can write its report while the graph still runs
+        for group in ([p for p in alive if p.main], [p for p in alive if not p.main]):
+            for p in group:
+                p.popen.send_signal(signal.SIGINT)
+            for sig in (signal.SIGTERM, signal.SIGKILL):
+                deadline = time.monotonic() + STOP_GRACE_S
+                while time.monotonic() < deadline and any(p.popen.poll() is None for p in group):
+                    time.sleep(0.05)
+                for p in group:
+                    if p.popen.poll() is None:
+                        print(f"launcher: {p.name} did not stop, sending {sig.name}", file=sys.stderr, flush=True)
+                        p.popen.send_signal(sig)
+            for p in group:
+                p.popen.wait()

@@ -1,0 +1,90 @@
+#!/usr/bin/env python3
+"""The simulated robot: sim, VMC and planner nodes, plus a scenario that commands targets.
+
+    launch/sim.py [--lockstep | --realtime] [--duration S] [--targets 0.5@0,0.3@8] [--grounds 0.48@0,0@3]
+                  [--report FILE] [--sim-params FILE] [--robot-params FILE]
+
+Target and ground schedules are value@seconds lists in sim time; entries at 0 s become the planner's
+initial target and the simulator's initial ground. Without --duration it runs until Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from launcher import REPO, Launcher, Proc, environment, executable  # noqa: E402
+
+CONFIG = REPO / "config"
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="launch/sim.py", description=__doc__.splitlines()[0])
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", dest="mode", action="store_const", const="lockstep",
+                      help="sim time, each step waits for its command (default: sim.yaml's clock_mode)")
+    mode.add_argument("--realtime", dest="mode", action="store_const", const="realtime", help="wall clock, 500 Hz")
+    ap.add_argument("--duration", type=float, default=0.0, help="sim seconds to run; 0: until Ctrl-C")
+    ap.add_argument("--targets", default="", help="target summit heights, value@seconds,... [m]")
+    ap.add_argument("--grounds", default="", help="ground heights, value@seconds,... [m]")
+    ap.add_argument("--report", default="", help="write the per-hop report as JSON here")
+    ap.add_argument("--sim-params", default=str(CONFIG / "sim.yaml"), help="the plant (default config/sim.yaml)")
+    ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"), help="the controller (default config/robot.yaml)")
+    ap.add_argument("--height-map", default="", help="height map file (default config/height_map.yaml)")
+    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for the nodes (default: yours)")
+    ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
+    return ap.parse_args(argv)
+
+
+def build(args: argparse.Namespace) -> list[Proc]:
+    from hop_sim.schedule import format_schedule, parse_schedule  # validates the schedules early
+
+    targets, grounds = parse_schedule(args.targets), parse_schedule(args.grounds)
+    mode = args.mode
+    sim_args = ["--ros-args", "--params-file", args.sim_params]
+    if mode:
+        sim_args += ["-p", f"sim.clock_mode:={mode}"]
+    initial_ground = [v for t, v in grounds if t == 0.0]
+    if initial_ground:
+        sim_args += ["-p", f"ground.height_m:={initial_ground[-1]}"]
+    if mode is None:
+        from hop_vmc.config import load_parameters
+        mode = str(load_parameters(args.sim_params).get("sim.clock_mode", "realtime"))
+    lockstep = mode == "lockstep"
+    common = ["--ros-args", "--params-file", args.robot_params]
+    if lockstep:
+        common += ["-p", "use_sim_time:=true"]
+    planner_args = list(common) + ["-p", f"planner.publish_tick:={'true' if lockstep else 'false'}"]
+    initial_target = [v for t, v in targets if t == 0.0]
+    if initial_target:
+        planner_args += ["-p", f"planner.initial_target_m:={initial_target[-1]}"]
+    if args.height_map:
+        planner_args += ["-p", f"planner.height_map_file:={args.height_map}"]
+    scenario = ["--targets", format_schedule(targets), "--grounds", format_schedule(grounds),
+                "--duration", str(args.duration)]
+    if lockstep:
+        scenario.append("--sim-time")
+    if args.report:
+        scenario += ["--out", args.report]
+    return [
+        Proc("vmc", executable("hop_vmc", "vmc_node") + common),
+        Proc("planner", executable("hop_height", "planner_node") + planner_args),
+        Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True),
+        Proc("sim", executable("hop_sim", "sim_node") + sim_args),
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(sys.argv[1:] if argv is None else argv)
+    try:
+        procs = build(args)
+    except ValueError as err:
+        print(f"launch/sim.py: {err}", file=sys.stderr)
+        return 2
+    return Launcher(procs, environment(args.domain_id)).run(args.timeout)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

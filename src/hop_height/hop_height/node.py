@@ -1,0 +1,158 @@
+"""Planner node: the hopping state machine and the stiffness solver (paper 4.2, 4.3).
+
+Subscribes /joint_states, /hop/target_height and /hop/current_cmd (for the peak current of a hop);
+publishes /hop/vmc_target and /hop/phase (transient local) on every change, /hop/summit_height and
+/hop/hop_report once per hop, /diagnostics at 1 Hz, and, for a lockstep simulator,
+/hop/planner/tick (std_msgs/Header with the stamp of each joint state it has handled).
+A target height that is not finite or outside what the height map reaches is rejected with a log
+and the previous target is kept.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, Header, String
+
+from hop_vmc.config import config_path, load_parameters
+from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, labelled_to_msg, stamp_ns
+from hop_vmc.kinematics import LegGeometry
+from hop_vmc.config import RobotModel
+from hop_vmc.ros_common import (
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, SETPOINT_QOS, WARN, declare_all,
+    live_update_callback, run, status)
+from hop_vmc.vmc import VMC_TARGET_FIELDS
+from hop_height.height_map import HeightMap, load_height_map
+from hop_height.planner import (
+    HOP_REPORT_FIELDS, PlannerParams, PlannerState, TargetRejected, check_target, planner_params_from_parameters,
+    planner_step, sample_from_joints)
+
+NODE_NAME = "hop_planner"
+LOG_THROTTLE_S = 1.0
+
+
+def planner_defaults() -> dict[str, Any]:
+    flat = load_parameters(config_path("robot.yaml"), NODE_NAME)
+    return {k: v for k, v in flat.items() if not k.startswith("vmc_limits.")}
+
+
+class PlannerNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        self._params: PlannerParams | None = None
+        self._geometry: LegGeometry | None = None
+        self._joints: tuple[str, ...] = ()
+        self._index: tuple[int, ...] | None = None
+        self._index_names: tuple[str, ...] = ()
+        self._state = PlannerState()
+        self._peak_a = 0.0
+        self._counts = {"joint_states": 0, "hops": 0, "rejected_targets": 0, "bad_joint_states": 0, "notes": 0}
+        self._last = {"summit_m": math.nan, "error_m": math.nan, "k_n_per_m": math.nan, "note": ""}
+        self._height_map: HeightMap | None = None
+        super().__init__(NODE_NAME, **kwargs)
+        self._values = declare_all(self, planner_defaults())
+        map_file = str(self._values["planner.height_map_file"]) or str(config_path("height_map.yaml"))
+        self._height_map = load_height_map(Path(map_file))
+        self._rebuild(self._values)
+        assert self._params is not None
+        self._state = PlannerState(target_m=check_target(self._params, float(self._values["planner.initial_target_m"])))
+        live_update_callback(self, self._values, self._rebuild)
+        self._target_pub = self.create_publisher(Float64MultiArray, "/hop/vmc_target", LATCHED_QOS)
+        self._phase_pub = self.create_publisher(String, "/hop/phase", LATCHED_QOS)
+        self._summit_pub = self.create_publisher(Float64, "/hop/summit_height", SETPOINT_QOS)
+        self._report_pub = self.create_publisher(Float64MultiArray, "/hop/hop_report", SETPOINT_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self._tick_pub = (self.create_publisher(Header, "/hop/planner/tick", CONTROL_QOS)
+                          if self._values["planner.publish_tick"] else None)
+        self.create_subscription(Float64, "/hop/target_height", self._on_target, SETPOINT_QOS)
+        self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_current, CONTROL_QOS)
+        self.create_subscription(JointState, "/joint_states", self._on_joint_state, CONTROL_QOS)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        self.get_logger().info(
+            f"height map R^2 = {self._height_map.r_squared:.5f} from {map_file}; targets "
+            f"{self._params.min_target_m:.3f}-{self._params.max_target_m:.3f} m; initial {self._state.target_m:.3f} m")
+
+    def _rebuild(self, values: dict[str, Any]) -> None:
+        assert self._height_map is not None
+        params = planner_params_from_parameters(values, self._height_map)
+        joints = tuple(str(j) for j in values["joints"])
+        if len(joints) != 2:
+            raise ValueError(f"joints must name two joints, got {list(joints)}")
+        self._params, self._joints = params, joints
+        self._geometry = RobotModel.from_parameters(values).geometry
+
+    def _on_target(self, msg: Float64) -> None:
+        assert self._params is not None
+        try:
+            target = check_target(self._params, float(msg.data))
+        except TargetRejected as err:
+            self._counts["rejected_targets"] += 1
+            self.get_logger().warning(f"{err}; keeping {self._state.target_m:.3f} m")
+            return
+        self._state = replace(self._state, target_m=target)
+        self.get_logger().info(f"target summit height {target:.3f} m")
+
+    def _on_current(self, msg: Float64MultiArray) -> None:
+        if msg.data:
+            peak = max(abs(v) for v in msg.data)
+            if math.isfinite(peak):
+                self._peak_a = max(self._peak_a, peak)
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        params, geometry = self._params, self._geometry
+        assert params is not None and geometry is not None
+        self._counts["joint_states"] += 1
+        try:
+            names = tuple(msg.name)
+            if names != self._index_names:
+                self._index, self._index_names = joint_indices(names, self._joints), names
+            q, qd = joints_from_msg(msg, self._index)
+        except MessageError as err:
+            self._counts["bad_joint_states"] += 1
+            self.get_logger().warning(f"bad joint state ignored: {err}", throttle_duration_sec=LOG_THROTTLE_S)
+            self._tick(msg)
+            return
+        sample = sample_from_joints(geometry, q, qd, stamp_ns(msg.header.stamp) * 1e-9, self._peak_a)
+        self._peak_a = 0.0
+        self._state, out = planner_step(params, self._state, sample)
+        if out.gains is not None:
+            self._target_pub.publish(labelled_to_msg(VMC_TARGET_FIELDS, out.gains.as_tuple()))
+        if out.phase is not None:
+            self._phase_pub.publish(String(data=out.phase.value))
+        if out.summit_m is not None:
+            self._summit_pub.publish(Float64(data=out.summit_m))
+            self._last["summit_m"] = out.summit_m
+        if out.report is not None:
+            self._report_pub.publish(labelled_to_msg(HOP_REPORT_FIELDS, out.report))
+            self._counts["hops"] += 1
+            self._last["error_m"] = out.report[2] - out.report[0]
+            self._last["k_n_per_m"] = out.report[3]
+        for note in out.notes:
+            self._counts["notes"] += 1
+            self._last["note"] = note
+            self.get_logger().warning(note, throttle_duration_sec=LOG_THROTTLE_S)
+        self._tick(msg)
+
+    def _tick(self, msg: JointState) -> None:
+        if self._tick_pub is not None:
+            self._tick_pub.publish(Header(stamp=msg.header.stamp, frame_id="hop_planner"))
+
+    def _publish_diagnostics(self) -> None:
+        level = WARN if self._counts["rejected_targets"] or self._counts["bad_joint_states"] else OK
+        values = {"phase": self._state.machine.phase.value, "target_m": f"{self._state.target_m:.3f}",
+                  "correction_ratio": f"{self._state.correction_ratio:+.4f}", **self._counts,
+                  **{k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in self._last.items()}}
+        self._diag_pub.publish(status(self, level, self._state.machine.phase.value, values))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(PlannerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

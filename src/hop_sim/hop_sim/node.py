@@ -1,0 +1,279 @@
+"""Simulator node: the leg on its rail, in place of the CAN driver (same topics).
+
+Integrates hop_sim.dynamics at `sim.dt_s` with the plant of config/sim.yaml, applies each current
+command one control period after the joint state it answers (as the driver does at the next SYNC),
+and publishes /joint_states (with optional encoder quantisation and noise), /hop/sim/truth and
+/diagnostics. /hop/sim/ground_height moves the ground.
+
+Clock modes (`sim.clock_mode`):
+- realtime: a wall timer steps every control period.
+- lockstep: the node publishes /clock, steps when the command answering the last joint state has
+  arrived (matched by the stamp the VMC copies into the command) and, if asked, the planner's tick
+  of that step; deterministic and as fast as the graph answers. A command that does not come within
+  `sim.lockstep_timeout_s` of wall time is not waited for: the step goes on with the last command
+  (counted as a miss), and late or stale commands are recognised by their stamp, so the loop never
+  stalls or slips a step.
+In both modes the trunk is held until the first command arrives (the graph is still coming up);
+after `STALE_STEPS` steps without a fresh command the current is zero.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, Header
+
+from hop_vmc.actuator import estimated_output_torque_nm
+from hop_vmc.config import RobotModel, config_path, load_parameters
+from hop_vmc.conversions import (
+    MessageError, current_cmd_from_msg, joint_state_to_msg, labelled_to_msg, stamp_ns, time_from_ns)
+from hop_vmc.ros_common import (
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, SETPOINT_QOS, WARN, declare_all, run, status)
+from hop_sim.calibrate import ground_from_parameters
+from hop_sim.dynamics import GroundParams, PlantState, flight_state, step
+
+NODE_NAME = "hop_sim"
+TRUTH_FIELDS: tuple[str, ...] = (
+    "trunk_height_m", "toe_height_m", "ground_height_m", "trunk_velocity_m_s", "contact", "apex_rise_m",
+    "last_liftoff_s", "last_touchdown_s",
+)
+STALE_STEPS = 10          # steps without a fresh command before the current drops to zero
+GROUND_LIMIT_M = 10.0     # |ground height| accepted on /hop/sim/ground_height
+LOG_THROTTLE_S = 1.0
+MODES = ("realtime", "lockstep")
+
+
+@dataclass(frozen=True)
+class SimParams:
+    plant: RobotModel
+    ground: GroundParams
+    joints: tuple[str, ...]
+    dt_s: float
+    initial_hip_m: float
+    initial_leg_m: float
+    counts_per_rev: float
+    angle_noise_rad: float
+    velocity_noise_rad_s: float
+    mode: str
+    lockstep_timeout_s: float
+    wait_for_planner: bool
+    seed: int
+    fall_height_m: float
+
+    @property
+    def substeps(self) -> int:
+        return max(1, int(round(self.plant.control_period_s / self.dt_s)))
+
+    @classmethod
+    def from_values(cls, v: dict[str, Any]) -> "SimParams":
+        mode = str(v["sim.clock_mode"])
+        if mode not in MODES:
+            raise ValueError(f"sim.clock_mode must be one of {MODES}, got {mode!r}")
+        joints = tuple(str(j) for j in v["joints"])
+        if len(joints) != 2 or len(set(joints)) != 2:
+            raise ValueError(f"joints must name two different joints, got {list(joints)}")
+        plant = RobotModel.from_parameters(v)
+        p = cls(plant, ground_from_parameters(v), joints, float(v["sim.dt_s"]), float(v["sim.initial_hip_height_m"]),
+                float(v["sim.initial_leg_length_m"]), float(v["sim.encoder_counts_per_rev"]),
+                float(v["sim.encoder_noise_rad"]), float(v["sim.velocity_noise_rad_s"]), mode,
+                float(v["sim.lockstep_timeout_s"]), bool(v["sim.lockstep_wait_for_planner"]), int(v["sim.seed"]),
+                float(v["sim.fall_height_m"]))
+        if p.initial_hip_m <= p.initial_leg_m:
+            raise ValueError(f"sim.initial_hip_height_m ({p.initial_hip_m} m above the ground) must exceed "
+                             f"sim.initial_leg_length_m ({p.initial_leg_m} m), so that the foot starts in the air")
+        return p
+
+
+def sim_defaults() -> dict[str, Any]:
+    return load_parameters(config_path("sim.yaml"), NODE_NAME)
+
+
+class SimNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        self._p: SimParams | None = None
+        self._state: PlantState | None = None
+        self._t_ns = 0
+        self._applied = np.zeros(2)
+        self._latest = np.zeros(2)
+        self._latest_stamp: int | None = None
+        self._fresh_for: int | None = None   # stamp of the state the newest command answered
+        self._tick_for: int | None = None
+        self._started = False
+        self._stale = 0
+        self._published_wall = 0.0
+        self._truth = {"lo_z": math.nan, "apex": -math.inf, "rise": math.nan, "t_lo": math.nan, "t_td": math.nan}
+        self._counts = {"steps": 0, "lockstep_misses": 0, "bad_commands": 0, "late_commands": 0, "falls": 0,
+                        "commands_over_limit": 0, "zero_current_steps": 0}
+        self._max_cmd_a = 0.0
+        self._fallen = False
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_all(self, sim_defaults())
+        self._p = SimParams.from_values(values)
+        p = self._p
+        self._ground = p.ground
+        self._rng = np.random.default_rng(p.seed)
+        self._state = flight_state(p.plant, np.array([self._ground.height_m + p.initial_hip_m]), p.initial_leg_m).scalar()
+        self._period_ns = int(round(p.plant.control_period_s * 1e9))
+        self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
+        self._truth_pub = self.create_publisher(Float64MultiArray, "/hop/sim/truth", CONTROL_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self._clock_pub = self.create_publisher(Clock, "/clock", CONTROL_QOS) if p.mode == "lockstep" else None
+        self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command, CONTROL_QOS)
+        self.create_subscription(Float64, "/hop/sim/ground_height", self._on_ground, SETPOINT_QOS)
+        if p.mode == "lockstep" and p.wait_for_planner:
+            self.create_subscription(Header, "/hop/planner/tick", self._on_tick, CONTROL_QOS)
+        if p.mode == "realtime":
+            self.create_timer(p.plant.control_period_s, self._on_realtime_timer)
+        else:
+            self.create_timer(min(p.lockstep_timeout_s / 2.0, 0.01), self._on_lockstep_watchdog)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        self.get_logger().info(f"simulating at {p.dt_s * 1e3:.3f} ms steps, {p.mode} mode, trunk "
+                               f"{p.plant.trunk_mass_kg} kg, ground {self._ground.height_m} m")
+        self._publish_state()
+
+    # --- inputs
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            current, stamp = current_cmd_from_msg(msg, 2)
+        except MessageError as err:
+            self._counts["bad_commands"] += 1
+            self.get_logger().warning(f"current command rejected: {err}", throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        limit = self._p.plant.actuator.current_limit_a
+        peak = float(np.max(np.abs(current)))
+        self._max_cmd_a = max(self._max_cmd_a, peak)
+        if peak > limit + 1e-9:
+            self._counts["commands_over_limit"] += 1
+        if stamp is not None and self._latest_stamp is not None and stamp < self._latest_stamp:
+            self._counts["late_commands"] += 1
+            return  # older than what we have: never let it replace a newer command
+        self._latest, self._latest_stamp = current, stamp
+        self._fresh_for = stamp if stamp is not None else self._t_ns
+        self._started = True
+        if self._p.mode == "lockstep":
+            self._maybe_step()
+
+    def _on_tick(self, msg: Header) -> None:
+        self._tick_for = stamp_ns(msg.stamp)
+        self._maybe_step()
+
+    def _on_ground(self, msg: Float64) -> None:
+        height = float(msg.data)
+        if not (math.isfinite(height) and abs(height) <= GROUND_LIMIT_M):
+            self.get_logger().warning(f"ground height {height} rejected (finite, |h| <= {GROUND_LIMIT_M} m)")
+            return
+        self._ground = replace(self._ground, height_m=height)
+        self.get_logger().info(f"ground moved to {height:.3f} m")
+
+    # --- stepping
+    def _maybe_step(self) -> None:
+        if self._fresh_for != self._t_ns:
+            return
+        if self._p.wait_for_planner and self._tick_for != self._t_ns:
+            return
+        self._step_and_publish()
+
+    def _on_lockstep_watchdog(self) -> None:
+        if time.monotonic() - self._published_wall < self._p.lockstep_timeout_s:
+            return
+        if not self._started:
+            self._publish_state()  # the graph is coming up: offer the same state again
+            return
+        self._counts["lockstep_misses"] += 1
+        self.get_logger().warning("lockstep: no command in time, stepping on", throttle_duration_sec=LOG_THROTTLE_S)
+        self._step_and_publish()
+
+    def _on_realtime_timer(self) -> None:
+        if not self._started:
+            self._publish_state()
+            return
+        self._step_and_publish()
+
+    def _step_and_publish(self) -> None:
+        p = self._p
+        fresh = self._fresh_for is not None and self._fresh_for >= self._t_ns - self._period_ns
+        self._stale = 0 if fresh else self._stale + 1
+        applied = self._applied
+        if self._stale >= STALE_STEPS:
+            applied = np.zeros(2)
+            self._counts["zero_current_steps"] += 1
+        dt = p.plant.control_period_s / p.substeps
+        state = self._state
+        t0 = self._t_ns * 1e-9
+        for i in range(p.substeps):
+            state, info = step(p.plant, self._ground, state, applied, dt)
+            self._track(state, info, t0 + (i + 1) * dt)
+        self._state = state
+        self._applied = self._latest.copy()
+        self._t_ns += self._period_ns
+        self._counts["steps"] += 1
+        hip = float(state.z_m) - self._ground.height_m
+        if hip < p.fall_height_m and not self._fallen:
+            self._counts["falls"] += 1
+            self.get_logger().error(f"fall: hip {hip:.3f} m above the ground")
+        self._fallen = hip < p.fall_height_m
+        self._publish_state()
+
+    def _track(self, state: PlantState, info: Any, t_s: float) -> None:
+        tr = self._truth
+        if info.liftoff:
+            tr["lo_z"], tr["apex"], tr["t_lo"] = float(state.z_m), -math.inf, t_s
+        if not state.contact and math.isfinite(tr["lo_z"]):
+            tr["apex"] = max(tr["apex"], float(state.z_m))
+        if info.touchdown:
+            if math.isfinite(tr["lo_z"]):
+                tr["rise"] = tr["apex"] - tr["lo_z"]
+            tr["lo_z"], tr["t_td"] = math.nan, t_s
+
+    # --- outputs
+    def _publish_state(self) -> None:
+        p, s = self._p, self._state
+        stamp = time_from_ns(self._t_ns)
+        if self._clock_pub is not None:
+            self._clock_pub.publish(Clock(clock=stamp))
+        q = np.array([float(s.q1_rad), float(s.q2_rad)])
+        qd = np.array([float(s.qd1_rad_s), float(s.qd2_rad_s)])
+        effort = estimated_output_torque_nm(p.plant.actuator, self._applied, qd)
+        if p.angle_noise_rad > 0.0:
+            q = q + self._rng.normal(0.0, p.angle_noise_rad, 2)
+        if p.velocity_noise_rad_s > 0.0:
+            qd = qd + self._rng.normal(0.0, p.velocity_noise_rad_s, 2)
+        if p.counts_per_rev > 0.0:
+            resolution = 2.0 * math.pi / p.counts_per_rev
+            q = np.round(q / resolution) * resolution
+        self._js_pub.publish(joint_state_to_msg(stamp, p.joints, q, qd, effort))
+        toe_z = float(s.z_m) - p.plant.geometry.l1_m * math.cos(float(s.q1_rad)) \
+            - p.plant.geometry.l2_m * math.cos(float(s.q2_rad))
+        tr = self._truth
+        self._truth_pub.publish(labelled_to_msg(TRUTH_FIELDS, (
+            float(s.z_m), toe_z, self._ground.height_m, float(s.zd_m_s), float(bool(s.contact)), tr["rise"],
+            tr["t_lo"], tr["t_td"])))
+        self._published_wall = time.monotonic()
+
+    def _publish_diagnostics(self) -> None:
+        c = self._counts
+        level, message = OK, "ok"
+        if c["bad_commands"] or c["lockstep_misses"] or c["late_commands"]:
+            level, message = WARN, "commands missing or rejected"
+        if c["falls"] or c["commands_over_limit"]:
+            level, message = ERROR, "fall" if c["falls"] else "command over the current limit"
+        values = {"sim_time_s": f"{self._t_ns * 1e-9:.3f}", "mode": self._p.mode, **c,
+                  "max_current_cmd_a": f"{self._max_cmd_a:.3f}", "ground_height_m": self._ground.height_m,
+                  "started": self._started}
+        self._diag_pub.publish(status(self, level, message, values))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(SimNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,97 @@
+"""Per-hop table and settling summary of a run. Pure Python.
+
+A segment starts at every target or ground change. Within a segment, hop i (1-based) is the
+i-th hop whose bottom (where the planner fixes k for its target) came after the change; "settled from hop 3" means every hop from the third
+on is within the tolerance of the target (measured, and true where the simulator knows it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+TOLERANCE_M = 0.02
+SETTLE_HOP = 3
+
+
+@dataclass(frozen=True)
+class HopRow:
+    t_landing_s: float
+    t_bottom_s: float
+    target_m: float
+    predicted_m: float
+    measured_m: float
+    true_m: float
+    k_n_per_m: float
+    h_b_m: float
+    peak_current_a: float
+
+    @property
+    def error_m(self) -> float:
+        return self.measured_m - self.target_m
+
+    @property
+    def true_error_m(self) -> float:
+        return self.true_m - self.target_m
+
+    @property
+    def estimate_error_m(self) -> float:
+        return self.measured_m - self.true_m
+
+
+@dataclass(frozen=True)
+class Segment:
+    start_s: float
+    label: str
+    rows: tuple[HopRow, ...]
+
+    def worst_after(self, hop: int = SETTLE_HOP) -> tuple[float, float]:
+        """max |measured - target| and max |true - target| from hop `hop` on (NaN if none)."""
+        rest = self.rows[hop - 1:]
+        if not rest:
+            return math.nan, math.nan
+        true = [abs(r.true_error_m) for r in rest if math.isfinite(r.true_m)]
+        return max(abs(r.error_m) for r in rest), (max(true) if true else math.nan)
+
+    def hops_to_settle(self, tolerance: float = TOLERANCE_M) -> int | None:
+        """First hop from which every later hop is within the tolerance (measured and true)."""
+        def ok(r: HopRow) -> bool:
+            return abs(r.error_m) <= tolerance and (not math.isfinite(r.true_m) or abs(r.true_error_m) <= tolerance)
+        for i in range(len(self.rows)):
+            if all(ok(r) for r in self.rows[i:]):
+                return i + 1
+        return None
+
+
+def segments(rows: Sequence[HopRow], changes: Sequence[tuple[float, str]]) -> list[Segment]:
+    """Split hops at the change times; a hop belongs to the segment in which its bottom came."""
+    starts = sorted(changes) or [(0.0, "start")]
+    out = []
+    for i, (t0, label) in enumerate(starts):
+        t1 = starts[i + 1][0] if i + 1 < len(starts) else math.inf
+        out.append(Segment(t0, label, tuple(r for r in rows if t0 <= r.t_bottom_s < t1)))
+    return out
+
+
+def format_table(rows: Sequence[HopRow]) -> str:
+    lines = [f"{'hop':>4} {'t_land':>7} {'target':>7} {'pred':>7} {'measured':>8} {'true':>7} {'error':>7} "
+             f"{'est-true':>8} {'k':>6} {'h_B':>6} {'I_peak':>6}",
+             f"{'':>4} {'[s]':>7} {'[m]':>7} {'[m]':>7} {'[m]':>8} {'[m]':>7} {'[m]':>7} {'[m]':>8} "
+             f"{'[N/m]':>6} {'[m]':>6} {'[A]':>6}"]
+    for i, r in enumerate(rows, 1):
+        lines.append(f"{i:>4} {r.t_landing_s:7.2f} {r.target_m:7.3f} {r.predicted_m:7.3f} {r.measured_m:8.3f} "
+                     f"{r.true_m:7.3f} {r.error_m:+7.3f} {r.estimate_error_m:+8.4f} {r.k_n_per_m:6.0f} "
+                     f"{r.h_b_m:6.3f} {r.peak_current_a:6.1f}")
+    return "\n".join(lines)
+
+
+def format_summary(segs: Sequence[Segment]) -> str:
+    lines = [f"{'from [s]':>8}  {'change':<22} {'hops':>4} {'settled at hop':>14} "
+             f"{'max |err| from hop 3 (meas / true) [m]':>40}"]
+    for s in segs:
+        meas, true = s.worst_after()
+        settle = s.hops_to_settle()
+        lines.append(f"{s.start_s:8.2f}  {s.label:<22} {len(s.rows):>4} {str(settle) if settle else '-':>14} "
+                     f"{meas:>18.4f} / {true:.4f}")
+    return "\n".join(lines)

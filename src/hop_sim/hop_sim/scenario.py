@@ -1,0 +1,168 @@
+"""hop-scenario: run a schedule of targets and ground heights against the graph, and report.
+
+Applies the schedules at their (sim) times, collects /hop/hop_report, /hop/sim/truth and every
+/hop/current_cmd, and at the end (after --duration s, or on Ctrl-C) prints the per-hop table and
+the settling summary and writes them as JSON. Started by launch/sim.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64, Float64MultiArray, String
+
+from hop_vmc.conversions import MessageError, labelled_from_msg
+from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, SETPOINT_QOS, run
+from hop_height.planner import HOP_REPORT_FIELDS
+from hop_sim.node import TRUTH_FIELDS
+from hop_sim.report import HopRow, format_summary, format_table, segments
+from hop_sim.schedule import parse_schedule
+
+POLL_S = 0.005
+MATCH_S = 0.02   # a report's landing and the sim's true touchdown are this close at most
+
+
+class ScenarioNode(Node):
+    def __init__(self, args: argparse.Namespace) -> None:
+        self._args = args
+        self._targets = parse_schedule(args.targets)
+        self._grounds = parse_schedule(args.grounds)
+        self._changes: list[tuple[float, str]] = []
+        self._reports: list[dict[str, float]] = []
+        self._landings: list[tuple[float, float]] = []   # (true touchdown time, true rise)
+        self._max_cmd_a = 0.0
+        self._nan_cmds = 0
+        self._cmds = 0
+        self._phases: list[str] = []
+        self._sim_diag: dict[str, str] = {}
+        self.finished = False
+        super().__init__("hop_scenario", parameter_overrides=[
+            Parameter("use_sim_time", Parameter.Type.BOOL, args.sim_time)])
+        self._target_pub = self.create_publisher(Float64, "/hop/target_height", SETPOINT_QOS)
+        self._ground_pub = self.create_publisher(Float64, "/hop/sim/ground_height", SETPOINT_QOS)
+        self.create_subscription(Float64MultiArray, "/hop/hop_report", self._on_report, SETPOINT_QOS)
+        self.create_subscription(Float64MultiArray, "/hop/sim/truth", self._on_truth, CONTROL_QOS)
+        self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_cmd, CONTROL_QOS)
+        self.create_subscription(String, "/hop/phase", lambda m: self._phases.append(m.data), LATCHED_QOS)
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, DIAGNOSTICS_QOS)
+        self.create_timer(POLL_S, self._on_poll)
+        for t, v in self._targets:
+            if t == 0.0:
+                self._changes.append((0.0, f"target {v:.2f} m"))
+        for t, v in self._grounds:
+            if t == 0.0:
+                self._changes.append((0.0, f"ground {v:.2f} m"))
+        self._targets = [(t, v) for t, v in self._targets if t > 0.0]
+        self._grounds = [(t, v) for t, v in self._grounds if t > 0.0]
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_poll(self) -> None:
+        now = self._now()
+        while self._targets and self._targets[0][0] <= now:
+            t, v = self._targets.pop(0)
+            self._target_pub.publish(Float64(data=v))
+            self._changes.append((now, f"target {v:.2f} m"))
+            self.get_logger().info(f"t = {now:.2f} s: target {v:.3f} m")
+        while self._grounds and self._grounds[0][0] <= now:
+            t, v = self._grounds.pop(0)
+            self._ground_pub.publish(Float64(data=v))
+            self._changes.append((now, f"ground {v:.2f} m"))
+            self.get_logger().info(f"t = {now:.2f} s: ground {v:.3f} m")
+        if self._args.duration and now >= self._args.duration:
+            self.finished = True  # ends the spin loop; on_shutdown writes the report
+
+    def _on_report(self, msg: Float64MultiArray) -> None:
+        try:
+            self._reports.append(labelled_from_msg(msg, HOP_REPORT_FIELDS))
+        except MessageError as err:
+            self.get_logger().warning(f"hop report ignored: {err}")
+
+    def _on_truth(self, msg: Float64MultiArray) -> None:
+        try:
+            truth = labelled_from_msg(msg, TRUTH_FIELDS)
+        except MessageError:
+            return
+        t_td, rise = truth["last_touchdown_s"], truth["apex_rise_m"]
+        if math.isfinite(t_td) and (not self._landings or self._landings[-1][0] != t_td):
+            self._landings.append((t_td, rise))
+
+    def _on_cmd(self, msg: Float64MultiArray) -> None:
+        self._cmds += 1
+        if not all(math.isfinite(v) for v in msg.data):
+            self._nan_cmds += 1
+            return
+        if msg.data:
+            self._max_cmd_a = max(self._max_cmd_a, max(abs(v) for v in msg.data))
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name.endswith("hop_sim"):
+                self._sim_diag = {kv.key: kv.value for kv in st.values}
+
+    def rows(self) -> list[HopRow]:
+        out = []
+        for r in self._reports:
+            true = math.nan
+            near = [rise for t, rise in self._landings if abs(t - r["t_landing_s"]) <= MATCH_S]
+            if near:
+                true = near[-1]
+            out.append(HopRow(r["t_landing_s"], r["t_bottom_s"], r["target_m"], r["predicted_m"],
+                              r["measured_m"], true, r["k_n_per_m"], r["h_b_m"], r["peak_current_a"]))
+        return out
+
+    def on_shutdown(self) -> None:
+        rows = self.rows()
+        segs = segments(rows, self._changes)
+        print(format_table(rows))
+        print()
+        print(format_summary(segs))
+        result: dict[str, Any] = {
+            "duration_s": self._now(), "hops": [asdict(r) for r in rows],
+            "segments": [{"start_s": s.start_s, "label": s.label, "hops": len(s.rows),
+                          "settled_at_hop": s.hops_to_settle(), "max_error_from_hop3_m": s.worst_after()[0],
+                          "max_true_error_from_hop3_m": s.worst_after()[1]} for s in segs],
+            "current_commands": self._cmds, "max_current_cmd_a": self._max_cmd_a, "nan_current_cmds": self._nan_cmds,
+            "phases_seen": sorted(set(self._phases)), "sim_diagnostics": self._sim_diag,
+        }
+        if self._args.out:
+            path = Path(self._args.out)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(result, indent=1, default=float))
+            print(f"\nreport: {path}")
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="hop-scenario", description=__doc__.splitlines()[0])
+    parser.add_argument("--targets", default="", help="target heights, value@seconds,... [m]")
+    parser.add_argument("--grounds", default="", help="ground heights, value@seconds,... [m]")
+    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many (sim) seconds; 0: never")
+    parser.add_argument("--sim-time", action="store_true", help="use /clock (lockstep simulator)")
+    parser.add_argument("--out", default="", help="JSON file for the report")
+    args, _ = parser.parse_known_args(argv)
+    parse_schedule(args.targets)
+    parse_schedule(args.grounds)
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args = parse_args(sys.argv[1:] if argv is None else argv)
+    except ValueError as err:
+        print(f"hop-scenario: {err}", file=sys.stderr)
+        return 2
+    return run(lambda: ScenarioNode(args), [])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

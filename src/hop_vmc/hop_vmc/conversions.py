@@ -1,0 +1,114 @@
+"""Conversions between ROS messages and the core's numbers. Message types only, no rclpy.
+
+Float64MultiArray conventions of hop:
+- /hop/current_cmd: data = motor currents [A] in the order of the `joints` parameter (the
+  forward-command convention of ros2_controllers). layout.dim[0] is labelled `current_a`; a
+  second dimension labelled `joint_state_stamp` carries the stamp of the joint state that the
+  command answers (size = sec, stride = nanosec), so that a lockstep simulator can match
+  commands to steps and anyone can measure the loop's latency. Readers that only look at data
+  (ForwardCommandController) are not affected.
+- labelled arrays (/hop/vmc_target, /hop/hop_report, /hop/sim/truth): one dimension per value,
+  labelled with the value's name, size 1, stride 1.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+CURRENT_LABEL = "current_a"
+STAMP_LABEL = "joint_state_stamp"
+
+
+class MessageError(ValueError):
+    """A message that cannot be used (wrong length, missing joint, NaN)."""
+
+
+def stamp_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def time_from_ns(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def joint_indices(msg_names: Sequence[str], joints: Sequence[str]) -> tuple[int, ...]:
+    try:
+        return tuple(list(msg_names).index(j) for j in joints)
+    except ValueError as err:
+        raise MessageError(f"joint state lacks one of the joints {list(joints)} (has {list(msg_names)})") from err
+
+
+def joints_from_msg(msg: JointState, index: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Joint positions [rad] and velocities [rad/s] at `index`; MessageError if any is missing or
+    not finite."""
+    if len(msg.velocity) != len(msg.position) or max(index) >= len(msg.position):
+        raise MessageError(f"joint state has {len(msg.position)} positions and {len(msg.velocity)} velocities")
+    q = np.array([msg.position[i] for i in index])
+    qd = np.array([msg.velocity[i] for i in index])
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        raise MessageError("joint state holds NaN or inf")
+    return q, qd
+
+
+def joint_state_to_msg(stamp: Time, names: Sequence[str], q: Sequence[float], qd: Sequence[float],
+                       effort: Sequence[float]) -> JointState:
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(names)
+    msg.position = [float(v) for v in q]
+    msg.velocity = [float(v) for v in qd]
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def current_cmd_to_msg(current_a: Sequence[float], stamp: Time | None) -> Float64MultiArray:
+    msg = Float64MultiArray()
+    dims = [MultiArrayDimension(label=CURRENT_LABEL, size=len(current_a), stride=len(current_a))]
+    if stamp is not None:
+        dims.append(MultiArrayDimension(label=STAMP_LABEL, size=int(stamp.sec), stride=int(stamp.nanosec)))
+    msg.layout.dim = dims
+    msg.data = [float(v) for v in current_a]
+    return msg
+
+
+def current_cmd_from_msg(msg: Float64MultiArray, count: int) -> tuple[np.ndarray, int | None]:
+    """Currents [A] and the stamp [ns] of the joint state they answer (None if not given)."""
+    if len(msg.data) != count:
+        raise MessageError(f"current command has {len(msg.data)} values for {count} joints")
+    current = np.asarray(msg.data, dtype=float)
+    if not np.all(np.isfinite(current)):
+        raise MessageError("current command holds NaN or inf")
+    stamp = None
+    for dim in msg.layout.dim:
+        if dim.label == STAMP_LABEL:
+            stamp = int(dim.size) * 1_000_000_000 + int(dim.stride)
+    return current, stamp
+
+
+def labelled_to_msg(labels: Sequence[str], values: Sequence[float]) -> Float64MultiArray:
+    if len(labels) != len(values):
+        raise ValueError(f"{len(labels)} labels for {len(values)} values")
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=label, size=1, stride=1) for label in labels]
+    msg.data = [float(v) for v in values]
+    return msg
+
+
+def labelled_from_msg(msg: Float64MultiArray, labels: Sequence[str]) -> dict[str, float]:
+    """Values by label; MessageError if the length is wrong, or if labels are given and differ."""
+    if len(msg.data) != len(labels):
+        raise MessageError(f"expected {len(labels)} values {list(labels)}, got {len(msg.data)}")
+    given = [d.label for d in msg.layout.dim]
+    if given and given != list(labels):
+        raise MessageError(f"expected labels {list(labels)}, got {given}")
+    return dict(zip(labels, (float(v) for v in msg.data)))
+
+
+def finite(values: Sequence[float]) -> bool:
+    return all(math.isfinite(v) for v in values)

@@ -1,0 +1,152 @@
+"""VMC node: joint states in, motor currents out (paper eq. 11, 12 through the actuator model).
+
+Subscribes /joint_states and /hop/vmc_target; publishes /hop/current_cmd and /hop/leg_state on
+every joint state, and /diagnostics at 1 Hz. Until a target arrives it holds the flight VMC of
+robot.yaml. A target that is malformed, not finite, outside the workspace or above the gain limits
+is rejected with a log and the previous one is kept. A joint state that is malformed gives zero
+current. On shutdown it publishes zero currents.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from hop_vmc.actuator import ActuatorParams
+from hop_vmc.config import RobotModel, config_path, load_parameters, vmc_limits_from_parameters
+from hop_vmc.conversions import (
+    MessageError, current_cmd_to_msg, joint_indices, joint_state_to_msg, joints_from_msg, labelled_from_msg)
+from hop_vmc.kinematics import LegGeometry
+from hop_vmc.ros_common import (
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, LATCHED_QOS, OK, WARN, declare_all,
+    live_update_callback, run, status)
+from hop_vmc.vmc import VMC_TARGET_FIELDS, VmcLimits, VmcTarget, validate_target, vmc_step
+
+NODE_NAME = "hop_vmc"
+LOG_THROTTLE_S = 1.0
+ZERO_BURST = 3  # zero-current messages sent on shutdown
+
+
+@dataclass(frozen=True)
+class VmcNodeParams:
+    joints: tuple[str, ...]
+    geometry: LegGeometry
+    actuator: ActuatorParams
+    limits: VmcLimits
+    initial: VmcTarget
+
+    @classmethod
+    def from_values(cls, values: dict[str, Any]) -> "VmcNodeParams":
+        model = RobotModel.from_parameters(values)
+        joints = tuple(str(j) for j in values["joints"])
+        if len(joints) != 2 or len(set(joints)) != 2:
+            raise ValueError(f"joints must name two different joints, got {list(joints)}")
+        initial = VmcTarget(values["flight_vmc.leg_length_m"], 0.0, values["flight_vmc.k_length_n_per_m"],
+                            values["flight_vmc.c_length_ns_per_m"], values["vmc.angle_stiffness_nm_per_rad"],
+                            values["vmc.angle_damping_nms_per_rad"])
+        limits = vmc_limits_from_parameters(values)
+        validate_target(initial, model.geometry, limits)
+        return cls(joints, model.geometry, model.actuator, limits, initial)
+
+
+def vmc_defaults() -> dict[str, Any]:
+    keep = ("joints", "control_period_s", "leg.", "mass.", "gravity_m_s2", "rail.", "actuator.", "vmc.",
+            "vmc_limits.", "flight_vmc.")
+    flat = load_parameters(config_path("robot.yaml"), NODE_NAME)
+    return {k: v for k, v in flat.items() if k.startswith(keep)}
+
+
+class VmcNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        self._params: VmcNodeParams | None = None
+        self._gains = np.zeros(6)
+        self._index: tuple[int, ...] | None = None
+        self._index_names: tuple[str, ...] = ()
+        self._counts = {"joint_states": 0, "saturated": 0, "bad_joint_states": 0, "rejected_targets": 0}
+        self._last_counts = 0
+        super().__init__(NODE_NAME, **kwargs)
+        self._values = declare_all(self, vmc_defaults())
+        self._params = VmcNodeParams.from_values(self._values)
+        self._gains = np.array(self._params.initial.as_tuple())
+        live_update_callback(self, self._values, self._rebuild)
+        self._cmd_pub = self.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
+        self._leg_pub = self.create_publisher(JointState, "/hop/leg_state", CONTROL_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        # created first: when a target and a joint state are both waiting, the target is taken first
+        self.create_subscription(Float64MultiArray, "/hop/vmc_target", self._on_target, LATCHED_QOS)
+        self.create_subscription(JointState, "/joint_states", self._on_joint_state, CONTROL_QOS)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        self.get_logger().info(f"VMC for joints {list(self._params.joints)}, current limit "
+                               f"{self._params.actuator.current_limit_a:.1f} A")
+
+    def _rebuild(self, values: dict[str, Any]) -> None:
+        self._params = VmcNodeParams.from_values(values)
+
+    def _on_target(self, msg: Float64MultiArray) -> None:
+        assert self._params is not None
+        try:
+            values = labelled_from_msg(msg, VMC_TARGET_FIELDS)
+            target = VmcTarget(**values)
+            validate_target(target, self._params.geometry, self._params.limits)
+        except (MessageError, ValueError) as err:
+            self._counts["rejected_targets"] += 1
+            self.get_logger().warning(f"VMC target rejected, keeping the previous one: {err}")
+            return
+        self._gains = np.array(target.as_tuple())
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        params = self._params
+        assert params is not None
+        self._counts["joint_states"] += 1
+        try:
+            names = tuple(msg.name)
+            if names != self._index_names:
+                self._index, self._index_names = joint_indices(names, params.joints), names
+            q, qd = joints_from_msg(msg, self._index)
+        except MessageError as err:
+            self._counts["bad_joint_states"] += 1
+            self._cmd_pub.publish(current_cmd_to_msg([0.0, 0.0], msg.header.stamp))
+            self.get_logger().warning(f"bad joint state, commanding zero current: {err}",
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        out = vmc_step(params.geometry, params.actuator, q, qd, self._gains)
+        current = out.current_a
+        if out.saturated.any():
+            self._counts["saturated"] += 1
+        self._cmd_pub.publish(current_cmd_to_msg(current, msg.header.stamp))
+        self._leg_pub.publish(joint_state_to_msg(
+            msg.header.stamp, ("leg_length", "leg_angle"), (out.leg.length_m, out.leg.angle_rad),
+            (out.leg.length_rate_m_s, out.leg.angle_rate_rad_s), (out.force_length_n, out.torque_angle_nm)))
+
+    def _publish_diagnostics(self) -> None:
+        c = self._counts
+        rate = (c["joint_states"] - self._last_counts) / DIAGNOSTICS_PERIOD_S
+        self._last_counts = c["joint_states"]
+        level, message = OK, "ok"
+        if c["bad_joint_states"] or c["rejected_targets"]:
+            level, message = WARN, "bad input rejected"
+        if rate == 0.0:
+            level, message = ERROR if c["joint_states"] else WARN, "no joint states"
+        values = {"joint_state_rate_hz": f"{rate:.1f}", **c, "target": list(np.round(self._gains, 4))}
+        self._diag_pub.publish(status(self, level, message, values))
+
+    def on_shutdown(self) -> None:
+        """Leave the motors without torque: zero currents, a few times (the link is reliable)."""
+        for _ in range(ZERO_BURST):
+            self._cmd_pub.publish(current_cmd_to_msg([0.0, 0.0], None))
+        self.get_logger().info("shutdown: zero currents published")
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(VmcNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,96 @@
+"""Every parameter of the hop nodes: name, description, range, and whether it may change live.
+
+Pure data (no ROS): the nodes turn each row into a ParameterDescriptor, the README's parameter
+table is this table, and the tests check that every key in config/*.yaml has a row here.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+
+class ParamSpec(NamedTuple):
+    description: str
+    low: float | None = None      # floating-point range of a number; None for strings, lists, bools
+    high: float | None = None
+    live: bool = False            # may change while the node runs (validated by the node)
+
+
+INF = 1.0e9
+
+SPECS: dict[str, ParamSpec] = {
+    # the robot (robot.yaml for the controller, sim.yaml for the plant)
+    "joints": ParamSpec("joint names, in the order of /hop/current_cmd and of joint1, joint2 of the model"),
+    "control_period_s": ParamSpec("control period [s] (paper: 2 ms)", 0.0005, 0.02),
+    "leg.l1_m": ParamSpec("thigh length L1 [m]", 0.05, 2.0),
+    "leg.l2_m": ParamSpec("shank length L2 [m]", 0.05, 2.0),
+    "leg.l3_m": ParamSpec("coupler length L3 [m], = L1 for a parallelogram", 0.05, 2.0),
+    "leg.l4_m": ParamSpec("crank length L4 [m]", 0.01, 2.0),
+    "leg.min_length_m": ParamSpec("shortest usable leg length [m]", 0.01, 4.0),
+    "leg.max_length_m": ParamSpec("longest usable leg length [m], below L1 + L2", 0.01, 4.0),
+    "leg.max_angle_rad": ParamSpec("largest |leg angle| from the vertical accepted in a target [rad]", 0.0, 1.5),
+    "mass.trunk_kg": ParamSpec("trunk mass lumped at the hip [kg]", 0.1, 100.0),
+    "mass.foot_kg": ParamSpec("foot mass at the toe [kg]", 0.0, 10.0),
+    "gravity_m_s2": ParamSpec("gravity [m/s^2]", 0.1, 30.0),
+    "rail.friction_n": ParamSpec("Coulomb friction of the guide rail [N]", 0.0, 200.0),
+    "rail.friction_velocity_eps_m_s": ParamSpec("velocity scale of the smoothed sign of the rail friction [m/s]", 1e-5, 1.0),
+    "actuator.gear_ratio": ParamSpec("reduction ratio N", 1.0, 500.0),
+    "actuator.torque_constant_nm_per_a": ParamSpec("motor torque constant C [N m/A], motor side", 1e-4, 10.0),
+    "actuator.max_current_a": ParamSpec("current limit [A]", 0.0, 200.0),
+    "actuator.rated_current_a": ParamSpec("continuous current [A]", 0.0, 200.0),
+    "actuator.max_torque_nm": ParamSpec("output torque limit [N m]", 0.0, 2000.0),
+    "actuator.rotor_inertia_kgm2": ParamSpec("rotor inertia [kg m^2], motor side", 0.0, 1.0),
+    "actuator.viscous_friction_nms_per_rad": ParamSpec("viscous friction B [N m s/rad], output side", 0.0, 100.0),
+    "actuator.static_friction_nm": ParamSpec("static friction S [N m], output side", 0.0, 100.0),
+    "actuator.friction_velocity_eps_rad_s": ParamSpec("velocity scale of the smoothed sign of S [rad/s]", 1e-5, 10.0),
+    "actuator.static_friction_compensation": ParamSpec("fraction of S added to the commanded current", 0.0, 1.0),
+    "actuator.viscous_friction_compensation": ParamSpec("fraction of B q_dot added to the commanded current", 0.0, 1.0),
+    "vmc.angle_stiffness_nm_per_rad": ParamSpec("torsional stiffness keeping the leg vertical [N m/rad]", 0.0, 500.0, True),
+    "vmc.angle_damping_nms_per_rad": ParamSpec("torsional damping [N m s/rad]", 0.0, 50.0, True),
+    "vmc_limits.max_k_length_n_per_m": ParamSpec("largest radial stiffness a VMC target may ask for [N/m]", 0.0, 1e5),
+    "vmc_limits.max_c_length_ns_per_m": ParamSpec("largest radial damping a VMC target may ask for [N s/m]", 0.0, 1e4),
+    "vmc_limits.max_k_angle_nm_per_rad": ParamSpec("largest torsional stiffness in a VMC target [N m/rad]", 0.0, 1e4),
+    "vmc_limits.max_c_angle_nms_per_rad": ParamSpec("largest torsional damping in a VMC target [N m s/rad]", 0.0, 1e3),
+    "flight_vmc.leg_length_m": ParamSpec("flight VMC rest length [m] (paper: 0.5)", 0.05, 4.0),
+    "flight_vmc.k_length_n_per_m": ParamSpec("flight VMC stiffness [N/m] (paper: 1000)", 0.0, 1e5, True),
+    "flight_vmc.c_length_ns_per_m": ParamSpec("flight VMC damping [N s/m] (paper: 30)", 0.0, 1e4, True),
+    "takeoff_vmc.leg_length_m": ParamSpec("takeoff VMC rest length [m] (paper: 0.6)", 0.05, 4.0),
+    "takeoff_vmc.c_length_ns_per_m": ParamSpec("takeoff VMC damping [N s/m] (paper: 0)", 0.0, 1e4),
+    "takeoff_vmc.min_k_n_per_m": ParamSpec("lowest takeoff stiffness the planner commands [N/m]", 1.0, 1e5),
+    "takeoff_vmc.max_k_n_per_m": ParamSpec("highest takeoff stiffness the planner commands [N/m]", 1.0, 1e5),
+    "state_machine.touchdown_compression_m": ParamSpec("touchdown when the leg is this much shorter than the flight length [m]", 0.0, 0.2),
+    "state_machine.bottom_speed_m_s": ParamSpec("bottom when |trunk rate| is below this ... [m/s] (paper: 0.01)", 0.0, 1.0),
+    "state_machine.bottom_dwell_s": ParamSpec("... for this long [s]", 0.0, 1.0),
+    "state_machine.liftoff_length_m": ParamSpec("liftoff when the leg has extended to this length [m]", 0.05, 4.0),
+    "state_machine.min_flight_s": ParamSpec("no touchdown is detected sooner than this after liftoff [s]", 0.0, 1.0),
+    "state_machine.touchdown_timeout_s": ParamSpec("stance without a bottom this long: take off anyway [s]", 0.0, 10.0),
+    "state_machine.takeoff_timeout_s": ParamSpec("thrust without liftoff this long: back to the flight VMC [s]", 0.0, 10.0),
+    "summit.g_prime_m_s2": ParamSpec("g' of eq. 13 for the 'eq13' estimator [m/s^2] (paper: 11)", 0.1, 30.0),
+    "planner.initial_target_m": ParamSpec("summit height to hop to before any target arrives [m]", 0.0, 5.0),
+    "planner.min_target_m": ParamSpec("lowest accepted target [m] (further narrowed to what the map reaches)", 0.0, 5.0),
+    "planner.max_target_m": ParamSpec("highest accepted target [m] (further narrowed to what the map reaches)", 0.0, 5.0),
+    "planner.estimator": ParamSpec("summit estimator: 'asymmetric' (rail friction up and down) or 'eq13'"),
+    "planner.correction_gain": ParamSpec("gain of the per-hop relative correction of the map (0: open loop)", 0.0, 1.0, True),
+    "planner.max_correction_ratio": ParamSpec("largest |relative correction| of the map", 0.0, 2.0, True),
+    "planner.outlier_m": ParamSpec("a hop this far from its target is not learned from [m]", 0.0, 5.0, True),
+    "planner.height_map_file": ParamSpec("height map file; empty: height_map.yaml in config/"),
+    "planner.publish_tick": ParamSpec("publish /hop/planner/tick after each sample (for a lockstep simulator)"),
+    # the simulator (sim.yaml)
+    "ground.height_m": ParamSpec("initial ground height [m] (changed live on /hop/sim/ground_height)", -10.0, 10.0),
+    "ground.stiffness_n_per_m": ParamSpec("ground stiffness [N/m]", 1.0, 1e8),
+    "ground.damping_ns_per_m": ParamSpec("ground damping [N s/m]", 0.0, 1e6),
+    "ground.tangential_stiffness_n_per_m": ParamSpec("tangential stiffness of the foot's contact [N/m]", 0.0, 1e8),
+    "ground.tangential_damping_ns_per_m": ParamSpec("tangential damping of the foot's contact [N s/m]", 0.0, 1e6),
+    "ground.friction_coefficient": ParamSpec("Coulomb friction coefficient of the foot on the ground", 0.0, 10.0),
+    "sim.dt_s": ParamSpec("internal integration step [s]", 1e-6, 1e-3),
+    "sim.initial_hip_height_m": ParamSpec("hip height above the ground at start [m] (dropped from there)", 0.1, 5.0),
+    "sim.initial_leg_length_m": ParamSpec("leg length at start [m]", 0.05, 4.0),
+    "sim.encoder_counts_per_rev": ParamSpec("encoder resolution at the joint [counts/rev]; 0 = none", 0.0, 1e9),
+    "sim.encoder_noise_rad": ParamSpec("standard deviation of the joint angle noise [rad]", 0.0, 1.0),
+    "sim.velocity_noise_rad_s": ParamSpec("standard deviation of the joint velocity noise [rad/s]", 0.0, 10.0),
+    "sim.clock_mode": ParamSpec("'realtime' (wall clock, 500 Hz) or 'lockstep' (publishes /clock, waits for each command)"),
+    "sim.lockstep_timeout_s": ParamSpec("lockstep: wall time to wait for a command before stepping without it [s]", 0.001, 10.0),
+    "sim.lockstep_wait_for_planner": ParamSpec("lockstep: also wait for the planner's tick of each step"),
+    "sim.seed": ParamSpec("seed of the sensor noise", 0.0, 2.0 ** 31),
+    "sim.fall_height_m": ParamSpec("hip below this height above the ground counts as a fall [m]", 0.0, 2.0),
+}

@@ -1,0 +1,159 @@
+"""ROS 2 plumbing shared by the hop nodes: QoS, parameters with descriptors, diagnostics, main().
+
+This is shell, not core: it imports rclpy. The core modules never import it.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from typing import Any, Callable, Mapping
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from hop_vmc.parameters import SPECS
+
+#: /joint_states and /hop/current_cmd: reliable, newest only. Measured here between two processes
+#: at 500 Hz, best effort lost 3-12 % of the messages and reliable ~0 %; with depth 1 a late
+#: retransmission never queues behind a newer sample (README, "QoS").
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+#: Targets, reports, summit heights: reliable, a few deep.
+SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+#: /hop/vmc_target and /hop/phase: reliable and transient local, so a late joiner gets the value.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DIAGNOSTICS_QOS = SETPOINT_QOS
+
+DIAGNOSTICS_PERIOD_S = 1.0
+#: The executor's longest wait: with sim time and no /clock no timer fires, and a wait without
+#: timeout would never return to Python, where the SIGINT/SIGTERM handler runs.
+SPIN_WAKE_S = 0.1
+
+
+def descriptor(name: str) -> ParameterDescriptor:
+    spec = SPECS.get(name)
+    if spec is None:
+        raise KeyError(f"parameter {name!r} has no row in hop_vmc.parameters.SPECS")
+    desc = ParameterDescriptor(name=name, description=spec.description, read_only=not spec.live)
+    if spec.low is not None and spec.high is not None:
+        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+        # `-p x:=0` or `524288` in a file arrive as integers: accept them, the frozen dataclasses
+        # that every value goes through convert with float() and validate the range themselves
+        desc.dynamic_typing = True
+    return desc
+
+
+def _typed(value: Any) -> Any:
+    """YAML ints for float parameters become floats, so that a file may say `1` for `1.0`."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        return value
+    return float(value)
+
+
+def declare_all(node: Node, defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """Declare every parameter in `defaults` (flat names) with its descriptor; return the values
+    in effect (defaults overridden by --params-file / -p / parameter_overrides)."""
+    declared = node.declare_parameters("", [(name, _typed(value), descriptor(name)) for name, value in defaults.items()])
+    return {p.name: p.value for p in declared}
+
+
+def live_update_callback(node: Node, values: dict[str, Any], rebuild: Callable[[dict[str, Any]], None]):
+    """An on-set-parameters callback: apply the change to a copy, rebuild the node's frozen
+    parameter objects from it (which validates), and refuse with the reason if that raises."""
+
+    def callback(params: list[Parameter]) -> SetParametersResult:
+        candidate = dict(values)
+        for p in params:
+            candidate[p.name] = _typed(p.value)
+        try:
+            rebuild(candidate)
+        except (ValueError, KeyError, TypeError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        values.update(candidate)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(callback)
+    return callback
+
+
+def status(node: Node, level: int, message: str, values: Mapping[str, Any]) -> DiagnosticArray:
+    msg = DiagnosticArray()
+    msg.header.stamp = node.get_clock().now().to_msg()
+    msg.status = [DiagnosticStatus(level=bytes([level]), name=node.get_fully_qualified_name(), message=message,
+                                   hardware_id="hop",
+                                   values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
+    return msg
+
+
+OK, WARN, ERROR = 0, 1, 2
+
+
+EXECUTOR_ENV = "HOP_EXECUTOR"
+
+
+def make_executor() -> Any:
+    """rclpy.experimental.EventsExecutor (measured here: the same rates at about a quarter of the
+    CPU of the default executor, and lower latency), or SingleThreadedExecutor with
+    HOP_EXECUTOR=single or where Jazzy's rclpy has no EventsExecutor."""
+    if os.environ.get(EXECUTOR_ENV, "events") == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            return SingleThreadedExecutor()
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+_STOP = threading.Event()
+
+
+def _request_stop(signum: int, frame: Any) -> None:
+    _STOP.set()
+
+
+def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """main() of every hop node, as in the Jazzy demos: spin, Ctrl-C, clean shutdown.
+
+    rclpy's own SIGINT handler shuts the context down before our `finally` runs, and then the VMC
+    could no longer publish its zero currents; so the node takes SIGINT and SIGTERM itself: the
+    handler only sets a flag, which the spin loop checks between callbacks (a signal never cuts a
+    control step in half), and `on_shutdown` runs with the context still up. A node ends itself
+    by setting its `finished` attribute.
+    """
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _request_stop)
+    signal.signal(signal.SIGTERM, _request_stop)
+    node = None
+    try:
+        node = node_factory()
+        executor = make_executor()
+        executor.add_node(node)
+        while not _STOP.is_set() and not getattr(node, "finished", False):
+            executor.spin_once(timeout_sec=SPIN_WAKE_S)  # wakes up so that the flag is seen with no timer due
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, KeyError) as err:  # ConfigError, WorkspaceError, a bad parameter value
+        if node is None:
+            print(f"[FATAL] cannot start: {err}", file=sys.stderr, flush=True)
+            return 2
+        raise
+    finally:
+        if node is not None:
+            shutdown = getattr(node, "on_shutdown", None)
+            if shutdown is not None:
+                shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
