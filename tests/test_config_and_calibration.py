@@ -115,3 +115,16 @@ def test_workspace_builds_with_colcon(tmp_path, venv_bin):
              "PYTHONPATH": os.pathsep.join(str(p) for p in site), "PYTHONNOUSERSITE": "1"})
     assert probe.returncode == 0, probe.stderr
     assert Path(probe.stdout.strip()) == install / "hop_vmc/share/hop_vmc/config"
+
+
+@pytest.mark.parametrize("name,node", [("robot.yaml", None), ("sim.yaml", None)])
+def test_every_parameter_in_config_has_a_descriptor(name, node):
+    from hop_vmc.parameters import SPECS
+
+    flat = load_parameters(CONFIG / name, node)
+    missing = sorted(set(flat) - set(SPECS))
+    assert not missing, f"{name}: no description/range in hop_vmc/parameters.py for {missing}"
+    for key, value in flat.items():
+        spec = SPECS[key]
+        if spec.low is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
+            assert spec.low <= value <= spec.high, (key, value)

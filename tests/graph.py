@@ -1,0 +1,115 @@
+"""Running the launcher from tests, so that every process a test starts is stopped, by PID, also
+when the test fails (the launcher forwards SIGINT to its nodes; any it reported and left behind
+are killed here)."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+REPO = Path(__file__).resolve().parents[1]
+PID_LINE = re.compile(r"launcher: started (\S+) \(pid (\d+)\)")
+
+
+class Graph:
+    def __init__(self, popen: subprocess.Popen, log: Path) -> None:
+        self.popen = popen
+        self.log = log
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace") if self.log.exists() else ""
+
+    def child_pids(self) -> dict[str, int]:
+        return {m.group(1): int(m.group(2)) for m in PID_LINE.finditer(self.output())}
+
+    def wait(self, timeout_s: float) -> int:
+        return self.popen.wait(timeout=timeout_s)
+
+    def wait_for(self, text: str, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if text in self.output():
+                return True
+            if self.popen.poll() is not None:
+                return text in self.output()
+            time.sleep(0.1)
+        return False
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie of ours counts as gone
+        done, _ = os.waitpid(pid, os.WNOHANG)
+        return done == 0
+    except ChildProcessError:
+        return True
+
+
+@contextmanager
+def launched(script: str, args: list[str], log: Path, env: dict[str, str] | None = None) -> Iterator[Graph]:
+    """Run launch/<script> with args; stop it and everything it started afterwards."""
+    handle = log.open("w")
+    popen = subprocess.Popen([sys.executable, str(REPO / "launch" / script), *args], stdout=handle,
+                             stderr=subprocess.STDOUT, env=env or dict(os.environ), start_new_session=True)
+    graph = Graph(popen, log)
+    try:
+        yield graph
+    finally:
+        if popen.poll() is None:
+            popen.send_signal(signal.SIGINT)
+            try:
+                popen.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                popen.kill()
+                popen.wait()
+        for pid in graph.child_pids().values():
+            if alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        handle.close()
+
+
+class Probe:
+    """An rclpy node of the test's own (own context) on the graph's domain."""
+
+    def __init__(self, name: str = "probe") -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from std_msgs.msg import String
+
+        from hop_vmc.ros_common import LATCHED_QOS
+
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.phases: list[str] = []
+        self.node.create_subscription(String, "/hop/phase", lambda m: self.phases.append(m.data), LATCHED_QOS)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def wait_for_liftoffs(self, count: int, timeout_s: float, graph: Graph) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while self.phases.count("liftoff") < count and time.monotonic() < deadline and graph.popen.poll() is None:
+            self.executor.spin_once(timeout_sec=0.05)
+        return self.phases.count("liftoff") >= count
+
+    def close(self) -> None:
+        import rclpy
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)

@@ -1,0 +1,177 @@
+"""End to end: launch/sim.py against the simulator, in lockstep, with the mismatched plant of
+config/sim.yaml (10 % more mass, 30 % more friction than the controller assumes)."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+
+import pytest
+import yaml
+
+from graph import REPO, Probe, alive, launched
+
+LIMIT_A = 40.0
+TOL_M = 0.02
+EST_TOL_M = 0.01
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """The paper's experiments: 0.5 m on a 0.48 m stool, stool removed, targets 0.3-0.7 m."""
+    out = tmp_path_factory.mktemp("demo")
+    report = out / "report.json"
+    args = ["--lockstep", "--duration", "33", "--targets", "0.5@0,0.3@9,0.7@15,0.4@21,0.6@27",
+            "--grounds", "0.48@0,0@4", "--report", str(report)]
+    with launched("sim.py", args, out / "log.txt") as graph:
+        code = graph.wait(timeout_s=400)
+        log = graph.output()
+    assert code == 0, log[-4000:]
+    return json.loads(report.read_text()), log
+
+
+def test_every_target_is_held_within_2_cm_from_the_third_hop(demo):
+    result, _ = demo
+    checked = 0
+    for seg in result["segments"]:
+        if seg["hops"] < 3:
+            continue
+        assert seg["max_error_from_hop3_m"] <= TOL_M, seg
+        assert seg["max_true_error_from_hop3_m"] <= TOL_M, seg
+        checked += 1
+    labels = [s["label"] for s in result["segments"] if s["hops"] >= 3]
+    assert checked >= 5 and any("0.30" in l for l in labels) and any("0.70" in l for l in labels), labels
+
+
+def test_the_stool_is_removed_without_a_fall_or_a_limit_fault(demo):
+    result, _ = demo
+    seg = next(s for s in result["segments"] if s["label"] == "ground 0.00 m")
+    assert seg["hops"] >= 3 and seg["settled_at_hop"] is not None and seg["settled_at_hop"] <= 3, seg
+    diag = result["sim_diagnostics"]
+    assert diag["falls"] == "0" and diag["commands_over_limit"] == "0"
+
+
+def test_summit_estimate_within_1_cm_of_the_true_apex(demo):
+    result, _ = demo
+    hops = [h for h in result["hops"] if math.isfinite(h["true_m"])]
+    assert len(hops) >= 30
+    # every hop except the ones whose flight the ground change cut short (meaningless, as in the paper)
+    near_change = [h for h in hops if 3.5 < h["t_landing_s"] < 6.0]
+    steady = [h for h in hops if h not in near_change]
+    worst = max(abs(h["measured_m"] - h["true_m"]) for h in steady)
+    assert worst <= EST_TOL_M, worst
+
+
+def test_no_current_above_the_limit_and_no_nan(demo):
+    result, _ = demo
+    assert result["current_commands"] > 10_000
+    assert result["nan_current_cmds"] == 0
+    assert 0.0 < result["max_current_cmd_a"] <= LIMIT_A + 1e-9
+
+
+def test_every_phase_is_visited(demo):
+    result, _ = demo
+    assert set(result["phases_seen"]) == {"flight", "touchdown", "bottom", "takeoff", "liftoff"}
+
+
+def test_bad_input_is_rejected_and_the_robot_keeps_hopping(tmp_path):
+    from std_msgs.msg import Float64, Float64MultiArray
+
+    from hop_vmc.conversions import labelled_to_msg
+    from hop_vmc.ros_common import CONTROL_QOS, LATCHED_QOS, SETPOINT_QOS
+    from hop_vmc.vmc import VMC_TARGET_FIELDS
+
+    report = tmp_path / "report.json"
+    args = ["--lockstep", "--duration", "30", "--targets", "0.45@0", "--report", str(report)]
+    with launched("sim.py", args, tmp_path / "log.txt") as graph:
+        probe = Probe("bad_input")
+        node = probe.node
+        try:
+            target = node.create_publisher(Float64, "/hop/target_height", SETPOINT_QOS)
+            vmc = node.create_publisher(Float64MultiArray, "/hop/vmc_target", LATCHED_QOS)
+            cmd = node.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
+            assert probe.wait_for_liftoffs(3, 60, graph), "the robot must be hopping before the bad input"
+            for bad in (math.nan, -0.2, 5.0):
+                target.publish(Float64(data=bad))
+            bad_vmc = labelled_to_msg(VMC_TARGET_FIELDS, [0.5, 0.0, 1000.0, 30.0, 100.0, 4.0])
+            bad_vmc.data = [0.5, 0.0, 1000.0]
+            vmc.publish(bad_vmc)
+            probe.spin_for(0.5)  # depth 1: let the first bad target be taken before the next
+            vmc.publish(labelled_to_msg(VMC_TARGET_FIELDS, [math.nan, 0.0, 1000.0, 30.0, 100.0, 4.0]))
+            # the VMC publishes on this topic at every step and the reader keeps only the newest
+            # (depth 1): inject for a while so that the simulator gets to see some bad ones
+            for _ in range(25):
+                cmd.publish(Float64MultiArray(data=[1.0, 2.0, 3.0]))
+                probe.spin_for(0.02)
+                cmd.publish(Float64MultiArray(data=[math.nan, 0.0]))
+                probe.spin_for(0.02)
+            probe.spin_for(1.0)
+        finally:
+            probe.close()
+        code = graph.wait(timeout_s=300)
+        log = graph.output()
+    assert code == 0, log[-3000:]
+    assert "target height must be finite" in log
+    assert "target height -0.200 m outside the reachable range" in log
+    assert "target height 5.000 m outside the reachable range" in log
+    assert "VMC target rejected" in log and "expected 6 values" in log and "must be finite" in log
+    assert "current command rejected" in log
+    result = json.loads(report.read_text())
+    last = result["hops"][-4:]
+    assert len(result["hops"]) >= 10
+    assert all(h["target_m"] == 0.45 and abs(h["measured_m"] - 0.45) <= TOL_M for h in last), last
+    assert result["sim_diagnostics"]["falls"] == "0"
+
+
+def test_realtime_mode_hops_and_ctrl_c_stops_everything(tmp_path):
+    with launched("sim.py", ["--realtime", "--targets", "0.4@0"], tmp_path / "log.txt") as graph:
+        probe = Probe("realtime")
+        try:
+            assert probe.wait_for_liftoffs(3, 60, graph)
+        finally:
+            probe.close()
+        import subprocess
+        import sys
+        from pathlib import Path
+        hop_target = Path(sys.executable).parent / "hop-target"
+        sent = subprocess.run([str(hop_target), "0.35"], capture_output=True, text=True, timeout=60)
+        assert sent.returncode == 0 and "sent 0.350 m" in sent.stdout, sent.stderr
+        assert graph.wait_for("target summit height 0.350 m", 20)
+        time.sleep(4.0)
+        pids = graph.child_pids()
+        assert len(pids) == 4
+        graph.popen.send_signal(signal.SIGINT)
+        code = graph.wait(timeout_s=60)
+        log = graph.output()
+    assert code == 0, log[-3000:]
+    assert "shutdown: zero currents published" in log
+    assert not any(alive(pid) for pid in pids.values())
+    rows = [l for l in log.splitlines() if l.strip()[:1].isdigit() and ("0.400" in l or "0.350" in l)]
+    assert len(rows) >= 3, log[-3000:]
+
+
+def test_a_node_that_dies_stops_the_launcher_with_an_error(tmp_path):
+    bad = tmp_path / "sim.yaml"
+    doc = yaml.safe_load((REPO / "config/sim.yaml").read_text())
+    doc["/**"]["ros__parameters"]["sim"]["clock_mode"] = "sometimes"
+    bad.write_text(yaml.safe_dump(doc))
+    with launched("sim.py", ["--sim-params", str(bad)], tmp_path / "log.txt") as graph:  # no way out but the death
+        code = graph.wait(timeout_s=120)
+        pids = graph.child_pids()
+        log = graph.output()
+    assert code != 0
+    # a clear message, not the ValueError's traceback (the other nodes, stopped while still
+    # importing, may print a KeyboardInterrupt traceback of their own)
+    assert "[FATAL] cannot start: sim.clock_mode must be one of" in log and "ValueError" not in log
+    assert "sim exited with 2; stopping the others" in log
+    assert not any(alive(pid) for pid in pids.values())
+
+
+def test_bad_schedules_are_refused(tmp_path):
+    import subprocess
+    import sys
+    proc = subprocess.run([sys.executable, str(REPO / "launch/sim.py"), "--targets", "0.5@x"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "not value@seconds" in proc.stderr

@@ -1,0 +1,160 @@
+"""In-process node tests: one node at a time in this process, driven through its topics."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, Header, String
+
+from hop_vmc.config import load_robot_model
+from hop_vmc.conversions import (
+    STAMP_LABEL, current_cmd_from_msg, current_cmd_to_msg, joint_state_to_msg, labelled_to_msg, time_from_ns)
+from hop_vmc.kinematics import inverse_kinematics
+from hop_vmc.ros_common import CONTROL_QOS, LATCHED_QOS, SETPOINT_QOS
+from hop_vmc.vmc import VMC_TARGET_FIELDS, vmc_step
+
+from conftest import CONFIG
+
+
+@pytest.fixture
+def ros():
+    ctx = Context()
+    rclpy.init(context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    nodes = []
+
+    def add(node):
+        nodes.append(node)
+        executor.add_node(node)
+        return node
+
+    def spin_until(cond, timeout_s=10.0):
+        deadline = time.monotonic() + timeout_s
+        while not cond() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        return cond()
+
+    yield ctx, add, spin_until
+    executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def _client(ctx, name="tester"):
+    return rclpy.create_node(name, context=ctx)
+
+
+def test_vmc_node_answers_each_joint_state_with_stamped_currents(ros):
+    from hop_vmc.node import VmcNode
+
+    ctx, add, spin_until = ros
+    vmc = add(VmcNode(context=ctx))
+    client = add(_client(ctx))
+    got: list[Float64MultiArray] = []
+    client.create_subscription(Float64MultiArray, "/hop/current_cmd", got.append, CONTROL_QOS)
+    js = client.create_publisher(JointState, "/joint_states", CONTROL_QOS)
+    model = load_robot_model(CONFIG / "robot.yaml")
+    q = inverse_kinematics(model.geometry, 0.45, 0.05)
+    qd = np.array([0.3, -0.2])
+    stamp = time_from_ns(1_234_000_000)
+    assert spin_until(lambda: js.get_subscription_count() > 0 and vmc.count_publishers("/joint_states") > 0)
+    assert spin_until(lambda: (js.publish(joint_state_to_msg(stamp, ["joint2", "joint1"], q[::-1], qd[::-1], [0, 0]))
+                               or bool(got)))
+    current, answered = current_cmd_from_msg(got[-1], 2)
+    assert answered == 1_234_000_000
+    assert got[-1].layout.dim[1].label == STAMP_LABEL
+    flight = np.array([0.5, 0.0, 1000.0, 30.0, 100.0, 4.0])  # robot.yaml's flight VMC until a target comes
+    np.testing.assert_allclose(current, vmc_step(model.geometry, model.actuator, q, qd, flight).current_a)
+
+
+def test_vmc_node_rejects_bad_targets_and_input_and_zeroes_on_shutdown(ros):
+    from hop_vmc.node import VmcNode
+
+    ctx, add, spin_until = ros
+    vmc = add(VmcNode(context=ctx))
+    client = add(_client(ctx))
+    got: list[Float64MultiArray] = []
+    client.create_subscription(Float64MultiArray, "/hop/current_cmd", got.append, CONTROL_QOS)
+    target = client.create_publisher(Float64MultiArray, "/hop/vmc_target", LATCHED_QOS)
+    js = client.create_publisher(JointState, "/joint_states", CONTROL_QOS)
+    assert spin_until(lambda: target.get_subscription_count() > 0 and js.get_subscription_count() > 0)
+    before = vmc._gains.copy()
+    for values in ([0.69, 0.0, 1000, 30, 100, 4], [0.5, 0.0, 1e7, 30, 100, 4], [0.5, 0.0]):
+        msg = labelled_to_msg(VMC_TARGET_FIELDS[:len(values)], values)
+        target.publish(msg)
+        count = vmc._counts["rejected_targets"]
+        assert spin_until(lambda: vmc._counts["rejected_targets"] > count)
+    np.testing.assert_array_equal(vmc._gains, before)
+    good = [0.55, 0.0, 1500.0, 0.0, 100.0, 4.0]
+    target.publish(labelled_to_msg(VMC_TARGET_FIELDS, good))
+    assert spin_until(lambda: list(vmc._gains) == good)
+    # a joint state with NaN gives zero current
+    js.publish(joint_state_to_msg(time_from_ns(5), ["joint1", "joint2"], [math.nan, 0.0], [0.0, 0.0], [0, 0]))
+    assert spin_until(lambda: vmc._counts["bad_joint_states"] == 1 and bool(got))
+    assert list(got[-1].data) == [0.0, 0.0]
+    # a live change out of range is refused
+    result = vmc.set_parameters([Parameter("vmc.angle_stiffness_nm_per_rad", value=-5.0)])[0]
+    assert not result.successful
+    got.clear()
+    vmc.on_shutdown()
+    assert spin_until(lambda: bool(got)) and all(list(m.data) == [0.0, 0.0] for m in got)
+
+
+def test_planner_node_validates_targets_and_sets_the_flight_vmc(ros):
+    from hop_height.node import PlannerNode
+
+    ctx, add, spin_until = ros
+    planner = add(PlannerNode(context=ctx, parameter_overrides=[Parameter("planner.initial_target_m", value=0.5)]))
+    client = add(_client(ctx))
+    targets: list[Float64MultiArray] = []
+    phases: list[str] = []
+    client.create_subscription(Float64MultiArray, "/hop/vmc_target", targets.append, LATCHED_QOS)
+    client.create_subscription(String, "/hop/phase", lambda m: phases.append(m.data), LATCHED_QOS)
+    pub = client.create_publisher(Float64, "/hop/target_height", SETPOINT_QOS)
+    js = client.create_publisher(JointState, "/joint_states", CONTROL_QOS)
+    assert spin_until(lambda: pub.get_subscription_count() > 0 and js.get_subscription_count() > 0)
+    for bad in (math.nan, -1.0, 5.0):
+        pub.publish(Float64(data=bad))
+    assert spin_until(lambda: planner._counts["rejected_targets"] == 3)
+    assert planner._state.target_m == 0.5
+    pub.publish(Float64(data=0.42))
+    assert spin_until(lambda: planner._state.target_m == 0.42)
+    model = load_robot_model(CONFIG / "robot.yaml")
+    q = inverse_kinematics(model.geometry, 0.5, 0.0)
+    js.publish(joint_state_to_msg(time_from_ns(0), ["joint1", "joint2"], q, [0.0, 0.0], [0, 0]))
+    assert spin_until(lambda: bool(targets))
+    assert list(targets[-1].data) == [0.5, 0.0, 1000.0, 30.0, 100.0, 4.0]
+    assert [d.label for d in targets[-1].layout.dim] == list(VMC_TARGET_FIELDS)
+
+
+def test_sim_node_steps_in_lockstep_only_for_the_matching_command(ros):
+    from hop_sim.node import SimNode
+
+    ctx, add, spin_until = ros
+    sim = add(SimNode(context=ctx, parameter_overrides=[
+        Parameter("sim.clock_mode", value="lockstep"), Parameter("sim.lockstep_wait_for_planner", value=False),
+        Parameter("sim.lockstep_timeout_s", value=5.0)]))
+    client = add(_client(ctx))
+    states: list[JointState] = []
+    client.create_subscription(JointState, "/joint_states", states.append, CONTROL_QOS)
+    cmd = client.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
+    assert spin_until(lambda: cmd.get_subscription_count() > 0)
+    assert sim._t_ns == 0
+    cmd.publish(current_cmd_to_msg([1.0, -1.0], time_from_ns(999)))  # answers no state: no step
+    spin_until(lambda: False, 0.3)
+    assert sim._t_ns == 0
+    cmd.publish(current_cmd_to_msg([1.0, -1.0], time_from_ns(0)))
+    assert spin_until(lambda: sim._t_ns == 2_000_000)
+    assert spin_until(lambda: any(s.header.stamp.nanosec == 2_000_000 for s in states))
+    cmd.publish(current_cmd_to_msg([float("nan"), 0.0], time_from_ns(2_000_000)))
+    assert spin_until(lambda: sim._counts["bad_commands"] == 1)
+    assert sim._t_ns == 2_000_000  # a bad command does not step the simulator
