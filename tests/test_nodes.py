@@ -105,7 +105,7 @@ def test_vmc_node_rejects_bad_targets_and_input_and_zeroes_on_shutdown(ros):
     result = vmc.set_parameters([Parameter("vmc.angle_stiffness_nm_per_rad", value=-5.0)])[0]
     assert not result.successful
     got.clear()
-    vmc.on_shutdown()
+    vmc.on_exit()
     assert spin_until(lambda: bool(got)) and all(list(m.data) == [0.0, 0.0] for m in got)
 
 

@@ -45,6 +45,7 @@ class ScenarioNode(Node):
         self._phases: list[str] = []
         self._sim_diag: dict[str, str] = {}
         self.finished = False
+        self._t0: float | None = None
         super().__init__("hop_scenario", parameter_overrides=[
             Parameter("use_sim_time", Parameter.Type.BOOL, args.sim_time)])
         self._target_pub = self.create_publisher(Float64, "/hop/target_height", SETPOINT_QOS)
@@ -65,7 +66,13 @@ class ScenarioNode(Node):
         self._grounds = [(t, v) for t, v in self._grounds if t > 0.0]
 
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        """Sim time, or wall time since the scenario started (schedules count from the start)."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if self._args.sim_time:
+            return now
+        if self._t0 is None:
+            self._t0 = now
+        return now - self._t0
 
     def _on_poll(self) -> None:
         now = self._now()
@@ -80,7 +87,7 @@ class ScenarioNode(Node):
             self._changes.append((now, f"ground {v:.2f} m"))
             self.get_logger().info(f"t = {now:.2f} s: ground {v:.3f} m")
         if self._args.duration and now >= self._args.duration:
-            self.finished = True  # ends the spin loop; on_shutdown writes the report
+            self.finished = True  # ends the spin loop; on_exit writes the report
 
     def _on_report(self, msg: Float64MultiArray) -> None:
         try:
@@ -121,7 +128,7 @@ class ScenarioNode(Node):
                               r["measured_m"], true, r["k_n_per_m"], r["h_b_m"], r["peak_current_a"]))
         return out
 
-    def on_shutdown(self) -> None:
+    def on_exit(self) -> None:
         rows = self.rows()
         segs = segments(rows, self._changes)
         print(format_table(rows))

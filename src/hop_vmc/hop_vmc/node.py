@@ -137,7 +137,7 @@ class VmcNode(Node):
         values = {"joint_state_rate_hz": f"{rate:.1f}", **c, "target": list(np.round(self._gains, 4))}
         self._diag_pub.publish(status(self, level, message, values))
 
-    def on_shutdown(self) -> None:
+    def on_exit(self) -> None:
         """Leave the motors without torque: zero currents, a few times (the link is reliable)."""
         for _ in range(ZERO_BURST):
             self._cmd_pub.publish(current_cmd_to_msg([0.0, 0.0], None))

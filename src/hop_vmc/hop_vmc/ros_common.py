@@ -128,7 +128,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     rclpy's own SIGINT handler shuts the context down before our `finally` runs, and then the VMC
     could no longer publish its zero currents; so the node takes SIGINT and SIGTERM itself: the
     handler only sets a flag, which the spin loop checks between callbacks (a signal never cuts a
-    control step in half), and `on_shutdown` runs with the context still up. A node ends itself
+    control step in half), and `on_exit` runs with the context still up. A node ends itself
     by setting its `finished` attribute.
     """
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -151,7 +151,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         raise
     finally:
         if node is not None:
-            shutdown = getattr(node, "on_shutdown", None)
+            shutdown = getattr(node, "on_exit", None)
             if shutdown is not None:
                 shutdown()
             node.destroy_node()

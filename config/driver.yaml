@@ -1,0 +1,49 @@
+# The CAN driver (hop_driver) for the two Elmo drives. On the robot: interface socketcan, channel
+# can0, emulate false (README, "Running on the robot").
+/**:
+  ros__parameters:
+    joints: ["joint1", "joint2"]
+    control_period_s: 0.002            # SYNC period = communication cycle period 0x1006
+    emulate: true                      # true: two emulated drives on a virtual bus in this process
+    autostart: false                   # configure and activate at start (the launcher sets it; on the robot, activate by hand)
+    can:
+      interface: "virtual"             # python-can interface: socketcan, pcan, kvaser, virtual, ...
+      channel: "hop0"                  # can0 on the robot
+      bitrate: 1000000.0
+    drives:
+      node_ids: [1, 2]                 # CANopen node IDs of joint1, joint2
+      polarity: [1, -1]                # +1: the drive's positive direction is the joint's
+      encoder_counts_per_rev: 16384.0  # motor-side encoder [counts/rev]
+      zero_offsets_rad: [0.0, 0.0]     # joint angle at encoder zero, subtracted [rad]
+      heartbeat_ms: 20.0               # heartbeat producer time written to 0x1017
+      heartbeat_timeout_s: 0.1         # no heartbeat this long: fault
+      tpdo_timeout_cycles: 10.0        # no TPDO for this many cycles (20 ms): fault; 5 gave false faults here under load
+      enable_timeout_s: 1.0            # CiA 402 enable sequence must finish within this
+      sdo_timeout_s: 0.3
+    actuator:
+      gear_ratio: 31.0
+      torque_constant_nm_per_a: 0.1
+      rated_current_a: 15.0            # 0x6075 of the drive is read at configure and wins
+      max_current_a: 40.0
+      rotor_inertia_kgm2: 3.0e-5
+      viscous_friction_nms_per_rad: 0.35
+      static_friction_nm: 1.5
+      friction_velocity_eps_rad_s: 0.05
+      max_torque_nm: 124.0
+      static_friction_compensation: 1.0
+      viscous_friction_compensation: 0.0
+    safety:
+      max_current_a: 40.0              # commands are clamped to this
+      command_timeout_s: 0.02          # no valid command this long: zero current
+      disable_timeout_s: 0.5           # ... this long: drives disabled, fault latched
+      soft_start_s: 1.0                # after activation the current limit ramps up over this
+      min_position_rad: [-0.3, -2.6]   # joint limits (leg length ~0.2-0.68 m with the leg near vertical)
+      max_position_rad: [2.6, 0.3]
+      max_velocity_rad_s: 40.0
+      limit_damping_a_per_rad_s: 1.0   # outside a limit: i = -d q_dot
+    emulator:                          # the joint behind each emulated drive
+      inertia_kgm2: 0.05
+      viscous_nms_per_rad: 0.35
+      static_nm: 1.5
+      load_stiffness_nm_per_rad: 20.0  # a stance-like load pulling back to the start pose
+    emulator_initial_rad: [0.7754, -0.7754]   # leg length 0.5 m, vertical

@@ -1,0 +1,72 @@
+#!/usr/bin/env python3
+"""The robot: CAN driver, VMC and planner nodes, in real time.
+
+    launch/robot.py [--emulate] [--duration S] [--targets 0.5@0,...] [--driver-params FILE]
+                    [--robot-params FILE] [--report FILE]
+
+--emulate runs the driver against two emulated drives on a virtual bus (no hardware). Without it
+the driver uses config/driver.yaml as it is (socketcan can0 on the robot: set `emulate: false`,
+`can.interface: socketcan`, `can.channel: can0`). The driver configures and activates itself at
+start (autostart); Ctrl-C stops everything and leaves the drives disabled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from launcher import REPO, Launcher, Proc, environment, executable  # noqa: E402
+
+CONFIG = REPO / "config"
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="launch/robot.py", description=__doc__.splitlines()[0])
+    ap.add_argument("--emulate", action="store_true", help="emulated drives on a virtual CAN bus")
+    ap.add_argument("--duration", type=float, default=0.0, help="seconds to run; 0: until Ctrl-C")
+    ap.add_argument("--targets", default="", help="target summit heights, value@seconds,... [m]")
+    ap.add_argument("--report", default="", help="write the per-hop report as JSON here")
+    ap.add_argument("--driver-params", default=str(CONFIG / "driver.yaml"))
+    ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"))
+    ap.add_argument("--domain-id", type=int, default=None)
+    ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
+    return ap.parse_args(argv)
+
+
+def build(args: argparse.Namespace) -> list[Proc]:
+    from hop_sim.schedule import format_schedule, parse_schedule
+
+    targets = parse_schedule(args.targets)
+    driver = ["--ros-args", "--params-file", args.driver_params, "-p", "autostart:=true"]
+    if args.emulate:
+        driver += ["-p", "emulate:=true", "-p", "can.interface:=virtual"]
+    common = ["--ros-args", "--params-file", args.robot_params]
+    planner = list(common)
+    initial = [v for t, v in targets if t == 0.0]
+    if initial:
+        planner += ["-p", f"planner.initial_target_m:={initial[-1]}"]
+    scenario = ["--targets", format_schedule(targets), "--duration", str(args.duration)]
+    if args.report:
+        scenario += ["--out", args.report]
+    return [
+        Proc("vmc", executable("hop_vmc", "vmc_node") + common),
+        Proc("planner", executable("hop_height", "planner_node") + planner),
+        Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True),
+        Proc("driver", executable("hop_driver", "driver_node") + driver),
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(sys.argv[1:] if argv is None else argv)
+    try:
+        procs = build(args)
+    except ValueError as err:
+        print(f"launch/robot.py: {err}", file=sys.stderr)
+        return 2
+    return Launcher(procs, environment(args.domain_id)).run(args.timeout)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,226 @@
+"""An emulated Elmo CiA 402 drive on a python-can bus, for machines without CAN hardware.
+
+It answers as the real drive does, for what the driver uses: NMT, expedited SDO upload and
+download of the objects in `OD_DEFAULTS`, the CiA 402 power state machine driven by the RPDO's
+controlword, at every SYNC (when operational) the set point applied, the motor model stepped and
+TPDO1/TPDO2 sent, a heartbeat every producer time, and EMCY on faults. Behind it a motor: current
+-> torque (N C i) -> joint inertia with viscous and static friction and a spring-like load.
+
+Faults on request (`inject`): "emcy" (EMCY 0x2310 and FAULT), "fault_bit" (FAULT, no EMCY),
+"silent" (answers nothing, no heartbeat), "missing_tpdo" (skips the next n TPDO pairs),
+"late_tpdo" (sends each TPDO pair one SYNC late).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+from dataclasses import dataclass
+
+import can
+
+from hop_driver.protocol import (
+    STATUSWORD_OF, Cob, Emcy, Mode, Nmt, NmtState, Obj, State, Tpdo1, Tpdo2, decode_rpdo1, drive_next_state,
+    encode_emcy, encode_tpdo1, encode_tpdo2)
+
+SDO_ABORT_NOT_FOUND = 0x0602_0000
+SDO_ABORT_COMMAND = 0x0504_0001
+EMCY_OVERCURRENT = 0x2310
+MODEL_SUBSTEPS = 10
+
+
+@dataclass(frozen=True)
+class MotorModel:
+    """The joint behind the emulated drive (output side)."""
+
+    gear_ratio: float = 31.0
+    torque_constant_nm_per_a: float = 0.1
+    rated_current_a: float = 15.0
+    max_current_a: float = 40.0
+    inertia_kgm2: float = 0.05
+    viscous_nms_per_rad: float = 0.35
+    static_nm: float = 1.5
+    load_stiffness_nm_per_rad: float = 20.0
+    encoder_counts_per_rev: float = 16384.0   # motor side
+    polarity: int = 1
+    zero_offset_rad: float = 0.0
+    initial_position_rad: float = 0.0
+
+
+def od_defaults(motor: MotorModel) -> dict[tuple[int, int], bytes]:
+    return {
+        (Obj.ERROR_REGISTER, 0): b"\0",
+        (Obj.COMM_CYCLE_PERIOD, 0): struct.pack("<I", 2000),
+        (Obj.HEARTBEAT_PRODUCER, 0): struct.pack("<H", 0),
+        (Obj.ERROR_CODE, 0): struct.pack("<H", 0),
+        (Obj.MODES_OF_OPERATION, 0): struct.pack("<b", 0),
+        (Obj.MODES_DISPLAY, 0): struct.pack("<b", 0),
+        (Obj.MOTOR_RATED_CURRENT, 0): struct.pack("<I", int(round(motor.rated_current_a * 1000))),
+        (Obj.SUPPORTED_MODES, 0): struct.pack("<I", (1 << (Mode.PROFILE_TORQUE - 1)) | (1 << (Mode.CYCLIC_SYNC_TORQUE - 1))),
+        **{(idx, sub): struct.pack("<I", 0) for idx in (Obj.RPDO1_COMM, Obj.TPDO1_COMM, Obj.TPDO2_COMM) for sub in (1, 2)},
+        **{(idx, sub): struct.pack("<I", 0) for idx in (Obj.RPDO1_MAP, Obj.TPDO1_MAP, Obj.TPDO2_MAP) for sub in range(0, 9)},
+    }
+
+
+class EmulatedDrive(can.Listener):
+    def __init__(self, node_id: int, channel: str, motor: MotorModel, interface: str = "virtual") -> None:
+        self.node_id = node_id
+        self.motor = motor
+        self.od = od_defaults(motor)
+        self.nmt = NmtState.PRE_OPERATIONAL
+        self.state = State.SWITCH_ON_DISABLED
+        self.controlword = 0
+        self.target_permille = 0
+        self.q = motor.initial_position_rad
+        self.qd = 0.0
+        self.current_a = 0.0
+        self.sync_count = 0
+        self.faults: dict[str, int] = {}
+        self._pending: list[tuple[int, bytes]] = []
+        self._lock = threading.Lock()
+        self.bus = can.Bus(interface=interface, channel=channel, receive_own_messages=False)
+        self.notifier = can.Notifier(self.bus, [self])
+        self._send(Cob.HEARTBEAT + node_id, bytes([NmtState.BOOTUP]))
+
+    # --- plumbing
+    def _send(self, cob_id: int, data: bytes) -> None:
+        self.bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
+
+    def close(self) -> None:
+        self.notifier.stop()
+        self.bus.shutdown()
+
+    def inject(self, fault: str, count: int = 1) -> None:
+        """Start a fault (see module docstring); count = how many TPDO pairs for missing_tpdo."""
+        with self._lock:
+            if fault in ("emcy", "fault_bit"):
+                self._enter_fault(EMCY_OVERCURRENT, send=fault == "emcy")
+            else:
+                self.faults[fault] = count
+
+    def clear(self, fault: str) -> None:
+        with self._lock:
+            self.faults.pop(fault, None)
+
+    def _enter_fault(self, code: int, send: bool) -> None:
+        self.state = State.FAULT
+        self.od[(Obj.ERROR_CODE, 0)] = struct.pack("<H", code)
+        self.od[(Obj.ERROR_REGISTER, 0)] = b"\x01"
+        if send:
+            self._send(Cob.EMCY + self.node_id, encode_emcy(Emcy(code, 0x01, b"")))
+
+    # --- the bus
+    def on_message_received(self, msg: can.Message) -> None:
+        with self._lock:
+            if "silent" in self.faults:
+                return
+            cob = msg.arbitration_id
+            if cob == Cob.NMT:
+                self._on_nmt(msg.data)
+            elif cob == Cob.SDO_RX + self.node_id:
+                self._on_sdo(bytes(msg.data))
+            elif cob == Cob.RPDO1 + self.node_id and self.nmt == NmtState.OPERATIONAL:
+                rpdo = decode_rpdo1(msg.data)
+                self.controlword, self.target_permille = rpdo.controlword, rpdo.target_torque_permille
+            elif cob == Cob.SYNC:
+                self._on_sync()
+
+    def _on_nmt(self, data: bytes) -> None:
+        if len(data) < 2 or data[1] not in (0, self.node_id):
+            return
+        command = data[0]
+        if command == Nmt.START:
+            self.nmt = NmtState.OPERATIONAL
+        elif command == Nmt.STOP:
+            self.nmt = NmtState.STOPPED
+        elif command == Nmt.PRE_OPERATIONAL:
+            self.nmt = NmtState.PRE_OPERATIONAL
+        elif command in (Nmt.RESET_NODE, Nmt.RESET_COMMUNICATION):
+            self.nmt = NmtState.PRE_OPERATIONAL
+            self._send(Cob.HEARTBEAT + self.node_id, bytes([NmtState.BOOTUP]))
+
+    def _on_sdo(self, req: bytes) -> None:
+        ccs = req[0] >> 5
+        index, sub = struct.unpack_from("<HB", req, 1)
+        key = (index, sub)
+        reply = Cob.SDO_TX + self.node_id
+        if ccs == 1:   # initiate download, expedited only (all our objects are <= 4 bytes)
+            if not req[0] & 0x02:
+                self._send(reply, struct.pack("<BHBI", 0x80, index, sub, SDO_ABORT_COMMAND))
+                return
+            size = 4 - ((req[0] >> 2) & 0x3) if req[0] & 0x01 else 4
+            if key not in self.od:
+                self._send(reply, struct.pack("<BHBI", 0x80, index, sub, SDO_ABORT_NOT_FOUND))
+                return
+            self.od[key] = req[4:4 + size]
+            if key == (Obj.MODES_OF_OPERATION, 0):
+                self.od[(Obj.MODES_DISPLAY, 0)] = req[4:5]
+            self._send(reply, struct.pack("<BHB4x", 0x60, index, sub))
+        elif ccs == 2:   # initiate upload
+            if key == (Obj.STATUSWORD, 0):
+                value = struct.pack("<H", STATUSWORD_OF[self.state])
+            elif key not in self.od:
+                self._send(reply, struct.pack("<BHBI", 0x80, index, sub, SDO_ABORT_NOT_FOUND))
+                return
+            else:
+                value = self.od[key]
+            n = len(value)
+            self._send(reply, struct.pack("<BHB", 0x43 | ((4 - n) << 2), index, sub) + value.ljust(4, b"\0"))
+        else:
+            self._send(reply, struct.pack("<BHBI", 0x80, index, sub, SDO_ABORT_COMMAND))
+
+    def _period_s(self) -> float:
+        return struct.unpack("<I", self.od[(Obj.COMM_CYCLE_PERIOD, 0)])[0] * 1e-6 or 0.002
+
+    def _on_sync(self) -> None:
+        self.sync_count += 1
+        period = self._period_s()
+        heartbeat_ms = struct.unpack("<H", self.od[(Obj.HEARTBEAT_PRODUCER, 0)])[0]
+        if heartbeat_ms and (self.sync_count * period * 1000.0) % heartbeat_ms < period * 1000.0:
+            self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
+        if self.nmt != NmtState.OPERATIONAL:
+            return
+        if self.state is not State.FAULT:
+            self.state = drive_next_state(self.state, self.controlword)
+        elif self.controlword & 0x80:
+            self.state = drive_next_state(self.state, self.controlword)
+            if self.state is not State.FAULT:
+                self.od[(Obj.ERROR_CODE, 0)] = struct.pack("<H", 0)
+        self._step_motor(period)
+        frames = [(Cob.TPDO1 + self.node_id, encode_tpdo1(self._tpdo1())),
+                  (Cob.TPDO2 + self.node_id, encode_tpdo2(self._tpdo2()))]
+        if self.faults.get("missing_tpdo", 0) > 0:
+            self.faults["missing_tpdo"] -= 1
+            if self.faults["missing_tpdo"] == 0:
+                del self.faults["missing_tpdo"]
+            return
+        if "late_tpdo" in self.faults:
+            frames, self._pending = self._pending, frames
+        for cob, data in frames:
+            self._send(cob, data)
+
+    def _step_motor(self, period_s: float) -> None:
+        m = self.motor
+        enabled = self.state is State.OPERATION_ENABLED
+        current = m.rated_current_a * self.target_permille / 1000.0 if enabled else 0.0
+        self.current_a = max(-m.max_current_a, min(m.max_current_a, current))
+        dt = period_s / MODEL_SUBSTEPS
+        for _ in range(MODEL_SUBSTEPS):
+            torque = (m.polarity * m.gear_ratio * m.torque_constant_nm_per_a * self.current_a
+                      - m.viscous_nms_per_rad * self.qd - m.static_nm * math.tanh(self.qd / 0.05)
+                      - m.load_stiffness_nm_per_rad * (self.q - m.initial_position_rad))
+            self.qd += dt * torque / m.inertia_kgm2
+            self.q += dt * self.qd
+
+    def _counts_per_rad(self) -> float:
+        return self.motor.encoder_counts_per_rev * self.motor.gear_ratio / (2.0 * math.pi)
+
+    def _tpdo1(self) -> Tpdo1:
+        m = self.motor
+        scale = self._counts_per_rad() * m.polarity
+        return Tpdo1(int(round((self.q + m.zero_offset_rad) * scale)), int(round(self.qd * scale)))
+
+    def _tpdo2(self) -> Tpdo2:
+        m = self.motor
+        return Tpdo2(STATUSWORD_OF[self.state], int(round(self.current_a / m.rated_current_a * 1000.0)))

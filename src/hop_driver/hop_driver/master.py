@@ -1,0 +1,321 @@
+"""The CANopen master of the leg's two drives (no ROS).
+
+`canopen` does NMT, SDO (configuration only, never in the cycle) and EMCY; the cyclic exchange is
+packed by hand with protocol.py (measured here: ~0.2 ms per cycle against ~0.4 ms with canopen's PDO
+API). Every 2 ms `cycle()` sends one RPDO per drive and a SYNC (on socketcan the SYNC is sent
+by the kernel with `send_periodic`), and returns what the drives' TPDOs said after the last SYNC.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping, NamedTuple, Sequence
+
+import can
+import canopen
+import numpy as np
+
+from hop_driver.emulator import EmulatedDrive, MotorModel
+from hop_driver.protocol import (
+    ENABLE_PATH, PDO_DISABLED, RPDO1_MAP, TPDO1_MAP, TPDO2_MAP, TRANSMISSION_SYNC, Cob, Control, Mode, Nmt, Obj,
+    Rpdo1, State, decode_emcy, decode_tpdo1, decode_tpdo2, encode_rpdo1, pdo_mapping_entry, state_from_statusword)
+
+
+class DriveError(Exception):
+    """Something went wrong with a drive or the bus."""
+
+
+class DriveFaultError(DriveError):
+    """A drive reported a fault (EMCY, fault bit)."""
+
+
+class DriveTimeoutError(DriveError):
+    """A drive did not answer in time (SDO, heartbeat, TPDO)."""
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    interface: str = "virtual"
+    channel: str = "hop0"
+    bitrate: int = 1_000_000
+    node_ids: tuple[int, ...] = (1, 2)
+    joints: tuple[str, ...] = ("joint1", "joint2")
+    polarity: tuple[int, ...] = (1, -1)
+    encoder_counts_per_rev: float = 16384.0
+    zero_offsets_rad: tuple[float, ...] = (0.0, 0.0)
+    gear_ratio: float = 31.0
+    torque_constant_nm_per_a: float = 0.1
+    rated_current_a: float = 15.0
+    max_current_a: float = 40.0
+    cycle_period_s: float = 0.002
+    heartbeat_ms: int = 20
+    heartbeat_timeout_s: float = 0.1
+    tpdo_timeout_cycles: int = 10
+    enable_timeout_s: float = 1.0
+    sdo_timeout_s: float = 0.3
+    emulate: bool = True
+    emulator: MotorModel = field(default_factory=MotorModel)
+    emulator_initial_rad: tuple[float, ...] = (0.6, -0.6)
+
+    def __post_init__(self) -> None:
+        n = len(self.node_ids)
+        if n != 2 or len(set(self.node_ids)) != 2 or not all(1 <= i <= 127 for i in self.node_ids):
+            raise ValueError(f"DriverConfig.node_ids must be two different IDs in 1..127, got {self.node_ids}")
+        for name in ("joints", "polarity", "zero_offsets_rad", "emulator_initial_rad"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"DriverConfig.{name} needs {n} entries, got {getattr(self, name)}")
+        if any(p not in (1, -1) for p in self.polarity):
+            raise ValueError(f"DriverConfig.polarity entries must be 1 or -1, got {self.polarity}")
+        for name in ("encoder_counts_per_rev", "gear_ratio", "torque_constant_nm_per_a", "rated_current_a",
+                     "max_current_a", "cycle_period_s", "heartbeat_timeout_s", "enable_timeout_s", "sdo_timeout_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"DriverConfig.{name} must be > 0, got {value}")
+
+    @property
+    def counts_per_rad(self) -> float:
+        return self.encoder_counts_per_rev * self.gear_ratio / (2.0 * math.pi)
+
+    @classmethod
+    def from_parameters(cls, v: Mapping[str, Any]) -> "DriverConfig":
+        motor = MotorModel(**{k.removeprefix("emulator."): float(val) for k, val in v.items()
+                              if k.startswith("emulator.") and k.removeprefix("emulator.") in MotorModel.__dataclass_fields__})
+        return cls(
+            interface=str(v["can.interface"]), channel=str(v["can.channel"]), bitrate=int(v["can.bitrate"]),
+            node_ids=tuple(int(i) for i in v["drives.node_ids"]), joints=tuple(str(j) for j in v["joints"]),
+            polarity=tuple(int(p) for p in v["drives.polarity"]),
+            encoder_counts_per_rev=float(v["drives.encoder_counts_per_rev"]),
+            zero_offsets_rad=tuple(float(o) for o in v["drives.zero_offsets_rad"]),
+            gear_ratio=float(v["actuator.gear_ratio"]), torque_constant_nm_per_a=float(v["actuator.torque_constant_nm_per_a"]),
+            rated_current_a=float(v["actuator.rated_current_a"]), max_current_a=float(v["actuator.max_current_a"]),
+            cycle_period_s=float(v["control_period_s"]), heartbeat_ms=int(v["drives.heartbeat_ms"]),
+            heartbeat_timeout_s=float(v["drives.heartbeat_timeout_s"]), tpdo_timeout_cycles=int(v["drives.tpdo_timeout_cycles"]),
+            enable_timeout_s=float(v["drives.enable_timeout_s"]), sdo_timeout_s=float(v["drives.sdo_timeout_s"]),
+            emulate=bool(v["emulate"]), emulator=replace_motor(motor, v),
+            emulator_initial_rad=tuple(float(x) for x in v["emulator_initial_rad"]))
+
+
+def replace_motor(motor: MotorModel, v: Mapping[str, Any]) -> MotorModel:
+    from dataclasses import replace
+    return replace(motor, gear_ratio=float(v["actuator.gear_ratio"]),
+                   torque_constant_nm_per_a=float(v["actuator.torque_constant_nm_per_a"]),
+                   rated_current_a=float(v["actuator.rated_current_a"]), max_current_a=float(v["actuator.max_current_a"]),
+                   encoder_counts_per_rev=float(v["drives.encoder_counts_per_rev"]))
+
+
+class Reading(NamedTuple):
+    """The drives after the last SYNC; arrays in joint order."""
+
+    q_rad: np.ndarray
+    qd_rad_s: np.ndarray
+    current_a: np.ndarray
+    statusword: tuple[int, ...]
+    states: tuple[State, ...]
+    tpdo_age_cycles: tuple[int, ...]
+
+
+class _Latest:
+    """Newest TPDO values of one drive, written by the bus thread, read by the cycle."""
+
+    def __init__(self) -> None:
+        self.position = 0
+        self.velocity = 0
+        self.statusword = 0
+        self.current = 0
+        self.tpdo_cycle = -1
+        self.heartbeat_cycle = 0
+        self.emcy: tuple[int, int] | None = None
+
+
+class ElmoMaster:
+    def __init__(self, config: DriverConfig) -> None:
+        self.config = config
+        self.bus: can.BusABC | None = None
+        self.network: canopen.Network | None = None
+        self.nodes: list[canopen.RemoteNode] = []
+        self.emulated: list[EmulatedDrive] = []
+        self.latest = [_Latest() for _ in config.node_ids]
+        self.mode: Mode | None = None
+        self.cycles = 0
+        self._sync_task: Any = None
+        self._lock = threading.Lock()
+        self.rated_current_a = [config.rated_current_a] * len(config.node_ids)
+
+    # --- lifecycle
+    def open(self) -> None:
+        c = self.config
+        try:
+            if c.emulate:
+                if c.interface != "virtual":
+                    raise DriveError("emulated drives need the 'virtual' interface")
+                for node_id, start, pol, off in zip(c.node_ids, c.emulator_initial_rad, c.polarity, c.zero_offsets_rad):
+                    from dataclasses import replace
+                    motor = replace(c.emulator, polarity=pol, zero_offset_rad=off, initial_position_rad=start)
+                    self.emulated.append(EmulatedDrive(node_id, c.channel, motor))
+            kwargs: dict[str, Any] = {"interface": c.interface, "channel": c.channel}
+            if c.interface not in ("virtual",):
+                kwargs["bitrate"] = c.bitrate
+            self.bus = can.Bus(**kwargs)
+            self.network = canopen.Network(self.bus)
+            self.network.connect()
+        except (can.CanError, OSError, ValueError, ImportError) as err:
+            self.close()
+            raise DriveError(f"cannot open CAN {c.interface}:{c.channel}: {err}") from err
+        for i, node_id in enumerate(c.node_ids):
+            node = canopen.RemoteNode(node_id, canopen.ObjectDictionary())
+            node.sdo.RESPONSE_TIMEOUT = c.sdo_timeout_s
+            self.network.add_node(node)
+            self.nodes.append(node)
+            self.network.subscribe(Cob.TPDO1 + node_id, self._tpdo1_callback(i))
+            self.network.subscribe(Cob.TPDO2 + node_id, self._tpdo2_callback(i))
+            self.network.subscribe(Cob.EMCY + node_id, self._emcy_callback(i))
+            self.network.subscribe(Cob.HEARTBEAT + node_id, self._heartbeat_callback(i))
+
+    def _tpdo1_callback(self, i: int):
+        def cb(can_id: int, data: bytearray, timestamp: float) -> None:
+            p = decode_tpdo1(data)
+            self.latest[i].position, self.latest[i].velocity = p.position_counts, p.velocity_counts_s
+        return cb
+
+    def _tpdo2_callback(self, i: int):
+        def cb(can_id: int, data: bytearray, timestamp: float) -> None:
+            p = decode_tpdo2(data)
+            self.latest[i].statusword, self.latest[i].current = p.statusword, p.current_permille
+            self.latest[i].tpdo_cycle = self.cycles
+        return cb
+
+    def _emcy_callback(self, i: int):
+        def cb(can_id: int, data: bytearray, timestamp: float) -> None:
+            e = decode_emcy(data)
+            if e.error_code:
+                self.latest[i].emcy = (e.error_code, e.error_register)
+        return cb
+
+    def _heartbeat_callback(self, i: int):
+        def cb(can_id: int, data: bytearray, timestamp: float) -> None:
+            self.latest[i].heartbeat_cycle = self.cycles
+        return cb
+
+    def _sdo_write(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str, value: int) -> None:
+        try:
+            node.sdo.download(index, sub, struct.pack(fmt, value))
+        except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as err:
+            raise DriveTimeoutError(f"drive {node.id}: SDO write 0x{index:04X}:{sub} failed: {err}") from err
+
+    def _sdo_read(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str) -> int:
+        try:
+            return struct.unpack(fmt, node.sdo.upload(index, sub)[:struct.calcsize(fmt)])[0]
+        except (canopen.SdoCommunicationError, canopen.SdoAbortedError, struct.error) as err:
+            raise DriveTimeoutError(f"drive {node.id}: SDO read 0x{index:04X}:{sub} failed: {err}") from err
+
+    def configure(self) -> None:
+        """SDO configuration (pre-operational): mode, cycle, heartbeat, PDO mapping; then start."""
+        c = self.config
+        assert self.network is not None
+        self.network.send_message(Cob.NMT, bytes([Nmt.PRE_OPERATIONAL, 0]))
+        modes = []
+        for i, node in enumerate(self.nodes):
+            supported = self._sdo_read(node, Obj.SUPPORTED_MODES, 0, "<I")
+            mode = Mode.CYCLIC_SYNC_TORQUE if supported & (1 << (Mode.CYCLIC_SYNC_TORQUE - 1)) else Mode.PROFILE_TORQUE
+            if not supported & (1 << (mode - 1)):
+                raise DriveError(f"drive {node.id} supports neither cyclic synchronous nor profile torque")
+            modes.append(mode)
+            self._sdo_write(node, Obj.MODES_OF_OPERATION, 0, "<b", mode)
+            self._sdo_write(node, Obj.COMM_CYCLE_PERIOD, 0, "<I", int(round(c.cycle_period_s * 1e6)))
+            self._sdo_write(node, Obj.HEARTBEAT_PRODUCER, 0, "<H", c.heartbeat_ms)
+            self.rated_current_a[i] = self._sdo_read(node, Obj.MOTOR_RATED_CURRENT, 0, "<I") / 1000.0 or c.rated_current_a
+            for comm, mapping, entries, cob in ((Obj.RPDO1_COMM, Obj.RPDO1_MAP, RPDO1_MAP, Cob.RPDO1),
+                                                (Obj.TPDO1_COMM, Obj.TPDO1_MAP, TPDO1_MAP, Cob.TPDO1),
+                                                (Obj.TPDO2_COMM, Obj.TPDO2_MAP, TPDO2_MAP, Cob.TPDO2)):
+                self._sdo_write(node, comm, 1, "<I", PDO_DISABLED | (cob + node.id))
+                self._sdo_write(node, mapping, 0, "<B", 0)
+                for k, (index, sub, bits) in enumerate(entries, 1):
+                    self._sdo_write(node, mapping, k, "<I", pdo_mapping_entry(index, sub, bits))
+                self._sdo_write(node, mapping, 0, "<B", len(entries))
+                self._sdo_write(node, comm, 2, "<B", TRANSMISSION_SYNC)
+                self._sdo_write(node, comm, 1, "<I", cob + node.id)
+        self.mode = modes[0]
+        self.network.send_message(Cob.NMT, bytes([Nmt.START, 0]))
+        if c.interface == "socketcan":  # kernel-timed SYNC
+            self._sync_task = self.bus.send_periodic(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False),
+                                                     c.cycle_period_s)
+
+    def close(self) -> None:
+        """Stop everything we opened; safe to call twice and after a failed open."""
+        if self._sync_task is not None:
+            self._sync_task.stop()
+            self._sync_task = None
+        if self.network is not None:
+            try:
+                self.network.send_message(Cob.NMT, bytes([Nmt.PRE_OPERATIONAL, 0]))
+            except (can.CanError, DriveError):
+                pass
+            self.network.disconnect()
+            self.network = None
+        elif self.bus is not None:
+            self.bus.shutdown()
+        self.bus = None
+        for drive in self.emulated:
+            drive.close()
+        self.emulated = []
+        self.nodes = []
+
+    # --- the cycle
+    def to_permille(self, i: int, current_a: float) -> int:
+        return int(round(self.config.polarity[i] * current_a / self.rated_current_a[i] * 1000.0))
+
+    def cycle(self, current_a: Sequence[float], controlwords: Sequence[int]) -> Reading:
+        """Send set points and SYNC; return the readings (of the SYNC before). Raises DriveError
+        when a write to the bus fails (bus-off and the like)."""
+        assert self.bus is not None
+        try:
+            for i, node_id in enumerate(self.config.node_ids):
+                data = encode_rpdo1(Rpdo1(controlwords[i], self.to_permille(i, current_a[i])))
+                self.bus.send(can.Message(arbitration_id=Cob.RPDO1 + node_id, data=data, is_extended_id=False))
+            if self._sync_task is None:
+                self.bus.send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
+        except can.CanError as err:
+            raise DriveError(f"CAN write failed: {err}") from err
+        self.cycles += 1
+        return self.reading()
+
+    def reading(self) -> Reading:
+        c = self.config
+        q, qd, cur, sw, st, age = [], [], [], [], [], []
+        for i, latest in enumerate(self.latest):
+            pol = c.polarity[i]
+            q.append(pol * latest.position / c.counts_per_rad - c.zero_offsets_rad[i])
+            qd.append(pol * latest.velocity / c.counts_per_rad)
+            cur.append(pol * latest.current / 1000.0 * self.rated_current_a[i])
+            sw.append(latest.statusword)
+            st.append(state_from_statusword(latest.statusword))
+            age.append(self.cycles - latest.tpdo_cycle if latest.tpdo_cycle >= 0 else self.cycles)
+        return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(age))
+
+    def heartbeat_age_s(self) -> list[float]:
+        """Time since each drive's last heartbeat, counted in cycles the master ran: a stall of
+        our own process (seen here: 100 ms on a loaded 2-core machine) is not a drive's fault."""
+        period = self.config.cycle_period_s
+        return [(self.cycles - latest.heartbeat_cycle) * period for latest in self.latest]
+
+    def pop_emcy(self) -> list[tuple[int, int, int]]:
+        """(node id, error code, register) of EMCY frames since the last call."""
+        out = []
+        for i, latest in enumerate(self.latest):
+            if latest.emcy is not None:
+                out.append((self.config.node_ids[i], *latest.emcy))
+                latest.emcy = None
+        return out
+
+
+def enable_controlwords(states: Sequence[State]) -> list[int]:
+    """The next controlword of each drive on the way to operation enabled."""
+    return [int(ENABLE_PATH[s]) for s in states]
+
+
+def disable_controlwords(count: int) -> list[int]:
+    return [int(Control.DISABLE_VOLTAGE)] * count

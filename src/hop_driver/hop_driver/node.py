@@ -1,0 +1,300 @@
+"""CAN driver node for the leg's two Elmo drives: a lifecycle node (CiA 402 over CANopen).
+
+configure: open the bus, configure the drives over SDO, start the 2 ms cycle (drives disabled,
+           /joint_states published); activate: enable the drives (CiA 402 path), soft start;
+deactivate: zero current, disable; cleanup: stop the cycle, close the bus; shutdown (from any
+state, and on Ctrl-C): zero current, disable, close.
+
+Every cycle the newest valid /hop/current_cmd goes through the safety layer (safety.py) and out in
+the RPDOs with a SYNC. Faults (EMCY, a fault bit, a drive silent for N cycles, a lost heartbeat,
+a failed CAN write, a joint limit, no command for disable_timeout_s, ~/estop) are latched until
+~/reset_fault and published on /diagnostics with the drive's error code.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
+from hop_vmc.config import config_path, load_parameters
+from hop_vmc.conversions import joint_state_to_msg
+from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, WARN, declare_all, run, status
+from hop_driver.master import DriveError, DriverConfig, ElmoMaster, disable_controlwords, enable_controlwords
+from hop_driver.protocol import Control, State
+from hop_driver.safety import DAMP, DISABLE, SafetyParams, SafetyState, accept_command, latch, safe_output
+
+NODE_NAME = "hop_driver"
+LOG_THROTTLE_S = 1.0
+SHUTDOWN_CYCLES = 3   # cycles of zero current and disable sent on the way out
+STARTUP_CYCLES = 250  # a drive must send its first TPDO within this many cycles of configure
+#: The bus is read by python-can's notifier threads; with CPython's default 5 ms GIL switch
+#: interval a TPDO could wait several 2 ms cycles for its thread to run (seen here: 6 cycles).
+GIL_SWITCH_INTERVAL_S = 0.0005
+
+
+@dataclass(frozen=True)
+class DriverParams:
+    config: DriverConfig
+    safety: SafetyParams
+    actuator: ActuatorParams
+
+    @classmethod
+    def from_values(cls, v: dict[str, Any]) -> "DriverParams":
+        config = DriverConfig.from_parameters(v)
+        safety = SafetyParams(
+            max_current_a=float(v["safety.max_current_a"]), command_timeout_s=float(v["safety.command_timeout_s"]),
+            disable_timeout_s=float(v["safety.disable_timeout_s"]), soft_start_s=float(v["safety.soft_start_s"]),
+            min_position_rad=tuple(float(x) for x in v["safety.min_position_rad"]),  # type: ignore[arg-type]
+            max_position_rad=tuple(float(x) for x in v["safety.max_position_rad"]),  # type: ignore[arg-type]
+            max_velocity_rad_s=float(v["safety.max_velocity_rad_s"]),
+            limit_damping_a_per_rad_s=float(v["safety.limit_damping_a_per_rad_s"]))
+        if safety.max_current_a > config.max_current_a:
+            raise ValueError(f"safety.max_current_a ({safety.max_current_a} A) above actuator.max_current_a "
+                             f"({config.max_current_a} A)")
+        actuator = ActuatorParams(**{k.removeprefix("actuator."): float(val) for k, val in v.items()
+                                     if k.startswith("actuator.")})
+        return cls(config, safety, actuator)
+
+
+def driver_defaults() -> dict[str, Any]:
+    return load_parameters(config_path("driver.yaml"), NODE_NAME)
+
+
+class DriverNode(LifecycleNode):
+    def __init__(self, **kwargs: Any) -> None:
+        self._p: DriverParams | None = None
+        self._master: ElmoMaster | None = None
+        self._safety = SafetyState()
+        self._want_enabled = False
+        self._enable_started = math.nan
+        self._reset_pending = False
+        self._timer: Any = None
+        self._fault_code: dict[str, str] = {}
+        self._counts = {"cycles": 0, "rejected_commands": 0, "faults": 0}
+        self._last_current = np.zeros(2)
+        self._last_states: tuple[State, ...] = ()
+        self._cycle_cpu_s = 0.0
+        super().__init__(NODE_NAME, **kwargs)
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        values = declare_all(self, driver_defaults())
+        self._p = DriverParams.from_values(values)
+        self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command, CONTROL_QOS)
+        self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
+        self.create_service(Trigger, "~/estop", self._on_estop)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        self._guard_change_state()
+        if values["autostart"]:
+            self.trigger_configure()
+            if self._master is not None:
+                self.trigger_activate()
+
+    def _guard_change_state(self) -> None:
+        """rclpy 7.1.6 (ros2/rclpy#1209): a transition that is invalid in the current state raises
+        inside spin and kills the node. Answer success=False instead."""
+        service = self._service_change_state
+        original = service.callback
+
+        def guarded(req: Any, resp: Any) -> Any:
+            valid = {(t[0], t[1]) for t in self._state_machine.available_transitions}
+            wanted = req.transition
+            if not any(wanted.id == tid or (wanted.label and wanted.label == label) for tid, label in valid):
+                self.get_logger().warning(f"transition {wanted.id} '{wanted.label}' is not valid now; refused")
+                resp.success = False
+                return resp
+            return original(req, resp)
+
+        service.callback = guarded
+
+    # --- lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        assert self._p is not None
+        master = ElmoMaster(self._p.config)
+        try:
+            master.open()
+            master.configure()
+        except DriveError as err:
+            master.close()
+            self.get_logger().error(f"configure failed: {err}")
+            return TransitionCallbackReturn.FAILURE
+        self._master = master
+        self._safety = SafetyState()
+        self._timer = self.create_timer(self._p.config.cycle_period_s, self._cycle)
+        self.get_logger().info(f"drives {list(self._p.config.node_ids)} on {self._p.config.interface}:"
+                               f"{self._p.config.channel} configured, mode {int(master.mode or 0)}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        now = time.monotonic()
+        self._want_enabled = True
+        self._enable_started = now
+        self._safety = SafetyState(activated_t_s=now, fault=self._safety.fault, fault_action=self._safety.fault_action)
+        self.get_logger().info("activating: enabling the drives, soft start")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._want_enabled = False
+        self._safety = SafetyState(fault=self._safety.fault, fault_action=self._safety.fault_action)
+        self._send_disable()
+        self.get_logger().info("deactivated: zero current, drives disabled")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_exit(self) -> None:
+        """Ctrl-C or SIGTERM: the same as shutdown from any state."""
+        self._close()
+
+    def _send_disable(self) -> None:
+        if self._master is None:
+            return
+        for _ in range(SHUTDOWN_CYCLES):
+            try:
+                self._master.cycle([0.0, 0.0], disable_controlwords(2))
+            except DriveError:
+                break
+
+    def _close(self) -> None:
+        self._want_enabled = False
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        if self._master is not None:
+            self._send_disable()
+            self._master.close()
+            self._master = None
+            self.get_logger().info("drives disabled, bus closed")
+
+    # --- inputs
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        before = self._safety.rejected
+        self._safety = accept_command(self._safety, msg.data, 2, time.monotonic())
+        if self._safety.rejected > before:
+            self._counts["rejected_commands"] += 1
+            self.get_logger().warning("current command rejected (wrong length, NaN or inf)",
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _latch(self, fault: str, action: str, code: str = "") -> None:
+        if self._safety.fault is None:
+            self._counts["faults"] += 1
+            self.get_logger().error(f"fault latched: {fault}")
+            if code:
+                self._fault_code["error_code"] = code
+        self._safety = latch(self._safety, fault, action)
+
+    def _on_reset_fault(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        if self._safety.fault is None:
+            resp.success, resp.message = False, "no fault latched"
+            return resp
+        old = self._safety.fault
+        self._safety = SafetyState(command_a=None, activated_t_s=time.monotonic() if self._want_enabled else math.nan)
+        self._fault_code = {}
+        self._reset_pending = True
+        self._enable_started = time.monotonic()
+        resp.success, resp.message = True, f"cleared: {old}"
+        self.get_logger().info(f"fault reset ({old})")
+        return resp
+
+    def _on_estop(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        self._latch("emergency stop requested", DISABLE)
+        self._send_disable()
+        resp.success, resp.message = True, "stopped: zero current, drives disabled, fault latched"
+        return resp
+
+    # --- the 2 ms cycle
+    def _check_drives(self, reading: Any) -> None:
+        p, master = self._p, self._master
+        assert p is not None and master is not None
+        for node_id, code, register in master.pop_emcy():
+            self._latch(f"EMCY 0x{code:04X} (register 0x{register:02X}) from drive {node_id}", DISABLE, f"0x{code:04X}")
+        for i, state in enumerate(reading.states):
+            if state in (State.FAULT, State.FAULT_REACTION_ACTIVE) and not self._reset_pending:
+                self._latch(f"drive {p.config.node_ids[i]} reports a fault (statusword 0x{reading.statusword[i]:04X})",
+                            DISABLE)
+        for i, age in enumerate(reading.tpdo_age_cycles):
+            if master.latest[i].tpdo_cycle < 0:
+                if master.cycles > STARTUP_CYCLES:
+                    self._latch(f"drive {p.config.node_ids[i]} sends no TPDO after configure", DISABLE)
+                continue  # not heard from yet: the watchdog starts with the first TPDO
+            if age > p.config.tpdo_timeout_cycles:
+                self._latch(f"drive {p.config.node_ids[i]} silent: no TPDO for {age} cycles", DISABLE)
+        for i, age in enumerate(master.heartbeat_age_s()):
+            if age > p.config.heartbeat_timeout_s:
+                self._latch(f"drive {p.config.node_ids[i]} heartbeat lost ({age * 1000:.0f} ms)", DISABLE)
+
+    def _cycle(self) -> None:
+        p, master = self._p, self._master
+        if p is None or master is None:
+            return
+        cpu0 = time.process_time()
+        now = time.monotonic()
+        reading = master.reading()
+        self._check_drives(reading)
+        verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s)
+        if verdict.new_fault:
+            self._latch(verdict.new_fault, DAMP if "joint" in verdict.new_fault else DISABLE)
+            verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s)
+        enabled = self._want_enabled and verdict.enable
+        if self._reset_pending:
+            controlwords = [int(Control.FAULT_RESET)] * 2
+            self._reset_pending = any(s is State.FAULT for s in reading.states)
+        elif enabled:
+            controlwords = enable_controlwords(reading.states)
+            if (not all(s is State.OPERATION_ENABLED for s in reading.states)
+                    and now - self._enable_started > p.config.enable_timeout_s):
+                self._latch(f"drives not enabled within {p.config.enable_timeout_s} s: {[s.value for s in reading.states]}",
+                            DISABLE)
+        else:
+            controlwords = disable_controlwords(2)
+        current = verdict.current_a if enabled and all(s is State.OPERATION_ENABLED for s in reading.states) else np.zeros(2)
+        try:
+            master.cycle(current, controlwords)
+        except DriveError as err:
+            self._latch(f"CAN error: {err}", DISABLE)
+        self._last_current = current
+        self._last_states = reading.states
+        effort = estimated_output_torque_nm(p.actuator, reading.current_a, reading.qd_rad_s)
+        self._js_pub.publish(joint_state_to_msg(self.get_clock().now().to_msg(), p.config.joints, reading.q_rad,
+                                                reading.qd_rad_s, effort))
+        self._counts["cycles"] += 1
+        self._cycle_cpu_s += time.process_time() - cpu0
+
+    def _publish_diagnostics(self) -> None:
+        s = self._safety
+        level, message = OK, "ok"
+        if s.fault is not None:
+            level, message = ERROR, s.fault
+        elif self._counts["rejected_commands"]:
+            level, message = WARN, "commands rejected"
+        cycles = max(self._counts["cycles"], 1)
+        values = {**self._counts, **self._fault_code, "fault": s.fault or "", "enabled": self._want_enabled,
+                  "drive_states": [st.value for st in self._last_states],
+                  "current_a": list(np.round(self._last_current, 3)),
+                  "cycle_cpu_us": f"{self._cycle_cpu_s / cycles * 1e6:.0f}"}
+        self._diag_pub.publish(status(self, level, message, values))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(DriverNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,140 @@
+"""The driver's safety layer: what current may reach the motors, every cycle. Pure numpy.
+
+    safe_output(params, state, t, q, qd) -> Verdict(current, enable, new fault)
+
+Rules, in order:
+1. A latched fault stays until reset: a "damp" fault (joint limit) commands damping only,
+   i = -d q_dot clamped; any other fault commands zero current and disables the drives.
+2. A joint outside its position or velocity limit: damping only, and a "damp" fault is latched.
+3. No valid command for disable_timeout_s (or never one): zero, disable, latched fault.
+4. No valid command for command_timeout_s: zero current (the last command is not repeated).
+5. Otherwise the newest command, clamped to the current limit, which after activation ramps from
+   0 to max_current_a over soft_start_s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import NamedTuple, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+DAMP = "damp"
+DISABLE = "disable"
+
+
+class CommandError(ValueError):
+    """A current command that must not be used."""
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    max_current_a: float = 40.0
+    command_timeout_s: float = 0.02
+    disable_timeout_s: float = 0.5
+    soft_start_s: float = 1.0
+    min_position_rad: tuple[float, float] = (-0.5, -3.0)
+    max_position_rad: tuple[float, float] = (3.0, 0.5)
+    max_velocity_rad_s: float = 40.0
+    limit_damping_a_per_rad_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            values = value if isinstance(value, tuple) else (value,)
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError(f"SafetyParams.{f.name} must be finite, got {value}")
+        for name in ("max_current_a", "command_timeout_s", "max_velocity_rad_s"):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"SafetyParams.{name} must be > 0, got {getattr(self, name)}")
+        if self.disable_timeout_s < self.command_timeout_s:
+            raise ValueError("SafetyParams.disable_timeout_s must be >= command_timeout_s")
+        if any(lo >= hi for lo, hi in zip(self.min_position_rad, self.max_position_rad)):
+            raise ValueError(f"SafetyParams position limits must increase: {self.min_position_rad} / {self.max_position_rad}")
+
+
+@dataclass(frozen=True)
+class SafetyState:
+    command_a: FloatArray | None = None     # the newest valid command
+    command_t_s: float = -math.inf
+    activated_t_s: float = math.nan         # NaN: not active (zero current)
+    fault: str | None = None                # latched fault text
+    fault_action: str | None = None         # DAMP or DISABLE
+    rejected: int = 0
+
+
+class Verdict(NamedTuple):
+    current_a: FloatArray
+    enable: bool
+    new_fault: str | None
+
+
+def validate_command(values: Sequence[float], count: int) -> FloatArray:
+    """The command as an array, or CommandError (wrong length, NaN, inf)."""
+    if len(values) != count:
+        raise CommandError(f"current command has {len(values)} values for {count} joints")
+    current = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(current)):
+        raise CommandError("current command holds NaN or inf")
+    return current
+
+
+def accept_command(state: SafetyState, values: Sequence[float], count: int, t_s: float) -> SafetyState:
+    """The state with a new command, or with one more rejection (and the old command)."""
+    try:
+        current = validate_command(values, count)
+    except CommandError:
+        return replace(state, rejected=state.rejected + 1)
+    return replace(state, command_a=current, command_t_s=t_s)
+
+
+def latch(state: SafetyState, fault: str, action: str) -> SafetyState:
+    """Latch a fault; the first one stays (a later fault does not overwrite its cause)."""
+    if state.fault is not None:
+        return state
+    return replace(state, fault=fault, fault_action=action)
+
+
+def current_limit_a(params: SafetyParams, state: SafetyState, t_s: float) -> float:
+    """The soft-start ramp: 0 before activation, max_current_a after soft_start_s."""
+    if math.isnan(state.activated_t_s):
+        return 0.0
+    if params.soft_start_s <= 0.0:
+        return params.max_current_a
+    return params.max_current_a * min(max((t_s - state.activated_t_s) / params.soft_start_s, 0.0), 1.0)
+
+
+def damping_current(params: SafetyParams, qd: FloatArray) -> FloatArray:
+    limit = params.max_current_a
+    return np.clip(-params.limit_damping_a_per_rad_s * np.asarray(qd, dtype=float), -limit, limit)
+
+
+def safe_output(params: SafetyParams, state: SafetyState, t_s: float, q: FloatArray, qd: FloatArray) -> Verdict:
+    zero = np.zeros(len(params.min_position_rad))
+    if state.fault is not None:
+        if state.fault_action == DAMP:
+            return Verdict(damping_current(params, qd), True, None)
+        return Verdict(zero, False, None)
+    q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+    low, high = np.asarray(params.min_position_rad), np.asarray(params.max_position_rad)
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        return Verdict(zero, False, "joint state not finite")
+    outside = (q < low) | (q > high)
+    fast = np.abs(qd) > params.max_velocity_rad_s
+    if np.any(outside | fast):
+        joint = int(np.flatnonzero(outside | fast)[0])
+        what = (f"position {q[joint]:.3f} rad outside [{low[joint]:.3f}, {high[joint]:.3f}]" if outside[joint]
+                else f"velocity {qd[joint]:.2f} rad/s above {params.max_velocity_rad_s}")
+        return Verdict(damping_current(params, qd), True, f"joint {joint + 1} {what}")
+    age = t_s - state.command_t_s
+    if state.command_a is None or age > params.disable_timeout_s:
+        if math.isnan(state.activated_t_s) or t_s - state.activated_t_s <= params.disable_timeout_s:
+            return Verdict(zero, True, None)  # just activated: give the controller its time
+        return Verdict(zero, False, f"no valid command for {params.disable_timeout_s:.3f} s")
+    if age > params.command_timeout_s:
+        return Verdict(zero, True, None)
+    limit = current_limit_a(params, state, t_s)
+    return Verdict(np.clip(state.command_a, -limit, limit), True, None)

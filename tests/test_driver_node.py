@@ -1,0 +1,272 @@
+"""The driver with two emulated drives: configuration frames, the cycle, and each safety behaviour."""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import can
+import numpy as np
+import pytest
+import rclpy
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from hop_driver.master import DriverConfig, ElmoMaster
+from hop_driver.protocol import State
+from hop_vmc.ros_common import CONTROL_QOS
+
+CHANNELS = itertools.count()
+
+
+def test_configuration_frames_byte_by_byte():
+    channel = f"cfg{next(CHANNELS)}"
+    master = ElmoMaster(DriverConfig(channel=channel))
+    master.open()
+    sniffer = can.Bus(interface="virtual", channel=channel)
+    try:
+        master.configure()
+        frames = []
+        while (msg := sniffer.recv(0.05)) is not None:
+            frames.append((msg.arbitration_id, bytes(msg.data)))
+    finally:
+        sniffer.shutdown()
+        master.close()
+    sent = set(frames)
+    assert (0x000, bytes([0x80, 0x00])) in sent                                   # NMT: all to pre-operational
+    assert (0x601, bytes([0x40, 0x02, 0x65, 0x00, 0, 0, 0, 0])) in sent            # SDO upload 0x6502 supported modes
+    assert (0x601, bytes([0x2F, 0x60, 0x60, 0x00, 0x0A, 0, 0, 0])) in sent         # 0x6060 = 10 (cyclic sync torque)
+    assert (0x602, bytes([0x23, 0x06, 0x10, 0x00, 0xD0, 0x07, 0, 0])) in sent      # 0x1006 = 2000 us
+    assert (0x602, bytes([0x2B, 0x17, 0x10, 0x00, 0x14, 0x00, 0, 0])) in sent      # 0x1017 = 20 ms heartbeat
+    assert (0x601, bytes([0x23, 0x00, 0x14, 0x01, 0x01, 0x02, 0x00, 0x80])) in sent  # RPDO1 COB-ID 0x201, disabled
+    assert (0x601, bytes([0x23, 0x00, 0x16, 0x01, 0x10, 0x00, 0x40, 0x60])) in sent  # RPDO1 map 1: 0x6040, 16 bit
+    assert (0x601, bytes([0x23, 0x00, 0x16, 0x02, 0x10, 0x00, 0x71, 0x60])) in sent  # RPDO1 map 2: 0x6071, 16 bit
+    assert (0x602, bytes([0x23, 0x00, 0x1A, 0x01, 0x20, 0x00, 0x64, 0x60])) in sent  # TPDO1 map 1: 0x6064, 32 bit
+    assert (0x602, bytes([0x2F, 0x01, 0x18, 0x02, 0x01, 0, 0, 0])) in sent          # TPDO2 sent at every SYNC
+    assert (0x581, bytes([0x60, 0x60, 0x60, 0x00, 0, 0, 0, 0])) in sent            # the drive's download response
+    assert frames[-1] == (0x000, bytes([0x01, 0x00]))                             # NMT: start all, last
+    assert master.mode == 10
+
+
+class Rig:
+    """A driver node and a controller stand-in in one executor."""
+
+    def __init__(self, overrides: list[Parameter]) -> None:
+        from hop_driver.node import DriverNode
+
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        channel = Parameter("can.channel", value=f"node{next(CHANNELS)}")
+        self.node = DriverNode(context=self.ctx, parameter_overrides=[channel, *overrides])
+        self.client = rclpy.create_node("controller", context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.client)
+        self.command: list[float] | None = [0.0, 0.0]
+        self.states: list[JointState] = []
+        self.diag: list = []
+        pub = self.client.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
+        self.client.create_timer(0.002, lambda: self.command is not None and pub.publish(Float64MultiArray(data=self.command)))
+        self.client.create_subscription(JointState, "/joint_states", self.states.append, CONTROL_QOS)
+        self.log: list[tuple[float, list[float], list[int]]] = []
+
+    def start(self) -> None:
+        assert self.node.trigger_configure().value == 1 or self.node._master is not None
+        master = self.node._master
+        original = master.cycle
+
+        def recorded(current, controlwords):
+            self.log.append((time.monotonic(), [float(c) for c in current], list(controlwords)))
+            return original(current, controlwords)
+
+        master.cycle = recorded
+        self.node.trigger_activate()
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.002)
+
+    def spin_until(self, cond, timeout_s: float = 3.0) -> bool:
+        end = time.monotonic() + timeout_s
+        while not cond() and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.002)
+        return cond()
+
+    def call(self, name: str) -> Trigger.Response:
+        cli = self.client.create_client(Trigger, f"/hop_driver/{name}")
+        assert cli.wait_for_service(timeout_sec=5)
+        future = cli.call_async(Trigger.Request())
+        assert self.spin_until(future.done, 5)
+        return future.result()
+
+    def emulated_states(self) -> list[State]:
+        return [d.state for d in self.node._master.emulated]
+
+    def close(self) -> None:
+        self.node.on_exit()
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.client.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+@pytest.fixture
+def rig():
+    made: list[Rig] = []
+
+    def make(*overrides: Parameter) -> Rig:
+        r = Rig(list(overrides))
+        made.append(r)
+        return r
+
+    yield make
+    for r in made:
+        r.close()
+
+
+NO_SOFT_START = Parameter("safety.soft_start_s", value=0.0)
+
+
+def test_commands_in_joint_states_out(rig):
+    r = rig(NO_SOFT_START)
+    r.start()
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    r.command = [3.0, -3.0]
+    count0, t0 = len(r.states), time.monotonic()
+    r.spin_for(1.0)
+    rate = (len(r.states) - count0) / (time.monotonic() - t0)
+    print(f"joint states at {rate:.0f} Hz")
+    assert rate > 250  # the cycle runs (its timing is measured in bench, not asserted here)
+    last = r.states[-1]
+    assert list(last.name) == ["joint1", "joint2"] and len(last.position) == 2
+    assert r.log[-1][1] == [3.0, -3.0]
+    # joint 2 has polarity -1: +3 A at joint 1 and -3 A at joint 2 drive both emulated motors alike
+    emu = r.node._master.emulated
+    assert emu[0].current_a == pytest.approx(3.0, abs=0.01) and emu[1].current_a == pytest.approx(3.0, abs=0.01)
+    # effort = estimated torque from the measured current: N C i minus friction, sign per joint
+    assert last.effort[0] > 5.0 and last.effort[1] < -5.0
+
+
+def test_watchdog_zero_current_after_command_timeout_then_disable(rig):
+    r = rig(NO_SOFT_START, Parameter("safety.disable_timeout_s", value=0.3))
+    r.start()
+    r.command = [2.0, 2.0]
+    assert r.spin_until(lambda: r.log and r.log[-1][1] == [2.0, 2.0])
+    r.spin_for(0.2)
+    r.command = None
+    r.spin_for(0.5)
+    stopped = r.node._safety.command_t_s   # the last command received (one may still have been in flight)
+    after = [(t - stopped, c) for t, c, _ in r.log if t > stopped]
+    first_zero = next(dt for dt, c in after if c == [0.0, 0.0])
+    assert all(c == [2.0, 2.0] for dt, c in after if dt <= 0.02)   # nothing cut before the deadline
+    assert all(c == [0.0, 0.0] for dt, c in after if dt > 0.02)   # nothing repeated after it
+    print(f"zero current {first_zero * 1000:.1f} ms after the last command (timeout 20 ms)")
+    assert first_zero < 0.02 + 0.012
+    assert "no valid command" in (r.node._safety.fault or "")
+    assert all(s is not State.OPERATION_ENABLED for s in r.emulated_states())
+
+
+@pytest.mark.parametrize("fault,expect", [("emcy", "EMCY 0x2310"), ("fault_bit", "reports a fault"),
+                                          ("silent", "silent"), ("missing_tpdo", "silent")])
+def test_drive_faults_disable_and_latch(rig, fault, expect):
+    r = rig(NO_SOFT_START)
+    r.start()
+    r.command = [2.0, 2.0]
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    t0 = time.monotonic()
+    r.node._master.emulated[1].inject(fault, count=40)
+    assert r.spin_until(lambda: r.node._safety.fault is not None)
+    print(f"{fault}: latched after {(time.monotonic() - t0) * 1000:.1f} ms: {r.node._safety.fault}")
+    assert expect in r.node._safety.fault
+    r.spin_for(0.05)
+    assert r.log[-1][1] == [0.0, 0.0] and r.log[-1][2] == [0, 0]   # zero current, disable voltage
+    if fault == "emcy":
+        assert r.node._fault_code["error_code"] == "0x2310"
+
+
+def test_a_short_tpdo_gap_is_tolerated(rig):
+    r = rig(NO_SOFT_START)
+    r.start()
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    r.node._master.emulated[0].inject("missing_tpdo", count=3)   # below tpdo_timeout_cycles = 10
+    r.spin_for(0.2)
+    assert r.node._safety.fault is None
+
+
+def test_bus_error_latches(rig):
+    r = rig(NO_SOFT_START)
+    r.start()
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+
+    def bus_off(msg, timeout=None):
+        raise can.CanOperationError("bus-off")
+
+    r.node._master.bus.send = bus_off
+    assert r.spin_until(lambda: r.node._safety.fault is not None)
+    assert "CAN error" in r.node._safety.fault and "bus-off" in r.node._safety.fault
+
+
+def test_joint_limit_gives_damping_only_and_latches(rig):
+    r = rig(NO_SOFT_START, Parameter("safety.max_position_rad", value=[0.9, 0.3]))
+    r.start()
+    r.command = [15.0, 0.0]   # drives joint 1 up past its 0.9 rad limit (start 0.775)
+    assert r.spin_until(lambda: r.node._safety.fault is not None, 5)
+    assert r.node._safety.fault.startswith("joint 1 position")
+    r.spin_for(0.05)
+    t, current, _ = r.log[-1]
+    qd = r.states[-1].velocity
+    assert current[0] == pytest.approx(-1.0 * qd[0], abs=0.5) and abs(current[0]) < 15.0
+
+
+def test_reset_fault_and_estop(rig):
+    r = rig(NO_SOFT_START)
+    r.start()
+    r.command = [1.0, 1.0]
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    assert not r.call("reset_fault").success          # nothing to reset
+    resp = r.call("estop")
+    assert resp.success and r.node._safety.fault == "emergency stop requested"
+    r.spin_for(0.05)
+    assert r.log[-1][1] == [0.0, 0.0]
+    r.node._master.emulated[0].inject("emcy")
+    assert r.spin_until(lambda: r.emulated_states()[0] is State.FAULT)
+    assert r.call("reset_fault").success
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    assert r.spin_until(lambda: r.log[-1][1] == [1.0, 1.0])
+    assert r.node._safety.fault is None
+
+
+def test_soft_start_ramps_the_current(rig):
+    r = rig(Parameter("safety.soft_start_s", value=1.0))
+    r.command = [5.0, 5.0]   # small enough to stay inside the joint limits
+    r.start()
+    r.spin_for(0.3)
+    activated = r.node._safety.activated_t_s
+    for t, current, _ in r.log:
+        assert abs(current[0]) <= min(5.0, 40.0 * max(t - activated, 0.0) / 1.0) + 1e-6
+    ramping = [c[0] for t, c, _ in r.log if 0.0 < c[0] < 5.0]
+    assert ramping and r.log[-1][1] == [5.0, 5.0]   # it ramped, then reached the command
+
+
+def test_lifecycle_invalid_transition_is_refused_and_deactivate_disables(rig):
+    r = rig(NO_SOFT_START)
+    cli = r.client.create_client(ChangeState, "/hop_driver/change_state")
+    assert cli.wait_for_service(timeout_sec=5)
+    future = cli.call_async(ChangeState.Request(transition=Transition(id=Transition.TRANSITION_ACTIVATE)))
+    assert r.spin_until(future.done, 5) and future.result().success is False   # unconfigured: refused, node alive
+    r.start()
+    r.command = [2.0, 2.0]
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    r.node.trigger_deactivate()
+    r.spin_for(0.1)
+    assert r.log[-1][1] == [0.0, 0.0]
+    assert all(s is State.SWITCH_ON_DISABLED for s in r.emulated_states())
+    r.node.trigger_cleanup()
+    assert r.node._master is None

@@ -1,0 +1,39 @@
+"""End to end: launch/robot.py --emulate (driver on two emulated drives, VMC, planner)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from graph import Probe, alive, launched
+
+
+def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+
+    from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS
+
+    with launched("robot.py", ["--emulate", "--duration", "9"], tmp_path / "log.txt") as graph:
+        probe = Probe("hold")
+        lengths: list[float] = []
+        driver: dict[str, str] = {}
+        probe.node.create_subscription(JointState, "/hop/leg_state", lambda m: lengths.append(m.position[0]), CONTROL_QOS)
+        probe.node.create_subscription(
+            DiagnosticArray, "/diagnostics",
+            lambda m: [driver.update({kv.key: kv.value for kv in s.values}) for s in m.status if s.name.endswith("hop_driver")],
+            DIAGNOSTICS_QOS)
+        try:
+            probe.spin_for(6.0)
+        finally:
+            probe.close()
+        pids = graph.child_pids()
+        code = graph.wait(timeout_s=120)
+        log = graph.output()
+    assert code == 0, log[-3000:]
+    assert len(lengths) > 500
+    held = np.array(lengths[len(lengths) // 2:])
+    # the flight VMC holds l0 = 0.5 m against the emulated joints' spring-like load
+    assert abs(held.mean() - 0.5) < 0.01 and held.std() < 0.005, (held.mean(), held.std())
+    assert driver["fault"] == "" and "operation enabled" in driver["drive_states"], driver
+    assert "drives disabled, bus closed" in log
+    assert not any(alive(pid) for pid in pids.values())
