@@ -174,7 +174,8 @@ def test_watchdog_zero_current_after_command_timeout_then_disable(rig):
 
 
 @pytest.mark.parametrize("fault,expect", [("emcy", "EMCY 0x2310"), ("fault_bit", "reports a fault"),
-                                          ("silent", "silent"), ("missing_tpdo", "silent")])
+                                          ("silent", "silent"), ("missing_tpdo", "silent"),
+                                          ("no_heartbeat", "heartbeat lost")])
 def test_drive_faults_disable_and_latch(rig, fault, expect):
     r = rig(NO_SOFT_START)
     r.start()
@@ -236,7 +237,8 @@ def test_reset_fault_and_estop(rig):
     r.spin_for(0.05)
     assert r.log[-1][1] == [0.0, 0.0]
     r.node._master.emulated[0].inject("emcy")
-    assert r.spin_until(lambda: r.emulated_states()[0] is State.FAULT)
+    # wait until the node has seen the fault itself (the EMCY comes before the statusword)
+    assert r.spin_until(lambda: r.node._last_states and r.node._last_states[0] is State.FAULT)
     assert r.call("reset_fault").success
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     assert r.spin_until(lambda: r.log[-1][1] == [1.0, 1.0])
@@ -270,3 +272,33 @@ def test_lifecycle_invalid_transition_is_refused_and_deactivate_disables(rig):
     assert all(s is State.SWITCH_ON_DISABLED for s in r.emulated_states())
     r.node.trigger_cleanup()
     assert r.node._master is None
+
+
+def test_profile_torque_where_the_drive_has_no_cyclic_synchronous_torque():
+    import struct
+
+    from hop_driver.protocol import Obj
+
+    master = ElmoMaster(DriverConfig(channel=f"cfg{next(CHANNELS)}"))
+    master.open()
+    try:
+        for drive in master.emulated:
+            drive.od[(Obj.SUPPORTED_MODES, 0)] = struct.pack("<I", 1 << 3)   # profile torque only
+        master.configure()
+        assert master.mode == 4
+        assert all(d.od[(Obj.MODES_OF_OPERATION, 0)] == bytes([4]) for d in master.emulated)
+    finally:
+        master.close()
+
+
+def test_bad_commands_are_rejected_counted_and_not_applied(rig):
+    r = rig(NO_SOFT_START)
+    r.start()
+    r.command = [2.0, 2.0]
+    assert r.spin_until(lambda: r.log and r.log[-1][1] == [2.0, 2.0])
+    for bad in ([5.0], [5.0, 5.0, 5.0], [float("nan"), 5.0], [float("inf"), 5.0]):
+        r.command = bad
+        r.spin_for(0.01)
+    r.command = None
+    assert r.node._counts["rejected_commands"] >= 4
+    assert all(abs(c) <= 2.0 for _, cur, _ in r.log for c in cur)

@@ -8,7 +8,7 @@ TPDO1/TPDO2 sent, a heartbeat every producer time, and EMCY on faults. Behind it
 
 Faults on request (`inject`): "emcy" (EMCY 0x2310 and FAULT), "fault_bit" (FAULT, no EMCY),
 "silent" (answers nothing, no heartbeat), "missing_tpdo" (skips the next n TPDO pairs),
-"late_tpdo" (sends each TPDO pair one SYNC late).
+"late_tpdo" (sends each TPDO pair one SYNC late), "no_heartbeat" (everything but the heartbeat).
 """
 
 from __future__ import annotations
@@ -177,7 +177,8 @@ class EmulatedDrive(can.Listener):
         self.sync_count += 1
         period = self._period_s()
         heartbeat_ms = struct.unpack("<H", self.od[(Obj.HEARTBEAT_PRODUCER, 0)])[0]
-        if heartbeat_ms and (self.sync_count * period * 1000.0) % heartbeat_ms < period * 1000.0:
+        if (heartbeat_ms and "no_heartbeat" not in self.faults
+                and (self.sync_count * period * 1000.0) % heartbeat_ms < period * 1000.0):
             self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
         if self.nmt != NmtState.OPERATIONAL:
             return

@@ -205,6 +205,8 @@ class DriverNode(LifecycleNode):
             resp.success, resp.message = False, "no fault latched"
             return resp
         old = self._safety.fault
+        if self._master is not None:
+            self._master.pop_emcy()  # EMCY frames received so far belong to the fault being reset
         self._safety = SafetyState(command_a=None, activated_t_s=time.monotonic() if self._want_enabled else math.nan)
         self._fault_code = {}
         self._reset_pending = True
