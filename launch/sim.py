@@ -35,6 +35,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--height-map", default="", help="height map file (default config/height_map.yaml)")
     ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for the nodes (default: yours)")
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
+    ap.add_argument("--compose", action="store_true",
+                    help="sim, VMC and planner in one process (same nodes and topics; faster lockstep)")
     return ap.parse_args(argv)
 
 
@@ -68,10 +70,17 @@ def build(args: argparse.Namespace) -> list[Proc]:
         scenario.append("--sim-time")
     if args.report:
         scenario += ["--out", args.report]
+    scenario_proc = Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True)
+    if args.compose:
+        composed = executable("hop_sim", "hop-composed") + ["--sim-params", args.sim_params,
+                                                           "--robot-params", args.robot_params]
+        for node, items in (("sim", sim_args), ("vmc", common), ("planner", planner_args)):
+            composed += [x for i, a in enumerate(items) if a == "-p" for x in ("-p", f"{node}:{items[i + 1]}")]
+        return [Proc("loop", composed), scenario_proc]
     return [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),
         Proc("planner", executable("hop_height", "planner_node") + planner_args),
-        Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True),
+        scenario_proc,
         Proc("sim", executable("hop_sim", "sim_node") + sim_args),
     ]
 

@@ -175,3 +175,19 @@ def test_bad_schedules_are_refused(tmp_path):
     proc = subprocess.run([sys.executable, str(REPO / "launch/sim.py"), "--targets", "0.5@x"],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "not value@seconds" in proc.stderr
+
+
+def test_lockstep_is_deterministic_across_process_layouts(tmp_path):
+    """The same hops, to the last digit, with each node in its own process and with the loop's
+    nodes composed in one process (lockstep: every step waits for its command and the planner)."""
+    results = []
+    for layout in ([], ["--compose"]):
+        report = tmp_path / f"report{len(results)}.json"
+        args = ["--lockstep", "--duration", "8", "--targets", "0.5@0,0.35@4", "--report", str(report), *layout]
+        with launched("sim.py", args, tmp_path / f"log{len(results)}.txt") as graph:
+            assert graph.wait(timeout_s=300) == 0, graph.output()[-3000:]
+        results.append(json.loads(report.read_text())["hops"])
+    separate, composed = results
+    assert len(separate) >= 6
+    assert [h["measured_m"] for h in separate] == [h["measured_m"] for h in composed]
+    assert [h["k_n_per_m"] for h in separate] == [h["k_n_per_m"] for h in composed]

@@ -30,6 +30,7 @@ setup(
             "sim_node = hop_sim.node:main",
             "hop-calibrate = hop_sim.calibrate:main",
             "hop-scenario = hop_sim.scenario:main",
+            "hop-composed = hop_sim.composed:main",
         ],
     },
 )

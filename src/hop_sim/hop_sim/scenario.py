@@ -52,7 +52,8 @@ class ScenarioNode(Node):
         self._ground_pub = self.create_publisher(Float64, "/hop/sim/ground_height", SETPOINT_QOS)
         self.create_subscription(Float64MultiArray, "/hop/hop_report", self._on_report, SETPOINT_QOS)
         self.create_subscription(Float64MultiArray, "/hop/sim/truth", self._on_truth, CONTROL_QOS)
-        self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_cmd, CONTROL_QOS)
+        if args.watch_commands:  # every command at 500 Hz: costs a fourth process in each lockstep step
+            self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_cmd, CONTROL_QOS)
         self.create_subscription(String, "/hop/phase", lambda m: self._phases.append(m.data), LATCHED_QOS)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, DIAGNOSTICS_QOS)
         self.create_timer(POLL_S, self._on_poll)
@@ -156,6 +157,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--duration", type=float, default=0.0, help="stop after this many (sim) seconds; 0: never")
     parser.add_argument("--sim-time", action="store_true", help="use /clock (lockstep simulator)")
     parser.add_argument("--out", default="", help="JSON file for the report")
+    parser.add_argument("--watch-commands", action="store_true",
+                        help="also check every /hop/current_cmd itself (the simulator counts them anyway)")
     args, _ = parser.parse_known_args(argv)
     parse_schedule(args.targets)
     parse_schedule(args.grounds)

@@ -122,8 +122,9 @@ def _request_stop(signum: int, frame: Any) -> None:
     _STOP.set()
 
 
-def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """main() of every hop node, as in the Jazzy demos: spin, Ctrl-C, clean shutdown.
+def run(node_factory: Callable[[], Any], args: list[str] | None = None) -> int:
+    """main() of every hop node, as in the Jazzy demos: spin, Ctrl-C, clean shutdown. The
+    factory returns one node, or several to compose in one process and one executor.
 
     rclpy's own SIGINT handler shuts the context down before our `finally` runs, and then the VMC
     could no longer publish its zero currents; so the node takes SIGINT and SIGTERM itself: the
@@ -135,25 +136,27 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
-    node = None
+    nodes: list[Node] = []
     try:
-        node = node_factory()
+        made = node_factory()
+        nodes = list(made) if isinstance(made, (list, tuple)) else [made]
         executor = make_executor()
-        executor.add_node(node)
-        while not _STOP.is_set() and not getattr(node, "finished", False):
+        for node in nodes:
+            executor.add_node(node)
+        while not _STOP.is_set() and not any(getattr(n, "finished", False) for n in nodes):
             executor.spin_once(timeout_sec=SPIN_WAKE_S)  # wakes up so that the flag is seen with no timer due
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, KeyError) as err:  # ConfigError, WorkspaceError, a bad parameter value
-        if node is None:
+        if not nodes:
             print(f"[FATAL] cannot start: {err}", file=sys.stderr, flush=True)
             return 2
         raise
     finally:
-        if node is not None:
-            shutdown = getattr(node, "on_exit", None)
-            if shutdown is not None:
-                shutdown()
+        for node in nodes:
+            on_exit = getattr(node, "on_exit", None)
+            if on_exit is not None:
+                on_exit()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -1,0 +1,67 @@
+"""hop-composed: the loop's nodes (sim, VMC, planner) in one process and one executor.
+
+    hop-composed [--sim-params FILE] [--robot-params FILE] [-p node:name:=value ...]
+
+Same nodes, topics and parameters as when each runs in its own process; only the transport
+changes (one DDS participant, no process switches), which is what lets lockstep run faster than
+real time on this 2-core machine. launch/sim.py --compose uses it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any, Sequence
+
+import yaml
+from rclpy.parameter import Parameter
+
+from hop_vmc.config import flatten, load_parameters
+from hop_vmc.ros_common import run
+
+NODES = ("sim", "vmc", "planner")
+
+
+def _value(text: str) -> Any:
+    return yaml.safe_load(text)
+
+
+def overrides(path: str, extra: Sequence[str], node: str) -> list[Parameter]:
+    """Parameters of one node: its file, then `node:name:=value` items for that node."""
+    values = load_parameters(path)
+    for item in extra:
+        target, _, assignment = item.partition(":")
+        name, sep, text = assignment.partition(":=")
+        if target == node and sep:
+            values[name] = _value(text)
+    out = []
+    for name, value in values.items():
+        if isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        out.append(Parameter(name, value=value))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="hop-composed", description=__doc__.splitlines()[0])
+    ap.add_argument("--sim-params", required=True)
+    ap.add_argument("--robot-params", required=True)
+    ap.add_argument("-p", dest="params", action="append", default=[],
+                    help="node:name:=value, node one of sim, vmc, planner")
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+
+    def make() -> list[Any]:
+        from hop_height.node import PlannerNode
+        from hop_sim.node import SimNode
+        from hop_vmc.node import VmcNode
+
+        common = {"use_global_arguments": False}
+        return [VmcNode(parameter_overrides=overrides(args.robot_params, args.params, "vmc"), **common),
+                PlannerNode(parameter_overrides=overrides(args.robot_params, args.params, "planner"), **common),
+                SimNode(parameter_overrides=overrides(args.sim_params, args.params, "sim"), **common)]
+
+    return run(make, [])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
