@@ -39,7 +39,7 @@
       encoder_noise_rad: 0.0           # std of white noise on the joint angles
       velocity_noise_rad_s: 0.0
       clock_mode: "lockstep"           # or "realtime" (wall clock at 500 Hz)
-      lockstep_timeout_s: 0.05         # wall time to wait for each step's command before going on
+      lockstep_timeout_s: 0.5          # wall time to wait for each step's command before going on (a loaded 2-core machine stalls for 50 ms)
       lockstep_wait_for_planner: true  # also wait for the planner's tick, so its VMC target is in time
       seed: 1.0
       fall_height_m: 0.2               # hip this low above the ground: the leg has collapsed

@@ -149,12 +149,12 @@ def test_sim_node_steps_in_lockstep_only_for_the_matching_command(ros):
     cmd = client.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
     assert spin_until(lambda: cmd.get_subscription_count() > 0)
     assert sim._t_ns == 0
-    cmd.publish(current_cmd_to_msg([1.0, -1.0], time_from_ns(999)))  # answers no state: no step
-    spin_until(lambda: False, 0.3)
+    cmd.publish(current_cmd_to_msg([1.0, -1.0], time_from_ns(999)))  # answers no state: rejected, no step
+    assert spin_until(lambda: sim._counts["bad_commands"] == 1)
     assert sim._t_ns == 0
     cmd.publish(current_cmd_to_msg([1.0, -1.0], time_from_ns(0)))
     assert spin_until(lambda: sim._t_ns == 2_000_000)
     assert spin_until(lambda: any(s.header.stamp.nanosec == 2_000_000 for s in states))
     cmd.publish(current_cmd_to_msg([float("nan"), 0.0], time_from_ns(2_000_000)))
-    assert spin_until(lambda: sim._counts["bad_commands"] == 1)
+    assert spin_until(lambda: sim._counts["bad_commands"] == 2)
     assert sim._t_ns == 2_000_000  # a bad command does not step the simulator

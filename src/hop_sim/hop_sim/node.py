@@ -147,6 +147,11 @@ class SimNode(Node):
             self._counts["bad_commands"] += 1
             self.get_logger().warning(f"current command rejected: {err}", throttle_duration_sec=LOG_THROTTLE_S)
             return
+        if stamp is not None and stamp > self._t_ns:
+            self._counts["bad_commands"] += 1
+            self.get_logger().warning("current command answers a state not yet published; rejected",
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+            return
         limit = self._p.plant.actuator.current_limit_a
         peak = float(np.max(np.abs(current)))
         self._max_cmd_a = max(self._max_cmd_a, peak)
@@ -157,9 +162,10 @@ class SimNode(Node):
             return  # older than what we have: never let it replace a newer command
         self._latest, self._latest_stamp = current, stamp
         self._fresh_for = stamp if stamp is not None else self._t_ns
-        self._started = True
         if self._p.mode == "lockstep":
             self._maybe_step()
+        else:
+            self._started = True
 
     def _on_tick(self, msg: Header) -> None:
         self._tick_for = stamp_ns(msg.stamp)
@@ -179,6 +185,7 @@ class SimNode(Node):
             return
         if self._p.wait_for_planner and self._tick_for != self._t_ns:
             return
+        self._started = True  # lockstep starts when everyone it waits for has answered once
         self._step_and_publish()
 
     def _on_lockstep_watchdog(self) -> None:
