@@ -16,6 +16,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 STOP_GRACE_S = 5.0
@@ -109,3 +110,14 @@ class Launcher:
                         p.popen.send_signal(sig)
             for p in group:
                 p.popen.wait()
+
+
+def launch_main(prog: str, parse: Any, build: Any, argv: list[str] | None) -> int:
+    """main() of a launcher script: parse, build the process list, run it."""
+    args = parse(sys.argv[1:] if argv is None else argv)
+    try:
+        procs = build(args)
+    except ValueError as err:
+        print(f"{prog}: {err}", file=sys.stderr)
+        return 2
+    return Launcher(procs, environment(args.domain_id)).run(args.timeout)

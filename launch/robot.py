@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from launcher import REPO, Launcher, Proc, environment, executable  # noqa: E402
+from launcher import REPO, Proc, executable, launch_main  # noqa: E402
 
 CONFIG = REPO / "config"
 
@@ -59,13 +59,7 @@ def build(args: argparse.Namespace) -> list[Proc]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parse(sys.argv[1:] if argv is None else argv)
-    try:
-        procs = build(args)
-    except ValueError as err:
-        print(f"launch/robot.py: {err}", file=sys.stderr)
-        return 2
-    return Launcher(procs, environment(args.domain_id)).run(args.timeout)
+    return launch_main("launch/robot.py", parse, build, argv)
 
 
 if __name__ == "__main__":

@@ -128,3 +128,11 @@ def test_every_parameter_in_config_has_a_descriptor(name, node):
         spec = SPECS[key]
         if spec.low is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
             assert spec.low <= value <= spec.high, (key, value)
+
+
+def test_the_readme_lists_every_parameter():
+    from hop_vmc.parameters import SPECS
+
+    readme = (REPO / "README.md").read_text()
+    missing = [name for name in SPECS if f"`{name}`" not in readme]
+    assert not missing, f"README.md does not list {missing}"

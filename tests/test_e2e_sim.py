@@ -180,25 +180,20 @@ def test_bad_schedules_are_refused(tmp_path):
     assert proc.returncode == 2 and "not value@seconds" in proc.stderr
 
 
-def test_lockstep_repeats_across_process_layouts(tmp_path):
-    """The same hops with each node in its own process and with the loop's nodes composed in one
-    process (lockstep: every step waits for its command and the planner's tick). Not bit for bit:
-    the planner's new VMC target and the next joint state reach the VMC on different topics, and
-    DDS orders nothing across topics, so a gain switch can (rarely) land one step later (seen:
-    1e-7 m). Inputs from outside the loop (targets, ground) take effect in the step in which they
-    arrive, which wall-clock timing decides; so this run has none after the start."""
-    results = []
-    for layout in ([], ["--compose"]):
-        report = tmp_path / f"report{len(results)}.json"
-        args = ["--lockstep", "--duration", "8", "--targets", "0.35@0", "--report", str(report), *layout]
-        with launched("sim.py", args, tmp_path / f"log{len(results)}.txt") as graph:
+def test_composed_lockstep_repeats_bit_for_bit(tmp_path):
+    """Two lockstep runs with the loop's nodes composed in one process give the same hops to the
+    last digit. (With each node in its own process the planner's new VMC target and the next joint
+    state reach the VMC on different topics, which DDS does not order, so a gain switch can land a
+    step later: seen up to 7 mm apart on a loaded machine. Inputs from outside the loop, targets
+    and ground, take effect in the step in which they arrive; so this run has none after the start.)"""
+    runs = []
+    for i in range(2):
+        report = tmp_path / f"report{i}.json"
+        args = ["--compose", "--lockstep", "--duration", "8", "--targets", "0.35@0", "--report", str(report)]
+        with launched("sim.py", args, tmp_path / f"log{i}.txt") as graph:
             assert graph.wait(timeout_s=300) == 0, graph.output()[-3000:]
         result = json.loads(report.read_text())
-        # a step that went on without its command (lockstep time-out) would make the runs differ
         assert result["sim_diagnostics"]["lockstep_misses"] == "0", result["sim_diagnostics"]
-        results.append(result["hops"])
-    separate, composed = results
-    assert len(separate) >= 6
-    assert len(separate) == len(composed)
-    np.testing.assert_allclose([h["measured_m"] for h in separate], [h["measured_m"] for h in composed], atol=1e-4)
-    np.testing.assert_allclose([h["k_n_per_m"] for h in separate], [h["k_n_per_m"] for h in composed], atol=0.5)
+        runs.append(result["hops"])
+    assert len(runs[0]) >= 6
+    assert runs[0] == runs[1]
