@@ -261,6 +261,28 @@ def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[st
     return s, params.takeoff_gains(sol.k_n_per_m)
 
 
+class VmcSettings(NamedTuple):
+    """The flight and takeoff VMC of robot.yaml, shared by the planner and the calibration."""
+
+    flight_length_m: float
+    flight_k_n_per_m: float
+    flight_c_ns_per_m: float
+    takeoff_length_m: float
+    takeoff_c_ns_per_m: float
+    angle_k_nm_per_rad: float
+    angle_c_nms_per_rad: float
+    liftoff_length_m: float
+
+
+def vmc_settings_from_parameters(flat: Mapping[str, Any]) -> VmcSettings:
+    """VmcSettings from robot.yaml's flat parameters (KeyError names a missing one)."""
+    return VmcSettings(
+        float(flat["flight_vmc.leg_length_m"]), float(flat["flight_vmc.k_length_n_per_m"]),
+        float(flat["flight_vmc.c_length_ns_per_m"]), float(flat["takeoff_vmc.leg_length_m"]),
+        float(flat["takeoff_vmc.c_length_ns_per_m"]), float(flat["vmc.angle_stiffness_nm_per_rad"]),
+        float(flat["vmc.angle_damping_nms_per_rad"]), float(flat["state_machine.liftoff_length_m"]))
+
+
 def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMap) -> PlannerParams:
     """PlannerParams from robot.yaml's flat parameters; the target range is narrowed to what the
     map can reach."""
@@ -268,20 +290,18 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
 
     model = RobotModel.from_parameters(flat)
     try:
+        vmc = vmc_settings_from_parameters(flat)
         machine = StateMachineParams(
-            flight_length_m=float(flat["flight_vmc.leg_length_m"]),
+            flight_length_m=vmc.flight_length_m,
             **{name: float(flat[f"state_machine.{name}"]) for name in StateMachineParams.__dataclass_fields__
                if f"state_machine.{name}" in flat})
         k_min, k_max = float(flat["takeoff_vmc.min_k_n_per_m"]), float(flat["takeoff_vmc.max_k_n_per_m"])
         lo, hi = reachable_range_m(height_map, k_min, k_max)
         return PlannerParams(
             machine=machine, height_map=height_map,
-            flight_k_n_per_m=float(flat["flight_vmc.k_length_n_per_m"]),
-            flight_c_ns_per_m=float(flat["flight_vmc.c_length_ns_per_m"]),
-            takeoff_length_m=float(flat["takeoff_vmc.leg_length_m"]),
-            takeoff_c_ns_per_m=float(flat["takeoff_vmc.c_length_ns_per_m"]),
-            angle_k_nm_per_rad=float(flat["vmc.angle_stiffness_nm_per_rad"]),
-            angle_c_nms_per_rad=float(flat["vmc.angle_damping_nms_per_rad"]),
+            flight_k_n_per_m=vmc.flight_k_n_per_m, flight_c_ns_per_m=vmc.flight_c_ns_per_m,
+            takeoff_length_m=vmc.takeoff_length_m, takeoff_c_ns_per_m=vmc.takeoff_c_ns_per_m,
+            angle_k_nm_per_rad=vmc.angle_k_nm_per_rad, angle_c_nms_per_rad=vmc.angle_c_nms_per_rad,
             k_min_n_per_m=k_min, k_max_n_per_m=k_max,
             g_up_m_s2=model.g_up_m_s2, g_down_m_s2=model.g_down_m_s2,
             estimator=str(flat.get("planner.estimator", "asymmetric")),

@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 
 from hop_height.height_map import HEIGHT_MAP_SECTION, PAPER_COEFFICIENTS, HeightMap, fit_height_map, load_height_map
+from hop_height.planner import vmc_settings_from_parameters
 from hop_vmc.config import ConfigError, RobotModel, config_path, load_parameters
 from hop_sim.dynamics import GroundParams
 from hop_sim.takeoff import TakeoffResult, TakeoffSetup, simulate_takeoff
@@ -30,20 +31,17 @@ NODE = "hop_calibrate"
 
 
 def takeoff_setup_from_parameters(robot: Mapping[str, Any], dt_s: float, max_time_s: float) -> TakeoffSetup:
-    """The controller around a takeoff as robot.yaml describes it."""
+    """The controller around a takeoff as robot.yaml describes it (the planner reads the same keys)."""
     try:
-        return TakeoffSetup(
-            takeoff_length_m=float(robot["takeoff_vmc.leg_length_m"]),
-            takeoff_damping_ns_per_m=float(robot["takeoff_vmc.c_length_ns_per_m"]),
-            flight_length_m=float(robot["flight_vmc.leg_length_m"]),
-            flight_k_n_per_m=float(robot["flight_vmc.k_length_n_per_m"]),
-            flight_c_ns_per_m=float(robot["flight_vmc.c_length_ns_per_m"]),
-            angle_k_nm_per_rad=float(robot["vmc.angle_stiffness_nm_per_rad"]),
-            angle_c_nms_per_rad=float(robot["vmc.angle_damping_nms_per_rad"]),
-            liftoff_length_m=float(robot["state_machine.liftoff_length_m"]),
-            dt_s=dt_s, max_time_s=max_time_s)
+        v = vmc_settings_from_parameters(robot)
     except KeyError as err:
         raise ConfigError(f"robot parameters lack {err}") from err
+    return TakeoffSetup(
+        takeoff_length_m=v.takeoff_length_m, takeoff_damping_ns_per_m=v.takeoff_c_ns_per_m,
+        flight_length_m=v.flight_length_m, flight_k_n_per_m=v.flight_k_n_per_m,
+        flight_c_ns_per_m=v.flight_c_ns_per_m, angle_k_nm_per_rad=v.angle_k_nm_per_rad,
+        angle_c_nms_per_rad=v.angle_c_nms_per_rad, liftoff_length_m=v.liftoff_length_m,
+        dt_s=dt_s, max_time_s=max_time_s)
 
 
 def ground_from_parameters(flat: Mapping[str, Any], prefix: str = "ground.") -> GroundParams:
