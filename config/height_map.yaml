@@ -4,15 +4,15 @@ hop_planner:
   ros__parameters:
     height_map:
       coefficients:
-      - 0.7386990509878911
-      - 0.0012734918634452058
-      - -4.078868001855051
-      - -2.0870350922318874e-07
-      - -0.0002733084486526033
-      - -0.7596152064628852
-      r_squared: 0.9990766476140388
-      rms_residual_m: 0.007212762352306658
-      max_residual_m: 0.03537312529042791
+      - 0.7293861315793798
+      - 0.001266349232295634
+      - -4.065216130090711
+      - -2.0697865506542851e-07
+      - -0.000279534191582494
+      - -0.7108569877893816
+      r_squared: 0.9990784634025596
+      rms_residual_m: 0.007160253727600725
+      max_residual_m: 0.035456811348797745
       k_range_n_per_m:
       - 1000.0
       - 2500.0
@@ -22,12 +22,12 @@ hop_planner:
       samples: 5000
 provenance:
   tool: hop-calibrate
-  written_utc: '2026-12-13T20:05:25+00:00'
+  written_utc: '2026-12-13T22:13:40+00:00'
   robot_file: /work/main/config/robot.yaml
   calibration_file: /work/main/config/calibration.yaml
   simulations: 5000
   failed_takeoffs: 0
-  wall_time_s: 9.98
+  wall_time_s: 7.79
   grid:
     k_n_per_m:
     - 1000.0
@@ -83,9 +83,9 @@ provenance:
     friction_coefficient: 1.0
   paper_domain:
     ours_m:
-    - 0.12370909714262024
-    - 1.3838785096363524
+    - 0.11922743479896258
+    - 1.3695833919735876
     paper_map_m:
     - 0.15640000000000032
     - 1.5707499999999996
-    quadratic_r_squared: 0.9965210804343154
+    quadratic_r_squared: 0.9965025145702047

@@ -81,7 +81,7 @@ class PlannerParams:
     estimator: str = "asymmetric"          # or "eq13" (one g' = g_up)
     min_target_m: float = 0.2
     max_target_m: float = 1.0
-    correction_gain: float = 0.7
+    correction_gain: float = 0.8
     max_correction_ratio: float = 0.5
     outlier_m: float = 0.15
 
