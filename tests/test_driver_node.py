@@ -6,7 +6,6 @@ import itertools
 import time
 
 import can
-import numpy as np
 import pytest
 import rclpy
 from lifecycle_msgs.msg import Transition
@@ -82,7 +81,8 @@ class Rig:
         original = master.cycle
 
         def recorded(current, controlwords):
-            self.log.append((time.monotonic(), [float(c) for c in current], list(controlwords)))
+            # stamped with the time the node's safety decision used, not when the frame went out
+            self.log.append((self.node.cycle_time_s, [float(c) for c in current], list(controlwords)))
             return original(current, controlwords)
 
         master.cycle = recorded

@@ -1,7 +1,6 @@
 """CANopen / CiA 402 frames byte by byte, the power state machine, the safety rules."""
 
 import math
-import struct
 
 import numpy as np
 import pytest

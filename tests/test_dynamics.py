@@ -9,7 +9,7 @@ import pytest
 from hop_vmc.kinematics import cartesian_jacobian, inverse_kinematics, leg_polar
 from hop_vmc.vmc import vmc_step
 from hop_sim.dynamics import (
-    GroundParams, PlantState, _kinematics, _mass, flight_state, ground_energy_j, impact_velocity, lossless,
+    GroundParams, _kinematics, _mass, flight_state, ground_energy_j, impact_velocity, lossless,
     mechanical_energy_j, rest_state_on_ground, step, toe_world)
 
 STIFF = GroundParams(stiffness_n_per_m=1e5, damping_ns_per_m=0.0, tangential_damping_ns_per_m=0.0)

@@ -8,7 +8,6 @@ import math
 import signal
 import time
 
-import numpy as np
 import pytest
 import yaml
 

@@ -41,6 +41,7 @@ class MotorModel:
     inertia_kgm2: float = 0.05
     viscous_nms_per_rad: float = 0.35
     static_nm: float = 1.5
+    friction_velocity_eps_rad_s: float = 0.05
     load_stiffness_nm_per_rad: float = 20.0
     encoder_counts_per_rev: float = 16384.0   # motor side
     polarity: int = 1
@@ -209,7 +210,7 @@ class EmulatedDrive(can.Listener):
         dt = period_s / MODEL_SUBSTEPS
         for _ in range(MODEL_SUBSTEPS):
             torque = (m.polarity * m.gear_ratio * m.torque_constant_nm_per_a * self.current_a
-                      - m.viscous_nms_per_rad * self.qd - m.static_nm * math.tanh(self.qd / 0.05)
+                      - m.viscous_nms_per_rad * self.qd - m.static_nm * math.tanh(self.qd / m.friction_velocity_eps_rad_s)
                       - m.load_stiffness_nm_per_rad * (self.q - m.initial_position_rad))
             self.qd += dt * torque / m.inertia_kgm2
             self.q += dt * self.qd

@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import math
 import struct
-import threading
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, NamedTuple, Sequence
 
 import can
@@ -100,7 +98,6 @@ class DriverConfig:
 
 
 def replace_motor(motor: MotorModel, v: Mapping[str, Any]) -> MotorModel:
-    from dataclasses import replace
     return replace(motor, gear_ratio=float(v["actuator.gear_ratio"]),
                    torque_constant_nm_per_a=float(v["actuator.torque_constant_nm_per_a"]),
                    rated_current_a=float(v["actuator.rated_current_a"]), max_current_a=float(v["actuator.max_current_a"]),
@@ -142,7 +139,6 @@ class ElmoMaster:
         self.mode: Mode | None = None
         self.cycles = 0
         self._sync_task: Any = None
-        self._lock = threading.Lock()
         self.rated_current_a = [config.rated_current_a] * len(config.node_ids)
 
     # --- lifecycle
@@ -153,7 +149,6 @@ class ElmoMaster:
                 if c.interface != "virtual":
                     raise DriveError("emulated drives need the 'virtual' interface")
                 for node_id, start, pol, off in zip(c.node_ids, c.emulator_initial_rad, c.polarity, c.zero_offsets_rad):
-                    from dataclasses import replace
                     motor = replace(c.emulator, polarity=pol, zero_offset_rad=off, initial_position_rad=start)
                     self.emulated.append(EmulatedDrive(node_id, c.channel, motor))
             kwargs: dict[str, Any] = {"interface": c.interface, "channel": c.channel}

@@ -32,7 +32,7 @@ from hop_vmc.conversions import joint_state_to_msg
 from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, WARN, declare_all, run, status
 from hop_driver.master import DriveError, DriverConfig, ElmoMaster, disable_controlwords, enable_controlwords
 from hop_driver.protocol import Control, State
-from hop_driver.safety import DAMP, DISABLE, SafetyParams, SafetyState, accept_command, latch, safe_output
+from hop_driver.safety import DISABLE, SafetyParams, SafetyState, accept_command, latch, safe_output
 
 NODE_NAME = "hop_driver"
 LOG_THROTTLE_S = 1.0
@@ -85,6 +85,7 @@ class DriverNode(LifecycleNode):
         self._last_current = np.zeros(2)
         self._last_states: tuple[State, ...] = ()
         self._cycle_cpu_s = 0.0
+        self.cycle_time_s = math.nan
         super().__init__(NODE_NAME, **kwargs)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         values = declare_all(self, driver_defaults())
@@ -248,11 +249,12 @@ class DriverNode(LifecycleNode):
             return
         cpu0 = time.process_time()
         now = time.monotonic()
+        self.cycle_time_s = now  # the time this cycle's safety decision used
         reading = master.reading()
         self._check_drives(reading)
         verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s)
         if verdict.new_fault:
-            self._latch(verdict.new_fault, DAMP if "joint" in verdict.new_fault else DISABLE)
+            self._latch(verdict.new_fault, verdict.fault_action or DISABLE)
             verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s)
         enabled = self._want_enabled and verdict.enable
         if self._reset_pending:

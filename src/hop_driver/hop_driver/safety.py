@@ -70,6 +70,7 @@ class Verdict(NamedTuple):
     current_a: FloatArray
     enable: bool
     new_fault: str | None
+    fault_action: str | None = None   # DAMP or DISABLE, with new_fault
 
 
 def validate_command(values: Sequence[float], count: int) -> FloatArray:
@@ -121,19 +122,19 @@ def safe_output(params: SafetyParams, state: SafetyState, t_s: float, q: FloatAr
     q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
     low, high = np.asarray(params.min_position_rad), np.asarray(params.max_position_rad)
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-        return Verdict(zero, False, "joint state not finite")
+        return Verdict(zero, False, "joint state not finite", DISABLE)
     outside = (q < low) | (q > high)
     fast = np.abs(qd) > params.max_velocity_rad_s
     if np.any(outside | fast):
         joint = int(np.flatnonzero(outside | fast)[0])
         what = (f"position {q[joint]:.3f} rad outside [{low[joint]:.3f}, {high[joint]:.3f}]" if outside[joint]
                 else f"velocity {qd[joint]:.2f} rad/s above {params.max_velocity_rad_s}")
-        return Verdict(damping_current(params, qd), True, f"joint {joint + 1} {what}")
+        return Verdict(damping_current(params, qd), True, f"joint {joint + 1} {what}", DAMP)
     age = t_s - state.command_t_s
     if state.command_a is None or age > params.disable_timeout_s:
         if math.isnan(state.activated_t_s) or t_s - state.activated_t_s <= params.disable_timeout_s:
             return Verdict(zero, True, None)  # just activated: give the controller its time
-        return Verdict(zero, False, f"no valid command for {params.disable_timeout_s:.3f} s")
+        return Verdict(zero, False, f"no valid command for {params.disable_timeout_s:.3f} s", DISABLE)
     if age > params.command_timeout_s:
         return Verdict(zero, True, None)
     limit = current_limit_a(params, state, t_s)

@@ -21,7 +21,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
-from hop_height.height_map import HEIGHT_MAP_SECTION, PAPER_COEFFICIENTS, HeightMap, fit_height_map, load_height_map
+from hop_height.height_map import HEIGHT_MAP_SECTION, PAPER_COEFFICIENTS, HeightMap, fit_height_map
 from hop_height.planner import vmc_settings_from_parameters
 from hop_vmc.config import ConfigError, RobotModel, config_path, load_parameters
 from hop_sim.dynamics import GroundParams

@@ -16,7 +16,7 @@ from typing import Any, Sequence
 import yaml
 from rclpy.parameter import Parameter
 
-from hop_vmc.config import flatten, load_parameters
+from hop_vmc.config import load_parameters
 from hop_vmc.ros_common import run
 
 NODES = ("sim", "vmc", "planner")

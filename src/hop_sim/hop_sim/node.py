@@ -48,6 +48,7 @@ TRUTH_FIELDS: tuple[str, ...] = (
 STALE_STEPS = 10          # steps without a fresh command before the current drops to zero
 GROUND_LIMIT_M = 10.0     # |ground height| accepted on /hop/sim/ground_height
 LOG_THROTTLE_S = 1.0
+WATCHDOG_MAX_PERIOD_S = 0.01   # the lockstep watchdog looks at least this often
 MODES = ("realtime", "lockstep")
 
 
@@ -133,7 +134,7 @@ class SimNode(Node):
         if p.mode == "realtime":
             self.create_timer(p.plant.control_period_s, self._on_realtime_timer)
         else:
-            self.create_timer(min(p.lockstep_timeout_s / 2.0, 0.01), self._on_lockstep_watchdog)
+            self.create_timer(min(p.lockstep_timeout_s / 2.0, WATCHDOG_MAX_PERIOD_S), self._on_lockstep_watchdog)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.get_logger().info(f"simulating at {p.dt_s * 1e3:.3f} ms steps, {p.mode} mode, trunk "
                                f"{p.plant.trunk_mass_kg} kg, ground {self._ground.height_m} m")

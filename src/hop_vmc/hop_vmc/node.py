@@ -9,7 +9,6 @@ current. On shutdown it publishes zero currents.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
