@@ -43,13 +43,14 @@ calibrate: venv
 # friction than the controller assumes (config/sim.yaml): hopping at 0.5 m on a 0.48 m stool, the
 # stool removed, then a sequence of targets between 0.3 and 0.7 m. --compose: the loop's nodes in
 # one process (same nodes and topics), which makes lockstep repeatable and faster than real time.
+# Every run is recorded into a new bag in build/demo/bags/ and analysed (hop-analyze) at the end.
 DEMO_TARGETS ?= 0.5@0,0.3@9,0.7@15,0.4@21,0.6@27,0.5@33
 DEMO_GROUNDS ?= 0.48@0,0@4
 DEMO_DURATION ?= 39
 
 demo: venv
 	$(BIN)/python launch/sim.py --lockstep --compose --duration $(DEMO_DURATION) --targets $(DEMO_TARGETS) \
-	  --grounds $(DEMO_GROUNDS) --report build/demo/report.json
+	  --grounds $(DEMO_GROUNDS) --report build/demo/report.json --record build/demo/bags --analyze
 
 clean:
 	rm -rf build install log $(VENV)

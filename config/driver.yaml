@@ -47,3 +47,5 @@
       static_nm: 1.5
       load_stiffness_nm_per_rad: 20.0  # a stance-like load pulling back to the start pose
     emulator_initial_rad: [0.7754, -0.7754]   # leg length 0.5 m, vertical
+    bench:
+      timing_file: ""                  # make bench: the loop's timing per cycle (.npz) at exit; empty: off

@@ -40,6 +40,9 @@
       velocity_noise_rad_s: 0.0
       clock_mode: "lockstep"           # or "realtime" (wall clock at 500 Hz)
       lockstep_timeout_s: 0.5          # wall time to wait for each step's command before going on (a loaded 2-core machine stalls for 50 ms)
+      start_after_node: ""             # e.g. "hop_record": hold the start until that node subscribes /joint_states
       lockstep_wait_for_planner: true  # also wait for the planner's tick, so its VMC target is in time
       seed: 1.0
       fall_height_m: 0.2               # hip this low above the ground: the leg has collapsed
+    bench:
+      timing_file: ""                  # make bench: the loop's timing per cycle (.npz) at exit; empty: off

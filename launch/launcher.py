@@ -28,6 +28,7 @@ class Proc:
     name: str
     argv: list[str]
     main: bool = False            # the launcher ends when this one ends, with its exit code
+    stop_last: bool = False       # stopped after all the others (the recorder: it sees their last messages)
     popen: subprocess.Popen | None = field(default=None, repr=False)
 
 
@@ -96,8 +97,10 @@ class Launcher:
     def stop(self) -> None:
         """SIGINT to every node still running (by PID), then SIGTERM, then SIGKILL."""
         alive = [p for p in self.procs if p.popen is not None and p.popen.poll() is None]
-        # the main process first, so that it can write its report while the graph still runs
-        for group in ([p for p in alive if p.main], [p for p in alive if not p.main]):
+        # the main process first, so that it can write its report while the graph still runs; the
+        # recorder last, so that the bag holds everything up to the nodes' shutdown messages
+        for group in ([p for p in alive if p.main], [p for p in alive if not p.main and not p.stop_last],
+                      [p for p in alive if p.stop_last]):
             for p in group:
                 p.popen.send_signal(signal.SIGINT)
             for sig in (signal.SIGTERM, signal.SIGKILL):
@@ -112,12 +115,51 @@ class Launcher:
                 p.popen.wait()
 
 
+RECORDER_NODE = "hop_record"
+
+
+def add_record_arguments(ap: Any) -> None:
+    ap.add_argument("--record", metavar="DIR", default="",
+                    help="record a rosbag2 bag (MCAP) of the run into a new timestamped folder in DIR")
+    ap.add_argument("--record-storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (--record)")
+    ap.add_argument("--analyze", action="store_true", help="after the run, hop-analyze the bag (--record)")
+
+
+def recorder(args: Any) -> tuple[Proc | None, Path | None]:
+    """The hop-record process of --record DIR, and the bag it will write (DIR/hop_<time>)."""
+    if not args.record:
+        if args.analyze:
+            raise ValueError("--analyze needs --record DIR")
+        return None, None
+    bag = Path(args.record) / time.strftime("hop_%Y%m%d_%H%M%S")
+    suffix = 1
+    while bag.exists():
+        bag = bag.with_name(f"{bag.name.split('.')[0]}.{suffix}")
+        suffix += 1
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    argv = executable("hop_height", "hop-record") + ["--out", str(bag), "--storage", args.record_storage]
+    return Proc("record", argv, stop_last=True), bag
+
+
 def launch_main(prog: str, parse: Any, build: Any, argv: list[str] | None) -> int:
-    """main() of a launcher script: parse, build the process list, run it."""
+    """main() of a launcher script: parse, build the process list, run it; with --record, the
+    recorder runs beside the nodes, and with --analyze the bag is analysed afterwards."""
     args = parse(sys.argv[1:] if argv is None else argv)
     try:
-        procs = build(args)
+        rec, bag = recorder(args)
+        procs = build(args, rec is not None)
     except ValueError as err:
         print(f"{prog}: {err}", file=sys.stderr)
         return 2
-    return Launcher(procs, environment(args.domain_id)).run(args.timeout)
+    env = environment(args.domain_id)
+    if rec is not None:
+        procs = [rec] + procs
+        print(f"launcher: recording into {bag}", flush=True)
+    code = Launcher(procs, env).run(args.timeout)
+    if bag is not None and args.analyze:
+        if not (bag / "metadata.yaml").exists():
+            print(f"launcher: the bag {bag} was not closed; see `hop-bag repair`", file=sys.stderr, flush=True)
+            return code or 1
+        analyzed = subprocess.run(executable("hop_height", "hop-analyze") + [str(bag)], env=env)
+        code = code or analyzed.returncode
+    return code

@@ -2,7 +2,7 @@
 """The robot: CAN driver, VMC and planner nodes, in real time.
 
     launch/robot.py [--emulate] [--duration S] [--targets 0.5@0,...] [--driver-params FILE]
-                    [--robot-params FILE] [--report FILE]
+                    [--robot-params FILE] [--report FILE] [--record DIR [--analyze]]
 
 --emulate runs the driver against two emulated drives on a virtual bus (no hardware). Without it
 the driver uses config/driver.yaml as it is (socketcan can0 on the robot: set `emulate: false`,
@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from launcher import REPO, Proc, executable, launch_main  # noqa: E402
+from launcher import REPO, Proc, add_record_arguments, executable, launch_main  # noqa: E402
 
 CONFIG = REPO / "config"
 
@@ -32,10 +32,11 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"))
     ap.add_argument("--domain-id", type=int, default=None)
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
+    add_record_arguments(ap)
     return ap.parse_args(argv)
 
 
-def build(args: argparse.Namespace) -> list[Proc]:
+def build(args: argparse.Namespace, recording: bool = False) -> list[Proc]:
     from hop_sim.schedule import format_schedule, parse_schedule
 
     targets = parse_schedule(args.targets)

@@ -2,7 +2,8 @@
 """The simulated robot: sim, VMC and planner nodes, plus a scenario that commands targets.
 
     launch/sim.py [--lockstep | --realtime] [--duration S] [--targets 0.5@0,0.3@8] [--grounds 0.48@0,0@3]
-                  [--report FILE] [--sim-params FILE] [--robot-params FILE]
+                  [--report FILE] [--sim-params FILE] [--robot-params FILE] [--compose]
+                  [--record DIR [--record-storage mcap|sqlite3] [--analyze]]
 
 Target and ground schedules are value@seconds lists in sim time; entries at 0 s become the planner's
 initial target and the simulator's initial ground. Without --duration it runs until Ctrl-C.
@@ -15,7 +16,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from launcher import REPO, Proc, executable, launch_main  # noqa: E402
+from launcher import RECORDER_NODE, REPO, Proc, add_record_arguments, executable, launch_main  # noqa: E402
 
 CONFIG = REPO / "config"
 
@@ -37,10 +38,11 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
     ap.add_argument("--compose", action="store_true",
                     help="sim, VMC and planner in one process (same nodes and topics; faster lockstep)")
+    add_record_arguments(ap)
     return ap.parse_args(argv)
 
 
-def build(args: argparse.Namespace) -> list[Proc]:
+def build(args: argparse.Namespace, recording: bool = False) -> list[Proc]:
     from hop_sim.schedule import format_schedule, parse_schedule  # validates the schedules early
 
     targets, grounds = parse_schedule(args.targets), parse_schedule(args.grounds)
@@ -51,6 +53,8 @@ def build(args: argparse.Namespace) -> list[Proc]:
     initial_ground = [v for t, v in grounds if t == 0.0]
     if initial_ground:
         sim_args += ["-p", f"ground.height_m:={initial_ground[-1]}"]
+    if recording:  # the sim holds its start until the recorder listens: the bag has the run from t = 0
+        sim_args += ["-p", f"sim.start_after_node:={RECORDER_NODE}"]
     if mode is None:
         from hop_vmc.config import load_parameters
         mode = str(load_parameters(args.sim_params).get("sim.clock_mode", "realtime"))

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import signal
 import time
+from pathlib import Path
 
 import pytest
 import yaml
@@ -24,12 +26,20 @@ def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
     report = out / "report.json"
     args = ["--lockstep", "--duration", "33", "--targets", "0.5@0,0.3@9,0.7@15,0.4@21,0.6@27",
-            "--grounds", "0.48@0,0@4", "--report", str(report)]
+            "--grounds", "0.48@0,0@4", "--report", str(report), "--record", str(out / "bags")]
     with launched("sim.py", args, out / "log.txt") as graph:
         code = graph.wait(timeout_s=400)
         log = graph.output()
     assert code == 0, log[-4000:]
     return json.loads(report.read_text()), log
+
+
+@pytest.fixture(scope="module")
+def demo_bag(demo):
+    result, log = demo
+    match = re.search(r"launcher: recording into (\S+)", log)
+    assert match, log[-2000:]
+    return Path(match.group(1))
 
 
 def test_every_target_is_held_within_2_cm_from_the_third_hop(demo):
@@ -71,6 +81,48 @@ def test_no_current_above_the_limit_and_no_nan(demo):
     assert int(diag["steps"]) > 15_000
     assert diag["commands_over_limit"] == "0" and diag["bad_commands"] == "0"
     assert 0.0 < float(diag["max_current_cmd_a"]) <= LIMIT_A + 1e-9
+
+
+def test_the_bag_holds_every_step_from_the_start(demo, demo_bag):
+    """The recorder ran beside the four nodes; the sim waited for it, so the bag starts at t = 0
+    and has every 2 ms step and every command, as the simulator counted them."""
+    from hop_height.bag import open_reader
+    import numpy as np
+    result, log = demo
+    with open_reader(demo_bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        conns = [c for c in reader.connections if c.topic == "/joint_states"]
+        stamps = np.array(sorted({reader.deserialize(raw, c.msgtype).header.stamp.sec * 10**9
+                                  + reader.deserialize(raw, c.msgtype).header.stamp.nanosec
+                                  for c, _, raw in reader.messages(connections=conns)}))
+    steps = int(result["sim_diagnostics"]["steps"])
+    assert stamps[0] == 0 and np.all(np.diff(stamps) == 2_000_000), np.unique(np.diff(stamps))
+    assert len(stamps) >= steps   # the diagnostics were read a little before the end
+    assert counts["/hop/current_cmd"] >= steps and counts["/hop/hop_report"] >= len(result["hops"])
+    assert re.search(r"/joint_states: \d+ messages, 0 missed", log) and " missed" in log
+
+
+def test_analysis_of_the_bag_matches_the_live_report_and_the_truth(demo, demo_bag, tmp_path):
+    """hop-analyze on the recorded bag: the same hops as the scenario saw live, the true summit from
+    the sim's truth, the figures and the report."""
+    from hop_height.analyze import analyze
+    result, _ = demo
+    a = analyze(demo_bag, tmp_path / "analysis")
+    live = result["hops"]
+    # the recorder stops after the scenario, so it may have seen one hop more
+    assert len(live) >= 30 and len(live) <= len(a.rows) <= len(live) + 1
+    for row, hop in zip(a.rows, live):
+        assert row.measured_m == pytest.approx(hop["measured_m"], abs=1e-12)
+        assert row.k_n_per_m == pytest.approx(hop["k_n_per_m"], abs=1e-9)
+        if math.isfinite(hop["true_m"]):
+            assert row.true_m == pytest.approx(hop["true_m"], abs=1e-12)
+    steady = [r for r in a.rows if math.isfinite(r.true_m) and not 3.5 < r.t_landing_s < 6.0]
+    assert max(abs(r.measured_m - r.true_m) for r in steady) <= EST_TOL_M
+    labels = [s.label for s in a.segments]
+    assert "ground 0.00 m" in labels and "target 0.70 m" in labels, labels
+    assert set(a.figures) == {"summit.png", "leg.png", "timing.png"} and not a.notes
+    assert len(a.timing.latency_ms) >= len(a.rows) * 300
+    assert "![" in (tmp_path / "analysis" / "report.md").read_text()
 
 
 def test_every_phase_is_visited(demo):

@@ -14,6 +14,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- rosbags (recording, hop-bag, hop-analyze) is on PyPI only: pip install rosbags -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -29,6 +29,9 @@ setup(
         "console_scripts": [
             "planner_node = hop_height.node:main",
             "hop-target = hop_height.target:main",
+            "hop-record = hop_height.record:main",
+            "hop-bag = hop_height.bagtool:main",
+            "hop-analyze = hop_height.analyze:main",
         ],
     },
 )

@@ -28,7 +28,8 @@ from std_srvs.srv import Trigger
 
 from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
 from hop_vmc.config import config_path, load_parameters
-from hop_vmc.conversions import joint_state_to_msg
+from hop_vmc.conversions import command_stamp_ns, joint_state_to_msg, stamp_ns
+from hop_vmc.loop_timing import LoopTiming
 from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, WARN, declare_all, run, status
 from hop_driver.master import DriveError, DriverConfig, ElmoMaster, disable_controlwords, enable_controlwords
 from hop_driver.protocol import Control, State
@@ -90,6 +91,8 @@ class DriverNode(LifecycleNode):
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         values = declare_all(self, driver_defaults())
         self._p = DriverParams.from_values(values)
+        self._timing_file = str(values["bench.timing_file"])
+        self._timing = LoopTiming() if self._timing_file else None
         self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command, CONTROL_QOS)
@@ -163,6 +166,8 @@ class DriverNode(LifecycleNode):
     def on_exit(self) -> None:
         """Ctrl-C or SIGTERM: the same as shutdown from any state."""
         self._close()
+        if self._timing is not None:
+            self._timing.save(self._timing_file)
 
     def _send_disable(self) -> None:
         if self._master is None:
@@ -186,6 +191,8 @@ class DriverNode(LifecycleNode):
 
     # --- inputs
     def _on_command(self, msg: Float64MultiArray) -> None:
+        if self._timing is not None:
+            self._timing.answered(command_stamp_ns(msg))
         before = self._safety.rejected
         self._safety = accept_command(self._safety, msg.data, 2, time.monotonic())
         if self._safety.rejected > before:
@@ -276,8 +283,10 @@ class DriverNode(LifecycleNode):
         self._last_current = current
         self._last_states = reading.states
         effort = estimated_output_torque_nm(p.actuator, reading.current_a, reading.qd_rad_s)
-        self._js_pub.publish(joint_state_to_msg(self.get_clock().now().to_msg(), p.config.joints, reading.q_rad,
-                                                reading.qd_rad_s, effort))
+        stamp = self.get_clock().now().to_msg()
+        self._js_pub.publish(joint_state_to_msg(stamp, p.config.joints, reading.q_rad, reading.qd_rad_s, effort))
+        if self._timing is not None:
+            self._timing.published(stamp_ns(stamp))
         self._counts["cycles"] += 1
         self._cycle_cpu_s += time.process_time() - cpu0
 

@@ -33,18 +33,16 @@ from std_msgs.msg import Float64, Float64MultiArray, Header
 
 from hop_vmc.actuator import estimated_output_torque_nm
 from hop_vmc.config import RobotModel, config_path, load_parameters
+from hop_vmc.loop_timing import LoopTiming
 from hop_vmc.conversions import (
     MessageError, current_cmd_from_msg, joint_state_to_msg, labelled_to_msg, stamp_ns, time_from_ns)
 from hop_vmc.ros_common import (
     CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, SETPOINT_QOS, WARN, declare_all, run, status)
+from hop_height.report import TRUTH_FIELDS
 from hop_sim.calibrate import ground_from_parameters
 from hop_sim.dynamics import GroundParams, PlantState, flight_state, step
 
 NODE_NAME = "hop_sim"
-TRUTH_FIELDS: tuple[str, ...] = (
-    "trunk_height_m", "toe_height_m", "ground_height_m", "trunk_velocity_m_s", "contact", "apex_rise_m",
-    "last_liftoff_s", "last_touchdown_s",
-)
 STALE_STEPS = 10          # steps without a fresh command before the current drops to zero
 GROUND_LIMIT_M = 10.0     # |ground height| accepted on /hop/sim/ground_height
 LOG_THROTTLE_S = 1.0
@@ -68,6 +66,7 @@ class SimParams:
     wait_for_planner: bool
     seed: int
     fall_height_m: float
+    start_after_node: str = ""
 
     @property
     def substeps(self) -> int:
@@ -86,7 +85,7 @@ class SimParams:
                 float(v["sim.initial_leg_length_m"]), float(v["sim.encoder_counts_per_rev"]),
                 float(v["sim.encoder_noise_rad"]), float(v["sim.velocity_noise_rad_s"]), mode,
                 float(v["sim.lockstep_timeout_s"]), bool(v["sim.lockstep_wait_for_planner"]), int(v["sim.seed"]),
-                float(v["sim.fall_height_m"]))
+                float(v["sim.fall_height_m"]), str(v["sim.start_after_node"]).strip())
         if p.initial_hip_m <= p.initial_leg_m:
             raise ValueError(f"sim.initial_hip_height_m ({p.initial_hip_m} m above the ground) must exceed "
                              f"sim.initial_leg_length_m ({p.initial_leg_m} m), so that the foot starts in the air")
@@ -115,8 +114,12 @@ class SimNode(Node):
                         "commands_over_limit": 0, "zero_current_steps": 0}
         self._max_cmd_a = 0.0
         self._fallen = False
+        self._timing: LoopTiming | None = None
         super().__init__(NODE_NAME, **kwargs)
         values = declare_all(self, sim_defaults())
+        self._timing_file = str(values["bench.timing_file"])
+        if self._timing_file:
+            self._timing = LoopTiming()
         self._p = SimParams.from_values(values)
         p = self._p
         self._ground = p.ground
@@ -140,6 +143,10 @@ class SimNode(Node):
                                f"{p.plant.trunk_mass_kg} kg, ground {self._ground.height_m} m")
         self._publish_state()
 
+    def on_exit(self) -> None:
+        if self._timing is not None:
+            self._timing.save(self._timing_file)
+
     # --- inputs
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:
@@ -148,6 +155,8 @@ class SimNode(Node):
             self._counts["bad_commands"] += 1
             self.get_logger().warning(f"current command rejected: {err}", throttle_duration_sec=LOG_THROTTLE_S)
             return
+        if self._timing is not None:
+            self._timing.answered(stamp)
         if stamp is not None and stamp > self._t_ns:
             self._counts["bad_commands"] += 1
             self.get_logger().warning("current command answers a state not yet published; rejected",
@@ -165,7 +174,7 @@ class SimNode(Node):
         self._fresh_for = stamp if stamp is not None else self._t_ns
         if self._p.mode == "lockstep":
             self._maybe_step()
-        else:
+        elif self._awaited_node_ready():
             self._started = True
 
     def _on_tick(self, msg: Header) -> None:
@@ -181,8 +190,18 @@ class SimNode(Node):
         self.get_logger().info(f"ground moved to {height:.3f} m")
 
     # --- stepping
+    def _awaited_node_ready(self) -> bool:
+        """sim.start_after_node (a recorder, say) subscribes to /joint_states and /hop/sim/truth."""
+        name = self._p.start_after_node
+        if not name or self._started:
+            return True
+        return all(any(i.node_name == name for i in self.get_subscriptions_info_by_topic(topic))
+                   for topic in ("/joint_states", "/hop/sim/truth"))
+
     def _maybe_step(self) -> None:
         if self._fresh_for != self._t_ns:
+            return
+        if not self._awaited_node_ready():
             return
         if self._p.wait_for_planner and self._tick_for != self._t_ns:
             return
@@ -258,6 +277,8 @@ class SimNode(Node):
             resolution = 2.0 * math.pi / p.counts_per_rev
             q = np.round(q / resolution) * resolution
         self._js_pub.publish(joint_state_to_msg(stamp, p.joints, q, qd, effort))
+        if self._timing is not None:
+            self._timing.published(self._t_ns)
         toe_z = float(s.z_m) - p.plant.geometry.l1_m * math.cos(float(s.q1_rad)) \
             - p.plant.geometry.l2_m * math.cos(float(s.q2_rad))
         tr = self._truth

@@ -23,12 +23,11 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from hop_vmc.conversions import MessageError, labelled_from_msg
 from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, SETPOINT_QOS, run
 from hop_height.planner import HOP_REPORT_FIELDS
-from hop_sim.node import TRUTH_FIELDS
-from hop_sim.report import HopRow, format_summary, format_table, segments
+from hop_height.report import (TRUTH_FIELDS, HopRow, format_summary, format_table, hop_rows, landings_from_truth,
+                               segments)
 from hop_sim.schedule import parse_schedule
 
 POLL_S = 0.005
-MATCH_S = 0.02   # a report's landing and the sim's true touchdown are this close at most
 
 
 class ScenarioNode(Node):
@@ -101,9 +100,9 @@ class ScenarioNode(Node):
             truth = labelled_from_msg(msg, TRUTH_FIELDS)
         except MessageError:
             return
-        t_td, rise = truth["last_touchdown_s"], truth["apex_rise_m"]
-        if math.isfinite(t_td) and (not self._landings or self._landings[-1][0] != t_td):
-            self._landings.append((t_td, rise))
+        landing = landings_from_truth([truth])
+        if landing and (not self._landings or self._landings[-1][0] != landing[0][0]):
+            self._landings.append(landing[0])
 
     def _on_cmd(self, msg: Float64MultiArray) -> None:
         self._cmds += 1
@@ -119,15 +118,7 @@ class ScenarioNode(Node):
                 self._sim_diag = {kv.key: kv.value for kv in st.values}
 
     def rows(self) -> list[HopRow]:
-        out = []
-        for r in self._reports:
-            true = math.nan
-            near = [rise for t, rise in self._landings if abs(t - r["t_landing_s"]) <= MATCH_S]
-            if near:
-                true = near[-1]
-            out.append(HopRow(r["t_landing_s"], r["t_bottom_s"], r["target_m"], r["predicted_m"],
-                              r["measured_m"], true, r["k_n_per_m"], r["h_b_m"], r["peak_current_a"]))
-        return out
+        return hop_rows(self._reports, self._landings)
 
     def on_exit(self) -> None:
         rows = self.rows()

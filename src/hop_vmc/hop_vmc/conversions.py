@@ -84,11 +84,15 @@ def current_cmd_from_msg(msg: Float64MultiArray, count: int) -> tuple[np.ndarray
     current = np.asarray(msg.data, dtype=float)
     if not np.all(np.isfinite(current)):
         raise MessageError("current command holds NaN or inf")
-    stamp = None
+    return current, command_stamp_ns(msg)
+
+
+def command_stamp_ns(msg: Float64MultiArray) -> int | None:
+    """The stamp [ns] of the joint state a current command answers (None if it carries none)."""
     for dim in msg.layout.dim:
         if dim.label == STAMP_LABEL:
-            stamp = int(dim.size) * 1_000_000_000 + int(dim.stride)
-    return current, stamp
+            return int(dim.size) * 1_000_000_000 + int(dim.stride)
+    return None
 
 
 def labelled_to_msg(labels: Sequence[str], values: Sequence[float]) -> Float64MultiArray:

@@ -91,8 +91,18 @@ SPECS: dict[str, ParamSpec] = {
     "sim.clock_mode": ParamSpec("'realtime' (wall clock, 500 Hz) or 'lockstep' (publishes /clock, waits for each command)"),
     "sim.lockstep_timeout_s": ParamSpec("lockstep: wall time to wait for a command before stepping without it [s]", 0.001, 10.0),
     "sim.lockstep_wait_for_planner": ParamSpec("lockstep: also wait for the planner's tick of each step"),
+    "sim.start_after_node": ParamSpec("hold the start until the node of this name (a recorder) subscribes to /joint_states and /hop/sim/truth; empty: no wait"),
     "sim.seed": ParamSpec("seed of the sensor noise", 0.0, 2.0 ** 31),
     "sim.fall_height_m": ParamSpec("hip below this height above the ground counts as a fall [m]", 0.0, 2.0),
+    # benchmarks (sim.yaml, driver.yaml)
+    "bench.timing_file": ParamSpec("write the loop's timing (publish and command times per cycle, .npz) here at exit; empty: off"),
+    # the recorder (record.yaml)
+    "record.output": ParamSpec("the bag folder to create; empty: hop_<YYYYmmdd_HHMMSS> in the working folder"),
+    "record.storage": ParamSpec("'mcap' or 'sqlite3'"),
+    "record.topics": ParamSpec("topic names, or prefixes ending in '/' (matched as topics appear)"),
+    "record.flush_period_s": ParamSpec("the bag is flushed to the disk this often [s]", 0.01, 60.0),
+    "record.discovery_period_s": ParamSpec("the graph is searched for new matching topics this often [s]", 0.05, 60.0),
+    "record.queue_depth": ParamSpec("subscription depth per topic", 1.0, 100000.0),
     # the driver (driver.yaml)
     "autostart": ParamSpec("configure and activate the driver at start (otherwise through its lifecycle services)"),
     "emulate": ParamSpec("run two emulated drives on a virtual bus in the driver's process"),

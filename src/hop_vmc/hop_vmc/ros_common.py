@@ -102,11 +102,11 @@ OK, WARN, ERROR = 0, 1, 2
 EXECUTOR_ENV = "HOP_EXECUTOR"
 
 
-def make_executor() -> Any:
+def make_executor(kind: str | None = None) -> Any:
     """rclpy.experimental.EventsExecutor (measured here: the same rates at about a quarter of the
     CPU of the default executor, and lower latency), or SingleThreadedExecutor with
-    HOP_EXECUTOR=single or where Jazzy's rclpy has no EventsExecutor."""
-    if os.environ.get(EXECUTOR_ENV, "events") == "events":
+    HOP_EXECUTOR=single (or kind="single") or where Jazzy's rclpy has no EventsExecutor."""
+    if (kind or os.environ.get(EXECUTOR_ENV, "events")) == "events":
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError:
@@ -122,7 +122,7 @@ def _request_stop(signum: int, frame: Any) -> None:
     _STOP.set()
 
 
-def run(node_factory: Callable[[], Any], args: list[str] | None = None) -> int:
+def run(node_factory: Callable[[], Any], args: list[str] | None = None, executor: str | None = None) -> int:
     """main() of every hop node, as in the Jazzy demos: spin, Ctrl-C, clean shutdown. The
     factory returns one node, or several to compose in one process and one executor.
 
@@ -130,7 +130,7 @@ def run(node_factory: Callable[[], Any], args: list[str] | None = None) -> int:
     could no longer publish its zero currents; so the node takes SIGINT and SIGTERM itself: the
     handler only sets a flag, which the spin loop checks between callbacks (a signal never cuts a
     control step in half), and `on_exit` runs with the context still up. A node ends itself
-    by setting its `finished` attribute.
+    by setting its `finished` attribute. `executor` "single" or "events" overrides HOP_EXECUTOR.
     """
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -140,11 +140,11 @@ def run(node_factory: Callable[[], Any], args: list[str] | None = None) -> int:
     try:
         made = node_factory()
         nodes = list(made) if isinstance(made, (list, tuple)) else [made]
-        executor = make_executor()
+        spinner = make_executor(executor)
         for node in nodes:
-            executor.add_node(node)
+            spinner.add_node(node)
         while not _STOP.is_set() and not any(getattr(n, "finished", False) for n in nodes):
-            executor.spin_once(timeout_sec=SPIN_WAKE_S)  # wakes up so that the flag is seen with no timer due
+            spinner.spin_once(timeout_sec=SPIN_WAKE_S)  # wakes up so that the flag is seen with no timer due
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, KeyError) as err:  # ConfigError, WorkspaceError, a bad parameter value

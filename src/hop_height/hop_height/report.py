@@ -13,6 +13,14 @@ from typing import Sequence
 
 TOLERANCE_M = 0.02
 SETTLE_HOP = 3
+MATCH_S = 0.02   # a planner report's landing and the simulator's true touchdown are this close at most
+
+# /hop/sim/truth, a Float64MultiArray labelled with these names (published by hop_sim, read by the
+# scenario and by hop-analyze, so it lives here with the rest of the run-report interface)
+TRUTH_FIELDS: tuple[str, ...] = (
+    "trunk_height_m", "toe_height_m", "ground_height_m", "trunk_velocity_m_s", "contact", "apex_rise_m",
+    "last_liftoff_s", "last_touchdown_s",
+)
 
 
 @dataclass(frozen=True)
@@ -62,6 +70,28 @@ class Segment:
             if all(ok(r) for r in self.rows[i:]):
                 return i + 1
         return None
+
+
+def landings_from_truth(truths: Sequence[dict[str, float]]) -> list[tuple[float, float]]:
+    """(true touchdown time, true rise of the flight before it) for each landing in a truth stream."""
+    out: list[tuple[float, float]] = []
+    for truth in truths:
+        t_td, rise = truth["last_touchdown_s"], truth["apex_rise_m"]
+        if math.isfinite(t_td) and (not out or out[-1][0] != t_td):
+            out.append((t_td, rise))
+    return out
+
+
+def hop_rows(reports: Sequence[dict[str, float]], landings: Sequence[tuple[float, float]]) -> list[HopRow]:
+    """One row per planner report (/hop/hop_report), with the true summit where the simulator's
+    landing matches the report's landing time within MATCH_S (NaN otherwise, e.g. on the robot)."""
+    out = []
+    for r in reports:
+        near = [rise for t, rise in landings if abs(t - r["t_landing_s"]) <= MATCH_S]
+        true = near[-1] if near else math.nan
+        out.append(HopRow(r["t_landing_s"], r["t_bottom_s"], r["target_m"], r["predicted_m"],
+                          r["measured_m"], true, r["k_n_per_m"], r["h_b_m"], r["peak_current_a"]))
+    return out
 
 
 def segments(rows: Sequence[HopRow], changes: Sequence[tuple[float, str]]) -> list[Segment]:

@@ -1,0 +1,278 @@
+#!/usr/bin/env python3
+"""make bench: the 2 ms control loop across nodes, the calibration sweep and the lockstep
+simulator, measured side by side in one run. Writes build/bench/results.{md,json}.
+
+    bench/run.py [--seconds 60] [--driver-seconds 30] [--lockstep-seconds 20] [--ivp-budget-s 150]
+                 [--only loop,driver,calibration,lockstep]
+
+1. Control-loop latency (sim in real time, 500 Hz): from the sim publishing a joint state to the
+   matching current command arriving back (`bench.timing_file` of the sim), p50/p99/max and deadline
+   misses (the command later than the next cycle, or never), for: every node in its own process with
+   rclpy's default executor (the baseline), the same with the EventsExecutor, and sim + VMC +
+   planner composed in one process. Also the CPU of every process per cycle and the period jitter
+   of the sim's loop.
+2. The same with the CAN driver against two emulated drives (launch/robot.py --emulate).
+3. The calibration sweep: the vectorised batch against a loop of scipy's solve_ivp (bench/takeoff_ivp.py).
+4. Lockstep speed of sim + VMC + planner: simulated seconds per wall second, separate and composed.
+Everything runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a domain of its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "bench"))
+from hop_vmc.loop_timing import loop_stats  # noqa: E402
+
+OUT = REPO / "build" / "bench"
+PID_LINE = re.compile(r"launcher: started (\S+) \(pid (\d+)\)")
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+PERIOD_S = 0.002
+WARMUP_S = 6.0
+
+
+def cpu_s(pid: int) -> float:
+    """utime + stime of a process [s]."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def params_file(src: Path, dst: Path, overrides: dict[str, Any]) -> Path:
+    """A copy of a parameter file with some `/**` parameters replaced (dotted names)."""
+    doc = yaml.safe_load(src.read_text())
+    for name, value in overrides.items():
+        node = doc["/**"]["ros__parameters"]
+        *path, leaf = name.split(".")
+        for key in path:
+            node = node.setdefault(key, {})
+        node[leaf] = value
+    dst.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return dst
+
+
+class Run:
+    """One launcher run, stopped by PID (SIGINT to the launcher, which stops its nodes)."""
+
+    def __init__(self, script: str, args: list[str], env: dict[str, str], log: Path) -> None:
+        self.log = log
+        self.handle = log.open("w")
+        self.popen = subprocess.Popen([sys.executable, str(REPO / "launch" / script), *args], stdout=self.handle,
+                                      stderr=subprocess.STDOUT, env=env, start_new_session=True)
+
+    def pids(self) -> dict[str, int]:
+        return {m.group(1): int(m.group(2)) for m in PID_LINE.finditer(self.log.read_text(errors="replace"))}
+
+    def stop(self) -> int:
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGINT)
+        try:
+            code = self.popen.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            code = self.popen.wait()
+        for pid in self.pids().values():   # anything the launcher left behind
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        self.handle.close()
+        return code
+
+
+def measured_loop(script: str, args: list[str], env: dict[str, str], timing: Path, seconds: float,
+                  name: str) -> dict[str, Any]:
+    """Run the graph, wait for the warm-up, measure `seconds`, stop; stats of that window."""
+    log = OUT / f"{name}.log"
+    run = Run(script, args, env, log)
+    try:
+        time.sleep(WARMUP_S)
+        if run.popen.poll() is not None:
+            raise RuntimeError(f"{name}: the launcher exited early; see {log}")
+        pids = run.pids()
+        t0, cpu0 = time.monotonic_ns(), {n: cpu_s(p) for n, p in pids.items()}
+        time.sleep(seconds)
+        t1, cpu1 = time.monotonic_ns(), {n: cpu_s(p) for n, p in pids.items()}
+    finally:
+        code = run.stop()
+    if not timing.exists():
+        raise RuntimeError(f"{name}: no timing file (launcher exit {code}); see {log}")
+    data = np.load(timing)
+    stats = loop_stats(data, PERIOD_S, t0, t1)
+    cycles = stats["cycles"]
+    stats["cpu_us_per_cycle"] = {n: (cpu1[n] - cpu0[n]) * 1e6 / cycles for n in pids}
+    stats["cpu_pct"] = {n: 100.0 * (cpu1[n] - cpu0[n]) / ((t1 - t0) * 1e-9) for n in pids}
+    return stats
+
+
+def bench_loop(seconds: float, env: dict[str, str]) -> dict[str, Any]:
+    results = {}
+    configs = [("separate, default executor", {"HOP_EXECUTOR": "single"}, []),
+               ("separate, EventsExecutor", {"HOP_EXECUTOR": "events"}, []),
+               ("composed, EventsExecutor", {"HOP_EXECUTOR": "events"}, ["--compose"])]
+    try:
+        from rclpy.experimental import EventsExecutor  # noqa: F401
+    except ImportError:
+        print("bench: this rclpy has no EventsExecutor; those rows are skipped", flush=True)
+        configs = configs[:1]
+    for label, extra_env, extra in configs:
+        tag = re.sub(r"\W+", "_", label)
+        timing = OUT / f"loop_{tag}.npz"
+        timing.unlink(missing_ok=True)
+        sim = params_file(REPO / "config" / "sim.yaml", OUT / f"sim_{tag}.yaml", {"bench.timing_file": str(timing)})
+        args = ["--realtime", "--targets", "0.5@0", "--grounds", "0@0", "--sim-params", str(sim), *extra]
+        print(f"bench: loop latency, {label}, {seconds:.0f} s ...", flush=True)
+        results[label] = measured_loop("sim.py", args, env | extra_env, timing, seconds, f"loop_{tag}")
+    return results
+
+
+def bench_driver(seconds: float, env: dict[str, str]) -> dict[str, Any]:
+    timing = OUT / "loop_driver.npz"
+    timing.unlink(missing_ok=True)
+    drv = params_file(REPO / "config" / "driver.yaml", OUT / "driver.yaml", {"bench.timing_file": str(timing)})
+    print(f"bench: driver with emulated drives, {seconds:.0f} s ...", flush=True)
+    return measured_loop("robot.py", ["--emulate", "--targets", "0.5@0", "--driver-params", str(drv)], env,
+                         timing, seconds, "loop_driver")
+
+
+def bench_lockstep(seconds: float, env: dict[str, str]) -> dict[str, Any]:
+    results = {}
+    for label, extra, extra_env in (("separate processes", [], {}), ("composed", ["--compose"], {})):
+        tag = re.sub(r"\W+", "_", label)
+        timing = OUT / f"lockstep_{tag}.npz"
+        timing.unlink(missing_ok=True)
+        sim = params_file(REPO / "config" / "sim.yaml", OUT / f"sim_lockstep_{tag}.yaml",
+                          {"bench.timing_file": str(timing)})
+        print(f"bench: lockstep, {label}, {seconds:.0f} s of sim time ...", flush=True)
+        log = OUT / f"lockstep_{tag}.log"
+        t0 = time.monotonic()
+        with log.open("w") as handle:
+            code = subprocess.run([sys.executable, str(REPO / "launch" / "sim.py"), "--lockstep", "--duration",
+                                   str(seconds), "--targets", "0.5@0", "--sim-params", str(sim), *extra],
+                                  stdout=handle, stderr=subprocess.STDOUT, env=env | extra_env, timeout=600).returncode
+        wall = time.monotonic() - t0
+        if code != 0 or not timing.exists():
+            raise RuntimeError(f"lockstep {label}: exit {code}; see {log}")
+        data = np.load(timing)
+        pub = data["published_ns"]
+        steady = (pub.size - 1) * PERIOD_S / ((pub[-1] - pub[0]) * 1e-9)
+        results[label] = {"sim_s": seconds, "wall_s": wall, "speed_with_startup": seconds / wall,
+                          "speed_steady": float(steady), "steps": int(pub.size)}
+    return results
+
+
+def bench_calibration(budget_s: float) -> dict[str, Any]:
+    from takeoff_ivp import compare
+    print(f"bench: calibration sweep, batch against solve_ivp (budget {budget_s:.0f} s) ...", flush=True)
+    return compare(budget_s)
+
+
+def fmt(v: float, digits: int = 2) -> str:
+    return "-" if v is None or not np.isfinite(v) else f"{v:.{digits}f}"
+
+
+def markdown(res: dict[str, Any]) -> str:
+    m = res["machine"]
+    lines = [f"Machine: {m['cpus']} CPUs ({m['cpu']}), Python {m['python']}, {m['date']}.", ""]
+    if "loop" in res:
+        base = res["loop"].get("separate, default executor")
+        lines += ["**Control loop, sim in real time at 500 Hz** (joint state published -> matching command back "
+                  f"at the sim; {res['loop_seconds']:.0f} s per row after {WARMUP_S:.0f} s warm-up)", "",
+                  "| configuration | cycles | p50 [ms] | p99 [ms] | max [ms] | deadline misses | p99 vs baseline | "
+                  "sim period p50 / p99 / max [ms] |", "|---|---:|---:|---:|---:|---:|---:|---|"]
+        for label, s in res["loop"].items():
+            ratio = s["latency_p99_ms"] / base["latency_p99_ms"] if base else float("nan")
+            lines.append(f"| {label} | {s['cycles']:.0f} | {fmt(s['latency_p50_ms'])} | {fmt(s['latency_p99_ms'])} | "
+                         f"{fmt(s['latency_max_ms'])} | {fmt(s['deadline_miss_pct'])} % | {fmt(ratio)}× | "
+                         f"{fmt(s['period_p50_ms'])} / {fmt(s['period_p99_ms'])} / {fmt(s['period_max_ms'])} |")
+        lines += ["", "**CPU per cycle** [µs of CPU per 2 ms cycle, each process; % of one core]", "",
+                  "| configuration | " + " | ".join(["sim", "vmc", "planner", "scenario", "loop (composed)"]) + " |",
+                  "|---|---:|---:|---:|---:|---:|"]
+        for label, s in res["loop"].items():
+            cells = []
+            for n in ("sim", "vmc", "planner", "scenario", "loop"):
+                us, pct = s["cpu_us_per_cycle"].get(n), s["cpu_pct"].get(n)
+                cells.append("" if us is None else f"{us:.0f} ({pct:.0f} %)")
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append("")
+    if "driver" in res:
+        s = res["driver"]
+        cpu = ", ".join(f"{n} {s['cpu_us_per_cycle'][n]:.0f} µs ({s['cpu_pct'][n]:.0f} %)" for n in s["cpu_us_per_cycle"])
+        lines += ["**Driver with two emulated drives** (launch/robot.py --emulate; joint state published -> command "
+                  f"back at the driver; {res['driver_seconds']:.0f} s)", "",
+                  "| cycles | rate [Hz] | p50 [ms] | p99 [ms] | max [ms] | deadline misses | period p50 / p99 / max [ms] |",
+                  "|---:|---:|---:|---:|---:|---:|---|",
+                  f"| {s['cycles']:.0f} | {s['rate_hz']:.0f} | {fmt(s['latency_p50_ms'])} | {fmt(s['latency_p99_ms'])} | "
+                  f"{fmt(s['latency_max_ms'])} | {fmt(s['deadline_miss_pct'])} % | {fmt(s['period_p50_ms'])} / "
+                  f"{fmt(s['period_p99_ms'])} / {fmt(s['period_max_ms'])} |", "", f"CPU per cycle: {cpu}.", ""]
+    if "calibration" in res:
+        c = res["calibration"]
+        lines += ["**Calibration sweep** (the takeoff simulations of hop-calibrate)", "",
+                  "| method | samples | wall [s] | per sample [ms] | ratio |", "|---|---:|---:|---:|---:|",
+                  f"| vectorised batch, full grid | {c['batch_samples']} | {c['batch_s']:.2f} | "
+                  f"{1e3 * c['batch_s'] / c['batch_samples']:.3f} | 1 |",
+                  f"| solve_ivp loop, one at a time | {c['ivp_samples']} | {c['ivp_s']:.1f} | "
+                  f"{1e3 * c['ivp_s'] / c['ivp_samples']:.1f} | {c['ratio']:.0f}× slower |", "",
+                  f"Largest summit-height difference on the {c['ivp_samples']} common samples: "
+                  f"{1e3 * c['max_diff_m']:.3f} mm (RMS {1e3 * c['rms_diff_m']:.3f} mm). {c['note']}", ""]
+    if "lockstep" in res:
+        lines += ["**Lockstep, sim + VMC + planner** (launch/sim.py --lockstep --duration "
+                  f"{res['lockstep_seconds']:.0f})", "",
+                  "| configuration | wall [s] | sim s per wall s, with start-up | steady |", "|---|---:|---:|---:|"]
+        for label, s in res["lockstep"].items():
+            lines.append(f"| {label} | {s['wall_s']:.1f} | {s['speed_with_startup']:.2f}× | {s['speed_steady']:.2f}× |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="bench/run.py", description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="measurement per loop configuration [s]")
+    ap.add_argument("--driver-seconds", type=float, default=30.0)
+    ap.add_argument("--lockstep-seconds", type=float, default=20.0, help="sim seconds per lockstep run")
+    ap.add_argument("--ivp-budget-s", type=float, default=150.0, help="wall time for the solve_ivp loop [s]")
+    ap.add_argument("--only", default="loop,driver,calibration,lockstep")
+    args = ap.parse_args(argv)
+    OUT.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 60))
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    cpu = next((l.split(":", 1)[1].strip() for l in Path("/proc/cpuinfo").read_text().splitlines()
+                if l.startswith("model name")), platform.processor())
+    res: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "cpu": cpu, "python": platform.python_version(),
+                                       "date": time.strftime("%Y-%m-%d %H:%M")}}
+    only = set(args.only.split(","))
+    start = time.monotonic()
+    if "loop" in only:
+        res["loop"], res["loop_seconds"] = bench_loop(args.seconds, env), args.seconds
+    if "driver" in only:
+        res["driver"], res["driver_seconds"] = bench_driver(args.driver_seconds, env), args.driver_seconds
+    if "calibration" in only:
+        res["calibration"] = bench_calibration(args.ivp_budget_s)
+    if "lockstep" in only:
+        res["lockstep"], res["lockstep_seconds"] = bench_lockstep(args.lockstep_seconds, env), args.lockstep_seconds
+    res["total_s"] = time.monotonic() - start
+    (OUT / "results.json").write_text(json.dumps(res, indent=1, default=float))
+    text = markdown(res)
+    (OUT / "results.md").write_text(text + f"\nWhole bench: {res['total_s']:.0f} s.\n")
+    print("\n" + text)
+    print(f"bench: {res['total_s']:.0f} s in all; results in {OUT / 'results.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,419 @@
+"""hop-analyze: a bag of a hop run -> per-hop table (CSV), the paper's figures and a Markdown report.
+
+    hop-analyze BAG [--out DIR] [--robot-params FILE] [--window T0,T1]
+
+Reads bags written by hop-record and by `ros2 bag record` (MCAP or sqlite3). Writes into DIR
+(default: BAG-analysis beside the bag):
+- hops.csv: one row per hop (target, predicted, measured, true where the simulator recorded it,
+  error, k, h_B, peak current), and the settling summary printed;
+- summit.png (paper Fig. 10 and 13), leg.png (Fig. 8 and 11: leg length, motor currents and toe
+  velocity with the phases shaded), timing.png (joint-state period and joint-state-to-command
+  latency, as the recorder received them);
+- report.md, which embeds the figures.
+A topic that is missing leaves out what needs it, with a line that says so.
+
+Times on the figures are the joint states' stamps (sim time in lockstep, the driver's clock on the
+robot); other topics are placed on that time line by their receive time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from hop_vmc.config import RobotModel, config_path, load_parameters
+from hop_vmc.conversions import MessageError, current_cmd_from_msg, labelled_from_msg
+from hop_vmc.kinematics import cartesian_jacobian, leg_polar
+from hop_height.bag import BagError, open_reader
+from hop_height.planner import HOP_REPORT_FIELDS
+from hop_height.report import (
+    SETTLE_HOP, TOLERANCE_M, TRUTH_FIELDS, HopRow, Segment, format_summary, format_table, hop_rows,
+    landings_from_truth, segments)
+
+PHASE_COLOURS = {"flight": "#ffffff", "touchdown": "#cfe3ff", "bottom": "#ffd9a8", "takeoff": "#ffb3b3",
+                 "liftoff": "#e3f5d0"}
+WINDOW_HOPS = 3          # the leg figure shows this many hops by default
+CSV_FIELDS = ("hop", "t_landing_s", "t_bottom_s", "target_m", "predicted_m", "measured_m", "true_m", "error_m",
+              "true_error_m", "estimate_error_m", "k_n_per_m", "h_b_m", "peak_current_a", "segment")
+
+
+@dataclass
+class RunData:
+    """What the bag holds, as arrays; empty where a topic is missing."""
+    topics: dict[str, int] = field(default_factory=dict)
+    js_t: np.ndarray = field(default_factory=lambda: np.zeros(0))           # stamp [s]
+    js_recv_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    js_stamp_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    q: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    qd: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    cmd_recv_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    cmd_stamp_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    current_a: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    reports: list[dict[str, float]] = field(default_factory=list)
+    truths: list[dict[str, float]] = field(default_factory=list)
+    truth_recv_ns: list[int] = field(default_factory=list)
+    phases: list[tuple[int, str]] = field(default_factory=list)           # (receive ns, phase)
+    targets: list[tuple[int, float]] = field(default_factory=list)
+    grounds: list[tuple[int, float]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    def sim_time(self, recv_ns: Sequence[int] | np.ndarray) -> np.ndarray:
+        """Receive times -> the joint-state time line."""
+        recv = np.asarray(recv_ns, dtype=float)
+        if len(self.js_recv_ns) == 0:
+            return np.full(recv.shape, math.nan)
+        return np.interp(recv, self.js_recv_ns.astype(float), self.js_t)
+
+
+def read_run(bag: Path, joints: Sequence[str]) -> RunData:
+    """Every topic the analysis uses, from a rosbag2 bag."""
+    d = RunData()
+    js_t, js_recv, js_stamp, q, qd = [], [], [], [], []
+    cmd_recv, cmd_stamp, cur = [], [], []
+    bad = {"joint_states": 0, "current_cmd": 0, "hop_report": 0, "truth": 0}
+    wanted = {"/joint_states", "/hop/current_cmd", "/hop/hop_report", "/hop/sim/truth", "/hop/phase",
+              "/hop/target_height", "/hop/sim/ground_height"}
+    with open_reader(bag) as reader:
+        for conn in reader.connections:
+            d.topics[conn.topic] = d.topics.get(conn.topic, 0) + conn.msgcount
+        conns = [c for c in reader.connections if c.topic in wanted]
+        index: tuple[int, ...] | None = None
+        for conn, recv, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            topic = conn.topic
+            if topic == "/joint_states":
+                try:
+                    if index is None or len(msg.name) <= max(index) or list(msg.name[i] for i in index) != list(joints):
+                        index = tuple(list(msg.name).index(j) for j in joints)
+                    qq = [msg.position[i] for i in index]
+                    vv = [msg.velocity[i] for i in index]
+                except (ValueError, IndexError):
+                    bad["joint_states"] += 1
+                    continue
+                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                js_stamp.append(stamp)
+                js_t.append(stamp * 1e-9)
+                js_recv.append(recv)
+                q.append(qq)
+                qd.append(vv)
+            elif topic == "/hop/current_cmd":
+                try:
+                    current, stamp = current_cmd_from_msg(msg, 2)
+                except MessageError:
+                    bad["current_cmd"] += 1
+                    continue
+                cmd_recv.append(recv)
+                cmd_stamp.append(-1 if stamp is None else stamp)
+                cur.append(current)
+            elif topic == "/hop/hop_report":
+                try:
+                    d.reports.append(labelled_from_msg(msg, HOP_REPORT_FIELDS))
+                except MessageError:
+                    bad["hop_report"] += 1
+            elif topic == "/hop/sim/truth":
+                try:
+                    d.truths.append(labelled_from_msg(msg, TRUTH_FIELDS))
+                    d.truth_recv_ns.append(recv)
+                except MessageError:
+                    bad["truth"] += 1
+            elif topic == "/hop/phase":
+                d.phases.append((recv, str(msg.data)))
+            elif topic == "/hop/target_height":
+                d.targets.append((recv, float(msg.data)))
+            elif topic == "/hop/sim/ground_height":
+                d.grounds.append((recv, float(msg.data)))
+    if js_t:
+        d.js_t, d.js_recv_ns, d.js_stamp_ns = np.array(js_t), np.array(js_recv, dtype=np.int64), np.array(js_stamp)
+        d.q, d.qd = np.array(q, dtype=float), np.array(qd, dtype=float)
+    if cur:
+        d.cmd_recv_ns, d.cmd_stamp_ns = np.array(cmd_recv, dtype=np.int64), np.array(cmd_stamp, dtype=np.int64)
+        d.current_a = np.array(cur, dtype=float)
+    for name, count in bad.items():
+        if count:
+            d.notes.append(f"{count} malformed {name} messages were skipped")
+    return d
+
+
+@dataclass(frozen=True)
+class Timing:
+    period_ms: np.ndarray
+    latency_ms: np.ndarray
+
+    def stats(self, values: np.ndarray) -> dict[str, float]:
+        if len(values) == 0:
+            return {"n": 0, "p50": math.nan, "p99": math.nan, "max": math.nan}
+        return {"n": len(values), "p50": float(np.percentile(values, 50)), "p99": float(np.percentile(values, 99)),
+                "max": float(np.max(values))}
+
+
+def timing(d: RunData) -> Timing:
+    """Joint-state period (receive times) and, for each command, the time from the joint state it
+    answers (matched by the stamp it carries) to the command, both as the recorder received them."""
+    period = np.diff(d.js_recv_ns) * 1e-6 if len(d.js_recv_ns) > 1 else np.zeros(0)
+    latency = np.zeros(0)
+    if len(d.cmd_recv_ns) and len(d.js_stamp_ns):
+        first_recv: dict[int, int] = {}
+        for stamp, recv in zip(d.js_stamp_ns.tolist(), d.js_recv_ns.tolist()):
+            first_recv.setdefault(stamp, recv)   # a repeated state (the sim waiting at start): the first
+        pairs = [(recv, first_recv[s]) for s, recv in zip(d.cmd_stamp_ns.tolist(), d.cmd_recv_ns.tolist())
+                 if s in first_recv]
+        latency = np.array([(c - j) * 1e-6 for c, j in pairs])
+    return Timing(period, latency)
+
+
+def changes(d: RunData) -> list[tuple[float, str]]:
+    """Target and ground changes on the joint-state time line; the start counts as one."""
+    out = [(0.0 if not len(d.js_t) else float(d.js_t[0]), "start")]
+    for (recv, value), t in zip(d.targets, d.sim_time([r for r, _ in d.targets])):
+        out.append((float(t), f"target {value:.2f} m"))
+    for (recv, value), t in zip(d.grounds, d.sim_time([r for r, _ in d.grounds])):
+        out.append((float(t), f"ground {value:.2f} m"))
+    return sorted(out)
+
+
+def phase_spans(d: RunData) -> list[tuple[float, float, str]]:
+    if not d.phases or not len(d.js_t):
+        return []
+    times = d.sim_time([r for r, _ in d.phases])
+    names = [p for _, p in d.phases]
+    ends = list(times[1:]) + [float(d.js_t[-1])]
+    return [(float(a), float(b), n) for a, b, n in zip(times, ends, names) if b > a]
+
+
+def write_csv(path: Path, rows: Sequence[HopRow], segs: Sequence[Segment]) -> None:
+    seg_of = {id(r): s.label for s in segs for r in s.rows}
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(CSV_FIELDS)
+        for i, r in enumerate(rows, 1):
+            w.writerow([i, f"{r.t_landing_s:.4f}", f"{r.t_bottom_s:.4f}", f"{r.target_m:.4f}", f"{r.predicted_m:.4f}",
+                        f"{r.measured_m:.4f}", f"{r.true_m:.4f}", f"{r.error_m:.4f}", f"{r.true_error_m:.4f}",
+                        f"{r.estimate_error_m:.4f}", f"{r.k_n_per_m:.1f}", f"{r.h_b_m:.4f}",
+                        f"{r.peak_current_a:.2f}", seg_of.get(id(r), "")])
+
+
+# ---------------------------------------------------------------------------------------------
+# figures
+
+def _shade(ax: Any, spans: Sequence[tuple[float, float, str]], t0: float, t1: float) -> None:
+    for a, b, name in spans:
+        if b < t0 or a > t1 or name == "flight":
+            continue
+        ax.axvspan(max(a, t0), min(b, t1), color=PHASE_COLOURS.get(name, "#eeeeee"), lw=0, zorder=0)
+
+
+def figure_summit(path: Path, rows: Sequence[HopRow], d: RunData) -> None:
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(9, 4))
+    t = np.array([r.t_landing_s for r in rows])
+    ax.step(t, [r.target_m for r in rows], where="post", color="k", lw=1.2, label="target")
+    ax.plot(t, [r.predicted_m for r in rows], "s", ms=3, mfc="none", color="tab:gray", label="predicted (map)")
+    ax.plot(t, [r.measured_m for r in rows], "o", ms=4, color="tab:blue", label="measured (flight time)")
+    true = np.array([r.true_m for r in rows])
+    if np.isfinite(true).any():
+        ax.plot(t, true, "x", ms=5, color="tab:red", label="true (simulator)")
+    ax.set_xlabel("time of landing [s]")
+    ax.set_ylabel("summit height [m]")
+    ax.set_title("Summit height against target (paper Fig. 10 and 13)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def figure_leg(path: Path, d: RunData, model: RobotModel, window: tuple[float, float]) -> None:
+    import matplotlib.pyplot as plt
+    t0, t1 = window
+    sel = (d.js_t >= t0) & (d.js_t <= t1)
+    leg = leg_polar(model.geometry, d.q[sel], d.qd[sel])
+    toe_v = (cartesian_jacobian(model.geometry, d.q[sel]) @ d.qd[sel][..., None])[..., 0]
+    spans = phase_spans(d)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    axes[0].plot(d.js_t[sel], leg.length_m, color="tab:blue")
+    axes[0].set_ylabel("leg length l [m]")
+    if len(d.cmd_recv_ns):
+        tc = d.sim_time(d.cmd_recv_ns)
+        csel = (tc >= t0) & (tc <= t1)
+        for j in range(d.current_a.shape[1]):
+            axes[1].plot(tc[csel], d.current_a[csel, j], label=f"joint {j + 1}")
+        axes[1].axhline(model.actuator.current_limit_a, color="k", lw=0.6, ls="--")
+        axes[1].axhline(-model.actuator.current_limit_a, color="k", lw=0.6, ls="--")
+        axes[1].legend(loc="upper right", fontsize=8)
+    else:
+        axes[1].text(0.5, 0.5, "no /hop/current_cmd in the bag", ha="center", transform=axes[1].transAxes)
+    axes[1].set_ylabel("motor current [A]")
+    axes[2].plot(d.js_t[sel], toe_v[:, 1], color="tab:green", label="vertical")
+    axes[2].plot(d.js_t[sel], np.hypot(toe_v[:, 0], toe_v[:, 1]), color="tab:olive", lw=0.8, label="|v|")
+    axes[2].set_ylabel("toe velocity\nrel. to hip [m/s]")
+    axes[2].set_xlabel("time [s]")
+    axes[2].legend(loc="upper right", fontsize=8)
+    for ax in axes:
+        _shade(ax, spans, t0, t1)
+        ax.grid(alpha=0.3)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=PHASE_COLOURS[p]) for p in ("touchdown", "bottom", "takeoff")]
+    if spans:
+        axes[0].legend(handles, ["touchdown", "bottom", "takeoff"], loc="lower right", ncol=3, fontsize=8)
+    axes[0].set_title("Leg length, motor current and toe velocity with the phases (paper Fig. 8 and 11)",
+                      fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def figure_timing(path: Path, tm: Timing, period_s: float) -> None:
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    for ax, values, title in ((axes[0], tm.period_ms, "joint-state period"),
+                              (axes[1], tm.latency_ms, "joint state -> current command")):
+        if len(values):
+            hi = max(float(np.percentile(values, 99.9)), 1e-3)
+            ax.hist(np.clip(values, 0, hi), bins=80, color="tab:blue")
+            s = tm.stats(values)
+            ax.set_title(f"{title}\np50 {s['p50']:.2f}  p99 {s['p99']:.2f}  max {s['max']:.2f} ms", fontsize=9)
+        else:
+            ax.set_title(f"{title}: no data", fontsize=9)
+        ax.set_xlabel("[ms]")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0].axvline(period_s * 1e3, color="k", lw=0.8, ls="--")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------
+
+@dataclass
+class Analysis:
+    out: Path
+    rows: list[HopRow]
+    segments: list[Segment]
+    timing: Timing | None
+    figures: list[str]
+    notes: list[str]
+    summary: str
+
+
+def default_window(rows: Sequence[HopRow], d: RunData) -> tuple[float, float]:
+    if len(rows) > WINDOW_HOPS + 1:
+        mid = len(rows) // 2
+        return rows[mid].t_landing_s - 0.05, rows[mid + WINDOW_HOPS].t_landing_s - 0.05
+    return float(d.js_t[0]), float(d.js_t[-1])
+
+
+def analyze(bag: Path | str, out: Path | str | None = None, robot_params: Path | str | None = None,
+            window: tuple[float, float] | None = None) -> Analysis:
+    import matplotlib
+    matplotlib.use("Agg")
+    bag = Path(bag)
+    out = Path(out) if out else bag.with_name(bag.name + "-analysis")
+    params = load_parameters(robot_params or config_path("robot.yaml"))
+    model = RobotModel.from_parameters(params)
+    joints = tuple(str(j) for j in params["joints"])
+    d = read_run(bag, joints)
+    out.mkdir(parents=True, exist_ok=True)
+    notes = list(d.notes)
+    figures: list[str] = []
+    for topic, need in (("/joint_states", "leg figure and timing"), ("/hop/hop_report", "per-hop table and summit figure"),
+                        ("/hop/current_cmd", "motor currents and command latency"), ("/hop/phase", "phase shading"),
+                        ("/hop/sim/truth", "true summit heights (only the simulator has them)")):
+        if not d.topics.get(topic):
+            notes.append(f"no {topic} in the bag: no {need}")
+    rows = hop_rows(d.reports, landings_from_truth(d.truths)) if d.reports else []
+    segs = segments(rows, changes(d)) if rows else []
+    summary = ""
+    if rows:
+        write_csv(out / "hops.csv", rows, segs)
+        summary = format_table(rows) + "\n\n" + format_summary(segs)
+        figure_summit(out / "summit.png", rows, d)
+        figures.append("summit.png")
+    tm = None
+    if len(d.js_t) > 1:
+        figure_leg(out / "leg.png", d, model, window or default_window(rows, d))
+        figures.append("leg.png")
+        tm = timing(d)
+        figure_timing(out / "timing.png", tm, model.control_period_s)
+        figures.append("timing.png")
+    result = Analysis(out, rows, segs, tm, figures, notes, summary)
+    (out / "report.md").write_text(markdown(bag, result, d))
+    return result
+
+
+def markdown(bag: Path, a: Analysis, d: RunData) -> str:
+    lines = [f"# Hop run: `{bag.name}`", ""]
+    span = f"{d.js_t[0]:.2f}-{d.js_t[-1]:.2f} s" if len(d.js_t) else "no joint states"
+    lines += [f"Bag: `{bag}`; joint-state time {span}; {sum(d.topics.values())} messages on {len(d.topics)} topics.", ""]
+    if a.notes:
+        lines += ["## Missing", ""] + [f"- {n}" for n in a.notes] + [""]
+    if a.rows:
+        lines += ["## Hops", "", f"{len(a.rows)} hops; per hop in [hops.csv](hops.csv). Settled: every hop from then on "
+                  f"within {TOLERANCE_M * 100:.0f} cm of the target (measured, and true where known).", "",
+                  "| from [s] | change | hops | settled at hop | max abs error from hop "
+                  f"{SETTLE_HOP}, measured / true [m] |", "|---:|---|---:|---:|---|"]
+        for s in a.segments:
+            meas, true = s.worst_after()
+            lines.append(f"| {s.start_s:.2f} | {s.label} | {len(s.rows)} | {s.hops_to_settle() or '-'} | "
+                         f"{meas:.4f} / {true:.4f} |")
+        lines.append("")
+    for name, title in (("summit.png", "Summit height against target (Fig. 10, 13)"),
+                        ("leg.png", "Leg length, current and toe velocity (Fig. 8, 11)"),
+                        ("timing.png", "Timing as recorded")):
+        if name in a.figures:
+            lines += [f"## {title}", "", f"![{title}]({name})", ""]
+    if a.timing is not None:
+        p, lat = a.timing.stats(a.timing.period_ms), a.timing.stats(a.timing.latency_ms)
+        lines += ["| | n | p50 [ms] | p99 [ms] | max [ms] |", "|---|---:|---:|---:|---:|",
+                  f"| joint-state period | {p['n']} | {p['p50']:.3f} | {p['p99']:.3f} | {p['max']:.3f} |",
+                  f"| joint state -> command | {lat['n']} | {lat['p50']:.3f} | {lat['p99']:.3f} | {lat['max']:.3f} |",
+                  "", "Receive times at the recorder (wall clock; in lockstep the joint-state period is the "
+                  "simulator's pace, not 2 ms).", ""]
+    return "\n".join(lines)
+
+
+def parse_window(text: str) -> tuple[float, float] | None:
+    if not text:
+        return None
+    try:
+        t0, t1 = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"--window wants T0,T1 in seconds, got {text!r}") from None
+    if not t1 > t0:
+        raise ValueError(f"--window: T1 must exceed T0, got {text!r}")
+    return t0, t1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="hop-analyze", description=__doc__.splitlines()[0])
+    parser.add_argument("bag", help="a rosbag2 bag folder (MCAP or sqlite3)")
+    parser.add_argument("--out", default="", help="output folder (default BAG-analysis)")
+    parser.add_argument("--robot-params", default="", help="the robot's geometry (default config/robot.yaml)")
+    parser.add_argument("--window", default="", help="time span of the leg figure, T0,T1 [s]")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        result = analyze(args.bag, args.out or None, args.robot_params or None, parse_window(args.window))
+    except (BagError, ValueError) as err:
+        print(f"hop-analyze: {err}", file=sys.stderr)
+        return 2
+    for note in result.notes:
+        print(f"note: {note}")
+    if result.summary:
+        print(result.summary)
+    if result.timing is not None:
+        for label, values in (("joint-state period", result.timing.period_ms),
+                              ("joint state -> command", result.timing.latency_ms)):
+            s = result.timing.stats(values)
+            print(f"{label}: n {s['n']}, p50 {s['p50']:.3f} ms, p99 {s['p99']:.3f} ms, max {s['max']:.3f} ms")
+    print(f"\nreport: {result.out / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

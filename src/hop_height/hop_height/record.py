@@ -1,0 +1,292 @@
+"""hop-record: a rosbag2 recorder for the hop topics (there is no `ros2 bag` here).
+
+    hop-record [--out BAG] [--storage mcap|sqlite3] [--topics /joint_states,/hop/,/diagnostics]
+               [--ros-args -p record.flush_period_s:=0.5 ...]
+
+Subscribes raw (the serialized CDR bytes are written as they arrive, no conversion) to the topics
+of `record.topics`: exact names, and prefixes ending in "/" matched against the graph as topics
+appear. The topics of the hop interface are subscribed at start with their known types and QoS;
+others take the QoS their publishers offer. Writes MCAP (default) or sqlite3 with rosbags, with the
+message definitions and RIHS01 type hashes, flushed to the disk every `record.flush_period_s`.
+Ctrl-C and SIGTERM close the bag with every message received; after a SIGKILL, `hop-bag repair`.
+
+Counts per topic, and for a topic with one publisher the messages missed (gaps in the DDS
+publication sequence numbers), go to the log at the end and to /diagnostics every second. This
+node uses rclpy's SingleThreadedExecutor: the EventsExecutor of Jazzy does not hand over the
+message info that holds the sequence numbers. A thread of its own writes the bag and fsyncs it,
+so a slow disk never holds up taking messages.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+from hop_vmc.config import config_path, load_parameters
+from hop_vmc.ros_common import (
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, SETPOINT_QOS, WARN, declare_all, run,
+    status)
+from hop_height.bag import STORAGES, BackgroundWriter, BagError
+
+NODE_NAME = "hop_record"
+
+#: The hop interface (README, "Topics"): type and the QoS its publishers offer. Subscribed at
+#: start, so that nothing is missed while the graph is being discovered.
+HOP_TOPICS: dict[str, tuple[str, QoSProfile]] = {
+    "/joint_states": ("sensor_msgs/msg/JointState", CONTROL_QOS),
+    "/hop/current_cmd": ("std_msgs/msg/Float64MultiArray", CONTROL_QOS),
+    "/hop/leg_state": ("sensor_msgs/msg/JointState", CONTROL_QOS),
+    "/hop/vmc_target": ("std_msgs/msg/Float64MultiArray", LATCHED_QOS),
+    "/hop/phase": ("std_msgs/msg/String", LATCHED_QOS),
+    "/hop/target_height": ("std_msgs/msg/Float64", SETPOINT_QOS),
+    "/hop/summit_height": ("std_msgs/msg/Float64", SETPOINT_QOS),
+    "/hop/hop_report": ("std_msgs/msg/Float64MultiArray", SETPOINT_QOS),
+    "/hop/planner/tick": ("std_msgs/msg/Header", CONTROL_QOS),
+    "/hop/sim/truth": ("std_msgs/msg/Float64MultiArray", CONTROL_QOS),
+    "/hop/sim/ground_height": ("std_msgs/msg/Float64", SETPOINT_QOS),
+    "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_QOS),
+}
+_INFINITE = QosTime(2147483647, 4294967295)   # how rosbag2 writes an infinite duration
+
+
+def matches(topic: str, patterns: Sequence[str]) -> bool:
+    return any(topic == p or (p.endswith("/") and topic.startswith(p)) for p in patterns)
+
+
+def message_class(msgtype: str) -> Any:
+    """The Python class of 'pkg/msg/Name'."""
+    pkg, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def _qos_time(duration: Any) -> QosTime:
+    ns = int(duration.nanoseconds)
+    if ns <= 0 or ns >= 2**62:
+        return _INFINITE if ns else QosTime(0, 0)
+    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def to_bag_qos(profile: QoSProfile) -> Qos:
+    """rclpy QoSProfile -> the rosbags record of offered QoS (the enums have the same numbers)."""
+    return Qos(QosHistory(int(profile.history)), int(profile.depth), QosReliability(int(profile.reliability)),
+               QosDurability(int(profile.durability)), _qos_time(profile.deadline), _qos_time(profile.lifespan),
+               QosLiveliness(int(profile.liveliness)), _qos_time(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def subscription_qos(offered: Sequence[QoSProfile], depth: int) -> QoSProfile:
+    """What rosbag2 does: reliable unless a publisher is best effort, transient local only if
+    every publisher is (so that a latched value is received and nobody is incompatible)."""
+    reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in offered)
+    latched = bool(offered) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+@dataclass(frozen=True)
+class RecordSettings:
+    output: Path
+    storage: str
+    topics: tuple[str, ...]
+    flush_period_s: float
+    discovery_period_s: float
+    queue_depth: int
+
+    @classmethod
+    def from_parameters(cls, values: dict[str, Any]) -> "RecordSettings":
+        storage = str(values["record.storage"])
+        if storage not in STORAGES:
+            raise ValueError(f"record.storage must be one of {sorted(STORAGES)}, got {storage!r}")
+        topics = tuple(str(t) for t in values["record.topics"])
+        bad = [t for t in topics if not t.startswith("/")]
+        if not topics or bad:
+            raise ValueError(f"record.topics must be absolute topic names or prefixes, got {list(topics)}")
+        out = str(values["record.output"]) or time.strftime("hop_%Y%m%d_%H%M%S")
+        return cls(Path(out), storage, topics, float(values["record.flush_period_s"]),
+                   float(values["record.discovery_period_s"]), int(values["record.queue_depth"]))
+
+
+class TopicRecord:
+    """One recorded topic: its bag connection, counts and sequence tracking."""
+
+    def __init__(self, name: str, msgtype: str, connection: Any) -> None:
+        self.name, self.msgtype, self.connection = name, msgtype, connection
+        self.count = 0
+        self.missed = 0
+        self.last_seq = 0
+        self.publishers = 0        # as last seen in the graph; gaps are counted only with exactly one
+        self.subscription: Any = None
+
+    def received(self, seq: int | None) -> None:
+        """Count one message; `seq` is its DDS publication sequence number (None: not known)."""
+        self.count += 1
+        if seq:
+            if self.publishers == 1 and self.last_seq and seq > self.last_seq + 1:
+                self.missed += seq - self.last_seq - 1
+            self.last_seq = seq   # a smaller number: the publisher restarted, count from there
+
+    def publishers_seen(self, publishers: int) -> None:
+        """The graph shows this many publishers now; with several, gaps cannot be told apart."""
+        if publishers != self.publishers and (publishers > 1 or self.publishers > 1):
+            self.last_seq = 0
+        self.publishers = publishers
+
+
+class RecorderNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        self.finished = False
+        self._writer: BackgroundWriter | None = None
+        super().__init__(NODE_NAME, **kwargs)
+        self._values = declare_all(self, load_parameters(config_path("record.yaml"), NODE_NAME))
+        self.settings = RecordSettings.from_parameters(self._values)
+        s = self.settings
+        try:
+            self._writer = BackgroundWriter(s.output, s.storage, s.flush_period_s)
+        except BagError as err:  # the folder exists, no permission
+            raise ValueError(str(err)) from None
+        self._topics: dict[str, TopicRecord] = {}
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        for name, (msgtype, qos) in HOP_TOPICS.items():
+            if matches(name, s.topics):
+                self._subscribe(name, msgtype, [qos])
+        self._discover()
+        self.create_timer(s.discovery_period_s, self._discover)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        self.get_logger().info(f"recording {', '.join(s.topics)} into {s.output} ({s.storage})")
+
+    # -- graph ------------------------------------------------------------------------------
+    def _subscribe(self, name: str, msgtype: str, offered: Sequence[QoSProfile]) -> None:
+        assert self._writer is not None
+        try:
+            cls = message_class(msgtype)
+        except (ImportError, AttributeError, ValueError):
+            self.get_logger().warning(f"{name}: message type {msgtype} is not installed; not recorded")
+            self._topics[name] = TopicRecord(name, msgtype, None)
+            return
+        try:
+            conn = self._writer.add_topic(name, msgtype, [to_bag_qos(q) for q in offered])
+        except (KeyError, BagError) as err:
+            self.get_logger().warning(f"{name}: {msgtype} has no definition for the bag ({err}); not recorded")
+            self._topics[name] = TopicRecord(name, msgtype, None)
+            return
+        rec = TopicRecord(name, msgtype, conn)
+        rec.subscription = self.create_subscription(
+            cls, name, self._callback(rec), subscription_qos(offered, self.settings.queue_depth), raw=True)
+        self._topics[name] = rec
+
+    def _callback(self, rec: TopicRecord) -> Callable[[bytes, dict[str, Any]], None]:
+        writer = self._writer
+        assert writer is not None
+        conn = rec.connection
+
+        put = writer.put
+
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            put(conn, info.get("received_timestamp") or time.time_ns(), data)
+            rec.received(info.get("publication_sequence_number"))
+        return on_message
+
+    def _discover(self) -> None:
+        for name, types in self.get_topic_names_and_types():
+            rec = self._topics.get(name)
+            if rec is None:
+                if not matches(name, self.settings.topics):
+                    continue
+                if len(types) != 1:
+                    self.get_logger().warning(f"{name} has several types {types}; not recorded",
+                                              throttle_duration_sec=10.0)
+                    continue
+                offered = [i.qos_profile for i in self.get_publishers_info_by_topic(name)]
+                if not offered:
+                    continue  # no publisher yet: its QoS is not known
+                self._subscribe(name, types[0], offered)
+                rec = self._topics[name]
+            own = 1 if name == "/diagnostics" else 0
+            rec.publishers_seen(len(self.get_publishers_info_by_topic(name)) - own)
+
+    # -- reporting --------------------------------------------------------------------------
+    def counts(self) -> dict[str, tuple[int, int | None]]:
+        """topic -> (messages written, messages missed; None where it cannot be known)."""
+        return {r.name: (r.count, r.missed if r.publishers <= 1 else None)
+                for r in self._topics.values() if r.connection is not None}
+
+    def _publish_diagnostics(self) -> None:
+        counts = self.counts()
+        missed = sum(m for _, m in counts.values() if m)
+        values: dict[str, Any] = {"bag": str(self.settings.output), "storage": self.settings.storage,
+                                  "messages": sum(c for c, _ in counts.values()), "missed": missed}
+        for name, (count, miss) in sorted(counts.items()):
+            values[f"{name} count"] = count
+            values[f"{name} missed"] = "n/a (several publishers)" if miss is None else miss
+        level, message = (WARN, f"{missed} messages missed") if missed else (OK, "recording")
+        self._diag_pub.publish(status(self, level, message, values))
+
+    def on_exit(self) -> None:
+        """Close the bag (Ctrl-C, SIGTERM or the end of the run): every message received is in it."""
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        # take what is still queued in the subscriptions, without waiting for more
+        for rec in self._topics.values():
+            if rec.subscription is None:
+                continue
+            with rec.subscription.handle:
+                while True:
+                    taken = rec.subscription.handle.take_message(rec.subscription.msg_type, True)
+                    if taken is None:
+                        break
+                    data, info = taken
+                    writer.put(rec.connection, info.get("received_timestamp") or time.time_ns(), data)
+                    rec.received(info.get("publication_sequence_number"))
+        try:
+            writer.close()
+        except BagError as err:
+            self.get_logger().error(f"{err}; `hop-bag repair {self.settings.output}` recovers what reached the disk")
+            return
+        lines = [f"{name}: {count} messages" + ("" if miss is None else f", {miss} missed")
+                 for name, (count, miss) in sorted(self.counts().items())]
+        self.get_logger().info(f"bag closed: {self.settings.output}\n  " + "\n  ".join(lines))
+
+
+def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
+    parser = argparse.ArgumentParser(prog="hop-record", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", "-o", default="", help="the bag folder to create (record.output)")
+    parser.add_argument("--storage", "-s", choices=sorted(STORAGES), help="record.storage (default mcap)")
+    parser.add_argument("--topics", default="", help="comma-separated names or prefixes ending in / (record.topics)")
+    ours, ros = [], []
+    if "--ros-args" in argv:
+        i = list(argv).index("--ros-args")
+        ours, ros = list(argv[:i]), list(argv[i:])
+    else:
+        ours = list(argv)
+    return parser.parse_args(ours), ros
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args, ros_args = parse_args(sys.argv[1:] if argv is None else argv)
+    overrides = []
+    if args.out:
+        overrides += ["-p", f"record.output:={args.out}"]
+    if args.storage:
+        overrides += ["-p", f"record.storage:={args.storage}"]
+    if args.topics:
+        topics = [t.strip() for t in args.topics.split(",") if t.strip()]
+        overrides += ["-p", "record.topics:=[" + ",".join(f"'{t}'" for t in topics) + "]"]
+    if overrides:
+        ros_args = (ros_args or ["--ros-args"]) + overrides
+    return run(RecorderNode, ["hop-record"] + ros_args, executor="single")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
