@@ -12,7 +12,7 @@ PACKAGES := src/hop_vmc src/hop_height src/hop_sim src/hop_driver
 # Fast DDS must not multicast out of this machine; a user's own setting wins.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: all venv test test-inner demo calibrate clean
+.PHONY: all venv test test-inner demo calibrate bench clean
 
 all: test
 
@@ -51,6 +51,12 @@ DEMO_DURATION ?= 39
 demo: venv
 	$(BIN)/python launch/sim.py --lockstep --compose --duration $(DEMO_DURATION) --targets $(DEMO_TARGETS) \
 	  --grounds $(DEMO_GROUNDS) --report build/demo/report.json --record build/demo/bags --analyze
+
+# Benchmarks (under 10 minutes on this 2-core machine): the 2 ms loop in real time with each node
+# in its own process (default executor, EventsExecutor) and composed, the driver with emulated
+# drives, the calibration sweep against a solve_ivp loop, lockstep speed. build/bench/results.md.
+bench: venv
+	$(BIN)/python bench/run.py
 
 clean:
 	rm -rf build install log $(VENV)

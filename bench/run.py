@@ -120,9 +120,10 @@ def measured_loop(script: str, args: list[str], env: dict[str, str], timing: Pat
 
 def bench_loop(seconds: float, env: dict[str, str]) -> dict[str, Any]:
     results = {}
-    configs = [("separate, default executor", {"HOP_EXECUTOR": "single"}, []),
-               ("separate, EventsExecutor", {"HOP_EXECUTOR": "events"}, []),
-               ("composed, EventsExecutor", {"HOP_EXECUTOR": "events"}, ["--compose"])]
+    configs = [("separate, default executor", {"HOP_EXECUTOR": "single"} | BEFORE, []),
+               ("separate, EventsExecutor", {"HOP_EXECUTOR": "events"} | AFTER, []),
+               ("composed, EventsExecutor, before", {"HOP_EXECUTOR": "events"} | BEFORE, ["--compose"]),
+               ("composed, EventsExecutor", {"HOP_EXECUTOR": "events"} | AFTER, ["--compose"])]
     try:
         from rclpy.experimental import EventsExecutor  # noqa: F401
     except ImportError:
@@ -148,29 +149,53 @@ def bench_driver(seconds: float, env: dict[str, str]) -> dict[str, Any]:
                          timing, seconds, "loop_driver")
 
 
+BEFORE = {"HOP_GC": "default", "HOP_SIM_DYNAMICS": "reference"}   # the code as it was before make bench
+AFTER = {"HOP_GC": "tuned", "HOP_SIM_DYNAMICS": "scalar"}
+
+
 def bench_lockstep(seconds: float, env: dict[str, str]) -> dict[str, Any]:
+    """sim + VMC + planner in lockstep, nothing else on the graph, for `seconds` of wall time after
+    the warm-up: simulated seconds per wall second from the sim's own record of its steps."""
+    sys.path.insert(0, str(REPO / "launch"))
+    import sim as sim_launcher
     results = {}
-    for label, extra, extra_env in (("separate processes", [], {}), ("composed", ["--compose"], {})):
+    for label, compose, extra_env in (("separate processes, before", False, BEFORE),
+                                      ("separate processes, after", False, AFTER),
+                                      ("composed, before", True, BEFORE), ("composed, after", True, AFTER)):
         tag = re.sub(r"\W+", "_", label)
         timing = OUT / f"lockstep_{tag}.npz"
         timing.unlink(missing_ok=True)
         sim = params_file(REPO / "config" / "sim.yaml", OUT / f"sim_lockstep_{tag}.yaml",
                           {"bench.timing_file": str(timing)})
-        print(f"bench: lockstep, {label}, {seconds:.0f} s of sim time ...", flush=True)
-        log = OUT / f"lockstep_{tag}.log"
-        t0 = time.monotonic()
-        with log.open("w") as handle:
-            code = subprocess.run([sys.executable, str(REPO / "launch" / "sim.py"), "--lockstep", "--duration",
-                                   str(seconds), "--targets", "0.5@0", "--sim-params", str(sim), *extra],
-                                  stdout=handle, stderr=subprocess.STDOUT, env=env | extra_env, timeout=600).returncode
-        wall = time.monotonic() - t0
-        if code != 0 or not timing.exists():
-            raise RuntimeError(f"lockstep {label}: exit {code}; see {log}")
-        data = np.load(timing)
-        pub = data["published_ns"]
-        steady = (pub.size - 1) * PERIOD_S / ((pub[-1] - pub[0]) * 1e-9)
-        results[label] = {"sim_s": seconds, "wall_s": wall, "speed_with_startup": seconds / wall,
-                          "speed_steady": float(steady), "steps": int(pub.size)}
+        argv = ["--lockstep", "--targets", "0.5@0", "--sim-params", str(sim)] + (["--compose"] if compose else [])
+        procs = [p for p in sim_launcher.build(sim_launcher.parse(argv)) if not p.main]   # no scenario
+        print(f"bench: lockstep, {label}, {seconds:.0f} s ...", flush=True)
+        log = (OUT / f"lockstep_{tag}.log").open("w")
+        popens = [subprocess.Popen(p.argv, stdout=log, stderr=subprocess.STDOUT, env=env | extra_env,
+                                   start_new_session=True) for p in procs]
+        try:
+            time.sleep(WARMUP_S)
+            t0 = time.monotonic_ns()
+            time.sleep(seconds)
+            t1 = time.monotonic_ns()
+        finally:
+            for p in popens:
+                if p.poll() is None:
+                    p.send_signal(signal.SIGINT)
+            for p in popens:
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+            log.close()
+        if not timing.exists():
+            raise RuntimeError(f"lockstep {label}: no timing file; see {log.name}")
+        pub = np.load(timing)["published_ns"]
+        pub = pub[(pub >= t0) & (pub <= t1)]
+        results[label] = {"steps": int(pub.size), "wall_s": (t1 - t0) * 1e-9,
+                          "speed": float((pub.size - 1) * PERIOD_S / ((pub[-1] - pub[0]) * 1e-9)),
+                          "step_p50_ms": float(np.median(np.diff(pub)) * 1e-6)}
     return results
 
 
@@ -229,11 +254,12 @@ def markdown(res: dict[str, Any]) -> str:
                   f"Largest summit-height difference on the {c['ivp_samples']} common samples: "
                   f"{1e3 * c['max_diff_m']:.3f} mm (RMS {1e3 * c['rms_diff_m']:.3f} mm). {c['note']}", ""]
     if "lockstep" in res:
-        lines += ["**Lockstep, sim + VMC + planner** (launch/sim.py --lockstep --duration "
-                  f"{res['lockstep_seconds']:.0f})", "",
-                  "| configuration | wall [s] | sim s per wall s, with start-up | steady |", "|---|---:|---:|---:|"]
+        lines += ["**Lockstep, sim + VMC + planner** (the nodes of launch/sim.py --lockstep [--compose], no "
+                  f"scenario; {res['lockstep_seconds']:.0f} s of wall time after {WARMUP_S:.0f} s warm-up; before: "
+                  "HOP_GC=default HOP_SIM_DYNAMICS=reference, the code as it was)", "",
+                  "| configuration | steps | step p50 [ms] | sim s per wall s |", "|---|---:|---:|---:|"]
         for label, s in res["lockstep"].items():
-            lines.append(f"| {label} | {s['wall_s']:.1f} | {s['speed_with_startup']:.2f}× | {s['speed_steady']:.2f}× |")
+            lines.append(f"| {label} | {s['steps']} | {s['step_p50_ms']:.3f} | {s['speed']:.2f}× |")
         lines.append("")
     return "\n".join(lines)
 
@@ -242,8 +268,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench/run.py", description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="measurement per loop configuration [s]")
     ap.add_argument("--driver-seconds", type=float, default=30.0)
-    ap.add_argument("--lockstep-seconds", type=float, default=20.0, help="sim seconds per lockstep run")
-    ap.add_argument("--ivp-budget-s", type=float, default=150.0, help="wall time for the solve_ivp loop [s]")
+    ap.add_argument("--lockstep-seconds", type=float, default=12.0, help="wall seconds per lockstep run")
+    ap.add_argument("--ivp-budget-s", type=float, default=100.0, help="wall time for the solve_ivp loop [s]")
     ap.add_argument("--only", default="loop,driver,calibration,lockstep")
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)

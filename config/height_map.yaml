@@ -4,15 +4,15 @@ hop_planner:
   ros__parameters:
     height_map:
       coefficients:
-      - 0.7293861315793798
-      - 0.001266349232295634
-      - -4.065216130090711
-      - -2.0697865506542851e-07
-      - -0.000279534191582494
-      - -0.7108569877893816
-      r_squared: 0.9990784634025596
-      rms_residual_m: 0.007160253727600725
-      max_residual_m: 0.035456811348797745
+      - 0.7301099647952919
+      - 0.0012675921773741064
+      - -4.065643801087431
+      - -2.0732389584014916e-07
+      - -0.0002778139482541414
+      - -0.724297477578816
+      r_squared: 0.999077810259377
+      rms_residual_m: 0.007170968798453045
+      max_residual_m: 0.035378640345487655
       k_range_n_per_m:
       - 1000.0
       - 2500.0
@@ -22,12 +22,12 @@ hop_planner:
       samples: 5000
 provenance:
   tool: hop-calibrate
-  written_utc: '2026-12-13T22:13:40+00:00'
+  written_utc: '2026-12-13T23:15:01+00:00'
   robot_file: /work/main/config/robot.yaml
   calibration_file: /work/main/config/calibration.yaml
   simulations: 5000
   failed_takeoffs: 0
-  wall_time_s: 7.79
+  wall_time_s: 27.5
   grid:
     k_n_per_m:
     - 1000.0
@@ -72,7 +72,7 @@ provenance:
     angle_k_nm_per_rad: 100.0
     angle_c_nms_per_rad: 4.0
     liftoff_length_m: 0.595
-    dt_s: 0.0001
+    dt_s: 2.5e-05
     max_time_s: 2.0
   ground:
     height_m: 0.0
@@ -83,9 +83,9 @@ provenance:
     friction_coefficient: 1.0
   paper_domain:
     ours_m:
-    - 0.11922743479896258
-    - 1.3695833919735876
+    - 0.11951823126276395
+    - 1.371615130648309
     paper_map_m:
     - 0.15640000000000032
     - 1.5707499999999996
-    quadratic_r_squared: 0.9965025145702047
+    quadratic_r_squared: 0.9964988495967887

@@ -9,7 +9,7 @@ import pytest
 from hop_vmc.kinematics import cartesian_jacobian, inverse_kinematics, leg_polar
 from hop_vmc.vmc import vmc_step
 from hop_sim.dynamics import (
-    GroundParams, _kinematics, _mass, flight_state, ground_energy_j, impact_velocity, lossless,
+    SCALAR, GroundParams, ScalarDynamics, _kinematics, _mass, flight_state, ground_energy_j, impact_velocity, lossless,
     mechanical_energy_j, rest_state_on_ground, step, toe_world)
 
 STIFF = GroundParams(stiffness_n_per_m=1e5, damping_ns_per_m=0.0, tangential_damping_ns_per_m=0.0)
@@ -146,6 +146,31 @@ def test_single_robot_scalars_match_the_batch(robot_model):
     assert touched and np.ndim(one.z_m) == 0 and bool(one.contact)
     assert float(one.z_m) == pytest.approx(batch.z_m[1], abs=1e-12)
     assert float(one.qd2_rad_s) == pytest.approx(batch.qd2_rad_s[1], abs=1e-9)
+
+
+def test_the_simulators_scalar_dynamics_equal_step_to_the_last_bit(robot_model):
+    """ScalarDynamics (the sim node's integrator) and step() on Python floats and on numpy scalars
+    give the same numbers, through many touchdowns and liftoffs under random currents."""
+    from dataclasses import astuple
+    ground = GroundParams(height_m=0.05)
+    fast = ScalarDynamics(robot_model, ground)
+    ref = flight_state(robot_model, np.array([0.75]), 0.5).floats()
+    ref_np = flight_state(robot_model, np.array([0.75]), 0.5).scalar()
+    x = astuple(ref)
+    rng = np.random.default_rng(3)
+    events = 0
+    for k in range(6000):
+        if k % 20 == 0:
+            i1, i2 = (float(v) for v in rng.normal(0.0, 25.0, 2))
+        ref, info = step(robot_model, ground, ref, (i1, i2), 1e-4, SCALAR)
+        ref_np, info_np = step(robot_model, ground, ref_np, np.array([i1, i2]), 1e-4)
+        x, liftoff, touchdown = fast.step(x, i1, i2, 1e-4)
+        assert x == astuple(ref), k
+        assert (liftoff, touchdown) == (bool(info.liftoff), bool(info.touchdown)) == (
+            bool(info_np.liftoff), bool(info_np.touchdown))
+        events += touchdown
+    assert events >= 5
+    assert [float(v) for v in astuple(ref_np)] == [float(v) for v in x]
 
 
 def test_a_dropped_leg_lands_and_the_ground_pushes_back(robot_model):

@@ -16,7 +16,7 @@ import numpy as np
 from hop_vmc.config import RobotModel
 from hop_vmc.vmc import vmc_step
 from hop_height.planner import PlannerParams, PlannerState, planner_step, sample_from_joints
-from hop_sim.dynamics import GroundParams, PlantState, flight_state, step
+from hop_sim.dynamics import SCALAR, GroundParams, PlantState, flight_state, step
 
 
 @dataclass
@@ -38,7 +38,7 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
                     ground_schedule: Sequence[tuple[float, float]] = (),
                     initial_hip_m: float = 0.8, initial_target_m: float = 0.5) -> Trace:
     """Simulate `duration_s` of hopping; schedules are (t_s, value) pairs applied in order."""
-    state: PlantState = flight_state(plant, np.array([initial_hip_m]), params.machine.flight_length_m).scalar()
+    state: PlantState = flight_state(plant, np.array([initial_hip_m]), params.machine.flight_length_m).floats()
     planner = PlannerState(target_m=initial_target_m)
     substeps = max(1, int(round(plant.control_period_s / dt_s)))
     dt = plant.control_period_s / substeps
@@ -61,8 +61,9 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
             trace.report_t_s.append(t)
         gains = np.array(planner.gains.as_tuple())
         command = vmc_step(controller.geometry, controller.actuator, q, qd, gains).current_a
+        current = (float(applied[0]), float(applied[1]))
         for _ in range(substeps):
-            state, info = step(plant, ground, state, applied, dt)
+            state, info = step(plant, ground, state, current, dt, SCALAR)
             t += dt
             if info.liftoff:
                 lo_z, apex = float(state.z_m), -math.inf

@@ -28,14 +28,16 @@ Hybrid events, checked after every step:
 Integration is semi-implicit (symplectic) Euler at a fixed step; the motor current is an input
 held over the step, saturated by the actuator model.
 
-Everything is written column-wise with elementwise operations only, so one implementation serves
-both a batch (every field an (n,) array, for the calibration) and a single robot (every field a
-numpy scalar, for the simulator node, where a (1,)-array version spent its time in numpy's
-per-call overhead: 130 us per step against ~15 us this way).
+Everything is written column-wise with elementwise operations only, against a math namespace
+`xp`, so one implementation serves both a batch (xp = numpy, every field an (n,) array, for the
+calibration) and a single robot (xp = SCALAR, every field a Python float or bool, for the
+simulator node). On one robot numpy's per-call overhead is most of the cost: a (1,)-array version
+took 130 us per step, numpy scalars ~15 us, Python floats with `math` ~4 us (make bench).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields, replace
 from typing import Any, NamedTuple
 
@@ -48,6 +50,47 @@ from hop_vmc.kinematics import inverse_kinematics
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+
+class _ScalarMath:
+    """The numpy functions used below, for one robot in Python floats and bools."""
+
+    sin, cos, tanh = staticmethod(math.sin), staticmethod(math.cos), staticmethod(math.tanh)
+
+    @staticmethod
+    def maximum(a: float, b: float) -> float:
+        return a if a > b else b
+
+    @staticmethod
+    def minimum(a: float, b: float) -> float:
+        return a if a < b else b
+
+    @staticmethod
+    def clip(a: float, lo: float, hi: float) -> float:
+        return lo if a < lo else hi if a > hi else a
+
+    @staticmethod
+    def logical_and(a: bool, b: bool) -> bool:
+        return bool(a and b)
+
+    @staticmethod
+    def logical_or(a: bool, b: bool) -> bool:
+        return bool(a or b)
+
+    @staticmethod
+    def logical_not(a: bool) -> bool:
+        return not a
+
+    @staticmethod
+    def where(c: bool, a: Any, b: Any) -> Any:
+        return a if c else b
+
+    @staticmethod
+    def any(a: bool) -> bool:
+        return bool(a)
+
+
+SCALAR = _ScalarMath()
 
 
 @dataclass(frozen=True)
@@ -111,6 +154,11 @@ class PlantState:
         """Sample i of a batch as a single-robot state of numpy scalars."""
         return PlantState(*(getattr(self, f.name)[i] for f in fields(self)))
 
+    def floats(self, i: int = 0) -> "PlantState":
+        """Sample i (or the scalar state itself) as Python floats and a bool, for xp=SCALAR."""
+        values = [np.asarray(getattr(self, f.name)).reshape(-1)[i] for f in fields(self)]
+        return PlantState(*(bool(v) if f.name == "contact" else float(v) for f, v in zip(fields(self), values)))
+
 
 class StepInfo(NamedTuple):
     """What happened during one step."""
@@ -161,9 +209,9 @@ class _Kin(NamedTuple):
     zd: Any
 
 
-def _kinematics(model: RobotModel, s: PlantState) -> _Kin:
+def _kinematics(model: RobotModel, s: PlantState, xp: Any = np) -> _Kin:
     l1, l2 = model.geometry.l1_m, model.geometry.l2_m
-    s1, c1, s2, c2 = np.sin(s.q1_rad), np.cos(s.q1_rad), np.sin(s.q2_rad), np.cos(s.q2_rad)
+    s1, c1, s2, c2 = xp.sin(s.q1_rad), xp.cos(s.q1_rad), xp.sin(s.q2_rad), xp.cos(s.q2_rad)
     jx1, jx2, jz1, jz2 = l1 * c1, l2 * c2, l1 * s1, l2 * s2
     return _Kin(jx1, jx2, jz1, jz2, jz1 + jz2, s.z_m - jx1 - jx2,
                 jx1 * s.qd1_rad_s + jx2 * s.qd2_rad_s, s.zd_m_s + jz1 * s.qd1_rad_s + jz2 * s.qd2_rad_s)
@@ -200,31 +248,35 @@ def solve_symmetric3(mm: _Mass, r0: Any, r1: Any, r2: Any) -> tuple[Any, Any, An
             (c02 * r0 + c12 * r1 + c22 * r2) * inv_det)
 
 
-def ground_force_n(ground: GroundParams, contact: Any, anchor_x_m: Any, k: _Kin) -> tuple[Any, Any]:
+def ground_force_n(ground: GroundParams, contact: Any, anchor_x_m: Any, k: _Kin, xp: Any = np) -> tuple[Any, Any]:
     """Ground reaction (F_x, F_z) on the foot [N]: max(0, k d - c Z_dot) normal, a tangential
     spring-damper to the touchdown point capped at mu F_z; zero without contact."""
     depth = ground.height_m - k.z
-    f_z = contact * np.maximum(ground.stiffness_n_per_m * depth - ground.damping_ns_per_m * k.zd, 0.0)
+    f_z = contact * xp.maximum(ground.stiffness_n_per_m * depth - ground.damping_ns_per_m * k.zd, 0.0)
     f_x = -(ground.tangential_stiffness_n_per_m * (k.x - anchor_x_m) + ground.tangential_damping_ns_per_m * k.xd)
     cap = ground.friction_coefficient * f_z
-    return contact * np.minimum(np.maximum(f_x, -cap), cap), f_z
+    return contact * xp.minimum(xp.maximum(f_x, -cap), cap), f_z
 
 
 def accelerations(model: RobotModel, ground: GroundParams, state: PlantState,
-                  current_a: FloatArray) -> tuple[Any, Any, Any, Any]:
+                  current_a: FloatArray, xp: Any = np) -> tuple[Any, Any, Any, Any]:
     """(z_dd, q1_dd, q2_dd, F_z) for the motor currents (..., 2) held over the step."""
-    k = _kinematics(model, state)
-    f_x, f_z = ground_force_n(ground, state.contact, state.anchor_x_m, k)
+    k = _kinematics(model, state, xp)
+    f_x, f_z = ground_force_n(ground, state.contact, state.anchor_x_m, k, xp)
     m, g = model.foot_mass_kg, model.gravity_m_s2
     act = model.actuator
-    cur = np.asarray(current_a)
-    tau1 = motor_torque_nm(act, cur[..., 0]) - friction_torque_nm(act, state.qd1_rad_s)
-    tau2 = motor_torque_nm(act, cur[..., 1]) - friction_torque_nm(act, state.qd2_rad_s)
+    if xp is np:
+        cur = np.asarray(current_a)
+        i1, i2, fxp = cur[..., 0], cur[..., 1], None
+    else:
+        (i1, i2), fxp = current_a, xp
+    tau1 = motor_torque_nm(act, i1, fxp) - friction_torque_nm(act, state.qd1_rad_s, fxp)
+    tau2 = motor_torque_nm(act, i2, fxp) - friction_torque_nm(act, state.qd2_rad_s, fxp)
     w1, w2 = state.qd1_rad_s * state.qd1_rad_s, state.qd2_rad_s * state.qd2_rad_s
     # foot force less the foot's velocity-product inertia m J_dot q_dot, with J_dot q_dot = (-(jz.w), jx.w)
     fx = f_x + m * (k.jz1 * w1 + k.jz2 * w2)
     fz = f_z - m * g - m * (k.jx1 * w1 + k.jx2 * w2)
-    rail = model.rail_friction_n * np.tanh(state.zd_m_s / model.rail_friction_velocity_eps_m_s)
+    rail = model.rail_friction_n * xp.tanh(state.zd_m_s / model.rail_friction_velocity_eps_m_s)
     r0 = fz - model.trunk_mass_kg * g - rail
     r1 = tau1 + k.jx1 * fx + k.jz1 * fz
     r2 = tau2 + k.jx2 * fx + k.jz2 * fz
@@ -232,10 +284,10 @@ def accelerations(model: RobotModel, ground: GroundParams, state: PlantState,
     return zdd, q1dd, q2dd, f_z
 
 
-def impact_velocity(model: RobotModel, state: PlantState) -> tuple[Any, Any, Any]:
+def impact_velocity(model: RobotModel, state: PlantState, xp: Any = np) -> tuple[Any, Any, Any]:
     """Velocities (z_d, q1_d, q2_d) after a completely inelastic impact that stops the foot:
     s_d+ = s_d - M^-1 J_f^T (J_f M^-1 J_f^T)^-1 J_f s_d."""
-    k = _kinematics(model, state)
+    k = _kinematics(model, state, xp)
     mm = _mass(model, k)
     ux = solve_symmetric3(mm, 0.0, k.jx1, k.jx2)      # M^-1 times the X row of J_f
     uz = solve_symmetric3(mm, 1.0, k.jz1, k.jz2)      # M^-1 times the Z row
@@ -251,29 +303,30 @@ def impact_velocity(model: RobotModel, state: PlantState) -> tuple[Any, Any, Any
 
 
 def step(model: RobotModel, ground: GroundParams, state: PlantState, current_a: FloatArray,
-         dt_s: float) -> tuple[PlantState, StepInfo]:
-    """Advance by dt_s with the motor currents held (semi-implicit Euler plus events)."""
-    zdd, q1dd, q2dd, f_z = accelerations(model, ground, state, current_a)
+         dt_s: float, xp: Any = np) -> tuple[PlantState, StepInfo]:
+    """Advance by dt_s with the motor currents held (semi-implicit Euler plus events). With
+    xp=SCALAR the state is one robot in Python floats and current_a two floats."""
+    zdd, q1dd, q2dd, f_z = accelerations(model, ground, state, current_a, xp)
     zd = state.zd_m_s + dt_s * zdd
     qd1 = state.qd1_rad_s + dt_s * q1dd
     qd2 = state.qd2_rad_s + dt_s * q2dd
     new = PlantState(state.z_m + dt_s * zd, zd, state.q1_rad + dt_s * qd1, state.q2_rad + dt_s * qd2,
                      qd1, qd2, state.contact, state.anchor_x_m)
-    k = _kinematics(model, new)
+    k = _kinematics(model, new, xp)
     depth = ground.height_m - k.z
-    liftoff = np.logical_and(state.contact, depth <= 0.0)
-    touchdown = np.logical_and(np.logical_not(state.contact), np.logical_and(depth > 0.0, k.zd < 0.0))
-    contact = np.logical_or(np.logical_and(state.contact, np.logical_not(liftoff)), touchdown)
-    if np.any(touchdown):
-        zd_p, qd1_p, qd2_p = impact_velocity(model, new)
-        new = PlantState(new.z_m, np.where(touchdown, zd_p, zd), new.q1_rad, new.q2_rad,
-                         np.where(touchdown, qd1_p, qd1), np.where(touchdown, qd2_p, qd2), contact,
-                         np.where(touchdown, k.x, state.anchor_x_m))
-        if np.ndim(state.z_m) == 0:
+    liftoff = xp.logical_and(state.contact, depth <= 0.0)
+    touchdown = xp.logical_and(xp.logical_not(state.contact), xp.logical_and(depth > 0.0, k.zd < 0.0))
+    contact = xp.logical_or(xp.logical_and(state.contact, xp.logical_not(liftoff)), touchdown)
+    if xp.any(touchdown):
+        zd_p, qd1_p, qd2_p = impact_velocity(model, new, xp)
+        new = PlantState(new.z_m, xp.where(touchdown, zd_p, zd), new.q1_rad, new.q2_rad,
+                         xp.where(touchdown, qd1_p, qd1), xp.where(touchdown, qd2_p, qd2), contact,
+                         xp.where(touchdown, k.x, state.anchor_x_m))
+        if xp is np and np.ndim(state.z_m) == 0:
             new = PlantState(*(v[()] for v in (new.z_m, new.zd_m_s, new.q1_rad, new.q2_rad, new.qd1_rad_s,
                                                new.qd2_rad_s, new.contact, new.anchor_x_m)))
     else:
-        new = replace(new, contact=contact)
+        new = PlantState(new.z_m, zd, new.q1_rad, new.q2_rad, qd1, qd2, contact, state.anchor_x_m)
     return new, StepInfo(f_z, touchdown, liftoff)
 
 
@@ -296,3 +349,96 @@ def lossless(model: RobotModel) -> RobotModel:
     """The same robot with every friction removed (for the energy cross-checks)."""
     actuator = replace(model.actuator, viscous_friction_nms_per_rad=0.0, static_friction_nm=0.0)
     return replace(model, actuator=actuator, rail_friction_n=0.0)
+
+
+class ScalarDynamics:
+    """step() for one robot with the constants hoisted and the state a plain tuple
+    (z, zd, q1, q2, qd1, qd2, contact, anchor_x): the same equations in the same floating-point
+    order as step(xp=SCALAR), so the same numbers to the last bit (tests/test_dynamics.py), at a
+    fraction of the cost (no function call per term; make bench). The simulator node runs this;
+    step() stays the reference and the batch implementation."""
+
+    def __init__(self, model: RobotModel, ground: GroundParams) -> None:
+        act = model.actuator
+        self.l1, self.l2 = model.geometry.l1_m, model.geometry.l2_m
+        self.m, self.g, self.mt = model.foot_mass_kg, model.gravity_m_s2, model.trunk_mass_kg
+        self.inertia = act.reflected_inertia_kgm2
+        self.tpa, self.limit = act.torque_per_amp_nm_per_a, act.current_limit_a
+        self.b_visc, self.s_stat, self.eps_q = (act.viscous_friction_nms_per_rad, act.static_friction_nm,
+                                                act.friction_velocity_eps_rad_s)
+        self.rail, self.eps_z = model.rail_friction_n, model.rail_friction_velocity_eps_m_s
+        self.gh, self.gk, self.gc = ground.height_m, ground.stiffness_n_per_m, ground.damping_ns_per_m
+        self.gkt, self.gct, self.mu = (ground.tangential_stiffness_n_per_m, ground.tangential_damping_ns_per_m,
+                                       ground.friction_coefficient)
+        self.a = self.mt + self.m
+        self.d = self.m * self.l1 * self.l1 + self.inertia
+        self.f = self.m * self.l2 * self.l2 + self.inertia
+
+    def step(self, s: tuple, i1: float, i2: float, dt: float) -> tuple[tuple, bool, bool]:
+        """One step of dt with currents i1, i2 held: (new state, liftoff, touchdown)."""
+        z, zd, q1, q2, qd1, qd2, contact, anchor = s
+        l1, l2, m, g = self.l1, self.l2, self.m, self.g
+        sin, cos, tanh = math.sin, math.cos, math.tanh
+        # kinematics
+        jx1, jx2, jz1, jz2 = l1 * cos(q1), l2 * cos(q2), l1 * sin(q1), l2 * sin(q2)
+        x, zt = jz1 + jz2, z - jx1 - jx2
+        xd, ztd = jx1 * qd1 + jx2 * qd2, zd + jz1 * qd1 + jz2 * qd2
+        # ground
+        depth = self.gh - zt
+        fn = self.gk * depth - self.gc * ztd
+        f_z = contact * (fn if fn > 0.0 else 0.0)
+        f_x = -(self.gkt * (x - anchor) + self.gct * xd)
+        cap = self.mu * f_z
+        f_x = f_x if f_x > -cap else -cap
+        f_x = contact * (cap if f_x > cap else f_x)
+        # torques
+        lim = self.limit
+        c1 = -lim if i1 < -lim else lim if i1 > lim else i1
+        c2 = -lim if i2 < -lim else lim if i2 > lim else i2
+        tau1 = self.tpa * c1 - (self.b_visc * qd1 + self.s_stat * tanh(qd1 / self.eps_q))
+        tau2 = self.tpa * c2 - (self.b_visc * qd2 + self.s_stat * tanh(qd2 / self.eps_q))
+        w1, w2 = qd1 * qd1, qd2 * qd2
+        fx = f_x + m * (jz1 * w1 + jz2 * w2)
+        fz = f_z - m * g - m * (jx1 * w1 + jx2 * w2)
+        rail = self.rail * tanh(zd / self.eps_z)
+        r0 = fz - self.mt * g - rail
+        r1 = tau1 + jx1 * fx + jz1 * fz
+        r2 = tau2 + jx2 * fx + jz2 * fz
+        zdd, q1dd, q2dd = self._solve(jx1, jx2, jz1, jz2, r0, r1, r2)
+        # semi-implicit Euler
+        zd = zd + dt * zdd
+        qd1 = qd1 + dt * q1dd
+        qd2 = qd2 + dt * q2dd
+        z, q1, q2 = z + dt * zd, q1 + dt * qd1, q2 + dt * qd2
+        # events
+        jx1, jx2, jz1, jz2 = l1 * cos(q1), l2 * cos(q2), l1 * sin(q1), l2 * sin(q2)
+        x, zt = jz1 + jz2, z - jx1 - jx2
+        xd, ztd = jx1 * qd1 + jx2 * qd2, zd + jz1 * qd1 + jz2 * qd2
+        depth = self.gh - zt
+        liftoff = bool(contact and depth <= 0.0)
+        touchdown = bool((not contact) and (depth > 0.0 and ztd < 0.0))
+        contact = bool((contact and not liftoff) or touchdown)
+        if touchdown:
+            ux0, ux1, ux2 = self._solve(jx1, jx2, jz1, jz2, 0.0, jx1, jx2)
+            uz0, uz1, uz2 = self._solve(jx1, jx2, jz1, jz2, 1.0, jz1, jz2)
+            a_xx = jx1 * ux1 + jx2 * ux2
+            a_xz = jx1 * uz1 + jx2 * uz2
+            a_zz = uz0 + jz1 * uz1 + jz2 * uz2
+            inv_det = 1.0 / (a_xx * a_zz - a_xz * a_xz)
+            lam_x = (a_zz * xd - a_xz * ztd) * inv_det
+            lam_z = (a_xx * ztd - a_xz * xd) * inv_det
+            zd, qd1, qd2 = (zd - ux0 * lam_x - uz0 * lam_z, qd1 - ux1 * lam_x - uz1 * lam_z,
+                            qd2 - ux2 * lam_x - uz2 * lam_z)
+            anchor = x
+        return (z, zd, q1, q2, qd1, qd2, contact, anchor), liftoff, touchdown
+
+    def _solve(self, jx1: float, jx2: float, jz1: float, jz2: float,
+               r0: float, r1: float, r2: float) -> tuple[float, float, float]:
+        """solve_symmetric3 with the mass matrix of _mass()."""
+        m = self.m
+        a, b, c, d, e, f = self.a, m * jz1, m * jz2, self.d, m * (jx1 * jx2 + jz1 * jz2), self.f
+        c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+        c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+        inv_det = 1.0 / (a * c00 + b * c01 + c * c02)
+        return ((c00 * r0 + c01 * r1 + c02 * r2) * inv_det, (c01 * r0 + c11 * r1 + c12 * r2) * inv_det,
+                (c02 * r0 + c12 * r1 + c22 * r2) * inv_det)

@@ -20,8 +20,9 @@ after `STALE_STEPS` steps without a fresh command the current is zero.
 from __future__ import annotations
 
 import math
+import os
 import time
-from dataclasses import dataclass, replace
+from dataclasses import astuple, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -40,7 +41,7 @@ from hop_vmc.ros_common import (
     CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, SETPOINT_QOS, WARN, declare_all, run, status)
 from hop_height.report import TRUTH_FIELDS
 from hop_sim.calibrate import ground_from_parameters
-from hop_sim.dynamics import GroundParams, PlantState, flight_state, step
+from hop_sim.dynamics import GroundParams, PlantState, ScalarDynamics, flight_state, step
 
 NODE_NAME = "hop_sim"
 STALE_STEPS = 10          # steps without a fresh command before the current drops to zero
@@ -48,6 +49,7 @@ GROUND_LIMIT_M = 10.0     # |ground height| accepted on /hop/sim/ground_height
 LOG_THROTTLE_S = 1.0
 WATCHDOG_MAX_PERIOD_S = 0.01   # the lockstep watchdog looks at least this often
 MODES = ("realtime", "lockstep")
+DYNAMICS_ENV = "HOP_SIM_DYNAMICS"   # "reference": integrate with dynamics.step on numpy scalars
 
 
 @dataclass(frozen=True)
@@ -123,8 +125,10 @@ class SimNode(Node):
         self._p = SimParams.from_values(values)
         p = self._p
         self._ground = p.ground
+        self._dynamics = ScalarDynamics(p.plant, self._ground)
+        self._reference_dynamics = os.environ.get(DYNAMICS_ENV, "scalar") == "reference"
         self._rng = np.random.default_rng(p.seed)
-        self._state = flight_state(p.plant, np.array([self._ground.height_m + p.initial_hip_m]), p.initial_leg_m).scalar()
+        self._state = flight_state(p.plant, np.array([self._ground.height_m + p.initial_hip_m]), p.initial_leg_m).floats()
         self._period_ns = int(round(p.plant.control_period_s * 1e9))
         self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
         self._truth_pub = self.create_publisher(Float64MultiArray, "/hop/sim/truth", CONTROL_QOS)
@@ -187,6 +191,7 @@ class SimNode(Node):
             self.get_logger().warning(f"ground height {height} rejected (finite, |h| <= {GROUND_LIMIT_M} m)")
             return
         self._ground = replace(self._ground, height_m=height)
+        self._dynamics = ScalarDynamics(self._p.plant, self._ground)
         self.get_logger().info(f"ground moved to {height:.3f} m")
 
     # --- stepping
@@ -233,12 +238,24 @@ class SimNode(Node):
             applied = np.zeros(2)
             self._counts["zero_current_steps"] += 1
         dt = p.plant.control_period_s / p.substeps
-        state = self._state
         t0 = self._t_ns * 1e-9
-        for i in range(p.substeps):
-            state, info = step(p.plant, self._ground, state, applied, dt)
-            self._track(state, info, t0 + (i + 1) * dt)
-        self._state = state
+        i1, i2 = float(applied[0]), float(applied[1])
+        plant_step, track = self._dynamics.step, self._track
+        if self._reference_dynamics:   # dynamics.step on numpy scalars: the "before" of make bench
+            state = PlantState(*(np.bool_(v) if isinstance(v, bool) else np.float64(v) for v in astuple(self._state)))
+            for i in range(p.substeps):
+                state, info = step(p.plant, self._ground, state, applied, dt)
+                track(float(state.z_m), bool(state.contact), bool(info.liftoff), bool(info.touchdown),
+                      t0 + (i + 1) * dt)
+            self._state = state = PlantState(*(bool(v) if isinstance(v, np.bool_) else float(v)
+                                               for v in astuple(state)))
+        else:
+            s0 = self._state
+            x = (s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s, s0.contact, s0.anchor_x_m)
+            for i in range(p.substeps):
+                x, liftoff, touchdown = plant_step(x, i1, i2, dt)
+                track(x[0], x[6], liftoff, touchdown, t0 + (i + 1) * dt)
+            self._state = state = PlantState(*x)
         self._applied = self._latest.copy()
         self._t_ns += self._period_ns
         self._counts["steps"] += 1
@@ -249,13 +266,13 @@ class SimNode(Node):
         self._fallen = hip < p.fall_height_m
         self._publish_state()
 
-    def _track(self, state: PlantState, info: Any, t_s: float) -> None:
+    def _track(self, z_m: float, contact: bool, liftoff: bool, touchdown: bool, t_s: float) -> None:
         tr = self._truth
-        if info.liftoff:
-            tr["lo_z"], tr["apex"], tr["t_lo"] = float(state.z_m), -math.inf, t_s
-        if not state.contact and math.isfinite(tr["lo_z"]):
-            tr["apex"] = max(tr["apex"], float(state.z_m))
-        if info.touchdown:
+        if liftoff:
+            tr["lo_z"], tr["apex"], tr["t_lo"] = z_m, -math.inf, t_s
+        if not contact and math.isfinite(tr["lo_z"]):
+            tr["apex"] = max(tr["apex"], z_m)
+        if touchdown:
             if math.isfinite(tr["lo_z"]):
                 tr["rise"] = tr["apex"] - tr["lo_z"]
             tr["lo_z"], tr["t_td"] = math.nan, t_s
@@ -282,9 +299,10 @@ class SimNode(Node):
         toe_z = float(s.z_m) - p.plant.geometry.l1_m * math.cos(float(s.q1_rad)) \
             - p.plant.geometry.l2_m * math.cos(float(s.q2_rad))
         tr = self._truth
-        self._truth_pub.publish(labelled_to_msg(TRUTH_FIELDS, (
-            float(s.z_m), toe_z, self._ground.height_m, float(s.zd_m_s), float(bool(s.contact)), tr["rise"],
-            tr["t_lo"], tr["t_td"])))
+        if self._truth_pub.get_subscription_count():   # an observation topic: no work when nobody listens
+            self._truth_pub.publish(labelled_to_msg(TRUTH_FIELDS, (
+                float(s.z_m), toe_z, self._ground.height_m, float(s.zd_m_s), float(bool(s.contact)), tr["rise"],
+                tr["t_lo"], tr["t_td"])))
         self._published_wall = time.monotonic()
 
     def _publish_diagnostics(self) -> None:

@@ -14,7 +14,8 @@ current and torque limits.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import NamedTuple
+from functools import cached_property
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,17 +52,17 @@ class ActuatorParams:
             if getattr(self, name) > 1.0:
                 raise ValueError(f"ActuatorParams.{name} must be in [0, 1], got {getattr(self, name)}")
 
-    @property
+    @cached_property
     def torque_per_amp_nm_per_a(self) -> float:
         """N C: output torque per ampere of motor current."""
         return self.gear_ratio * self.torque_constant_nm_per_a
 
-    @property
+    @cached_property
     def reflected_inertia_kgm2(self) -> float:
         """I_r = N^2 J_rotor, the rotor inertia seen at the joint."""
         return self.gear_ratio ** 2 * self.rotor_inertia_kgm2
 
-    @property
+    @cached_property
     def current_limit_a(self) -> float:
         """The tighter of the current limit and the current that gives the torque limit."""
         return min(self.max_current_a, self.max_torque_nm / self.torque_per_amp_nm_per_a)
@@ -74,17 +75,19 @@ class CurrentCommand(NamedTuple):
     saturated: NDArray[np.bool_]
 
 
-def friction_torque_nm(params: ActuatorParams, qd_rad_s: FloatArray) -> FloatArray:
-    """Friction at the output: B q_dot + S tanh(q_dot / eps) [N m], opposing the motion when subtracted."""
-    qd = np.asarray(qd_rad_s, dtype=float)
+def friction_torque_nm(params: ActuatorParams, qd_rad_s: FloatArray, xp: Any = None) -> FloatArray:
+    """Friction at the output: B q_dot + S tanh(q_dot / eps) [N m], opposing the motion when subtracted.
+    `xp`: the math namespace (numpy by default; hop_sim.dynamics.SCALAR for one joint in floats)."""
+    qd = np.asarray(qd_rad_s, dtype=float) if xp is None else qd_rad_s
     return (params.viscous_friction_nms_per_rad * qd
-            + params.static_friction_nm * np.tanh(qd / params.friction_velocity_eps_rad_s))
+            + params.static_friction_nm * (xp or np).tanh(qd / params.friction_velocity_eps_rad_s))
 
 
-def motor_torque_nm(params: ActuatorParams, current_a: FloatArray) -> FloatArray:
+def motor_torque_nm(params: ActuatorParams, current_a: FloatArray, xp: Any = None) -> FloatArray:
     """tau_S = N C i [N m], the electromagnetic torque at the output (eq. 4), current saturated."""
     limit = params.current_limit_a
-    return params.torque_per_amp_nm_per_a * np.clip(np.asarray(current_a, dtype=float), -limit, limit)
+    current = np.asarray(current_a, dtype=float) if xp is None else current_a
+    return params.torque_per_amp_nm_per_a * (xp or np).clip(current, -limit, limit)
 
 
 def estimated_output_torque_nm(params: ActuatorParams, current_a: FloatArray,

@@ -14,6 +14,7 @@ Float64MultiArray conventions of hop:
 from __future__ import annotations
 
 import math
+from array import array
 from typing import Sequence
 
 import numpy as np
@@ -61,9 +62,10 @@ def joint_state_to_msg(stamp: Time, names: Sequence[str], q: Sequence[float], qd
     msg = JointState()
     msg.header.stamp = stamp
     msg.name = list(names)
-    msg.position = [float(v) for v in q]
-    msg.velocity = [float(v) for v in qd]
-    msg.effort = [float(v) for v in effort]
+    # array('d') is the generated setters' fast path (a list is checked element by element)
+    msg.position = array("d", map(float, q))
+    msg.velocity = array("d", map(float, qd))
+    msg.effort = array("d", map(float, effort))
     return msg
 
 
@@ -73,7 +75,7 @@ def current_cmd_to_msg(current_a: Sequence[float], stamp: Time | None) -> Float6
     if stamp is not None:
         dims.append(MultiArrayDimension(label=STAMP_LABEL, size=int(stamp.sec), stride=int(stamp.nanosec)))
     msg.layout.dim = dims
-    msg.data = [float(v) for v in current_a]
+    msg.data = array("d", map(float, current_a))
     return msg
 
 
@@ -99,9 +101,16 @@ def labelled_to_msg(labels: Sequence[str], values: Sequence[float]) -> Float64Mu
     if len(labels) != len(values):
         raise ValueError(f"{len(labels)} labels for {len(values)} values")
     msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=label, size=1, stride=1) for label in labels]
-    msg.data = [float(v) for v in values]
+    key = tuple(labels)
+    dims = _LABELLED_DIMS.get(key)
+    if dims is None:
+        dims = _LABELLED_DIMS[key] = tuple(MultiArrayDimension(label=label, size=1, stride=1) for label in labels)
+    msg.layout.dim = list(dims)   # the dimension messages are shared between messages and never changed
+    msg.data = array("d", map(float, values))
     return msg
+
+
+_LABELLED_DIMS: dict[tuple[str, ...], tuple[MultiArrayDimension, ...]] = {}
 
 
 def labelled_from_msg(msg: Float64MultiArray, labels: Sequence[str]) -> dict[str, float]:

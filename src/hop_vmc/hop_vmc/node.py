@@ -120,9 +120,10 @@ class VmcNode(Node):
         if out.saturated.any():
             self._counts["saturated"] += 1
         self._cmd_pub.publish(current_cmd_to_msg(current, msg.header.stamp))
-        self._leg_pub.publish(joint_state_to_msg(
-            msg.header.stamp, ("leg_length", "leg_angle"), (out.leg.length_m, out.leg.angle_rad),
-            (out.leg.length_rate_m_s, out.leg.angle_rate_rad_s), (out.force_length_n, out.torque_angle_nm)))
+        if self._leg_pub.get_subscription_count():   # an observation topic: no work when nobody listens
+            self._leg_pub.publish(joint_state_to_msg(
+                msg.header.stamp, ("leg_length", "leg_angle"), (out.leg.length_m, out.leg.angle_rad),
+                (out.leg.length_rate_m_s, out.leg.angle_rate_rad_s), (out.force_length_n, out.torque_angle_nm)))
 
     def _publish_diagnostics(self) -> None:
         c = self._counts

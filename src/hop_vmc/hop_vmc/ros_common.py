@@ -5,6 +5,7 @@ This is shell, not core: it imports rclpy. The core modules never import it.
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -39,6 +40,8 @@ DIAGNOSTICS_PERIOD_S = 1.0
 #: The executor's longest wait: with sim time and no /clock no timer fires, and a wait without
 #: timeout would never return to Python, where the SIGINT/SIGTERM handler runs.
 SPIN_WAKE_S = 0.1
+GC_ENV = "HOP_GC"
+GC_THRESHOLD = 20000   # allocations between young-generation collections (Python's default: 700)
 
 
 def descriptor(name: str) -> ParameterDescriptor:
@@ -140,10 +143,18 @@ def run(node_factory: Callable[[], Any], args: list[str] | None = None, executor
     try:
         made = node_factory()
         nodes = list(made) if isinstance(made, (list, tuple)) else [made]
+        if os.environ.get(GC_ENV, "tuned") == "tuned":
+            # everything made so far lives as long as the process: out of the cyclic collector's
+            # way, and young collections rarer (every message allocates, few form cycles). Measured
+            # by make bench: the composed lockstep loop ran 1.3x faster. HOP_GC=default: Python's.
+            gc.freeze()
+            gc.set_threshold(GC_THRESHOLD, 20, 20)
         spinner = make_executor(executor)
         for node in nodes:
             spinner.add_node(node)
         while not _STOP.is_set() and not any(getattr(n, "finished", False) for n in nodes):
+            # spin_once, not spin_until_future_complete(timeout): with Jazzy's EventsExecutor the
+            # latter did not come back (seen here: the loop hung and took no signal)
             spinner.spin_once(timeout_sec=SPIN_WAKE_S)  # wakes up so that the flag is seen with no timer due
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
