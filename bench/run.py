@@ -120,8 +120,8 @@ def measured_loop(script: str, args: list[str], env: dict[str, str], timing: Pat
 
 def bench_loop(seconds: float, env: dict[str, str]) -> dict[str, Any]:
     results = {}
-    configs = [("separate, default executor", {"HOP_EXECUTOR": "single"} | BEFORE, []),
-               ("separate, EventsExecutor", {"HOP_EXECUTOR": "events"} | AFTER, []),
+    configs = [("separate, default executor", {"HOP_EXECUTOR": "single"} | BEFORE, ["--separate"]),
+               ("separate, EventsExecutor", {"HOP_EXECUTOR": "events"} | AFTER, ["--separate"]),
                ("composed, EventsExecutor, before", {"HOP_EXECUTOR": "events"} | BEFORE, ["--compose"]),
                ("composed, EventsExecutor", {"HOP_EXECUTOR": "events"} | AFTER, ["--compose"])]
     try:
@@ -167,7 +167,7 @@ def bench_lockstep(seconds: float, env: dict[str, str]) -> dict[str, Any]:
         timing.unlink(missing_ok=True)
         sim = params_file(REPO / "config" / "sim.yaml", OUT / f"sim_lockstep_{tag}.yaml",
                           {"bench.timing_file": str(timing)})
-        argv = ["--lockstep", "--targets", "0.5@0", "--sim-params", str(sim)] + (["--compose"] if compose else [])
+        argv = ["--lockstep", "--targets", "0.5@0", "--sim-params", str(sim)] + (["--compose"] if compose else ["--separate"])
         procs = [p for p in sim_launcher.build(sim_launcher.parse(argv)) if not p.main]   # no scenario
         print(f"bench: lockstep, {label}, {seconds:.0f} s ...", flush=True)
         log = (OUT / f"lockstep_{tag}.log").open("w")

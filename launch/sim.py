@@ -2,7 +2,7 @@
 """The simulated robot: sim, VMC and planner nodes, plus a scenario that commands targets.
 
     launch/sim.py [--lockstep | --realtime] [--duration S] [--targets 0.5@0,0.3@8] [--grounds 0.48@0,0@3]
-                  [--report FILE] [--sim-params FILE] [--robot-params FILE] [--compose]
+                  [--report FILE] [--sim-params FILE] [--robot-params FILE] [--compose | --separate]
                   [--record DIR [--record-storage mcap|sqlite3] [--analyze]]
 
 Target and ground schedules are value@seconds lists in sim time; entries at 0 s become the planner's
@@ -36,8 +36,12 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--height-map", default="", help="height map file (default config/height_map.yaml)")
     ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for the nodes (default: yours)")
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
-    ap.add_argument("--compose", action="store_true",
-                    help="sim, VMC and planner in one process (same nodes and topics; faster lockstep)")
+    layout = ap.add_mutually_exclusive_group()
+    layout.add_argument("--compose", dest="compose", action="store_true", default=True,
+                        help="sim, VMC and planner in one process, the default (same nodes, parameters and "
+                             "topics; make bench: the fastest lockstep and the only layout within 2 ms at p99)")
+    layout.add_argument("--separate", dest="compose", action="store_false",
+                        help="each node in its own process")
     add_record_arguments(ap)
     return ap.parse_args(argv)
 

@@ -22,10 +22,11 @@ EST_TOL_M = 0.01
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    """The paper's experiments: 0.5 m on a 0.48 m stool, stool removed, targets 0.3-0.7 m."""
+    """The paper's experiments: 0.5 m on a 0.48 m stool, stool removed, targets 0.3-0.7 m; each
+    node in its own process (make demo runs the same composed)."""
     out = tmp_path_factory.mktemp("demo")
     report = out / "report.json"
-    args = ["--lockstep", "--duration", "33", "--targets", "0.5@0,0.3@9,0.7@15,0.4@21,0.6@27",
+    args = ["--separate", "--lockstep", "--duration", "33", "--targets", "0.5@0,0.3@9,0.7@15,0.4@21,0.6@27",
             "--grounds", "0.48@0,0@4", "--report", str(report), "--record", str(out / "bags")]
     with launched("sim.py", args, out / "log.txt") as graph:
         code = graph.wait(timeout_s=400)
@@ -195,7 +196,7 @@ def test_realtime_mode_hops_and_ctrl_c_stops_everything(tmp_path):
         assert graph.wait_for("target summit height 0.350 m", 20)
         time.sleep(4.0)
         pids = graph.child_pids()
-        assert len(pids) == 4
+        assert set(pids) == {"loop", "scenario"}   # composed, the default
         graph.popen.send_signal(signal.SIGINT)
         code = graph.wait(timeout_s=60)
         log = graph.output()
@@ -211,7 +212,7 @@ def test_a_node_that_dies_stops_the_launcher_with_an_error(tmp_path):
     doc = yaml.safe_load((REPO / "config/sim.yaml").read_text())
     doc["/**"]["ros__parameters"]["sim"]["clock_mode"] = "sometimes"
     bad.write_text(yaml.safe_dump(doc))
-    with launched("sim.py", ["--sim-params", str(bad)], tmp_path / "log.txt") as graph:  # no way out but the death
+    with launched("sim.py", ["--separate", "--sim-params", str(bad)], tmp_path / "log.txt") as graph:  # no way out but the death
         code = graph.wait(timeout_s=120)
         pids = graph.child_pids()
         log = graph.output()
