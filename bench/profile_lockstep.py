@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -20,6 +19,9 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "launch"))
 import sim  # noqa: E402
 from launcher import environment  # noqa: E402
+
+sys.path.insert(0, str(REPO / "bench"))
+from run import stop_all  # noqa: E402
 
 
 def main() -> int:
@@ -41,14 +43,7 @@ def main() -> int:
     try:
         main_proc.wait(timeout=600)
     finally:
-        for p in (main_proc, prof):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_all([main_proc, prof])
     print(f"profile: {args.out}")
     return 0
 

@@ -64,6 +64,19 @@ def params_file(src: Path, dst: Path, overrides: dict[str, Any]) -> Path:
     return dst
 
 
+def stop_all(popens: list[subprocess.Popen]) -> None:
+    """SIGINT to each process we started (by its PID), then SIGKILL after 30 s."""
+    for p in popens:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in popens:
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
 class Run:
     """One launcher run, stopped by PID (SIGINT to the launcher, which stops its nodes)."""
 
@@ -179,15 +192,7 @@ def bench_lockstep(seconds: float, env: dict[str, str]) -> dict[str, Any]:
             time.sleep(seconds)
             t1 = time.monotonic_ns()
         finally:
-            for p in popens:
-                if p.poll() is None:
-                    p.send_signal(signal.SIGINT)
-            for p in popens:
-                try:
-                    p.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+            stop_all(popens)
             log.close()
         if not timing.exists():
             raise RuntimeError(f"lockstep {label}: no timing file; see {log.name}")
