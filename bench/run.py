@@ -204,8 +204,12 @@ def bench_lockstep(seconds: float, env: dict[str, str]) -> dict[str, Any]:
     return results
 
 
-def bench_calibration(budget_s: float) -> dict[str, Any]:
-    from takeoff_ivp import compare
+def bench_calibration(budget_s: float) -> dict[str, Any] | None:
+    try:
+        from takeoff_ivp import compare
+    except ImportError as err:   # scipy is in requirements.txt; without it the baseline cannot run
+        print(f"bench: calibration sweep skipped, its solve_ivp baseline cannot run: {err}", flush=True)
+        return None
     print(f"bench: calibration sweep, batch against solve_ivp (budget {budget_s:.0f} s) ...", flush=True)
     return compare(budget_s)
 
@@ -293,7 +297,9 @@ def main(argv: list[str] | None = None) -> int:
     if "driver" in only:
         res["driver"], res["driver_seconds"] = bench_driver(args.driver_seconds, env), args.driver_seconds
     if "calibration" in only:
-        res["calibration"] = bench_calibration(args.ivp_budget_s)
+        calibration = bench_calibration(args.ivp_budget_s)
+        if calibration is not None:
+            res["calibration"] = calibration
     if "lockstep" in only:
         res["lockstep"], res["lockstep_seconds"] = bench_lockstep(args.lockstep_seconds, env), args.lockstep_seconds
     res["total_s"] = time.monotonic() - start
