@@ -266,3 +266,24 @@ def test_a_bag_in_the_layout_of_ros2_bag_record_is_analysed(tmp_path):
         conns = [c for c in reader.connections if c.topic == "/joint_states"]
         stamps = [reader.deserialize(raw, c.msgtype).header.stamp.nanosec for c, _, raw in reader.messages(connections=conns)]
     assert stamps == [i * 2_000_000 for i in range(len(stamps))]
+
+
+def test_a_sqlite3_bag_in_the_layout_of_ros2_bag_record_is_read(tmp_path):
+    """ros2 bag record (sqlite3) names its file <bag>_0.db3 and writes ros_distro: jazzy; the schema
+    (version 4, with the metadata table) is the one rosbags writes."""
+    import yaml
+    bag = tmp_path / "rosbag2_2026_12_13-11_00_00"
+    with DurableWriter(bag, "sqlite3") as w:
+        conn = w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        for i in range(50):
+            w.write(conn, 5_000_000_000 + i * 2_000_000, _joint_state(i * 0.002, (0.8, -0.8), (0.0, 0.0)))
+    (bag / f"{bag.name}.db3").rename(bag / f"{bag.name}_0.db3")
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    info = meta["rosbag2_bagfile_information"]
+    info["relative_file_paths"] = [f"{bag.name}_0.db3"]
+    info["files"][0]["path"] = f"{bag.name}_0.db3"
+    info["ros_distro"] = "jazzy"
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    result = analyze(bag)
+    assert result.timing is not None and len(result.timing.period_ms) == 49
+    assert "leg.png" in result.figures
