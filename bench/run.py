@@ -154,12 +154,16 @@ def bench_loop(seconds: float, env: dict[str, str]) -> dict[str, Any]:
 
 
 def bench_driver(seconds: float, env: dict[str, str]) -> dict[str, Any]:
-    timing = OUT / "loop_driver.npz"
-    timing.unlink(missing_ok=True)
-    drv = params_file(REPO / "config" / "driver.yaml", OUT / "driver.yaml", {"bench.timing_file": str(timing)})
-    print(f"bench: driver with emulated drives, {seconds:.0f} s ...", flush=True)
-    return measured_loop("robot.py", ["--emulate", "--targets", "0.5@0", "--driver-params", str(drv)], env,
-                         timing, seconds, "loop_driver")
+    results = {}
+    for label, layout in (("a process per node", "--separate"), ("composed", "--compose")):
+        tag = layout.strip("-")
+        timing = OUT / f"loop_driver_{tag}.npz"
+        timing.unlink(missing_ok=True)
+        drv = params_file(REPO / "config" / "driver.yaml", OUT / f"driver_{tag}.yaml", {"bench.timing_file": str(timing)})
+        print(f"bench: driver with emulated drives, {label}, {seconds:.0f} s ...", flush=True)
+        results[label] = measured_loop("robot.py", ["--emulate", layout, "--targets", "0.5@0", "--driver-params",
+                                                    str(drv)], env, timing, seconds, f"loop_driver_{tag}")
+    return results
 
 
 BEFORE = {"HOP_GC": "default", "HOP_SIM_DYNAMICS": "reference"}   # the code as it was before make bench
@@ -243,15 +247,16 @@ def markdown(res: dict[str, Any]) -> str:
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         lines.append("")
     if "driver" in res:
-        s = res["driver"]
-        cpu = ", ".join(f"{n} {s['cpu_us_per_cycle'][n]:.0f} µs ({s['cpu_pct'][n]:.0f} %)" for n in s["cpu_us_per_cycle"])
         lines += ["**Driver with two emulated drives** (launch/robot.py --emulate; joint state published -> command "
-                  f"back at the driver; {res['driver_seconds']:.0f} s)", "",
-                  "| cycles | rate [Hz] | p50 [ms] | p99 [ms] | max [ms] | deadline misses | period p50 / p99 / max [ms] |",
-                  "|---:|---:|---:|---:|---:|---:|---|",
-                  f"| {s['cycles']:.0f} | {s['rate_hz']:.0f} | {fmt(s['latency_p50_ms'])} | {fmt(s['latency_p99_ms'])} | "
-                  f"{fmt(s['latency_max_ms'])} | {fmt(s['deadline_miss_pct'])} % | {fmt(s['period_p50_ms'])} / "
-                  f"{fmt(s['period_p99_ms'])} / {fmt(s['period_max_ms'])} |", "", f"CPU per cycle: {cpu}.", ""]
+                  f"back at the driver; {res['driver_seconds']:.0f} s per row)", "",
+                  "| configuration | cycles | rate [Hz] | p50 [ms] | p99 [ms] | max [ms] | deadline misses | "
+                  "period p50 / p99 / max [ms] | CPU per cycle [µs] |", "|---|---:|---:|---:|---:|---:|---:|---|---|"]
+        for label, s in res["driver"].items():
+            cpu = ", ".join(f"{n} {s['cpu_us_per_cycle'][n]:.0f}" for n in s["cpu_us_per_cycle"])
+            lines.append(f"| {label} | {s['cycles']:.0f} | {s['rate_hz']:.0f} | {fmt(s['latency_p50_ms'])} | "
+                         f"{fmt(s['latency_p99_ms'])} | {fmt(s['latency_max_ms'])} | {fmt(s['deadline_miss_pct'])} % | "
+                         f"{fmt(s['period_p50_ms'])} / {fmt(s['period_p99_ms'])} / {fmt(s['period_max_ms'])} | {cpu} |")
+        lines.append("")
     if "calibration" in res:
         c = res["calibration"]
         lines += ["**Calibration sweep** (the takeoff simulations of hop-calibrate)", "",

@@ -2,7 +2,7 @@
 """The robot: CAN driver, VMC and planner nodes, in real time.
 
     launch/robot.py [--emulate] [--duration S] [--targets 0.5@0,...] [--driver-params FILE]
-                    [--robot-params FILE] [--report FILE] [--record DIR [--analyze]]
+                    [--robot-params FILE] [--report FILE] [--record DIR [--analyze]] [--compose | --separate]
 
 --emulate runs the driver against two emulated drives on a virtual bus (no hardware). Without it
 the driver uses config/driver.yaml as it is (socketcan can0 on the robot: set `emulate: false`,
@@ -32,6 +32,11 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"))
     ap.add_argument("--domain-id", type=int, default=None)
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
+    layout = ap.add_mutually_exclusive_group()
+    layout.add_argument("--compose", dest="compose", action="store_true", default=True,
+                        help="driver, VMC and planner in one process, the default (same nodes, parameters, "
+                             "services and topics; make bench: far fewer missed 2 ms deadlines)")
+    layout.add_argument("--separate", dest="compose", action="store_false", help="each node in its own process")
     add_record_arguments(ap)
     return ap.parse_args(argv)
 
@@ -51,10 +56,17 @@ def build(args: argparse.Namespace, recording: bool = False) -> list[Proc]:
     scenario = ["--targets", format_schedule(targets), "--duration", str(args.duration)]
     if args.report:
         scenario += ["--out", args.report]
+    scenario_proc = Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True)
+    if args.compose:
+        composed = executable("hop_driver", "hop-robot-composed") + ["--driver-params", args.driver_params,
+                                                                    "--robot-params", args.robot_params]
+        for node, items in (("driver", driver), ("vmc", common), ("planner", planner)):
+            composed += [x for i, a in enumerate(items) if a == "-p" for x in ("-p", f"{node}:{items[i + 1]}")]
+        return [Proc("loop", composed), scenario_proc]
     return [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),
         Proc("planner", executable("hop_height", "planner_node") + planner),
-        Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True),
+        scenario_proc,
         Proc("driver", executable("hop_driver", "driver_node") + driver),
     ]
 

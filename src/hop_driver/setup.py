@@ -28,6 +28,7 @@ setup(
     entry_points={
         "console_scripts": [
             "driver_node = hop_driver.node:main",
+            "hop-robot-composed = hop_driver.composed:main",
         ],
     },
 )

@@ -13,33 +13,9 @@ import argparse
 import sys
 from typing import Any, Sequence
 
-import yaml
-from rclpy.parameter import Parameter
-
-from hop_vmc.config import load_parameters
-from hop_vmc.ros_common import run
+from hop_vmc.ros_common import composed_overrides, run
 
 NODES = ("sim", "vmc", "planner")
-
-
-def _value(text: str) -> Any:
-    return yaml.safe_load(text)
-
-
-def overrides(path: str, extra: Sequence[str], node: str) -> list[Parameter]:
-    """Parameters of one node: its file, then `node:name:=value` items for that node."""
-    values = load_parameters(path)
-    for item in extra:
-        target, _, assignment = item.partition(":")
-        name, sep, text = assignment.partition(":=")
-        if target == node and sep:
-            values[name] = _value(text)
-    out = []
-    for name, value in values.items():
-        if isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        out.append(Parameter(name, value=value))
-    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -56,9 +32,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         from hop_vmc.node import VmcNode
 
         common = {"use_global_arguments": False}
-        return [VmcNode(parameter_overrides=overrides(args.robot_params, args.params, "vmc"), **common),
-                PlannerNode(parameter_overrides=overrides(args.robot_params, args.params, "planner"), **common),
-                SimNode(parameter_overrides=overrides(args.sim_params, args.params, "sim"), **common)]
+        return [VmcNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "vmc"), **common),
+                PlannerNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "planner"), **common),
+                SimNode(parameter_overrides=composed_overrides(args.sim_params, args.params, "sim"), **common)]
 
     return run(make, [])
 

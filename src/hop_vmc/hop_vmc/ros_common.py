@@ -10,9 +10,10 @@ import os
 import signal
 import sys
 import threading
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -171,3 +172,21 @@ def run(node_factory: Callable[[], Any], args: list[str] | None = None, executor
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def composed_overrides(path: str, extra: Sequence[str], node: str) -> list[Parameter]:
+    """Parameters of one node of a composed process: its parameter file (the `/**` section and
+    the node's own), then the `node:name:=value` items of the command line for that node."""
+    from hop_vmc.config import load_parameters
+    values = load_parameters(path)
+    for item in extra:
+        target, _, assignment = item.partition(":")
+        name, sep, text = assignment.partition(":=")
+        if target == node and sep:
+            values[name] = yaml.safe_load(text)
+    out = []
+    for name, value in values.items():
+        if isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        out.append(Parameter(name, value=value))
+    return out
