@@ -270,7 +270,7 @@ def markdown(res: dict[str, Any]) -> str:
     if "lockstep" in res:
         lines += ["**Lockstep, sim + VMC + planner** (the nodes of launch/sim.py --lockstep [--compose], no "
                   f"scenario; {res['lockstep_seconds']:.0f} s of wall time after {WARMUP_S:.0f} s warm-up; before: "
-                  "HOP_GC=default HOP_SIM_DYNAMICS=reference, the code as it was)", "",
+                  "HOP_GC=default HOP_SIM_DYNAMICS=reference)", "",
                   "| configuration | steps | step p50 [ms] | sim s per wall s |", "|---|---:|---:|---:|"]
         for label, s in res["lockstep"].items():
             lines.append(f"| {label} | {s['steps']} | {s['step_p50_ms']:.3f} | {s['speed']:.2f}× |")
