@@ -115,6 +115,15 @@ class Launcher:
                 p.popen.wait()
 
 
+def composed(command: list[str], nodes: list[tuple[str, list[str]]]) -> Proc:
+    """The one process of a composed loop: `command` (its executable and parameter files) plus the
+    `-p name:=value` items of each node's own command line, as `-p node:name:=value`."""
+    argv = list(command)
+    for node, items in nodes:
+        argv += [x for i, a in enumerate(items) if a == "-p" for x in ("-p", f"{node}:{items[i + 1]}")]
+    return Proc("loop", argv)
+
+
 RECORDER_NODE = "hop_record"
 
 

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from launcher import REPO, Proc, add_record_arguments, executable, launch_main  # noqa: E402
+from launcher import REPO, Proc, add_record_arguments, composed, executable, launch_main  # noqa: E402
 
 CONFIG = REPO / "config"
 
@@ -58,11 +58,9 @@ def build(args: argparse.Namespace, recording: bool = False) -> list[Proc]:
         scenario += ["--out", args.report]
     scenario_proc = Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True)
     if args.compose:
-        composed = executable("hop_driver", "hop-robot-composed") + ["--driver-params", args.driver_params,
-                                                                    "--robot-params", args.robot_params]
-        for node, items in (("driver", driver), ("vmc", common), ("planner", planner)):
-            composed += [x for i, a in enumerate(items) if a == "-p" for x in ("-p", f"{node}:{items[i + 1]}")]
-        return [Proc("loop", composed), scenario_proc]
+        command = executable("hop_driver", "hop-robot-composed") + ["--driver-params", args.driver_params,
+                                                                   "--robot-params", args.robot_params]
+        return [composed(command, [("driver", driver), ("vmc", common), ("planner", planner)]), scenario_proc]
     return [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),
         Proc("planner", executable("hop_height", "planner_node") + planner),

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from launcher import RECORDER_NODE, REPO, Proc, add_record_arguments, executable, launch_main  # noqa: E402
+from launcher import RECORDER_NODE, REPO, Proc, add_record_arguments, composed, executable, launch_main  # noqa: E402
 
 CONFIG = REPO / "config"
 
@@ -80,11 +80,9 @@ def build(args: argparse.Namespace, recording: bool = False) -> list[Proc]:
         scenario += ["--out", args.report]
     scenario_proc = Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True)
     if args.compose:
-        composed = executable("hop_sim", "hop-composed") + ["--sim-params", args.sim_params,
-                                                           "--robot-params", args.robot_params]
-        for node, items in (("sim", sim_args), ("vmc", common), ("planner", planner_args)):
-            composed += [x for i, a in enumerate(items) if a == "-p" for x in ("-p", f"{node}:{items[i + 1]}")]
-        return [Proc("loop", composed), scenario_proc]
+        command = executable("hop_sim", "hop-composed") + ["--sim-params", args.sim_params,
+                                                          "--robot-params", args.robot_params]
+        return [composed(command, [("sim", sim_args), ("vmc", common), ("planner", planner_args)]), scenario_proc]
     return [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),
         Proc("planner", executable("hop_height", "planner_node") + planner_args),
