@@ -155,13 +155,12 @@ def bench_loop(seconds: float, env: dict[str, str]) -> dict[str, Any]:
 
 def bench_driver(seconds: float, env: dict[str, str]) -> dict[str, Any]:
     results = {}
-    for label, layout in (("a process per node", "--separate"), ("composed", "--compose")):
-        tag = layout.strip("-")
+    for label, tag in (("a process per node", "separate"),):
         timing = OUT / f"loop_driver_{tag}.npz"
         timing.unlink(missing_ok=True)
         drv = params_file(REPO / "config" / "driver.yaml", OUT / f"driver_{tag}.yaml", {"bench.timing_file": str(timing)})
         print(f"bench: driver with emulated drives, {label}, {seconds:.0f} s ...", flush=True)
-        results[label] = measured_loop("robot.py", ["--emulate", layout, "--targets", "0.5@0", "--driver-params",
+        results[label] = measured_loop("robot.py", ["--emulate", "--targets", "0.5@0", "--driver-params",
                                                     str(drv)], env, timing, seconds, f"loop_driver_{tag}")
     return results
 

@@ -2,7 +2,7 @@
 """The robot: CAN driver, VMC and planner nodes, in real time.
 
     launch/robot.py [--emulate] [--duration S] [--targets 0.5@0,...] [--driver-params FILE]
-                    [--robot-params FILE] [--report FILE] [--record DIR [--analyze]] [--compose | --separate]
+                    [--robot-params FILE] [--report FILE] [--record DIR [--analyze]]
 
 --emulate runs the driver against two emulated drives on a virtual bus (no hardware). Without it
 the driver uses config/driver.yaml as it is (socketcan can0 on the robot: set `emulate: false`,
@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from launcher import REPO, Proc, add_record_arguments, composed, executable, launch_main  # noqa: E402
+from launcher import REPO, Proc, add_record_arguments, executable, launch_main  # noqa: E402
 
 CONFIG = REPO / "config"
 
@@ -32,11 +32,6 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"))
     ap.add_argument("--domain-id", type=int, default=None)
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
-    layout = ap.add_mutually_exclusive_group()
-    layout.add_argument("--compose", dest="compose", action="store_true", default=True,
-                        help="driver, VMC and planner in one process, the default (same nodes, parameters, "
-                             "services and topics; make bench: far fewer missed 2 ms deadlines)")
-    layout.add_argument("--separate", dest="compose", action="store_false", help="each node in its own process")
     add_record_arguments(ap)
     return ap.parse_args(argv)
 
@@ -57,10 +52,6 @@ def build(args: argparse.Namespace, recording: bool = False) -> list[Proc]:
     if args.report:
         scenario += ["--out", args.report]
     scenario_proc = Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True)
-    if args.compose:
-        command = executable("hop_driver", "hop-robot-composed") + ["--driver-params", args.driver_params,
-                                                                   "--robot-params", args.robot_params]
-        return [composed(command, [("driver", driver), ("vmc", common), ("planner", planner)]), scenario_proc]
     return [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),
         Proc("planner", executable("hop_height", "planner_node") + planner),

@@ -4,19 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
-import pytest
-
 from graph import Probe, alive, launched
 
 
-@pytest.mark.parametrize("layout", ["--compose", "--separate"])
-def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path, layout):
+def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
 
     from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS
 
-    with launched("robot.py", ["--emulate", layout, "--duration", "9"], tmp_path / "log.txt") as graph:
+    with launched("robot.py", ["--emulate", "--duration", "9"], tmp_path / "log.txt") as graph:
         probe = Probe("hold")
         lengths: list[float] = []
         driver: dict[str, str] = {}
@@ -40,4 +37,4 @@ def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path, layout):
     assert driver["fault"] == "" and "operation enabled" in driver["drive_states"], driver
     assert "drives disabled, bus closed" in log
     assert not any(alive(pid) for pid in pids.values())
-    assert set(pids) == ({"loop", "scenario"} if layout == "--compose" else {"vmc", "planner", "scenario", "driver"})
+    assert set(pids) == {"vmc", "planner", "scenario", "driver"}

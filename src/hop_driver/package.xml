@@ -8,7 +8,6 @@
   <license>Apache-2.0</license>
 
   <exec_depend>hop_vmc</exec_depend>
-  <exec_depend>hop_height</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -28,7 +28,6 @@ setup(
     entry_points={
         "console_scripts": [
             "driver_node = hop_driver.node:main",
-            "hop-robot-composed = hop_driver.composed:main",
         ],
     },
 )
