@@ -302,3 +302,23 @@ def test_bad_commands_are_rejected_counted_and_not_applied(rig):
     r.command = None
     assert r.node._counts["rejected_commands"] >= 4
     assert all(abs(c) <= 2.0 for _, cur, _ in r.log for c in cur)
+
+
+def test_an_emulated_drive_whose_thread_waits_is_not_a_silent_drive(rig):
+    """The emulated drives answer SYNC from bus threads of our own process; when such a thread gets
+    no CPU for a while (seen: ~22 ms on this loaded machine) the drive has not even taken the SYNCs.
+    That is our scheduling, not the drive's silence: no fault. A drive that takes its SYNCs and does
+    not answer is still silent (test_drive_faults_disable_and_latch)."""
+    r = rig(NO_SOFT_START)
+    r.start()
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    r.command = [1.0, 1.0]
+    drive = r.node._master.emulated[0]
+    cycles0 = r.node._master.cycles
+    with drive._lock:                     # its bus thread blocks before it counts the SYNC
+        r.spin_for(0.08)
+    stalled = r.node._master.cycles - cycles0
+    r.spin_for(0.3)
+    assert stalled > r.node._p.config.tpdo_timeout_cycles + 5, stalled
+    assert r.node._safety.fault is None, r.node._safety.fault
+    assert all(s is State.OPERATION_ENABLED for s in r.emulated_states())

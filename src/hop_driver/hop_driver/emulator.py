@@ -77,6 +77,7 @@ class EmulatedDrive(can.Listener):
         self.qd = 0.0
         self.current_a = 0.0
         self.sync_count = 0
+        self.syncs_received = 0   # SYNC frames this drive's bus thread has taken, silent or not
         self.faults: dict[str, int] = {}
         self._pending: list[tuple[int, bytes]] = []
         self._lock = threading.Lock()
@@ -114,6 +115,8 @@ class EmulatedDrive(can.Listener):
     # --- the bus
     def on_message_received(self, msg: can.Message) -> None:
         with self._lock:
+            if msg.arbitration_id == Cob.SYNC:
+                self.syncs_received += 1
             if "silent" in self.faults:
                 return
             cob = msg.arbitration_id

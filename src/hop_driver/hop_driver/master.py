@@ -135,6 +135,7 @@ class ElmoMaster:
         self.network: canopen.Network | None = None
         self.nodes: list[canopen.RemoteNode] = []
         self.emulated: list[EmulatedDrive] = []
+        self._sync_base: tuple[int, list[int]] | None = None
         self.latest = [_Latest() for _ in config.node_ids]
         self.mode: Mode | None = None
         self.cycles = 0
@@ -257,6 +258,7 @@ class ElmoMaster:
         for drive in self.emulated:
             drive.close()
         self.emulated = []
+        self._sync_base = None
         self.nodes = []
 
     # --- the cycle
@@ -289,7 +291,21 @@ class ElmoMaster:
             sw.append(latest.statusword)
             st.append(state_from_statusword(latest.statusword))
             age.append(self.cycles - latest.tpdo_cycle if latest.tpdo_cycle >= 0 else self.cycles)
+        lag = self.emulator_lag_cycles()
+        age = [max(0, a - b) for a, b in zip(age, lag)]
         return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(age))
+
+    def emulator_lag_cycles(self) -> list[int]:
+        """Per drive, the SYNCs an emulated drive has not even taken yet: its bus thread waits for
+        the CPU or the GIL in our own process (seen here: ~22 ms on a loaded 2-core machine, a
+        false "silent" fault). Those cycles are not the drive's silence; a silent drive still takes
+        its SYNCs. Zero for real drives, whose SYNC the master sends in cycle()."""
+        if not self.emulated or self._sync_task is not None:
+            return [0] * len(self.latest)
+        if self._sync_base is None:
+            self._sync_base = (self.cycles, [d.syncs_received for d in self.emulated])
+        cycles0, received0 = self._sync_base
+        return [max(0, (self.cycles - cycles0) - (d.syncs_received - r0)) for d, r0 in zip(self.emulated, received0)]
 
     def heartbeat_age_s(self) -> list[float]:
         """Time since each drive's last heartbeat, counted in cycles the master ran: a stall of
