@@ -36,12 +36,13 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
+from hop_vmc.config import load_parameters  # noqa: E402
 from hop_vmc.loop_timing import loop_stats  # noqa: E402
 
 OUT = REPO / "build" / "bench"
 PID_LINE = re.compile(r"launcher: started (\S+) \(pid (\d+)\)")
 CLK_TCK = os.sysconf("SC_CLK_TCK")
-PERIOD_S = 0.002
+PERIOD_S = float(load_parameters(REPO / "config" / "robot.yaml")["control_period_s"])   # 2 ms
 WARMUP_S = 6.0
 
 

@@ -84,14 +84,16 @@ def read_run(bag: Path, joints: Sequence[str]) -> RunData:
         for conn in reader.connections:
             d.topics[conn.topic] = d.topics.get(conn.topic, 0) + conn.msgcount
         conns = [c for c in reader.connections if c.topic in wanted]
-        index: tuple[int, ...] | None = None
+        index: tuple[int, ...] = ()
+        names: tuple[str, ...] | None = None
         for conn, recv, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
             topic = conn.topic
             if topic == "/joint_states":
                 try:
-                    if index is None or len(msg.name) <= max(index) or list(msg.name[i] for i in index) != list(joints):
+                    if tuple(msg.name) != names:
                         index = tuple(list(msg.name).index(j) for j in joints)
+                        names = tuple(msg.name)
                     qq = [msg.position[i] for i in index]
                     vv = [msg.velocity[i] for i in index]
                 except (ValueError, IndexError):

@@ -102,7 +102,6 @@ class BackgroundWriter:
         self._wake = threading.Event()
         self._opened = threading.Event()
         self._stop = False
-        self.written = 0
         self.error: BaseException | None = None
         self._writer = DurableWriter(path, storage)   # checks the arguments here
         self._thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
@@ -137,7 +136,6 @@ class BackgroundWriter:
                 request.done.set()
             else:
                 writer.write(*item)
-                self.written += 1
 
     def _run(self) -> None:
         try:

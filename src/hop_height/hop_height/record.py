@@ -127,6 +127,7 @@ class TopicRecord:
         self.last_seq = 0
         self.publishers = 0        # as last seen in the graph; gaps are counted only with exactly one
         self.subscription: Any = None
+        self.on_message: Callable[[bytes, dict[str, Any]], None] | None = None
 
     def received(self, seq: int | None) -> None:
         """Count one message; `seq` is its DDS publication sequence number (None: not known)."""
@@ -181,8 +182,9 @@ class RecorderNode(Node):
             self._topics[name] = TopicRecord(name, msgtype, None)
             return
         rec = TopicRecord(name, msgtype, conn)
+        rec.on_message = self._callback(rec)
         rec.subscription = self.create_subscription(
-            cls, name, self._callback(rec), subscription_qos(offered, self.settings.queue_depth), raw=True)
+            cls, name, rec.on_message, subscription_qos(offered, self.settings.queue_depth), raw=True)
         self._topics[name] = rec
 
     def _callback(self, rec: TopicRecord) -> Callable[[bytes, dict[str, Any]], None]:
@@ -207,13 +209,14 @@ class RecorderNode(Node):
                     self.get_logger().warning(f"{name} has several types {types}; not recorded",
                                               throttle_duration_sec=10.0)
                     continue
-                offered = [i.qos_profile for i in self.get_publishers_info_by_topic(name)]
-                if not offered:
+            publishers = self.get_publishers_info_by_topic(name)
+            if rec is None:
+                if not publishers:
                     continue  # no publisher yet: its QoS is not known
-                self._subscribe(name, types[0], offered)
+                self._subscribe(name, types[0], [i.qos_profile for i in publishers])
                 rec = self._topics[name]
             own = 1 if name == "/diagnostics" else 0
-            rec.publishers_seen(len(self.get_publishers_info_by_topic(name)) - own)
+            rec.publishers_seen(len(publishers) - own)
 
     # -- reporting --------------------------------------------------------------------------
     def counts(self) -> dict[str, tuple[int, int | None]]:
@@ -246,9 +249,7 @@ class RecorderNode(Node):
                     taken = rec.subscription.handle.take_message(rec.subscription.msg_type, True)
                     if taken is None:
                         break
-                    data, info = taken
-                    writer.put(rec.connection, info.get("received_timestamp") or time.time_ns(), data)
-                    rec.received(info.get("publication_sequence_number"))
+                    rec.on_message(*taken)
         try:
             writer.close()
         except BagError as err:

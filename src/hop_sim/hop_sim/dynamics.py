@@ -31,8 +31,8 @@ held over the step, saturated by the actuator model.
 Everything is written column-wise with elementwise operations only, against a math namespace
 `xp`, so one implementation serves both a batch (xp = numpy, every field an (n,) array, for the
 calibration) and a single robot (xp = SCALAR, every field a Python float or bool, for the
-simulator node). On one robot numpy's per-call overhead is most of the cost: a (1,)-array version
-took 130 us per step, numpy scalars ~15 us, Python floats with `math` ~4 us (make bench).
+simulator node). On one robot numpy's per-call overhead is most of the cost; ScalarDynamics below
+is the simulator's faster form of the same step (bench/dynamics_step.py measures all three).
 """
 
 from __future__ import annotations
@@ -355,7 +355,7 @@ class ScalarDynamics:
     """step() for one robot with the constants hoisted and the state a plain tuple
     (z, zd, q1, q2, qd1, qd2, contact, anchor_x): the same equations in the same floating-point
     order as step(xp=SCALAR), so the same numbers to the last bit (tests/test_dynamics.py), at a
-    fraction of the cost (no function call per term; make bench). The simulator node runs this;
+    fraction of the cost (no function call per term; bench/dynamics_step.py). The simulator node runs this;
     step() stays the reference and the batch implementation."""
 
     def __init__(self, model: RobotModel, ground: GroundParams) -> None:

@@ -15,6 +15,9 @@ from typing import Any
 
 import numpy as np
 
+#: a command answers one of the last few states; older stamps are forgotten (a bounded index)
+ANSWERABLE_STATES = 64
+
 
 class LoopTiming:
     """Bounded record of (stamp, publish time, first command time), monotonic ns."""
@@ -33,8 +36,8 @@ class LoopTiming:
         self._stamps[i], self._published[i] = stamp_ns, time.monotonic_ns()
         self._index[stamp_ns] = i
         self._n += 1
-        if len(self._index) > 64:   # only recent states can still be answered
-            self._index.pop(int(self._stamps[i - 64]), None)
+        if len(self._index) > ANSWERABLE_STATES:
+            self._index.pop(int(self._stamps[i - ANSWERABLE_STATES]), None)
 
     def answered(self, stamp_ns: int | None) -> None:
         if stamp_ns is None:

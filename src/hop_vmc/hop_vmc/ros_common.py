@@ -146,8 +146,8 @@ def run(node_factory: Callable[[], Any], args: list[str] | None = None, executor
         nodes = list(made) if isinstance(made, (list, tuple)) else [made]
         if os.environ.get(GC_ENV, "tuned") == "tuned":
             # everything made so far lives as long as the process: out of the cyclic collector's
-            # way, and young collections rarer (every message allocates, few form cycles). Measured
-            # by make bench: the composed lockstep loop ran 1.3x faster. HOP_GC=default: Python's.
+            # way, and young collections rarer (every message allocates, few form cycles). make
+            # bench's "before" rows run with HOP_GC=default, Python's own settings.
             gc.freeze()
             gc.set_threshold(GC_THRESHOLD, 20, 20)
         spinner = make_executor(executor)
