@@ -17,7 +17,8 @@
       zero_offsets_rad: [0.0, 0.0]     # joint angle at encoder zero, subtracted [rad]
       heartbeat_ms: 20.0               # heartbeat producer time written to 0x1017
       heartbeat_timeout_s: 0.1         # no heartbeat this long: fault
-      tpdo_timeout_cycles: 10.0        # no TPDO for this many cycles (20 ms): fault; 5 gave false faults here under load
+      tpdo_timeout_cycles: 10.0        # no TPDO1 or TPDO2 for this many SYNCs on the bus (20 ms): fault
+      receive_lag_timeout_s: 0.1       # our own SYNCs not seen back on the bus for this long (receive thread stalled): fault
       enable_timeout_s: 1.0            # CiA 402 enable sequence must finish within this
       sdo_timeout_s: 0.3
     actuator:

@@ -8,7 +8,16 @@ TPDO1/TPDO2 sent, a heartbeat every producer time, and EMCY on faults. Behind it
 
 Faults on request (`inject`): "emcy" (EMCY 0x2310 and FAULT), "fault_bit" (FAULT, no EMCY),
 "silent" (answers nothing, no heartbeat), "missing_tpdo" (skips the next n TPDO pairs),
-"late_tpdo" (sends each TPDO pair one SYNC late), "no_heartbeat" (everything but the heartbeat).
+"missing_tpdo1" (sends TPDO2 but not TPDO1 for the next n SYNCs), "late_tpdo" (sends each TPDO
+pair one SYNC late), "no_heartbeat" (everything but the heartbeat).
+
+Timing as on a real bus: a real drive answers a SYNC within microseconds, before the master's next
+frame, whatever the master's computer is doing. A thread of our own process cannot promise that
+(a busy 2-core machine starves it for tens of milliseconds, and the drive then looks silent). So
+the drive has no thread: `poll()` takes every frame waiting on its bus and answers it, and the
+master's bus (`PolledBus`) calls it right after each frame it sends. The answers are then on the
+bus in the order real drives would put them there, and the master's watchdogs, which count in
+that order, see exactly what they would see on the robot.
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ import math
 import struct
 import threading
 from dataclasses import dataclass
+from typing import Sequence
 
 import can
 
@@ -64,7 +74,7 @@ def od_defaults(motor: MotorModel) -> dict[tuple[int, int], bytes]:
     }
 
 
-class EmulatedDrive(can.Listener):
+class EmulatedDrive:
     def __init__(self, node_id: int, channel: str, motor: MotorModel, interface: str = "virtual") -> None:
         self.node_id = node_id
         self.motor = motor
@@ -77,12 +87,10 @@ class EmulatedDrive(can.Listener):
         self.qd = 0.0
         self.current_a = 0.0
         self.sync_count = 0
-        self.syncs_received = 0   # SYNC frames this drive's bus thread has taken, silent or not
         self.faults: dict[str, int] = {}
         self._pending: list[tuple[int, bytes]] = []
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
         self.bus = can.Bus(interface=interface, channel=channel, receive_own_messages=False)
-        self.notifier = can.Notifier(self.bus, [self])
         self._send(Cob.HEARTBEAT + node_id, bytes([NmtState.BOOTUP]))
 
     # --- plumbing
@@ -90,8 +98,13 @@ class EmulatedDrive(can.Listener):
         self.bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
 
     def close(self) -> None:
-        self.notifier.stop()
         self.bus.shutdown()
+
+    def poll(self) -> None:
+        """Take and answer every frame waiting on the bus (PolledBus calls this after each send)."""
+        with self._lock:
+            while (msg := self.bus.recv(0.0)) is not None:
+                self.on_message_received(msg)
 
     def inject(self, fault: str, count: int = 1) -> None:
         """Start a fault (see module docstring); count = how many TPDO pairs for missing_tpdo."""
@@ -115,8 +128,6 @@ class EmulatedDrive(can.Listener):
     # --- the bus
     def on_message_received(self, msg: can.Message) -> None:
         with self._lock:
-            if msg.arbitration_id == Cob.SYNC:
-                self.syncs_received += 1
             if "silent" in self.faults:
                 return
             cob = msg.arbitration_id
@@ -200,6 +211,11 @@ class EmulatedDrive(can.Listener):
             if self.faults["missing_tpdo"] == 0:
                 del self.faults["missing_tpdo"]
             return
+        if self.faults.get("missing_tpdo1", 0) > 0:
+            self.faults["missing_tpdo1"] -= 1
+            if self.faults["missing_tpdo1"] == 0:
+                del self.faults["missing_tpdo1"]
+            frames = frames[1:]
         if "late_tpdo" in self.faults:
             frames, self._pending = self._pending, frames
         for cob, data in frames:
@@ -229,3 +245,29 @@ class EmulatedDrive(can.Listener):
     def _tpdo2(self) -> Tpdo2:
         m = self.motor
         return Tpdo2(STATUSWORD_OF[self.state], int(round(self.current_a / m.rated_current_a * 1000.0)))
+
+
+class PolledBus(can.BusABC):
+    """The master's bus with in-process devices on it: after each frame sent, every device takes
+    and answers what is waiting for it (EmulatedDrive.poll), so that its answers are on the bus
+    before the master's next frame, as a real drive's are."""
+
+    def __init__(self, inner: can.BusABC, devices: Sequence[EmulatedDrive]) -> None:
+        self._inner = inner
+        self._devices = list(devices)
+        self._lock = threading.Lock()
+        super().__init__(channel=getattr(inner, "channel_info", "polled"))
+        self.channel_info = f"polled {getattr(inner, 'channel_info', '')}"
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        with self._lock:
+            self._inner.send(msg, timeout)
+            for device in self._devices:
+                device.poll()
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return self._inner.recv(timeout), False
+
+    def shutdown(self) -> None:
+        self._inner.shutdown()
+        super().shutdown()

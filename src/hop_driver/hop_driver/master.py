@@ -4,6 +4,14 @@
 packed by hand with protocol.py (measured here: ~0.2 ms per cycle against ~0.4 ms with canopen's PDO
 API). Every 2 ms `cycle()` sends one RPDO per drive and a SYNC (on socketcan the SYNC is sent
 by the kernel with `send_periodic`), and returns what the drives' TPDOs said after the last SYNC.
+
+Watchdogs count in bus order, not in our threads' time: the bus echoes every frame we send
+(receive_own_messages), and the receive thread counts the echoes of our SYNCs. A drive's TPDO
+age is the number of SYNCs seen on the bus since its last TPDO1 and TPDO2; its heartbeat age
+likewise. A receive thread that the machine starves for a while (seen here: TPDOs on time on the
+bus reached the callback 24-61 ms late) then delays the count and the TPDOs alike, and no drive
+looks silent that was not; how far the receive thread lags behind the cycle is watched on its own
+(`receive_lag_cycles`), since joint states that old must not drive the motors.
 """
 
 from __future__ import annotations
@@ -17,7 +25,7 @@ import can
 import canopen
 import numpy as np
 
-from hop_driver.emulator import EmulatedDrive, MotorModel
+from hop_driver.emulator import EmulatedDrive, MotorModel, PolledBus
 from hop_driver.protocol import (
     ENABLE_PATH, PDO_DISABLED, RPDO1_MAP, TPDO1_MAP, TPDO2_MAP, TRANSMISSION_SYNC, Cob, Control, Mode, Nmt, Obj,
     Rpdo1, State, decode_emcy, decode_tpdo1, decode_tpdo2, encode_rpdo1, pdo_mapping_entry, state_from_statusword)
@@ -53,6 +61,7 @@ class DriverConfig:
     heartbeat_ms: int = 20
     heartbeat_timeout_s: float = 0.1
     tpdo_timeout_cycles: int = 10
+    receive_lag_timeout_s: float = 0.1
     enable_timeout_s: float = 1.0
     sdo_timeout_s: float = 0.3
     emulate: bool = True
@@ -69,7 +78,8 @@ class DriverConfig:
         if any(p not in (1, -1) for p in self.polarity):
             raise ValueError(f"DriverConfig.polarity entries must be 1 or -1, got {self.polarity}")
         for name in ("encoder_counts_per_rev", "gear_ratio", "torque_constant_nm_per_a", "rated_current_a",
-                     "max_current_a", "cycle_period_s", "heartbeat_timeout_s", "enable_timeout_s", "sdo_timeout_s"):
+                     "max_current_a", "cycle_period_s", "heartbeat_timeout_s", "enable_timeout_s", "sdo_timeout_s",
+                     "receive_lag_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"DriverConfig.{name} must be > 0, got {value}")
@@ -92,6 +102,7 @@ class DriverConfig:
             rated_current_a=float(v["actuator.rated_current_a"]), max_current_a=float(v["actuator.max_current_a"]),
             cycle_period_s=float(v["control_period_s"]), heartbeat_ms=int(v["drives.heartbeat_ms"]),
             heartbeat_timeout_s=float(v["drives.heartbeat_timeout_s"]), tpdo_timeout_cycles=int(v["drives.tpdo_timeout_cycles"]),
+            receive_lag_timeout_s=float(v["drives.receive_lag_timeout_s"]),
             enable_timeout_s=float(v["drives.enable_timeout_s"]), sdo_timeout_s=float(v["drives.sdo_timeout_s"]),
             emulate=bool(v["emulate"]), emulator=replace_motor(motor, v),
             emulator_initial_rad=tuple(float(x) for x in v["emulator_initial_rad"]))
@@ -123,9 +134,15 @@ class _Latest:
         self.velocity = 0
         self.statusword = 0
         self.current = 0
-        self.tpdo_cycle = -1
-        self.heartbeat_cycle = 0
+        self.tpdo1_sync = -1      # the bus's SYNC count when TPDO1 (position, velocity) last came
+        self.tpdo2_sync = -1      # ... and TPDO2 (statusword, current)
+        self.heartbeat_sync = 0
         self.emcy: tuple[int, int] | None = None
+
+    @property
+    def tpdo_sync(self) -> int:
+        """The SYNC count of the older of the two TPDOs (-1: one of them never came)."""
+        return min(self.tpdo1_sync, self.tpdo2_sync)
 
 
 class ElmoMaster:
@@ -135,7 +152,7 @@ class ElmoMaster:
         self.network: canopen.Network | None = None
         self.nodes: list[canopen.RemoteNode] = []
         self.emulated: list[EmulatedDrive] = []
-        self._sync_base: tuple[int, list[int]] | None = None
+        self.bus_syncs = 0        # echoes of our SYNC seen by the receive thread: the bus's own count
         self.latest = [_Latest() for _ in config.node_ids]
         self.mode: Mode | None = None
         self.cycles = 0
@@ -152,15 +169,17 @@ class ElmoMaster:
                 for node_id, start, pol, off in zip(c.node_ids, c.emulator_initial_rad, c.polarity, c.zero_offsets_rad):
                     motor = replace(c.emulator, polarity=pol, zero_offset_rad=off, initial_position_rad=start)
                     self.emulated.append(EmulatedDrive(node_id, c.channel, motor))
-            kwargs: dict[str, Any] = {"interface": c.interface, "channel": c.channel}
+            kwargs: dict[str, Any] = {"interface": c.interface, "channel": c.channel, "receive_own_messages": True}
             if c.interface not in ("virtual",):
                 kwargs["bitrate"] = c.bitrate
-            self.bus = can.Bus(**kwargs)
+            bus = can.Bus(**kwargs)
+            self.bus = PolledBus(bus, self.emulated) if self.emulated else bus
             self.network = canopen.Network(self.bus)
             self.network.connect()
         except (can.CanError, OSError, ValueError, ImportError) as err:
             self.close()
             raise DriveError(f"cannot open CAN {c.interface}:{c.channel}: {err}") from err
+        self.network.subscribe(Cob.SYNC, self._sync_echo)
         for i, node_id in enumerate(c.node_ids):
             node = canopen.RemoteNode(node_id, canopen.ObjectDictionary())
             node.sdo.RESPONSE_TIMEOUT = c.sdo_timeout_s
@@ -171,17 +190,23 @@ class ElmoMaster:
             self.network.subscribe(Cob.EMCY + node_id, self._emcy_callback(i))
             self.network.subscribe(Cob.HEARTBEAT + node_id, self._heartbeat_callback(i))
 
+    def _sync_echo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        self.bus_syncs += 1
+
     def _tpdo1_callback(self, i: int):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
             p = decode_tpdo1(data)
-            self.latest[i].position, self.latest[i].velocity = p.position_counts, p.velocity_counts_s
+            latest = self.latest[i]
+            latest.position, latest.velocity = p.position_counts, p.velocity_counts_s
+            latest.tpdo1_sync = self.bus_syncs
         return cb
 
     def _tpdo2_callback(self, i: int):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
             p = decode_tpdo2(data)
-            self.latest[i].statusword, self.latest[i].current = p.statusword, p.current_permille
-            self.latest[i].tpdo_cycle = self.cycles
+            latest = self.latest[i]
+            latest.statusword, latest.current = p.statusword, p.current_permille
+            latest.tpdo2_sync = self.bus_syncs
         return cb
 
     def _emcy_callback(self, i: int):
@@ -193,7 +218,7 @@ class ElmoMaster:
 
     def _heartbeat_callback(self, i: int):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
-            self.latest[i].heartbeat_cycle = self.cycles
+            self.latest[i].heartbeat_sync = self.bus_syncs
         return cb
 
     def _sdo_write(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str, value: int) -> None:
@@ -258,7 +283,6 @@ class ElmoMaster:
         for drive in self.emulated:
             drive.close()
         self.emulated = []
-        self._sync_base = None
         self.nodes = []
 
     # --- the cycle
@@ -290,28 +314,18 @@ class ElmoMaster:
             cur.append(pol * latest.current / 1000.0 * self.rated_current_a[i])
             sw.append(latest.statusword)
             st.append(state_from_statusword(latest.statusword))
-            age.append(self.cycles - latest.tpdo_cycle if latest.tpdo_cycle >= 0 else self.cycles)
-        lag = self.emulator_lag_cycles()
-        age = [max(0, a - b) for a, b in zip(age, lag)]
+            age.append(self.bus_syncs - latest.tpdo_sync if latest.tpdo_sync >= 0 else self.bus_syncs)
         return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(age))
 
-    def emulator_lag_cycles(self) -> list[int]:
-        """Per drive, the SYNCs an emulated drive has not even taken yet: its bus thread waits for
-        the CPU or the GIL in our own process (seen here: ~22 ms on a loaded 2-core machine, a
-        false "silent" fault). Those cycles are not the drive's silence; a silent drive still takes
-        its SYNCs. Zero for real drives, whose SYNC the master sends in cycle()."""
-        if not self.emulated or self._sync_task is not None:
-            return [0] * len(self.latest)
-        if self._sync_base is None:
-            self._sync_base = (self.cycles, [d.syncs_received for d in self.emulated])
-        cycles0, received0 = self._sync_base
-        return [max(0, (self.cycles - cycles0) - (d.syncs_received - r0)) for d, r0 in zip(self.emulated, received0)]
+    def receive_lag_cycles(self) -> int:
+        """SYNCs sent that the receive thread has not yet seen on the bus: how old the readings are."""
+        return max(0, self.cycles - self.bus_syncs)
 
     def heartbeat_age_s(self) -> list[float]:
-        """Time since each drive's last heartbeat, counted in cycles the master ran: a stall of
+        """Time since each drive's last heartbeat, counted in SYNCs seen on the bus: a stall of
         our own process (seen here: 100 ms on a loaded 2-core machine) is not a drive's fault."""
         period = self.config.cycle_period_s
-        return [(self.cycles - latest.heartbeat_cycle) * period for latest in self.latest]
+        return [(self.bus_syncs - latest.heartbeat_sync) * period for latest in self.latest]
 
     def pop_emcy(self) -> list[tuple[int, int, int]]:
         """(node id, error code, register) of EMCY frames since the last call."""

@@ -39,8 +39,10 @@ NODE_NAME = "hop_driver"
 LOG_THROTTLE_S = 1.0
 SHUTDOWN_CYCLES = 3   # cycles of zero current and disable sent on the way out
 STARTUP_CYCLES = 250  # a drive must send its first TPDO within this many cycles of configure
-#: The bus is read by python-can's notifier threads; with CPython's default 5 ms GIL switch
+#: The bus is read by python-can's notifier thread; with CPython's default 5 ms GIL switch
 #: interval a TPDO could wait several 2 ms cycles for its thread to run (seen here: 6 cycles).
+#: The watchdogs count in bus order (master.py) and so do not fault on that; the readings are
+#: fresher with a shorter interval.
 GIL_SWITCH_INTERVAL_S = 0.0005
 
 
@@ -240,12 +242,16 @@ class DriverNode(LifecycleNode):
                 self._latch(f"drive {p.config.node_ids[i]} reports a fault (statusword 0x{reading.statusword[i]:04X})",
                             DISABLE)
         for i, age in enumerate(reading.tpdo_age_cycles):
-            if master.latest[i].tpdo_cycle < 0:
+            if master.latest[i].tpdo_sync < 0:
                 if master.cycles > STARTUP_CYCLES:
                     self._latch(f"drive {p.config.node_ids[i]} sends no TPDO after configure", DISABLE)
                 continue  # not heard from yet: the watchdog starts with the first TPDO
             if age > p.config.tpdo_timeout_cycles:
                 self._latch(f"drive {p.config.node_ids[i]} silent: no TPDO for {age} cycles", DISABLE)
+        lag_s = master.receive_lag_cycles() * p.config.cycle_period_s
+        if lag_s > p.config.receive_lag_timeout_s:
+            self._latch(f"CAN receive path {lag_s * 1000:.0f} ms behind the cycle (our SYNCs not seen on the bus: "
+                        f"receive thread stalled, or an interface that does not echo sent frames)", DISABLE)
         for i, age in enumerate(master.heartbeat_age_s()):
             if age > p.config.heartbeat_timeout_s:
                 self._latch(f"drive {p.config.node_ids[i]} heartbeat lost ({age * 1000:.0f} ms)", DISABLE)

@@ -115,7 +115,9 @@ SPECS: dict[str, ParamSpec] = {
     "drives.zero_offsets_rad": ParamSpec("joint angle at encoder zero, per joint [rad]"),
     "drives.heartbeat_ms": ParamSpec("heartbeat producer time written to the drives [ms]", 1.0, 10000.0),
     "drives.heartbeat_timeout_s": ParamSpec("no heartbeat this long: fault [s]", 0.001, 10.0),
-    "drives.tpdo_timeout_cycles": ParamSpec("no TPDO for this many cycles: fault", 1.0, 1000.0),
+    "drives.tpdo_timeout_cycles": ParamSpec("no TPDO1 or TPDO2 for this many SYNCs seen on the bus: fault", 1.0, 1000.0),
+    "drives.receive_lag_timeout_s": ParamSpec(
+        "our own SYNCs not seen back on the bus for this long (receive thread stalled): fault [s]", 0.004, 10.0),
     "drives.enable_timeout_s": ParamSpec("the CiA 402 enable sequence must finish within this [s]", 0.01, 10.0),
     "drives.sdo_timeout_s": ParamSpec("SDO response time-out [s]", 0.001, 10.0),
     "safety.max_current_a": ParamSpec("current commands are clamped to this [A]", 0.0, 200.0),
