@@ -12,7 +12,7 @@ PACKAGES := src/hop_vmc src/hop_height src/hop_sim src/hop_driver
 # Fast DDS must not multicast out of this machine; a user's own setting wins.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: all venv test test-inner demo calibrate bench clean
+.PHONY: all venv test test-inner test-loaded demo calibrate bench clean
 
 all: test
 
@@ -35,6 +35,12 @@ test: venv
 
 test-inner:
 	$(BIN)/python -m pytest tests -q -p no:cacheprovider
+
+# The busy-machine check (issue: tests that hold on a busy machine): `make test` three times in a
+# row with two CPU-bound processes beside it, which this target starts and stops by their PIDs.
+LOADED_RUNS ?= 3
+test-loaded: venv
+	$(BIN)/python tests/loaded.py --runs $(LOADED_RUNS) --hogs 2 -- $(MAKE) -s test
 
 calibrate: venv
 	$(BIN)/hop-calibrate --plot docs/height_map.png

@@ -185,7 +185,7 @@ def bench_lockstep(seconds: float, env: dict[str, str]) -> dict[str, Any]:
         sim = params_file(REPO / "config" / "sim.yaml", OUT / f"sim_lockstep_{tag}.yaml",
                           {"bench.timing_file": str(timing)})
         argv = ["--lockstep", "--targets", "0.5@0", "--sim-params", str(sim)] + (["--compose"] if compose else ["--separate"])
-        procs = [p for p in sim_launcher.build(sim_launcher.parse(argv)) if not p.main]   # no scenario
+        procs = sim_launcher.build(sim_launcher.parse(argv), scenario=False)
         print(f"bench: lockstep, {label}, {seconds:.0f} s ...", flush=True)
         log = (OUT / f"lockstep_{tag}.log").open("w")
         popens = [subprocess.Popen(p.argv, stdout=log, stderr=subprocess.STDOUT, env=env | extra_env,

@@ -125,6 +125,7 @@ def composed(command: list[str], nodes: list[tuple[str, list[str]]]) -> Proc:
 
 
 RECORDER_NODE = "hop_record"
+SCENARIO_NODE = "hop_scenario"
 
 
 def add_record_arguments(ap: Any) -> None:
@@ -156,7 +157,7 @@ def launch_main(prog: str, parse: Any, build: Any, argv: list[str] | None) -> in
     args = parse(sys.argv[1:] if argv is None else argv)
     try:
         rec, bag = recorder(args)
-        procs = build(args, rec is not None)
+        procs = build(args, rec)
     except ValueError as err:
         print(f"{prog}: {err}", file=sys.stderr)
         return 2

@@ -36,7 +36,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
-def build(args: argparse.Namespace, recording: bool = False) -> list[Proc]:
+def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
     from hop_sim.schedule import format_schedule, parse_schedule
 
     targets = parse_schedule(args.targets)

@@ -16,7 +16,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from launcher import RECORDER_NODE, REPO, Proc, add_record_arguments, composed, executable, launch_main  # noqa: E402
+from launcher import (  # noqa: E402
+    RECORDER_NODE, REPO, SCENARIO_NODE, Proc, add_record_arguments, composed, executable, launch_main)
 
 CONFIG = REPO / "config"
 
@@ -46,7 +47,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
-def build(args: argparse.Namespace, recording: bool = False) -> list[Proc]:
+def build(args: argparse.Namespace, recorder: Proc | None = None, scenario: bool = True) -> list[Proc]:
+    """The processes of the run; scenario=False: without the scenario (the benchmarks time the loop alone)."""
     from hop_sim.schedule import format_schedule, parse_schedule  # validates the schedules early
 
     targets, grounds = parse_schedule(args.targets), parse_schedule(args.grounds)
@@ -57,12 +59,18 @@ def build(args: argparse.Namespace, recording: bool = False) -> list[Proc]:
     initial_ground = [v for t, v in grounds if t == 0.0]
     if initial_ground:
         sim_args += ["-p", f"ground.height_m:={initial_ground[-1]}"]
-    if recording:  # the sim holds its start until the recorder listens: the bag has the run from t = 0
-        sim_args += ["-p", f"sim.start_after_node:={RECORDER_NODE}"]
     if mode is None:
         from hop_vmc.config import load_parameters
         mode = str(load_parameters(args.sim_params).get("sim.clock_mode", "realtime"))
     lockstep = mode == "lockstep"
+    # the sim holds its start until the scenario (which reports every hop) and the recorder listen:
+    # the report and the bag have the run from t = 0
+    awaited = ([SCENARIO_NODE] if scenario else []) + ([RECORDER_NODE] if recorder else [])
+    if awaited:
+        sim_args += ["-p", f"sim.start_after_nodes:={','.join(awaited)}"]
+    if recorder is not None and lockstep:   # the recorder joins the lockstep: the bag has every step
+        recorder.argv += ["--ros-args", "-p", "record.lockstep:=true"]
+        sim_args += ["-p", "sim.lockstep_wait_for_recorder:=true"]
     common = ["--ros-args", "--params-file", args.robot_params]
     if lockstep:
         common += ["-p", "use_sim_time:=true"]
@@ -72,21 +80,21 @@ def build(args: argparse.Namespace, recording: bool = False) -> list[Proc]:
         planner_args += ["-p", f"planner.initial_target_m:={initial_target[-1]}"]
     if args.height_map:
         planner_args += ["-p", f"planner.height_map_file:={args.height_map}"]
-    scenario = ["--targets", format_schedule(targets), "--grounds", format_schedule(grounds),
-                "--duration", str(args.duration)]
+    scenario_args = ["--targets", format_schedule(targets), "--grounds", format_schedule(grounds),
+                     "--duration", str(args.duration)]
     if lockstep:
-        scenario.append("--sim-time")
+        scenario_args.append("--sim-time")
     if args.report:
-        scenario += ["--out", args.report]
-    scenario_proc = Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True)
+        scenario_args += ["--out", args.report]
+    tail = [Proc("scenario", executable("hop_sim", "hop-scenario") + scenario_args, main=True)] if scenario else []
     if args.compose:
         command = executable("hop_sim", "hop-composed") + ["--sim-params", args.sim_params,
                                                           "--robot-params", args.robot_params]
-        return [composed(command, [("sim", sim_args), ("vmc", common), ("planner", planner_args)]), scenario_proc]
+        return [composed(command, [("sim", sim_args), ("vmc", common), ("planner", planner_args)]), *tail]
     return [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),
         Proc("planner", executable("hop_height", "planner_node") + planner_args),
-        scenario_proc,
+        *tail,
         Proc("sim", executable("hop_sim", "sim_node") + sim_args),
     ]
 

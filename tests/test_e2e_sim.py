@@ -249,3 +249,46 @@ def test_composed_lockstep_repeats_bit_for_bit(tmp_path):
         runs.append(result["hops"])
     assert len(runs[0]) >= 6
     assert runs[0] == runs[1]
+
+
+def test_a_lockstep_recording_beside_a_cpu_hog_has_every_step(tmp_path):
+    """The recorder joins the lockstep: with a CPU-bound process beside the run (it starved the
+    recorder into losing 21 % of the joint states before), every per-step topic has every step."""
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from hop_height.bag import open_reader
+
+    hog = subprocess.Popen([sys.executable, "-c", "import time\nend = time.time() + 300\nwhile time.time() < end: pass"])
+    try:
+        args = ["--compose", "--lockstep", "--duration", "6", "--targets", "0.45@0", "--record", str(tmp_path / "bags"),
+                "--report", str(tmp_path / "report.json")]
+        with launched("sim.py", args, tmp_path / "log.txt") as graph:
+            code = graph.wait(timeout_s=300)
+            log = graph.output()
+    finally:
+        hog.kill()
+        hog.wait()
+    assert code == 0, log[-3000:]
+    bag = Path(re.search(r"launcher: recording into (\S+)", log).group(1))
+    result = json.loads((tmp_path / "report.json").read_text())
+    steps = int(result["sim_diagnostics"]["steps"])
+    assert result["sim_diagnostics"]["recorder_misses"] == "0", result["sim_diagnostics"]
+    with open_reader(bag) as reader:
+        per_step = {}
+        for c in reader.connections:
+            if c.topic in ("/joint_states", "/hop/leg_state", "/hop/planner/tick"):
+                per_step[c.topic] = sorted({(m := reader.deserialize(raw, c.msgtype)).header.stamp.sec * 10**9
+                                            + m.header.stamp.nanosec for _, _, raw in reader.messages(connections=[c])})
+            elif c.topic in ("/hop/current_cmd", "/hop/sim/truth"):
+                from hop_vmc.conversions import command_stamp_ns
+                per_step[c.topic] = sorted({command_stamp_ns(reader.deserialize(raw, c.msgtype))
+                                            for _, _, raw in reader.messages(connections=[c])} - {None})
+    assert set(per_step) == {"/joint_states", "/hop/leg_state", "/hop/planner/tick", "/hop/current_cmd", "/hop/sim/truth"}
+    for topic, stamps in per_step.items():
+        stamps = np.array(stamps)
+        assert stamps[0] == 0 and np.all(np.diff(stamps) == 2_000_000), (topic, np.unique(np.diff(stamps)))
+        assert len(stamps) >= steps, (topic, len(stamps), steps)
+    assert not re.search(r": \d+ messages, [1-9]\d* missed", log), log[-2000:]

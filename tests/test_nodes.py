@@ -158,3 +158,43 @@ def test_sim_node_steps_in_lockstep_only_for_the_matching_command(ros):
     cmd.publish(current_cmd_to_msg([float("nan"), 0.0], time_from_ns(2_000_000)))
     assert spin_until(lambda: sim._counts["bad_commands"] == 2)
     assert sim._t_ns == 2_000_000  # a bad command does not step the simulator
+
+
+@pytest.mark.parametrize("contact,toe_z,new,expect", [
+    (False, 0.30, 0.48, 0.18),    # raised into a hanging foot: lifted until it stands on the top
+    (False, 0.30, 0.20, 0.0),     # raised, still under the foot: it lands on it later
+    (True, -0.001, 0.48, 0.48),   # standing on the ground as it rises: carried up, sinkage kept
+    (True, 0.479, 0.0, 0.0),      # lowered: nothing lifted, the foot leaves it (the stool removed)
+])
+def test_ground_lift_moves_the_robot_as_a_stool_would(robot_model, contact, toe_z, new, expect):
+    from hop_sim.dynamics import flight_state
+    from hop_sim.node import ground_lift_m
+
+    state = flight_state(robot_model, np.array([toe_z + 0.5]), 0.5).floats()
+    state = type(state)(*(contact if name == "contact" else getattr(state, name)
+                          for name in state.__dataclass_fields__))
+    old = 0.0 if new > 0.0 else 0.48
+    assert ground_lift_m(robot_model, old, new, state) == pytest.approx(expect, abs=1e-9)
+
+
+def test_sim_node_lifts_the_robot_onto_a_stool_raised_into_its_foot(ros):
+    """The robot hangs with its foot 0.3 m above the floor; a 0.48 m stool under it lifts it, the
+    foot ends on the top (not 18 cm inside it), and the trunk does not fall through."""
+    from hop_sim.node import SimNode
+
+    ctx, add, spin_until = ros
+    sim = add(SimNode(context=ctx, parameter_overrides=[
+        Parameter("sim.clock_mode", value="lockstep"), Parameter("sim.lockstep_wait_for_planner", value=False),
+        Parameter("sim.lockstep_timeout_s", value=5.0)]))
+    client = add(_client(ctx))
+    ground = client.create_publisher(Float64, "/hop/sim/ground_height", SETPOINT_QOS)
+    assert spin_until(lambda: ground.get_subscription_count() > 0)
+    p = sim._p
+    toe0 = sim._state.z_m - p.plant.geometry.l1_m * math.cos(sim._state.q1_rad) \
+        - p.plant.geometry.l2_m * math.cos(sim._state.q2_rad)
+    assert toe0 == pytest.approx(0.3, abs=1e-6)
+    ground.publish(Float64(data=0.48))
+    assert spin_until(lambda: sim._ground.height_m == 0.48)
+    toe = sim._state.z_m - p.plant.geometry.l1_m * math.cos(sim._state.q1_rad) \
+        - p.plant.geometry.l2_m * math.cos(sim._state.q2_rad)
+    assert toe == pytest.approx(0.48, abs=1e-9) and sim._counts["ground_lifts"] == 1

@@ -125,3 +125,101 @@ def test_bad_storage_is_refused(tmp_path, venv_bin):
     assert done.returncode == 2
     assert "record.storage must be one of" in done.stderr + done.stdout
     assert not (tmp_path / "b").exists()
+
+
+@pytest.mark.parametrize("endian", ["little", "big"])
+def test_joint_state_stamps_are_read_from_the_cdr_bytes(endian):
+    """The lockstep ack reads each step's stamp from the serialized message, without deserialising:
+    checked against rclpy's own serializer (and by hand for big-endian CDR, which rclpy never writes)."""
+    import struct
+
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Header
+
+    from hop_height.record import cdr_header_stamp_ns, cdr_multiarray_stamp_ns
+    from hop_sim.node import TRUTH_FIELDS
+    from hop_vmc.conversions import current_cmd_to_msg, joint_state_to_msg, labelled_to_msg, time_from_ns
+
+    stamp = time_from_ns(12_345_678_901)
+    js = serialize_message(joint_state_to_msg(stamp, ["joint1", "joint2"], [0.1, 0.2], [0.0, 0.0], [0.0, 0.0]))
+    tick = serialize_message(Header(stamp=stamp, frame_id="hop_planner"))
+    cmd = serialize_message(current_cmd_to_msg([1.0, -2.0], stamp))
+    truth = serialize_message(labelled_to_msg(TRUTH_FIELDS, [0.0] * len(TRUTH_FIELDS), stamp))
+    bare = serialize_message(labelled_to_msg(TRUTH_FIELDS, [0.0] * len(TRUTH_FIELDS)))
+    if endian == "big":   # CDR_BE: encapsulation 0x0000, then the same fields big-endian
+        js = b"\x00\x00\x00\x00" + struct.pack(">iI", 12, 345_678_901)
+        tick = js
+        label = b"joint_state_stamp\x00"
+        cmd = (b"\x00\x00\x00\x00" + struct.pack(">I", 1) + struct.pack(">I", len(label)) + label
+               + b"\x00" * ((-len(label)) % 4) + struct.pack(">II", 12, 345_678_901))
+        truth = cmd
+        bare = b"\x00\x00\x00\x00" + struct.pack(">I", 0)
+    for data in (js, tick):
+        assert cdr_header_stamp_ns(data) == 12_345_678_901
+    for data in (cmd, truth):
+        assert cdr_multiarray_stamp_ns(data) == 12_345_678_901
+    assert cdr_multiarray_stamp_ns(bare) is None
+
+
+def test_lockstep_recorder_acks_a_step_only_when_all_its_messages_are_taken(tmp_path):
+    """In-process: the recorder acks step t on /hop/record/ack once every per-step topic has
+    delivered t, not before."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray, Header
+
+    from hop_height.record import RecorderNode
+    from hop_sim.node import TRUTH_FIELDS
+    from hop_vmc.conversions import current_cmd_to_msg, joint_state_to_msg, labelled_to_msg, time_from_ns
+    from hop_vmc.ros_common import CONTROL_QOS, RECORD_ACK_TOPIC
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    rec = RecorderNode(context=ctx, parameter_overrides=[
+        Parameter("record.output", value=str(tmp_path / "bag")), Parameter("record.lockstep", value=True)])
+    client = rclpy.create_node("stepper", context=ctx)
+    executor.add_node(rec)
+    executor.add_node(client)
+    acks: list[int] = []
+    client.create_subscription(Header, RECORD_ACK_TOPIC,
+                               lambda m: acks.append(m.stamp.sec * 10**9 + m.stamp.nanosec), CONTROL_QOS)
+    pubs = {t: client.create_publisher(cls, t, CONTROL_QOS) for t, cls in (
+        ("/joint_states", JointState), ("/hop/leg_state", JointState), ("/hop/planner/tick", Header),
+        ("/hop/current_cmd", Float64MultiArray), ("/hop/sim/truth", Float64MultiArray))}
+
+    def spin(cond, timeout_s=10.0):
+        end = time.monotonic() + timeout_s
+        while not cond() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+        return cond()
+
+    def send(topic, t_ns):
+        stamp = time_from_ns(t_ns)
+        msg = {"/joint_states": lambda: joint_state_to_msg(stamp, ["joint1", "joint2"], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]),
+               "/hop/leg_state": lambda: joint_state_to_msg(stamp, ["length", "angle"], [0.5, 0.0], [0.0, 0.0], [0.0, 0.0]),
+               "/hop/planner/tick": lambda: Header(stamp=stamp),
+               "/hop/current_cmd": lambda: current_cmd_to_msg([0.0, 0.0], stamp),
+               "/hop/sim/truth": lambda: labelled_to_msg(TRUTH_FIELDS, [0.0] * len(TRUTH_FIELDS), stamp)}[topic]()
+        pubs[topic].publish(msg)
+
+    try:
+        assert spin(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()))
+        ack_sub = client.get_subscriptions_info_by_topic(RECORD_ACK_TOPIC)
+        assert ack_sub
+        topics = list(pubs)
+        for topic in topics[:-1]:
+            send(topic, 2_000_000)
+        spin(lambda: False, 0.3)
+        assert acks == []                     # one per-step message of the step is still missing
+        send(topics[-1], 2_000_000)
+        assert spin(lambda: acks == [2_000_000])
+    finally:
+        executor.shutdown()
+        rec.on_exit()
+        rec.destroy_node()
+        client.destroy_node()
+        rclpy.shutdown(context=ctx)

@@ -25,7 +25,7 @@ from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, la
 from hop_vmc.kinematics import LegGeometry
 from hop_vmc.config import RobotModel
 from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, SETPOINT_QOS, WARN, declare_all,
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, REPORT_QOS, SETPOINT_QOS, WARN, declare_all,
     live_update_callback, run, status)
 from hop_vmc.vmc import VMC_TARGET_FIELDS
 from hop_height.height_map import HeightMap, load_height_map
@@ -65,7 +65,7 @@ class PlannerNode(Node):
         self._target_pub = self.create_publisher(Float64MultiArray, "/hop/vmc_target", LATCHED_QOS)
         self._phase_pub = self.create_publisher(String, "/hop/phase", LATCHED_QOS)
         self._summit_pub = self.create_publisher(Float64, "/hop/summit_height", SETPOINT_QOS)
-        self._report_pub = self.create_publisher(Float64MultiArray, "/hop/hop_report", SETPOINT_QOS)
+        self._report_pub = self.create_publisher(Float64MultiArray, "/hop/hop_report", REPORT_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._tick_pub = (self.create_publisher(Header, "/hop/planner/tick", CONTROL_QOS)
                           if self._values["planner.publish_tick"] else None)

@@ -10,6 +10,14 @@ others take the QoS their publishers offer. Writes MCAP (default) or sqlite3 wit
 message definitions and RIHS01 type hashes, flushed to the disk every `record.flush_period_s`.
 Ctrl-C and SIGTERM close the bag with every message received; after a SIGKILL, `hop-bag repair`.
 
+Lockstep (`record.lockstep`, set by the launchers with --lockstep): the recorder joins the
+simulator's lockstep. For each of `record.lockstep_topics` (the messages every step publishes) it
+reads the joint-state stamp from the CDR bytes, and once every one of them has arrived for a step
+it publishes that stamp on /hop/record/ack (std_msgs/Header); the simulator does not step before
+that ack. Each of those topics publishes at most one message per step with a reliable writer, so
+no message can be overwritten before the recorder has it: at any speed and load the bag has
+every step. (The other topics, low rate and reliable, are covered by the gap count below.)
+
 Counts per topic, and for a topic with one publisher the messages missed (gaps in the DDS
 publication sequence numbers), go to the log at the end and to /diagnostics every second. This
 node uses rclpy's SingleThreadedExecutor: the EventsExecutor of Jazzy does not hand over the
@@ -21,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import struct
 import sys
 import time
 from dataclasses import dataclass
@@ -29,13 +38,15 @@ from typing import Any, Callable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from std_msgs.msg import Header
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from hop_vmc.config import config_path, load_parameters
+from hop_vmc.conversions import time_from_ns
 from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, SETPOINT_QOS, WARN, declare_all, run,
-    status)
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, RECORD_ACK_TOPIC, REPORT_QOS, SETPOINT_QOS, WARN, declare_all,
+    run, status)
 from hop_height.bag import STORAGES, BackgroundWriter, BagError
 
 NODE_NAME = "hop_record"
@@ -50,13 +61,54 @@ HOP_TOPICS: dict[str, tuple[str, QoSProfile]] = {
     "/hop/phase": ("std_msgs/msg/String", LATCHED_QOS),
     "/hop/target_height": ("std_msgs/msg/Float64", SETPOINT_QOS),
     "/hop/summit_height": ("std_msgs/msg/Float64", SETPOINT_QOS),
-    "/hop/hop_report": ("std_msgs/msg/Float64MultiArray", SETPOINT_QOS),
+    "/hop/hop_report": ("std_msgs/msg/Float64MultiArray", REPORT_QOS),
     "/hop/planner/tick": ("std_msgs/msg/Header", CONTROL_QOS),
     "/hop/sim/truth": ("std_msgs/msg/Float64MultiArray", CONTROL_QOS),
     "/hop/sim/ground_height": ("std_msgs/msg/Float64", SETPOINT_QOS),
     "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_QOS),
 }
 _INFINITE = QosTime(2147483647, 4294967295)   # how rosbag2 writes an infinite duration
+ACK_TOPIC = RECORD_ACK_TOPIC
+STAMP_LABEL = b"joint_state_stamp"   # hop_vmc.conversions.STAMP_LABEL
+
+
+def _endian(data: bytes) -> str:
+    """The byte order of a CDR payload from its encapsulation header (0x0001: little endian)."""
+    return "<" if data[1] & 1 else ">"
+
+
+def cdr_header_stamp_ns(data: bytes) -> int:
+    """The stamp [ns] of a message that begins with a std_msgs/Header (JointState, Header), read
+    from its serialized bytes: 4 bytes of encapsulation, then stamp.sec (int32), stamp.nanosec (uint32)."""
+    sec, nanosec = struct.unpack_from(_endian(data) + "iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def cdr_multiarray_stamp_ns(data: bytes) -> int | None:
+    """The joint_state_stamp dimension [ns] of a serialized Float64MultiArray (None without one):
+    layout.dim is a sequence of (label: string, size: uint32, stride: uint32), CDR-aligned to 4
+    bytes from the end of the encapsulation header."""
+    e = _endian(data)
+    (count,) = struct.unpack_from(e + "I", data, 4)
+    pos = 8
+    for _ in range(count):
+        (length,) = struct.unpack_from(e + "I", data, pos)
+        label = bytes(data[pos + 4:pos + 3 + length])   # without the terminating NUL
+        pos += 4 + length
+        pos += (-(pos - 4)) % 4
+        size, stride = struct.unpack_from(e + "II", data, pos)
+        pos += 8
+        if label == STAMP_LABEL:
+            return size * 1_000_000_000 + stride
+    return None
+
+
+#: How the joint-state stamp of each per-step message is read (record.lockstep_topics).
+STAMP_READERS: dict[str, Callable[[bytes], int | None]] = {
+    "sensor_msgs/msg/JointState": cdr_header_stamp_ns,
+    "std_msgs/msg/Header": cdr_header_stamp_ns,
+    "std_msgs/msg/Float64MultiArray": cdr_multiarray_stamp_ns,
+}
 
 
 def matches(topic: str, patterns: Sequence[str]) -> bool:
@@ -102,6 +154,8 @@ class RecordSettings:
     flush_period_s: float
     discovery_period_s: float
     queue_depth: int
+    lockstep: bool = False
+    lockstep_topics: tuple[str, ...] = ()
 
     @classmethod
     def from_parameters(cls, values: dict[str, Any]) -> "RecordSettings":
@@ -113,8 +167,14 @@ class RecordSettings:
         if not topics or bad:
             raise ValueError(f"record.topics must be absolute topic names or prefixes, got {list(topics)}")
         out = str(values["record.output"]) or time.strftime("hop_%Y%m%d_%H%M%S")
+        lockstep_topics = tuple(str(t) for t in values["record.lockstep_topics"])
+        unknown = [t for t in lockstep_topics if t not in HOP_TOPICS or HOP_TOPICS[t][0] not in STAMP_READERS]
+        if unknown:
+            raise ValueError(f"record.lockstep_topics: {unknown} carry no joint-state stamp; choose from "
+                             f"{[t for t, (m, _) in HOP_TOPICS.items() if m in STAMP_READERS]}")
         return cls(Path(out), storage, topics, float(values["record.flush_period_s"]),
-                   float(values["record.discovery_period_s"]), int(values["record.queue_depth"]))
+                   float(values["record.discovery_period_s"]), int(values["record.queue_depth"]),
+                   bool(values["record.lockstep"]), lockstep_topics)
 
 
 class TopicRecord:
@@ -158,6 +218,10 @@ class RecorderNode(Node):
             raise ValueError(str(err)) from None
         self._topics: dict[str, TopicRecord] = {}
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        # lockstep: the newest step each per-step topic has delivered, and the newest step acked
+        self._step_ns = {t: -1 for t in s.lockstep_topics} if s.lockstep else {}
+        self._acked_ns = -1
+        self._ack_pub = self.create_publisher(Header, ACK_TOPIC, CONTROL_QOS) if s.lockstep else None
         for name, (msgtype, qos) in HOP_TOPICS.items():
             if matches(name, s.topics):
                 self._subscribe(name, msgtype, [qos])
@@ -193,14 +257,34 @@ class RecorderNode(Node):
         conn = rec.connection
 
         put = writer.put
+        if rec.name not in self._step_ns:
+            def on_message(data: bytes, info: dict[str, Any]) -> None:
+                put(conn, info.get("received_timestamp") or time.time_ns(), data)
+                rec.received(info.get("publication_sequence_number"))
+            return on_message
 
-        def on_message(data: bytes, info: dict[str, Any]) -> None:
+        read_stamp, steps, name = STAMP_READERS[rec.msgtype], self._step_ns, rec.name
+
+        def on_step_message(data: bytes, info: dict[str, Any]) -> None:
             put(conn, info.get("received_timestamp") or time.time_ns(), data)
             rec.received(info.get("publication_sequence_number"))
-        return on_message
+            try:
+                stamp = read_stamp(data)
+            except (struct.error, IndexError):
+                stamp = None
+            if stamp is None or stamp <= steps[name]:
+                return
+            steps[name] = stamp
+            step = min(steps.values())
+            if step > self._acked_ns:   # every per-step message of this step is in the writer's queue
+                self._acked_ns = step
+                self._ack_pub.publish(Header(stamp=time_from_ns(step), frame_id=NODE_NAME))
+        return on_step_message
 
     def _discover(self) -> None:
         for name, types in self.get_topic_names_and_types():
+            if name == ACK_TOPIC:
+                continue   # our own handshake with the simulator
             rec = self._topics.get(name)
             if rec is None:
                 if not matches(name, self.settings.topics):

@@ -9,12 +9,20 @@ Clock modes (`sim.clock_mode`):
 - realtime: a wall timer steps every control period.
 - lockstep: the node publishes /clock, steps when the command answering the last joint state has
   arrived (matched by the stamp the VMC copies into the command) and, if asked, the planner's tick
-  of that step; deterministic and as fast as the graph answers. A command that does not come within
+  of that step and the recorder's ack of it (/hop/record/ack: every message of the step is in the
+  bag's queue); deterministic and as fast as the graph answers. What does not come within
   `sim.lockstep_timeout_s` of wall time is not waited for: the step goes on with the last command
   (counted as a miss), and late or stale commands are recognised by their stamp, so the loop never
   stalls or slips a step.
-In both modes the trunk is held until the first command arrives (the graph is still coming up);
-after `STALE_STEPS` steps without a fresh command the current is zero.
+In both modes the trunk is held until the first command arrives (the graph is still coming up)
+and until every node of `sim.start_after_nodes` (the recorder, the scenario that reports each
+hop) subscribes to /hop/sim/truth; after `STALE_STEPS` steps without a fresh command the current
+is zero.
+
+The ground (/hop/sim/ground_height) moves as a stool or platform would: lowered, it leaves the foot
+(in stance the robot falls onto the new surface, as when the paper's stool is pulled away); raised
+under a foot that is in the air above it, the foot lands on it later; raised into the foot (the
+foot would end up inside it), it lifts the robot by as much, so that the foot stands on its top.
 """
 
 from __future__ import annotations
@@ -38,7 +46,8 @@ from hop_vmc.loop_timing import LoopTiming
 from hop_vmc.conversions import (
     MessageError, current_cmd_from_msg, joint_state_to_msg, labelled_to_msg, stamp_ns, time_from_ns)
 from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, SETPOINT_QOS, WARN, declare_all, run, status)
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, RECORD_ACK_TOPIC, SETPOINT_QOS, WARN, declare_all,
+    run, status)
 from hop_height.report import TRUTH_FIELDS
 from hop_sim.calibrate import ground_from_parameters
 from hop_sim.dynamics import GroundParams, PlantState, ScalarDynamics, flight_state, step
@@ -48,6 +57,7 @@ STALE_STEPS = 10          # steps without a fresh command before the current dro
 GROUND_LIMIT_M = 10.0     # |ground height| accepted on /hop/sim/ground_height
 LOG_THROTTLE_S = 1.0
 WATCHDOG_MAX_PERIOD_S = 0.01   # the lockstep watchdog looks at least this often
+STARTUP_REPUBLISH_S = 0.25      # before the start, the first state is offered again this often
 MODES = ("realtime", "lockstep")
 DYNAMICS_ENV = "HOP_SIM_DYNAMICS"   # "reference": integrate with dynamics.step on numpy scalars
 
@@ -68,7 +78,8 @@ class SimParams:
     wait_for_planner: bool
     seed: int
     fall_height_m: float
-    start_after_node: str = ""
+    start_after_nodes: tuple[str, ...] = ()
+    wait_for_recorder: bool = False
 
     @property
     def substeps(self) -> int:
@@ -87,11 +98,24 @@ class SimParams:
                 float(v["sim.initial_leg_length_m"]), float(v["sim.encoder_counts_per_rev"]),
                 float(v["sim.encoder_noise_rad"]), float(v["sim.velocity_noise_rad_s"]), mode,
                 float(v["sim.lockstep_timeout_s"]), bool(v["sim.lockstep_wait_for_planner"]), int(v["sim.seed"]),
-                float(v["sim.fall_height_m"]), str(v["sim.start_after_node"]).strip())
+                float(v["sim.fall_height_m"]),
+                tuple(n.strip() for n in str(v["sim.start_after_nodes"]).split(",") if n.strip()),
+                bool(v["sim.lockstep_wait_for_recorder"]))
         if p.initial_hip_m <= p.initial_leg_m:
             raise ValueError(f"sim.initial_hip_height_m ({p.initial_hip_m} m above the ground) must exceed "
                              f"sim.initial_leg_length_m ({p.initial_leg_m} m), so that the foot starts in the air")
         return p
+
+
+def ground_lift_m(plant: RobotModel, old_height_m: float, new_height_m: float, state: PlantState) -> float:
+    """How far the robot is lifted when the ground moves from old_height_m to new_height_m [m]: a
+    foot standing on it (in contact) rises with it and keeps its sinkage; a foot in the air is
+    lifted only if the new surface would be above it (then it stands on the top). 0 when lowered."""
+    if bool(state.contact):
+        return max(0.0, new_height_m - old_height_m)
+    toe_z = float(state.z_m) - plant.geometry.l1_m * math.cos(float(state.q1_rad)) \
+        - plant.geometry.l2_m * math.cos(float(state.q2_rad))
+    return max(0.0, new_height_m - toe_z)
 
 
 def sim_defaults() -> dict[str, Any]:
@@ -108,12 +132,14 @@ class SimNode(Node):
         self._latest_stamp: int | None = None
         self._fresh_for: int | None = None   # stamp of the state the newest command answered
         self._tick_for: int | None = None
+        self._ack_for: int | None = None
         self._started = False
         self._stale = 0
         self._published_wall = 0.0
         self._truth = {"lo_z": math.nan, "apex": -math.inf, "rise": math.nan, "t_lo": math.nan, "t_td": math.nan}
         self._counts = {"steps": 0, "lockstep_misses": 0, "bad_commands": 0, "late_commands": 0, "falls": 0,
-                        "commands_over_limit": 0, "zero_current_steps": 0}
+                        "commands_over_limit": 0, "zero_current_steps": 0, "recorder_misses": 0,
+                        "ground_lifts": 0}
         self._max_cmd_a = 0.0
         self._fallen = False
         self._timing: LoopTiming | None = None
@@ -138,6 +164,8 @@ class SimNode(Node):
         self.create_subscription(Float64, "/hop/sim/ground_height", self._on_ground, SETPOINT_QOS)
         if p.mode == "lockstep" and p.wait_for_planner:
             self.create_subscription(Header, "/hop/planner/tick", self._on_tick, CONTROL_QOS)
+        if p.mode == "lockstep" and p.wait_for_recorder:
+            self.create_subscription(Header, RECORD_ACK_TOPIC, self._on_ack, CONTROL_QOS)
         if p.mode == "realtime":
             self.create_timer(p.plant.control_period_s, self._on_realtime_timer)
         else:
@@ -185,23 +213,35 @@ class SimNode(Node):
         self._tick_for = stamp_ns(msg.stamp)
         self._maybe_step()
 
+    def _on_ack(self, msg: Header) -> None:
+        self._ack_for = stamp_ns(msg.stamp)
+        self._maybe_step()
+
     def _on_ground(self, msg: Float64) -> None:
         height = float(msg.data)
         if not (math.isfinite(height) and abs(height) <= GROUND_LIMIT_M):
             self.get_logger().warning(f"ground height {height} rejected (finite, |h| <= {GROUND_LIMIT_M} m)")
             return
+        lift = ground_lift_m(self._p.plant, self._ground.height_m, height, self._state)
         self._ground = replace(self._ground, height_m=height)
         self._dynamics = ScalarDynamics(self._p.plant, self._ground)
-        self.get_logger().info(f"ground moved to {height:.3f} m")
+        if lift > 0.0:   # raised into the foot: the robot stands on its top
+            self._state = replace(self._state, z_m=self._state.z_m + lift)
+            self._counts["ground_lifts"] += 1
+            self._truth.update(lo_z=math.nan, apex=-math.inf)   # no hop of its own: no true rise for it
+            self.get_logger().warning(f"ground raised to {height:.3f} m into the foot: the robot is lifted by "
+                                      f"{lift * 1000:.1f} mm and stands on it")
+        else:
+            self.get_logger().info(f"ground moved to {height:.3f} m")
 
     # --- stepping
     def _awaited_node_ready(self) -> bool:
-        """sim.start_after_node (a recorder, say) subscribes to /joint_states and /hop/sim/truth."""
-        name = self._p.start_after_node
-        if not name or self._started:
+        """Every node of sim.start_after_nodes (the recorder, the scenario) subscribes to /hop/sim/truth."""
+        names = self._p.start_after_nodes
+        if not names or self._started:
             return True
-        return all(any(i.node_name == name for i in self.get_subscriptions_info_by_topic(topic))
-                   for topic in ("/joint_states", "/hop/sim/truth"))
+        subscribers = {i.node_name for i in self.get_subscriptions_info_by_topic("/hop/sim/truth")}
+        return all(name in subscribers for name in names)
 
     def _maybe_step(self) -> None:
         if self._fresh_for != self._t_ns:
@@ -210,16 +250,22 @@ class SimNode(Node):
             return
         if self._p.wait_for_planner and self._tick_for != self._t_ns:
             return
+        if self._p.wait_for_recorder and self._ack_for != self._t_ns:
+            return
         self._started = True  # lockstep starts when everyone it waits for has answered once
         self._step_and_publish()
 
     def _on_lockstep_watchdog(self) -> None:
-        if time.monotonic() - self._published_wall < self._p.lockstep_timeout_s:
-            return
+        waited = time.monotonic() - self._published_wall
         if not self._started:
-            self._publish_state()  # the graph is coming up: offer the same state again
+            if waited >= min(self._p.lockstep_timeout_s, STARTUP_REPUBLISH_S):
+                self._publish_state()  # the graph is coming up: offer the same state again
+            return
+        if waited < self._p.lockstep_timeout_s:
             return
         self._counts["lockstep_misses"] += 1
+        if self._p.wait_for_recorder and self._ack_for != self._t_ns:
+            self._counts["recorder_misses"] += 1
         self.get_logger().warning("lockstep: no command in time, stepping on", throttle_duration_sec=LOG_THROTTLE_S)
         self._step_and_publish()
 
@@ -302,7 +348,7 @@ class SimNode(Node):
         if self._truth_pub.get_subscription_count():   # an observation topic: no work when nobody listens
             self._truth_pub.publish(labelled_to_msg(TRUTH_FIELDS, (
                 float(s.z_m), toe_z, self._ground.height_m, float(s.zd_m_s), float(bool(s.contact)), tr["rise"],
-                tr["t_lo"], tr["t_td"])))
+                tr["t_lo"], tr["t_td"]), stamp))
         self._published_wall = time.monotonic()
 
     def _publish_diagnostics(self) -> None:

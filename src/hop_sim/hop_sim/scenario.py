@@ -21,7 +21,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from hop_vmc.conversions import MessageError, labelled_from_msg
-from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, SETPOINT_QOS, run
+from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, REPORT_QOS, SETPOINT_QOS, run
 from hop_height.planner import HOP_REPORT_FIELDS
 from hop_height.report import (TRUTH_FIELDS, HopRow, format_summary, format_table, hop_rows, landings_from_truth,
                                segments)
@@ -49,7 +49,7 @@ class ScenarioNode(Node):
             Parameter("use_sim_time", Parameter.Type.BOOL, args.sim_time)])
         self._target_pub = self.create_publisher(Float64, "/hop/target_height", SETPOINT_QOS)
         self._ground_pub = self.create_publisher(Float64, "/hop/sim/ground_height", SETPOINT_QOS)
-        self.create_subscription(Float64MultiArray, "/hop/hop_report", self._on_report, SETPOINT_QOS)
+        self.create_subscription(Float64MultiArray, "/hop/hop_report", self._on_report, REPORT_QOS)
         self.create_subscription(Float64MultiArray, "/hop/sim/truth", self._on_truth, CONTROL_QOS)
         if args.watch_commands:  # every command at 500 Hz: costs a fourth process in each lockstep step
             self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_cmd, CONTROL_QOS)

@@ -8,7 +8,9 @@ Float64MultiArray conventions of hop:
   commands to steps and anyone can measure the loop's latency. Readers that only look at data
   (ForwardCommandController) are not affected.
 - labelled arrays (/hop/vmc_target, /hop/hop_report, /hop/sim/truth): one dimension per value,
-  labelled with the value's name, size 1, stride 1.
+  labelled with the value's name, size 1, stride 1. /hop/sim/truth has one more dimension after
+  those, labelled `joint_state_stamp` as above: the stamp of the joint state it belongs to (the
+  lockstep recorder matches it to the step).
 """
 
 from __future__ import annotations
@@ -97,7 +99,8 @@ def command_stamp_ns(msg: Float64MultiArray) -> int | None:
     return None
 
 
-def labelled_to_msg(labels: Sequence[str], values: Sequence[float]) -> Float64MultiArray:
+def labelled_to_msg(labels: Sequence[str], values: Sequence[float], stamp: Time | None = None) -> Float64MultiArray:
+    """A labelled array; with `stamp`, a last dimension labelled joint_state_stamp carries it."""
     if len(labels) != len(values):
         raise ValueError(f"{len(labels)} labels for {len(values)} values")
     msg = Float64MultiArray()
@@ -106,6 +109,8 @@ def labelled_to_msg(labels: Sequence[str], values: Sequence[float]) -> Float64Mu
     if dims is None:
         dims = _LABELLED_DIMS[key] = tuple(MultiArrayDimension(label=label, size=1, stride=1) for label in labels)
     msg.layout.dim = list(dims)   # the dimension messages are shared between messages and never changed
+    if stamp is not None:
+        msg.layout.dim.append(MultiArrayDimension(label=STAMP_LABEL, size=int(stamp.sec), stride=int(stamp.nanosec)))
     msg.data = array("d", map(float, values))
     return msg
 
@@ -118,6 +123,8 @@ def labelled_from_msg(msg: Float64MultiArray, labels: Sequence[str]) -> dict[str
     if len(msg.data) != len(labels):
         raise MessageError(f"expected {len(labels)} values {list(labels)}, got {len(msg.data)}")
     given = [d.label for d in msg.layout.dim]
+    if given and given[-1] == STAMP_LABEL:
+        given = given[:-1]
     if given and given != list(labels):
         raise MessageError(f"expected labels {list(labels)}, got {given}")
     return dict(zip(labels, (float(v) for v in msg.data)))

@@ -89,9 +89,10 @@ SPECS: dict[str, ParamSpec] = {
     "sim.encoder_noise_rad": ParamSpec("standard deviation of the joint angle noise [rad]", 0.0, 1.0),
     "sim.velocity_noise_rad_s": ParamSpec("standard deviation of the joint velocity noise [rad/s]", 0.0, 10.0),
     "sim.clock_mode": ParamSpec("'realtime' (wall clock, 500 Hz) or 'lockstep' (publishes /clock, waits for each command)"),
-    "sim.lockstep_timeout_s": ParamSpec("lockstep: wall time to wait for a command before stepping without it [s]", 0.001, 10.0),
+    "sim.lockstep_timeout_s": ParamSpec("lockstep: wall time to wait for a command, tick or ack before stepping without it [s]", 0.001, 10.0),
     "sim.lockstep_wait_for_planner": ParamSpec("lockstep: also wait for the planner's tick of each step"),
-    "sim.start_after_node": ParamSpec("hold the start until the node of this name (a recorder) subscribes to /joint_states and /hop/sim/truth; empty: no wait"),
+    "sim.start_after_nodes": ParamSpec("hold the start until each node of this comma-separated list (the recorder, the scenario) subscribes to /hop/sim/truth; empty: no wait"),
+    "sim.lockstep_wait_for_recorder": ParamSpec("lockstep: also wait for the recorder's ack of each step on /hop/record/ack"),
     "sim.seed": ParamSpec("seed of the sensor noise", 0.0, 2.0 ** 31),
     "sim.fall_height_m": ParamSpec("hip below this height above the ground counts as a fall [m]", 0.0, 2.0),
     # benchmarks (sim.yaml, driver.yaml)
@@ -103,6 +104,8 @@ SPECS: dict[str, ParamSpec] = {
     "record.flush_period_s": ParamSpec("the bag is flushed to the disk this often [s]", 0.01, 60.0),
     "record.discovery_period_s": ParamSpec("the graph is searched for new matching topics this often [s]", 0.05, 60.0),
     "record.queue_depth": ParamSpec("subscription depth per topic", 1.0, 100000.0),
+    "record.lockstep": ParamSpec("join a lockstep simulator: ack each step on /hop/record/ack once its messages are taken"),
+    "record.lockstep_topics": ParamSpec("lockstep: the per-step topics whose every message must be taken before the ack"),
     # the driver (driver.yaml)
     "autostart": ParamSpec("configure and activate the driver at start (otherwise through its lifecycle services)"),
     "emulate": ParamSpec("run two emulated drives on a virtual bus in the driver's process"),

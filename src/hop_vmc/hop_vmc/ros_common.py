@@ -36,6 +36,13 @@ SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAGNOSTICS_QOS = SETPOINT_QOS
+#: The lockstep recorder's ack of each step (std_msgs/Header, the step's joint-state stamp).
+RECORD_ACK_TOPIC = "/hop/record/ack"
+#: /hop/hop_report: reliable and transient local with a deep history, so that a report reader that
+#: matches the planner late (a loaded machine, a process that came up last) still gets every hop.
+REPORT_HISTORY = 1000
+REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REPORT_HISTORY, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 DIAGNOSTICS_PERIOD_S = 1.0
 #: The executor's longest wait: with sim time and no /clock no timer fires, and a wait without
