@@ -1,21 +1,31 @@
-"""Dynamics of the leg on its vertical rail (paper eq. 5-10), vectorised over samples. Pure numpy.
+"""Dynamics of the leg on its vertical rail: the parallelogram as a linkage of rigid bodies (paper
+eq. 5-10, with the links' inertia). Vectorised over samples. Pure numpy.
 
 Generalised coordinates s = (z, q1, q2): z is the hip (trunk) height in the world [m], q the joint
-angles of kinematics.py. The trunk mass M sits at the hip, the foot mass m at the toe, the links
-are massless, and each joint carries the reflected rotor inertia I_r of its actuator. The toe is at
-X = p_x(q), Z = z + p_z(q). Lagrange (eq. 5, 6) gives
+angles of kinematics.py. The bodies: the trunk at the hip; the thigh and the coupler, which turn
+with q1; the crank and the shank, which turn with q2; the foot, a point mass at the toe; and the
+two rotors, whose reflected inertia I_r sits on q1 and q2 (config.LinkParams says where each
+centre of mass is). Every body's centre of mass is at (0, z) + a1 u(q1) + a2 u(q2), u(q) = (sin q,
+-cos q), so with the constants of RobotModel.mass_terms() (total m, first moments A1, A2, second
+moments B11, B22, B12, inertias included) the kinetic energy T = 1/2 s_d^T M(q) s_d has
 
-    M(q) s_dd = Q - m J_f^T (J_dot q_dot)
+    M(q) = [[m,        A1 s1,      A2 s2     ],        s_i = sin q_i, c_i = cos q_i,
+            [A1 s1,    B11,        B12 c12   ],        c12 = cos(q1 - q2), s12 = sin(q1 - q2)
+            [A2 s2,    B12 c12,    B22       ]]
 
-    M(q) = [[M + m,     m J_z          ],        J_f = d(X, Z)/ds = [[0, J_x],
-            [m J_z^T,   m J^T J + I_r 1]]                            [1, J_z]]
+and V = g (m z - A1 c1 - A2 c2). Lagrange's equations give
 
-    Q = (-M g - f_rail sgn(z_d),  tau - B q_d - S sgn(q_d)) + J_f^T (F_ground - (0, m g))
+    M(q) s_dd = Q - h - dV/ds,    h = (A1 c1 q1_d^2 + A2 c2 q2_d^2,  B12 s12 q2_d^2,  -B12 s12 q1_d^2)
+    Q = (-f_rail tanh(z_d / eps),  tau - B q_d - S tanh(q_d / eps)) + J_f^T F_ground
 
-The rail friction f_rail opposes the motion, so the trunk decelerates by g + f/(M+m) rising and
-g - f/(M+m) falling (eq. 9). The joint friction B, seen at the hip in stance, is the paper's
+with J_f = d(X, Z)/ds = [[0, L1 c1, L2 c2], [1, L1 s1, L2 s2]] the toe's Jacobian. With massless
+links and a foot of mass m_f this is the point-mass model (A_i = m_f L_i, B12 = m_f L1 L2).
+The rail friction f_rail opposes the motion, so the trunk decelerates by about g + f/m rising
+and g - f/m falling (eq. 9). The joint friction B, seen at the hip in stance, is the paper's
 B_eq(l) = (B1 + B2) / (4 L1^2 - z^2) of eq. 8. The ground is a spring-damper of finite stiffness
 under the foot, with a tangential spring to the touchdown point capped by Coulomb friction.
+tests/test_mujoco.py checks these equations against MuJoCo's model of the closed chain (hinges and
+an equality constraint that closes the loop).
 
 Hybrid events, checked after every step:
 - touchdown: the foot below the ground and moving down; a completely inelastic impact stops the
@@ -197,7 +207,8 @@ def flight_state(model: RobotModel, z_m: FloatArray, leg_length_m: float,
 
 
 class _Kin(NamedTuple):
-    """Toe Jacobian columns (d toe / d q_i = (jx_i, jz_i)), toe position and velocity."""
+    """Toe Jacobian columns (d toe / d q_i = (jx_i, jz_i)), toe position and velocity, and the
+    joint angles' sines and cosines."""
 
     jx1: Any
     jx2: Any
@@ -207,6 +218,10 @@ class _Kin(NamedTuple):
     z: Any
     xd: Any
     zd: Any
+    s1: Any
+    c1: Any
+    s2: Any
+    c2: Any
 
 
 def _kinematics(model: RobotModel, s: PlantState, xp: Any = np) -> _Kin:
@@ -214,7 +229,8 @@ def _kinematics(model: RobotModel, s: PlantState, xp: Any = np) -> _Kin:
     s1, c1, s2, c2 = xp.sin(s.q1_rad), xp.cos(s.q1_rad), xp.sin(s.q2_rad), xp.cos(s.q2_rad)
     jx1, jx2, jz1, jz2 = l1 * c1, l2 * c2, l1 * s1, l2 * s2
     return _Kin(jx1, jx2, jz1, jz2, jz1 + jz2, s.z_m - jx1 - jx2,
-                jx1 * s.qd1_rad_s + jx2 * s.qd2_rad_s, s.zd_m_s + jz1 * s.qd1_rad_s + jz2 * s.qd2_rad_s)
+                jx1 * s.qd1_rad_s + jx2 * s.qd2_rad_s, s.zd_m_s + jz1 * s.qd1_rad_s + jz2 * s.qd2_rad_s,
+                s1, c1, s2, c2)
 
 
 class _Mass(NamedTuple):
@@ -229,12 +245,18 @@ class _Mass(NamedTuple):
 
 
 def _mass(model: RobotModel, k: _Kin) -> _Mass:
-    """M = m J_f^T J_f + diag(M_trunk, I_r, I_r) with J_f = [[0, jx1, jx2], [1, jz1, jz2]]."""
-    m = model.foot_mass_kg
-    inertia = model.actuator.reflected_inertia_kgm2
-    l1, l2 = model.geometry.l1_m, model.geometry.l2_m
-    return _Mass(model.trunk_mass_kg + m, m * k.jz1, m * k.jz2, m * l1 * l1 + inertia,
-                 m * (k.jx1 * k.jx2 + k.jz1 * k.jz2), m * l2 * l2 + inertia)
+    """M(q) of the module docstring from RobotModel.mass_terms()."""
+    t = model.mass_terms()
+    return _Mass(t.total, t.a1 * k.s1, t.a2 * k.s2, t.b11, t.b12 * (k.c1 * k.c2 + k.s1 * k.s2), t.b22)
+
+
+def mass_matrix(model: RobotModel, q_rad: FloatArray) -> FloatArray:
+    """M(q) as (..., 3, 3) arrays, for tests and analysis (the integrator uses _mass)."""
+    q = np.asarray(q_rad, dtype=float)
+    z = np.zeros(q.shape[:-1])
+    k = _kinematics(model, PlantState(z, z, q[..., 0], q[..., 1], z, z, z, z))
+    a, b, c, d, e, f = (np.broadcast_to(v, z.shape) for v in _mass(model, k))
+    return np.stack((np.stack((a, b, c), -1), np.stack((b, d, e), -1), np.stack((c, e, f), -1)), -2)
 
 
 def solve_symmetric3(mm: _Mass, r0: Any, r1: Any, r2: Any) -> tuple[Any, Any, Any]:
@@ -263,7 +285,7 @@ def accelerations(model: RobotModel, ground: GroundParams, state: PlantState,
     """(z_dd, q1_dd, q2_dd, F_z) for the motor currents (..., 2) held over the step."""
     k = _kinematics(model, state, xp)
     f_x, f_z = ground_force_n(ground, state.contact, state.anchor_x_m, k, xp)
-    m, g = model.foot_mass_kg, model.gravity_m_s2
+    t, g = model.mass_terms(), model.gravity_m_s2
     act = model.actuator
     if xp is np:
         cur = np.asarray(current_a)
@@ -273,13 +295,12 @@ def accelerations(model: RobotModel, ground: GroundParams, state: PlantState,
     tau1 = motor_torque_nm(act, i1, fxp) - friction_torque_nm(act, state.qd1_rad_s, fxp)
     tau2 = motor_torque_nm(act, i2, fxp) - friction_torque_nm(act, state.qd2_rad_s, fxp)
     w1, w2 = state.qd1_rad_s * state.qd1_rad_s, state.qd2_rad_s * state.qd2_rad_s
-    # foot force less the foot's velocity-product inertia m J_dot q_dot, with J_dot q_dot = (-(jz.w), jx.w)
-    fx = f_x + m * (k.jz1 * w1 + k.jz2 * w2)
-    fz = f_z - m * g - m * (k.jx1 * w1 + k.jx2 * w2)
+    s12 = k.s1 * k.c2 - k.c1 * k.s2
     rail = model.rail_friction_n * xp.tanh(state.zd_m_s / model.rail_friction_velocity_eps_m_s)
-    r0 = fz - model.trunk_mass_kg * g - rail
-    r1 = tau1 + k.jx1 * fx + k.jz1 * fz
-    r2 = tau2 + k.jx2 * fx + k.jz2 * fz
+    # Q - h - dV/ds of the module docstring
+    r0 = f_z - t.total * g - rail - (t.a1 * k.c1 * w1 + t.a2 * k.c2 * w2)
+    r1 = tau1 + k.jx1 * f_x + k.jz1 * f_z - t.a1 * g * k.s1 - t.b12 * s12 * w2
+    r2 = tau2 + k.jx2 * f_x + k.jz2 * f_z - t.a2 * g * k.s2 + t.b12 * s12 * w1
     zdd, q1dd, q2dd = solve_symmetric3(_mass(model, k), r0, r1, r2)
     return zdd, q1dd, q2dd, f_z
 
@@ -331,12 +352,14 @@ def step(model: RobotModel, ground: GroundParams, state: PlantState, current_a: 
 
 
 def mechanical_energy_j(model: RobotModel, state: PlantState) -> Any:
-    """Kinetic plus gravitational energy of trunk, foot and rotors [J] (no spring terms)."""
+    """Kinetic plus gravitational energy of trunk, links, foot and rotors [J] (no spring terms):
+    1/2 s_d^T M s_d + g (m z - A1 c1 - A2 c2)."""
     k = _kinematics(model, state)
     a, b, c, d, e, f = _mass(model, k)
+    t = model.mass_terms()
     v0, v1, v2 = state.zd_m_s, state.qd1_rad_s, state.qd2_rad_s
     kinetic = 0.5 * (a * v0 * v0 + d * v1 * v1 + f * v2 * v2) + b * v0 * v1 + c * v0 * v2 + e * v1 * v2
-    return kinetic + model.gravity_m_s2 * (model.trunk_mass_kg * state.z_m + model.foot_mass_kg * k.z)
+    return kinetic + model.gravity_m_s2 * (t.total * state.z_m - t.a1 * k.c1 - t.a2 * k.c2)
 
 
 def ground_energy_j(ground: GroundParams, model: RobotModel, state: PlantState) -> Any:
@@ -361,8 +384,8 @@ class ScalarDynamics:
     def __init__(self, model: RobotModel, ground: GroundParams) -> None:
         act = model.actuator
         self.l1, self.l2 = model.geometry.l1_m, model.geometry.l2_m
-        self.m, self.g, self.mt = model.foot_mass_kg, model.gravity_m_s2, model.trunk_mass_kg
-        self.inertia = act.reflected_inertia_kgm2
+        self.g = model.gravity_m_s2
+        self.terms = t = model.mass_terms()
         self.tpa, self.limit = act.torque_per_amp_nm_per_a, act.current_limit_a
         self.b_visc, self.s_stat, self.eps_q = (act.viscous_friction_nms_per_rad, act.static_friction_nm,
                                                 act.friction_velocity_eps_rad_s)
@@ -370,17 +393,17 @@ class ScalarDynamics:
         self.gh, self.gk, self.gc = ground.height_m, ground.stiffness_n_per_m, ground.damping_ns_per_m
         self.gkt, self.gct, self.mu = (ground.tangential_stiffness_n_per_m, ground.tangential_damping_ns_per_m,
                                        ground.friction_coefficient)
-        self.a = self.mt + self.m
-        self.d = self.m * self.l1 * self.l1 + self.inertia
-        self.f = self.m * self.l2 * self.l2 + self.inertia
+        self.a, self.d, self.f = t.total, t.b11, t.b22
+        self.a1, self.a2, self.b12 = t.a1, t.a2, t.b12
 
     def step(self, s: tuple, i1: float, i2: float, dt: float) -> tuple[tuple, bool, bool]:
         """One step of dt with currents i1, i2 held: (new state, liftoff, touchdown)."""
         z, zd, q1, q2, qd1, qd2, contact, anchor = s
-        l1, l2, m, g = self.l1, self.l2, self.m, self.g
+        l1, l2, g = self.l1, self.l2, self.g
         sin, cos, tanh = math.sin, math.cos, math.tanh
         # kinematics
-        jx1, jx2, jz1, jz2 = l1 * cos(q1), l2 * cos(q2), l1 * sin(q1), l2 * sin(q2)
+        s1, c1, s2, c2 = sin(q1), cos(q1), sin(q2), cos(q2)
+        jx1, jx2, jz1, jz2 = l1 * c1, l2 * c2, l1 * s1, l2 * s2
         x, zt = jz1 + jz2, z - jx1 - jx2
         xd, ztd = jx1 * qd1 + jx2 * qd2, zd + jz1 * qd1 + jz2 * qd2
         # ground
@@ -393,25 +416,26 @@ class ScalarDynamics:
         f_x = contact * (cap if f_x > cap else f_x)
         # torques
         lim = self.limit
-        c1 = -lim if i1 < -lim else lim if i1 > lim else i1
-        c2 = -lim if i2 < -lim else lim if i2 > lim else i2
-        tau1 = self.tpa * c1 - (self.b_visc * qd1 + self.s_stat * tanh(qd1 / self.eps_q))
-        tau2 = self.tpa * c2 - (self.b_visc * qd2 + self.s_stat * tanh(qd2 / self.eps_q))
+        i1 = -lim if i1 < -lim else lim if i1 > lim else i1
+        i2 = -lim if i2 < -lim else lim if i2 > lim else i2
+        tau1 = self.tpa * i1 - (self.b_visc * qd1 + self.s_stat * tanh(qd1 / self.eps_q))
+        tau2 = self.tpa * i2 - (self.b_visc * qd2 + self.s_stat * tanh(qd2 / self.eps_q))
         w1, w2 = qd1 * qd1, qd2 * qd2
-        fx = f_x + m * (jz1 * w1 + jz2 * w2)
-        fz = f_z - m * g - m * (jx1 * w1 + jx2 * w2)
+        s12 = s1 * c2 - c1 * s2
         rail = self.rail * tanh(zd / self.eps_z)
-        r0 = fz - self.mt * g - rail
-        r1 = tau1 + jx1 * fx + jz1 * fz
-        r2 = tau2 + jx2 * fx + jz2 * fz
-        zdd, q1dd, q2dd = self._solve(jx1, jx2, jz1, jz2, r0, r1, r2)
+        a1, a2, b12 = self.a1, self.a2, self.b12
+        r0 = f_z - self.a * g - rail - (a1 * c1 * w1 + a2 * c2 * w2)
+        r1 = tau1 + jx1 * f_x + jz1 * f_z - a1 * g * s1 - b12 * s12 * w2
+        r2 = tau2 + jx2 * f_x + jz2 * f_z - a2 * g * s2 + b12 * s12 * w1
+        zdd, q1dd, q2dd = self._solve(s1, c1, s2, c2, r0, r1, r2)
         # semi-implicit Euler
         zd = zd + dt * zdd
         qd1 = qd1 + dt * q1dd
         qd2 = qd2 + dt * q2dd
         z, q1, q2 = z + dt * zd, q1 + dt * qd1, q2 + dt * qd2
         # events
-        jx1, jx2, jz1, jz2 = l1 * cos(q1), l2 * cos(q2), l1 * sin(q1), l2 * sin(q2)
+        s1, c1, s2, c2 = sin(q1), cos(q1), sin(q2), cos(q2)
+        jx1, jx2, jz1, jz2 = l1 * c1, l2 * c2, l1 * s1, l2 * s2
         x, zt = jz1 + jz2, z - jx1 - jx2
         xd, ztd = jx1 * qd1 + jx2 * qd2, zd + jz1 * qd1 + jz2 * qd2
         depth = self.gh - zt
@@ -419,8 +443,8 @@ class ScalarDynamics:
         touchdown = bool((not contact) and (depth > 0.0 and ztd < 0.0))
         contact = bool((contact and not liftoff) or touchdown)
         if touchdown:
-            ux0, ux1, ux2 = self._solve(jx1, jx2, jz1, jz2, 0.0, jx1, jx2)
-            uz0, uz1, uz2 = self._solve(jx1, jx2, jz1, jz2, 1.0, jz1, jz2)
+            ux0, ux1, ux2 = self._solve(s1, c1, s2, c2, 0.0, jx1, jx2)
+            uz0, uz1, uz2 = self._solve(s1, c1, s2, c2, 1.0, jz1, jz2)
             a_xx = jx1 * ux1 + jx2 * ux2
             a_xz = jx1 * uz1 + jx2 * uz2
             a_zz = uz0 + jz1 * uz1 + jz2 * uz2
@@ -432,11 +456,10 @@ class ScalarDynamics:
             anchor = x
         return (z, zd, q1, q2, qd1, qd2, contact, anchor), liftoff, touchdown
 
-    def _solve(self, jx1: float, jx2: float, jz1: float, jz2: float,
+    def _solve(self, s1: float, c1: float, s2: float, c2: float,
                r0: float, r1: float, r2: float) -> tuple[float, float, float]:
         """solve_symmetric3 with the mass matrix of _mass()."""
-        m = self.m
-        a, b, c, d, e, f = self.a, m * jz1, m * jz2, self.d, m * (jx1 * jx2 + jz1 * jz2), self.f
+        a, b, c, d, e, f = self.a, self.a1 * s1, self.a2 * s2, self.d, self.b12 * (c1 * c2 + s1 * s2), self.f
         c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
         c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
         inv_det = 1.0 / (a * c00 + b * c01 + c * c02)

@@ -15,9 +15,9 @@ Where config/ is:
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import yaml
 
@@ -114,6 +114,57 @@ def _pick(flat: Mapping[str, Any], prefix: str, cls: type) -> Any:
 
 
 @dataclass(frozen=True)
+class LinkParams:
+    """Masses [kg], centres of mass [m] and inertias about the centre of mass [kg m^2] of the
+    parallelogram's links (robot.yaml `links.*`). The thigh hangs from joint1 along u(q1), COM
+    `thigh_com_m` from the hip; the shank is parallel to u(q2), its COM `shank_com_m` from the knee
+    towards the toe (it reaches l4_m behind the knee, where the coupler holds it, so its COM sits
+    near the knee); the crank turns with joint2 and points the other way, -u(q2), its COM
+    `crank_com_m` from the hip; the coupler runs from the crank's end parallel to the thigh, its
+    COM `coupler_com_m` from the crank's end. The foot (robot.yaml mass.foot_kg) is a point mass at
+    the toe. All zero: the massless links of the paper's model."""
+
+    thigh_kg: float = 0.0
+    thigh_com_m: float = 0.0
+    thigh_inertia_kgm2: float = 0.0
+    shank_kg: float = 0.0
+    shank_com_m: float = 0.0
+    shank_inertia_kgm2: float = 0.0
+    crank_kg: float = 0.0
+    crank_com_m: float = 0.0
+    crank_inertia_kgm2: float = 0.0
+    coupler_kg: float = 0.0
+    coupler_com_m: float = 0.0
+    coupler_inertia_kgm2: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:
+            value = getattr(self, name)
+            if not (value == value and abs(value) < 1e6):
+                raise ConfigError(f"LinkParams.{name} must be finite, got {value}")
+            if (name.endswith("_kg") or name.endswith("_kgm2")) and value < 0.0:
+                raise ConfigError(f"LinkParams.{name} must be >= 0, got {value}")
+
+    @property
+    def mass_kg(self) -> float:
+        return self.thigh_kg + self.shank_kg + self.crank_kg + self.coupler_kg
+
+
+class MassTerms(NamedTuple):
+    """The constants of the leg's mass matrix (dynamics.py). Every body's COM is at
+    (0, z) + a1 u(q1) + a2 u(q2); summed over trunk, links and foot:
+    total = sum m, a1 = sum m a1, a2 = sum m a2, b11 = sum m a1^2 + I (bodies turning with q1)
+    + I_rotor, b22 likewise for q2, b12 = sum m a1 a2."""
+
+    total: float
+    a1: float
+    a2: float
+    b11: float
+    b22: float
+    b12: float
+
+
+@dataclass(frozen=True)
 class RobotModel:
     """The physical model of the leg on its rail: what the controller believes (robot.yaml),
     or the plant that the simulator integrates (sim.yaml)."""
@@ -126,6 +177,7 @@ class RobotModel:
     rail_friction_n: float
     rail_friction_velocity_eps_m_s: float
     control_period_s: float
+    links: LinkParams = field(default_factory=LinkParams)
 
     def __post_init__(self) -> None:
         for name in ("trunk_mass_kg", "gravity_m_s2", "rail_friction_velocity_eps_m_s", "control_period_s"):
@@ -137,7 +189,21 @@ class RobotModel:
 
     @property
     def total_mass_kg(self) -> float:
-        return self.trunk_mass_kg + self.foot_mass_kg
+        """Everything that moves on the rail: trunk, links and foot [kg]."""
+        return self.trunk_mass_kg + self.foot_mass_kg + self.links.mass_kg
+
+    def mass_terms(self) -> MassTerms:
+        """MassTerms of this robot (see there); (a1, a2) per body from the docstring of LinkParams."""
+        g, k, m_f = self.geometry, self.links, self.foot_mass_kg
+        bodies = ((k.thigh_kg, k.thigh_com_m, 0.0), (k.coupler_kg, k.coupler_com_m, -g.l4_m),
+                  (k.crank_kg, 0.0, -k.crank_com_m), (k.shank_kg, g.l1_m, k.shank_com_m), (m_f, g.l1_m, g.l2_m))
+        rotor = self.actuator.reflected_inertia_kgm2
+        return MassTerms(
+            total=self.total_mass_kg,
+            a1=sum(m * a1 for m, a1, _ in bodies), a2=sum(m * a2 for m, _, a2 in bodies),
+            b11=sum(m * a1 * a1 for m, a1, _ in bodies) + k.thigh_inertia_kgm2 + k.coupler_inertia_kgm2 + rotor,
+            b22=sum(m * a2 * a2 for m, _, a2 in bodies) + k.crank_inertia_kgm2 + k.shank_inertia_kgm2 + rotor,
+            b12=sum(m * a1 * a2 for m, a1, a2 in bodies))
 
     @property
     def g_up_m_s2(self) -> float:
@@ -161,6 +227,7 @@ class RobotModel:
                 rail_friction_n=float(flat["rail.friction_n"]),
                 rail_friction_velocity_eps_m_s=float(flat["rail.friction_velocity_eps_m_s"]),
                 control_period_s=float(flat["control_period_s"]),
+                links=_pick(flat, "links.", LinkParams),
             )
         except KeyError as err:
             raise ConfigError(f"missing parameter {err}") from err
