@@ -11,4 +11,5 @@
       queue_depth: 1000.0                 # subscription depth per topic: bursts the recorder absorbs
       lockstep: false                     # join a lockstep simulator's steps (the launchers set it with --lockstep)
       # the messages every lockstep step publishes; the sim steps on only when each is in the bag's queue
-      lockstep_topics: ["/joint_states", "/hop/current_cmd", "/hop/leg_state", "/hop/planner/tick", "/hop/sim/truth"]
+      lockstep_topics: ["/joint_states", "/hop/current_cmd", "/hop/leg_state", "/hop/planner/tick", "/hop/sim/truth",
+                        "/hop/contact_force"]

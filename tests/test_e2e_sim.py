@@ -280,8 +280,9 @@ def test_a_lockstep_recording_beside_a_cpu_hog_has_every_step(tmp_path):
         per_step = {}
         for c in reader.connections:
             if c.topic in ("/joint_states", "/hop/leg_state", "/hop/planner/tick"):
-                per_step[c.topic] = sorted({(m := reader.deserialize(raw, c.msgtype)).header.stamp.sec * 10**9
-                                            + m.header.stamp.nanosec for _, _, raw in reader.messages(connections=[c])})
+                stamps = [getattr(m := reader.deserialize(raw, c.msgtype), "header", m).stamp
+                          for _, _, raw in reader.messages(connections=[c])]
+                per_step[c.topic] = sorted({s.sec * 10**9 + s.nanosec for s in stamps})
             elif c.topic in ("/hop/current_cmd", "/hop/sim/truth"):
                 from hop_vmc.conversions import command_stamp_ns
                 per_step[c.topic] = sorted({command_stamp_ns(reader.deserialize(raw, c.msgtype))

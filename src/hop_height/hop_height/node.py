@@ -15,6 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -28,6 +29,7 @@ from hop_vmc.ros_common import (
     CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, REPORT_QOS, SETPOINT_QOS, WARN, declare_all,
     live_update_callback, run, status)
 from hop_vmc.vmc import VMC_TARGET_FIELDS
+from hop_height.contact import CONTACT_FORCE_FIELDS, ContactParams, ForceEstimate, estimate_step
 from hop_height.height_map import HeightMap, load_height_map
 from hop_height.planner import (
     HOP_REPORT_FIELDS, PlannerParams, PlannerState, TargetRejected, check_target, planner_params_from_parameters,
@@ -54,6 +56,10 @@ class PlannerNode(Node):
         self._counts = {"joint_states": 0, "hops": 0, "rejected_targets": 0, "bad_joint_states": 0, "notes": 0}
         self._last = {"summit_m": math.nan, "error_m": math.nan, "k_n_per_m": math.nan, "note": ""}
         self._height_map: HeightMap | None = None
+        self._model: RobotModel | None = None
+        self._contact = ContactParams()
+        self._use_force = True
+        self._force = ForceEstimate()
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_all(self, planner_defaults())
         map_file = str(self._values["planner.height_map_file"]) or str(config_path("height_map.yaml"))
@@ -66,6 +72,7 @@ class PlannerNode(Node):
         self._phase_pub = self.create_publisher(String, "/hop/phase", LATCHED_QOS)
         self._summit_pub = self.create_publisher(Float64, "/hop/summit_height", SETPOINT_QOS)
         self._report_pub = self.create_publisher(Float64MultiArray, "/hop/hop_report", REPORT_QOS)
+        self._force_pub = self.create_publisher(Float64MultiArray, "/hop/contact_force", CONTROL_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._tick_pub = (self.create_publisher(Header, "/hop/planner/tick", CONTROL_QOS)
                           if self._values["planner.publish_tick"] else None)
@@ -84,7 +91,10 @@ class PlannerNode(Node):
         if len(joints) != 2:
             raise ValueError(f"joints must name two joints, got {list(joints)}")
         self._params, self._joints = params, joints
-        self._geometry = RobotModel.from_parameters(values).geometry
+        self._model = RobotModel.from_parameters(values)
+        self._geometry = self._model.geometry
+        self._contact = ContactParams(float(values["contact.filter_hz"]))
+        self._use_force = bool(values["contact.estimate"])
 
     def _on_target(self, msg: Float64) -> None:
         assert self._params is not None
@@ -117,7 +127,16 @@ class PlannerNode(Node):
             self.get_logger().warning(f"bad joint state ignored: {err}", throttle_duration_sec=LOG_THROTTLE_S)
             self._tick(msg)
             return
-        sample = sample_from_joints(geometry, q, qd, stamp_ns(msg.header.stamp) * 1e-9, self._peak_a)
+        t_s = stamp_ns(msg.header.stamp) * 1e-9
+        force_n = math.nan
+        if self._use_force and len(msg.effort) == len(msg.position):
+            tau = np.array([msg.effort[i] for i in self._index])
+            self._force = estimate_step(self._model, self._contact, self._force, t_s, q, qd, tau)
+            force_n = self._force.fz_n if self._force.valid else math.nan
+        if self._force_pub.get_subscription_count():   # an observation topic: built only when listened to
+            self._force_pub.publish(labelled_to_msg(CONTACT_FORCE_FIELDS, (self._force.fx_n if self._use_force else math.nan,
+                                                                          force_n), msg.header.stamp))
+        sample = sample_from_joints(geometry, q, qd, t_s, self._peak_a, force_n)
         self._peak_a = 0.0
         self._state, out = planner_step(params, self._state, sample)
         if out.gains is not None:

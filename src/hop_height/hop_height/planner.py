@@ -116,6 +116,7 @@ class Sample:
     trunk_rate_m_s: float       # -p_z_dot: the hip's velocity relative to the toe
     leg_length_rate_m_s: float
     current_abs_max_a: float = 0.0
+    contact_force_n: float = math.nan   # the toe's vertical ground force, estimated (contact.py) [N]
 
 
 @dataclass(frozen=True)
@@ -147,13 +148,14 @@ class PlannerOutput(NamedTuple):
 
 
 def sample_from_joints(geometry: LegGeometry, q_rad: np.ndarray, qd_rad_s: np.ndarray, t_s: float,
-                       current_abs_max_a: float = 0.0) -> Sample:
+                       current_abs_max_a: float = 0.0, contact_force_n: float = math.nan) -> Sample:
     """The planner's view of one joint sample: leg length, the hip's height above the toe (-p_z)
     and its rate, from the encoders only."""
     p = forward_kinematics(geometry, q_rad)
     pd = cartesian_jacobian(geometry, q_rad) @ qd_rad_s
     length = math.hypot(float(p[0]), float(p[1]))
-    return Sample(t_s, length, float(-p[1]), float(-pd[1]), float(p @ pd) / length, current_abs_max_a)
+    return Sample(t_s, length, float(-p[1]), float(-pd[1]), float(p @ pd) / length, current_abs_max_a,
+                  contact_force_n)
 
 
 def check_target(params: PlannerParams, target_m: float) -> float:
@@ -190,7 +192,7 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
         first_gains: Gains | None = params.flight_gains
     else:
         first_gains = None
-    machine = step(state.machine, Inputs(x.t_s, x.leg_length_m, x.trunk_rate_m_s), params.machine)
+    machine = step(state.machine, Inputs(x.t_s, x.leg_length_m, x.trunk_rate_m_s, x.contact_force_n), params.machine)
     peak = max(state.peak_current_a, x.current_abs_max_a if math.isfinite(x.current_abs_max_a) else 0.0)
     s = replace(state, machine=machine, prev=x, peak_current_a=peak)
     phase, gains, summit, report = None, first_gains, None, None

@@ -64,6 +64,7 @@ HOP_TOPICS: dict[str, tuple[str, QoSProfile]] = {
     "/hop/hop_report": ("std_msgs/msg/Float64MultiArray", REPORT_QOS),
     "/hop/planner/tick": ("std_msgs/msg/Header", CONTROL_QOS),
     "/hop/sim/truth": ("std_msgs/msg/Float64MultiArray", CONTROL_QOS),
+    "/hop/contact_force": ("std_msgs/msg/Float64MultiArray", CONTROL_QOS),
     "/hop/sim/ground_height": ("std_msgs/msg/Float64", SETPOINT_QOS),
     "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_QOS),
 }

@@ -1,15 +1,20 @@
 """The hopping state machine (paper section 4.2, Fig. 6) as data. Pure Python.
 
-    FLIGHT --leg compressed below flight length - threshold--> TOUCHDOWN
+    FLIGHT --the toe's force estimate above touchdown_force_n (contact.py)--> TOUCHDOWN
+           (without an estimate: the leg compressed below flight length - threshold)
     TOUCHDOWN --|trunk rate| < v_bottom for the dwell time, or the trunk rising again--> BOTTOM
     TOUCHDOWN --no bottom within touchdown_timeout_s--> BOTTOM
     BOTTOM --next sample (the planner picks k here)--> TAKEOFF
-    TAKEOFF --leg extended to liftoff_length_m--> LIFTOFF
+    TAKEOFF --the force estimate below liftoff_force_n (the physical liftoff), or the leg
+              extended to liftoff_length_m--> LIFTOFF
     TAKEOFF --no liftoff within takeoff_timeout_s--> TOUCHDOWN (thrust abandoned, flight VMC holds)
     LIFTOFF --next sample--> FLIGHT
 
-Only encoder data enter: the leg length and the trunk's rate relative to the toe (-p_z_dot in the
-hip frame, equal to the trunk's velocity while the toe stands on the ground). `step` is pure:
+Only what the robot measures enters: the leg length and the trunk's rate relative to the toe
+(-p_z_dot in the hip frame, equal to the trunk's velocity while the toe stands on the ground), and
+the vertical ground force estimated from the joints and the motor currents (contact.py). The
+kinematic touchdown rule fires in mid-air on a leg whose links have inertia (its swing overshoots
+the flight length); the force does not. `step` is pure:
 step(state, inputs, params) -> state. The dwell on a slow trunk is the paper's bottom rule; the
 "rising again" guard catches the turning point when it is crossed between two 2 ms samples, which
 at ~25 m/s^2 of stance acceleration happens more often than a 0.01 m/s window is sampled.
@@ -44,12 +49,17 @@ class StateMachineParams:
     min_flight_s: float = 0.05
     touchdown_timeout_s: float = 1.0
     takeoff_timeout_s: float = 0.6
+    touchdown_force_n: float = 40.0
+    liftoff_force_n: float = 5.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f"StateMachineParams.{f.name} must be finite and >= 0, got {value}")
+        if self.liftoff_force_n >= self.touchdown_force_n:
+            raise ValueError(f"StateMachineParams.liftoff_force_n ({self.liftoff_force_n} N) must be below "
+                             f"touchdown_force_n ({self.touchdown_force_n} N)")
         if self.liftoff_length_m <= self.flight_length_m:
             raise ValueError(f"StateMachineParams.liftoff_length_m ({self.liftoff_length_m}) must exceed "
                              f"flight_length_m ({self.flight_length_m})")
@@ -62,6 +72,7 @@ class Inputs:
     t_s: float
     leg_length_m: float
     trunk_rate_m_s: float
+    contact_force_n: float = math.nan    # vertical ground force on the toe, estimated [N]; NaN: none
 
 
 @dataclass(frozen=True)
@@ -75,8 +86,11 @@ Guard = Callable[[MachineState, Inputs, StateMachineParams], bool]
 
 
 def _touched_down(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
-    return (x.t_s - s.entered_s >= p.min_flight_s
-            and x.leg_length_m < p.flight_length_m - p.touchdown_compression_m)
+    if x.t_s - s.entered_s < p.min_flight_s:
+        return False
+    if math.isfinite(x.contact_force_n):
+        return x.contact_force_n > p.touchdown_force_n
+    return x.leg_length_m < p.flight_length_m - p.touchdown_compression_m
 
 
 def _at_bottom(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
@@ -89,7 +103,8 @@ def _touchdown_timed_out(s: MachineState, x: Inputs, p: StateMachineParams) -> b
 
 
 def _lifted_off(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
-    return x.leg_length_m >= p.liftoff_length_m
+    return x.leg_length_m >= p.liftoff_length_m or (
+        math.isfinite(x.contact_force_n) and x.contact_force_n < p.liftoff_force_n)
 
 
 def _takeoff_timed_out(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
@@ -113,7 +128,7 @@ TRANSITIONS: dict[Phase, tuple[tuple[Guard, Phase], ...]] = {
 def step(state: MachineState, inputs: Inputs, params: StateMachineParams) -> MachineState:
     """The next state after one sample; a new phase starts with entered_s = inputs.t_s."""
     if not (math.isfinite(inputs.t_s) and math.isfinite(inputs.leg_length_m)
-            and math.isfinite(inputs.trunk_rate_m_s)):
+            and math.isfinite(inputs.trunk_rate_m_s) and not math.isinf(inputs.contact_force_n)):
         return state  # a non-finite sample carries no information; keep the phase
     for guard, nxt in TRANSITIONS[state.phase]:
         if guard(state, inputs, params):

@@ -1,0 +1,98 @@
+"""The toe's ground reaction force from what the robot measures: joint angles, rates and motor
+torques (from the currents). Pure numpy.
+
+The model residual of the rigid-body leg (hop_sim.dynamics' equations, RobotModel.mass_terms()):
+with s = (z, q1, q2),
+
+    M(q) s_dd + h(q, q_d) + G(q) = (0, tau) + J_f(q)^T F
+
+The trunk's height z is not measured, but its acceleration is one more unknown of the same three
+equations: given q, q_d, the joint acceleration q_dd (the backward difference of q_d) and tau,
+
+    [M[:, 0]  -J_f^T] (z_dd, F_x, F_z) = (0, tau) - h - G - M[:, 1:] q_dd
+
+is three linear equations in the three unknowns. The force is then low-passed (first order,
+`filter_hz`). In flight it stays near zero whatever the leg does (the swing of the links' inertia is
+in the model), which is what the kinematic rule could not tell apart; at impact the joints'
+velocities jump and the estimate with them (the current spike of the paper's Fig. 8). Not in the
+model: the rail friction (a few N on F_z) and friction the actuator model does not know.
+
+tau is the torque over the sample interval that ended at this sample: the previous joint state's
+effort (the simulator and the drive report the current of the set point they apply next).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from hop_vmc.config import RobotModel
+
+
+#: Labels of /hop/contact_force (with a joint_state_stamp dimension after them).
+CONTACT_FORCE_FIELDS: tuple[str, ...] = ("fx_n", "fz_n")
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """The estimate's low-pass [Hz] (the contact decision's thresholds are the state machine's)."""
+
+    filter_hz: float = 60.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.filter_hz) and self.filter_hz > 0.0):
+            raise ValueError(f"ContactParams.filter_hz must be finite and > 0, got {self.filter_hz}")
+
+
+class ForceEstimate(NamedTuple):
+    """The estimator's memory and its output: the last joint state and torque, the filtered force."""
+
+    t_s: float = math.nan
+    qd_rad_s: tuple[float, float] = (math.nan, math.nan)
+    tau_nm: tuple[float, float] = (math.nan, math.nan)
+    fx_n: float = 0.0
+    fz_n: float = 0.0
+    valid: bool = False
+
+
+def toe_force_residual_n(model: RobotModel, q_rad: np.ndarray, qd_rad_s: np.ndarray, qdd_rad_s2: np.ndarray,
+                         tau_nm: np.ndarray) -> tuple[float, float, float]:
+    """(z_dd [m/s^2], F_x [N], F_z [N]) that explain the joint motion with torques tau (module docstring)."""
+    t, g = model.mass_terms(), model.gravity_m_s2
+    l1, l2 = model.geometry.l1_m, model.geometry.l2_m
+    q1, q2 = float(q_rad[0]), float(q_rad[1])
+    s1, c1, s2, c2 = math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2)
+    w1, w2 = float(qd_rad_s[0]) ** 2, float(qd_rad_s[1]) ** 2
+    c12, s12 = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2
+    a, b, c = t.total, t.a1 * s1, t.a2 * s2
+    d, e, f = t.b11, t.b12 * c12, t.b22
+    qdd1, qdd2 = float(qdd_rad_s2[0]), float(qdd_rad_s2[1])
+    rhs = np.array([
+        -(t.a1 * c1 * w1 + t.a2 * c2 * w2) - t.total * g - (b * qdd1 + c * qdd2),
+        float(tau_nm[0]) - t.b12 * s12 * w2 - t.a1 * g * s1 - (d * qdd1 + e * qdd2),
+        float(tau_nm[1]) + t.b12 * s12 * w1 - t.a2 * g * s2 - (e * qdd1 + f * qdd2)])
+    lhs = np.array([[a, 0.0, -1.0],
+                    [b, -l1 * c1, -l1 * s1],
+                    [c, -l2 * c2, -l2 * s2]])
+    zdd, fx, fz = np.linalg.solve(lhs, rhs)
+    return float(zdd), float(fx), float(fz)
+
+
+def estimate_step(model: RobotModel, params: ContactParams, est: ForceEstimate, t_s: float, q_rad: np.ndarray,
+                  qd_rad_s: np.ndarray, tau_nm: np.ndarray) -> ForceEstimate:
+    """The estimate after one joint state (q, q_d, and the torque `tau_nm` it reports)."""
+    qd = (float(qd_rad_s[0]), float(qd_rad_s[1]))
+    tau = (float(tau_nm[0]), float(tau_nm[1]))
+    dt = t_s - est.t_s
+    if not (math.isfinite(dt) and dt > 0.0 and all(map(math.isfinite, est.tau_nm))
+            and all(map(math.isfinite, qd)) and all(map(math.isfinite, tau))):
+        return ForceEstimate(t_s, qd, tau, est.fx_n, est.fz_n, est.valid and math.isfinite(dt) and dt > 0.0)
+    qdd = np.array([(qd[0] - est.qd_rad_s[0]) / dt, (qd[1] - est.qd_rad_s[1]) / dt])
+    _, fx, fz = toe_force_residual_n(model, q_rad, np.asarray(qd), qdd, np.asarray(est.tau_nm))
+    alpha = dt / (dt + 1.0 / (2.0 * math.pi * params.filter_hz))
+    if not est.valid:
+        alpha = 1.0
+    return ForceEstimate(t_s, qd, tau, est.fx_n + alpha * (fx - est.fx_n), est.fz_n + alpha * (fz - est.fz_n), True)
