@@ -4,15 +4,15 @@ hop_planner:
   ros__parameters:
     height_map:
       coefficients:
-      - 0.7714551638377558
-      - 0.0012488892855943919
-      - -4.173921372064792
-      - -2.0744389755945289e-07
-      - -0.000243628829196854
-      - -0.6540450305854671
-      r_squared: 0.999041727403977
-      rms_residual_m: 0.007206487972378704
-      max_residual_m: 0.03485220356694241
+      - 0.7301099647952919
+      - 0.0012675921773741064
+      - -4.065643801087431
+      - -2.0732389584014916e-07
+      - -0.0002778139482541414
+      - -0.724297477578816
+      r_squared: 0.999077810259377
+      rms_residual_m: 0.007170968798453045
+      max_residual_m: 0.035378640345487655
       k_range_n_per_m:
       - 1000.0
       - 2500.0
@@ -22,12 +22,12 @@ hop_planner:
       samples: 5000
 provenance:
   tool: hop-calibrate
-  written_utc: '2026-12-16T12:37:43+00:00'
+  written_utc: '2026-12-13T23:15:01+00:00'
   robot_file: /work/main/config/robot.yaml
   calibration_file: /work/main/config/calibration.yaml
   simulations: 5000
   failed_takeoffs: 0
-  wall_time_s: 27.53
+  wall_time_s: 27.5
   grid:
     k_n_per_m:
     - 1000.0
@@ -38,8 +38,8 @@ provenance:
     - 0.33
     - 50
   model:
-    trunk_mass_kg: 4.55
-    foot_mass_kg: 0.05
+    trunk_mass_kg: 5.2
+    foot_mass_kg: 0.2
     gravity_m_s2: 9.81
     rail_friction_n: 6.5
     control_period_s: 0.002
@@ -83,9 +83,9 @@ provenance:
     friction_coefficient: 1.0
   paper_domain:
     ours_m:
-    - 0.1219720845423341
-    - 1.3641633163143538
+    - 0.11951823126276395
+    - 1.371615130648309
     paper_map_m:
     - 0.15640000000000032
     - 1.5707499999999996
-    quadratic_r_squared: 0.9964990542274222
+    quadratic_r_squared: 0.9964988495967887

@@ -16,21 +16,18 @@
       max_length_m: 0.66               # strictly below l1+l2 = 0.70 m, where J_P is singular
       max_angle_rad: 0.6               # |leg angle| from the downward vertical accepted as a target
     mass:
-      trunk_kg: 4.55                   # paper: 5.2 kg on the rail in all; less the links below (0.65 kg)
-      foot_kg: 0.05                    # estimate: the toe and its rubber ball, a point mass at the toe
-    links:                             # estimates (the paper gives none): carbon tubes as slender rods, m L^2 / 12
-      thigh_kg: 0.25                   # L1 = 0.35 m tube with the knee joint
-      thigh_com_m: 0.175               # from the hip along the thigh
-      thigh_inertia_kgm2: 0.00255      # about its centre of mass
-      shank_kg: 0.20                   # from l4 behind the knee to the toe: 0.635 m
-      shank_com_m: 0.0325              # from the knee towards the toe (its middle)
-      shank_inertia_kgm2: 0.00672
-      crank_kg: 0.10                   # L4 = 0.285 m, pointing away from the shank's direction
-      crank_com_m: 0.1425
-      crank_inertia_kgm2: 0.000677
-      coupler_kg: 0.10                 # L3 = 0.35 m
-      coupler_com_m: 0.175
-      coupler_inertia_kgm2: 0.00102
+      trunk_kg: 5.2                    # paper: leg mass 5.2 kg, lumped at the hip (point A)
+      foot_kg: 0.2                     # estimate: aluminium toe and the lower half of the carbon shank
+    # The links' masses (hop_sim/dynamics.py models them as rigid bodies). Zero here: the point-mass
+    # model the height map and the tests are calibrated for. The estimates for the real leg (trunk
+    # 4.55 kg, foot 0.05 kg; carbon tubes as slender rods, m L^2/12) are in tests/conftest.py
+    # (RIGID_LINKS): thigh 0.25 kg, COM 0.175 m; shank 0.20 kg, COM 0.0325 m below the knee; crank
+    # 0.10 kg, COM 0.1425 m; coupler 0.10 kg, COM 0.175 m.
+    links:
+      thigh_kg: 0.0
+      shank_kg: 0.0
+      crank_kg: 0.0
+      coupler_kg: 0.0
     gravity_m_s2: 9.81
     rail:
       friction_n: 6.5                  # Coulomb friction of the guide rail; gives g' = g + f/(M+m) = 11.0 m/s^2 (paper 5.1)
@@ -60,7 +57,7 @@
       min_k_n_per_m: 800.0
       max_k_n_per_m: 3000.0
     contact:                           # the toe's ground force from joints and currents (hop_height/contact.py)
-      estimate: true                   # false: touchdown and liftoff from the leg length alone (the old rule)
+      estimate: false                  # true: touchdown and liftoff from the estimated ground force; false: from the leg length (the paper's rule)
       filter_hz: 60.0                  # first-order low-pass of the estimate
     state_machine:
       touchdown_force_n: 40.0          # touchdown when the estimated vertical ground force exceeds this (weight ~51 N)

@@ -6,11 +6,9 @@
     control_period_s: 0.002
     leg: {l1_m: 0.35, l2_m: 0.35, l3_m: 0.35, l4_m: 0.285, min_length_m: 0.22, max_length_m: 0.66, max_angle_rad: 0.6}
     mass:
-      trunk_kg: 5.005                  # robot.yaml 4.55 kg + 10 %
-      foot_kg: 0.05
-    links: {thigh_kg: 0.25, thigh_com_m: 0.175, thigh_inertia_kgm2: 0.00255, shank_kg: 0.20, shank_com_m: 0.0325,
-            shank_inertia_kgm2: 0.00672, crank_kg: 0.10, crank_com_m: 0.1425, crank_inertia_kgm2: 0.000677,
-            coupler_kg: 0.10, coupler_com_m: 0.175, coupler_inertia_kgm2: 0.00102}
+      trunk_kg: 5.72                   # robot.yaml 5.2 kg + 10 %
+      foot_kg: 0.2
+    links: {thigh_kg: 0.0, shank_kg: 0.0, crank_kg: 0.0, coupler_kg: 0.0}   # massless, as robot.yaml
     gravity_m_s2: 9.81
     rail:
       friction_n: 8.45                 # 6.5 N + 30 %

@@ -17,41 +17,41 @@ DT_S = 0.002
 SUBSTEPS = 20
 
 
-def test_the_residual_gives_back_the_force_that_moved_the_leg(robot_model):
+def test_the_residual_gives_back_the_force_that_moved_the_leg(rigid_model):
     """With the true joint accelerations, the residual returns the ground force of the model."""
     ground = GroundParams(height_m=0.0)
-    state = flight_state(robot_model, np.array([0.499]), 0.5).floats()
+    state = flight_state(rigid_model, np.array([0.499]), 0.5).floats()
     state = type(state)(*astuple(state)[:6], True, 0.01)
     current = (8.0, -6.0)
-    zdd, q1dd, q2dd, fz = accelerations(robot_model, ground, state, current, xp=SCALAR)
-    tau = estimated_output_torque_nm(robot_model.actuator, np.array(current), np.array([state.qd1_rad_s, state.qd2_rad_s]))
-    zdd_est, fx, fz_est = toe_force_residual_n(robot_model, np.array([state.q1_rad, state.q2_rad]),
+    zdd, q1dd, q2dd, fz = accelerations(rigid_model, ground, state, current, xp=SCALAR)
+    tau = estimated_output_torque_nm(rigid_model.actuator, np.array(current), np.array([state.qd1_rad_s, state.qd2_rad_s]))
+    zdd_est, fx, fz_est = toe_force_residual_n(rigid_model, np.array([state.q1_rad, state.q2_rad]),
                                                np.array([state.qd1_rad_s, state.qd2_rad_s]), np.array([q1dd, q2dd]), tau)
     assert fz > 10.0
     assert fz_est == pytest.approx(fz, rel=1e-9) and zdd_est == pytest.approx(zdd, rel=1e-9)
 
 
-def test_flight_swing_reads_no_force_and_touchdown_reads_it_at_once(robot_model):
+def test_flight_swing_reads_no_force_and_touchdown_reads_it_at_once(rigid_model):
     """A drop with the flight VMC: the leg's swing (links with inertia) gives a small estimate in the
     air; the first sample after the impact is far above the touchdown threshold."""
     ground = GroundParams(height_m=0.0)
-    sim = ScalarDynamics(robot_model, ground)
-    x = astuple(flight_state(robot_model, np.array([0.62]), 0.46).floats())   # released off its rest length
+    sim = ScalarDynamics(rigid_model, ground)
+    x = astuple(flight_state(rigid_model, np.array([0.62]), 0.46).floats())   # released off its rest length
     gains = np.array([0.5, 0.0, 1000.0, 30.0, 100.0, 4.0])
     est, params = ForceEstimate(), ContactParams()
     applied = np.zeros(2)
     in_air, at_impact = [], None
     for k in range(400):
         q, qd = np.array(x[2:4]), np.array(x[4:6])
-        tau = estimated_output_torque_nm(robot_model.actuator, applied, qd)
-        est = estimate_step(robot_model, params, est, k * DT_S, q, qd, tau)
+        tau = estimated_output_torque_nm(rigid_model.actuator, applied, qd)
+        est = estimate_step(rigid_model, params, est, k * DT_S, q, qd, tau)
         if x[6] and at_impact is None:
             at_impact = est.fz_n
         elif not x[6] and k > 2:
             in_air.append(abs(est.fz_n))
         if at_impact is not None and k > 200:
             break
-        applied = np.asarray(vmc_step(robot_model.geometry, robot_model.actuator, q, qd, gains).current_a)
+        applied = np.asarray(vmc_step(rigid_model.geometry, rigid_model.actuator, q, qd, gains).current_a)
         for _ in range(SUBSTEPS):
             x, _, _ = sim.step(x, float(applied[0]), float(applied[1]), DT_S / SUBSTEPS)
     print(f"in the air: |F_z| <= {max(in_air):.1f} N; first sample in contact: {at_impact:.0f} N")

@@ -1,7 +1,7 @@
 """The rigid-body leg of hop_sim.dynamics against MuJoCo's model of the same closed chain
 (tests/mujoco_leg.py): free swing, a drop with the leg swinging, and a stance on the ground under
 constant currents agree within 1 mm and 1 mrad over 0.5 s; the loop constraint holds in MuJoCo.
-Friction is off in both (what is compared is the linkage). The link parameters are robot.yaml's."""
+Friction is off in both (what is compared is the linkage). The link parameters are the estimates of conftest.RIGID_LINKS."""
 
 from __future__ import annotations
 
@@ -59,9 +59,8 @@ def _run(model, ground, x0, current_a, contact: bool):
 
 
 @pytest.fixture(scope="module")
-def model(robot_model):
-    assert robot_model.links.mass_kg > 0.5, "robot.yaml should carry the links' masses"
-    return lossless(robot_model)
+def model(rigid_model):
+    return lossless(rigid_model)
 
 
 def _flight_start(model, length_m=0.5):

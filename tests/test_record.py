@@ -189,7 +189,8 @@ def test_lockstep_recorder_acks_a_step_only_when_all_its_messages_are_taken(tmp_
                                lambda m: acks.append(m.stamp.sec * 10**9 + m.stamp.nanosec), CONTROL_QOS)
     pubs = {t: client.create_publisher(cls, t, CONTROL_QOS) for t, cls in (
         ("/joint_states", JointState), ("/hop/leg_state", JointState), ("/hop/planner/tick", Header),
-        ("/hop/current_cmd", Float64MultiArray), ("/hop/sim/truth", Float64MultiArray))}
+        ("/hop/current_cmd", Float64MultiArray), ("/hop/sim/truth", Float64MultiArray),
+        ("/hop/contact_force", Float64MultiArray))}
 
     def spin(cond, timeout_s=10.0):
         end = time.monotonic() + timeout_s
@@ -203,7 +204,8 @@ def test_lockstep_recorder_acks_a_step_only_when_all_its_messages_are_taken(tmp_
                "/hop/leg_state": lambda: joint_state_to_msg(stamp, ["length", "angle"], [0.5, 0.0], [0.0, 0.0], [0.0, 0.0]),
                "/hop/planner/tick": lambda: Header(stamp=stamp),
                "/hop/current_cmd": lambda: current_cmd_to_msg([0.0, 0.0], stamp),
-               "/hop/sim/truth": lambda: labelled_to_msg(TRUTH_FIELDS, [0.0] * len(TRUTH_FIELDS), stamp)}[topic]()
+               "/hop/sim/truth": lambda: labelled_to_msg(TRUTH_FIELDS, [0.0] * len(TRUTH_FIELDS), stamp),
+               "/hop/contact_force": lambda: labelled_to_msg(("fx_n", "fz_n"), [0.0, 0.0], stamp)}[topic]()
         pubs[topic].publish(msg)
 
     try:
