@@ -30,6 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hop_vmc.config import RobotModel
+from hop_vmc.leg_dynamics import bias_terms, mass_entries
 
 
 #: Labels of /hop/contact_force (with a joint_state_stamp dimension after them).
@@ -61,19 +62,17 @@ class ForceEstimate(NamedTuple):
 def toe_force_residual_n(model: RobotModel, q_rad: np.ndarray, qd_rad_s: np.ndarray, qdd_rad_s2: np.ndarray,
                          tau_nm: np.ndarray) -> tuple[float, float, float]:
     """(z_dd [m/s^2], F_x [N], F_z [N]) that explain the joint motion with torques tau (module docstring)."""
-    t, g = model.mass_terms(), model.gravity_m_s2
+    t = model.mass_terms()
     l1, l2 = model.geometry.l1_m, model.geometry.l2_m
     q1, q2 = float(q_rad[0]), float(q_rad[1])
     s1, c1, s2, c2 = math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2)
     w1, w2 = float(qd_rad_s[0]) ** 2, float(qd_rad_s[1]) ** 2
-    c12, s12 = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2
-    a, b, c = t.total, t.a1 * s1, t.a2 * s2
-    d, e, f = t.b11, t.b12 * c12, t.b22
+    a, b, c, d, e, f = mass_entries(t, s1, c1, s2, c2)
+    h0, h1, h2 = bias_terms(t, model.gravity_m_s2, s1, c1, s2, c2, w1, w2)
     qdd1, qdd2 = float(qdd_rad_s2[0]), float(qdd_rad_s2[1])
-    rhs = np.array([
-        -(t.a1 * c1 * w1 + t.a2 * c2 * w2) - t.total * g - (b * qdd1 + c * qdd2),
-        float(tau_nm[0]) - t.b12 * s12 * w2 - t.a1 * g * s1 - (d * qdd1 + e * qdd2),
-        float(tau_nm[1]) + t.b12 * s12 * w1 - t.a2 * g * s2 - (e * qdd1 + f * qdd2)])
+    rhs = np.array([-h0 - (b * qdd1 + c * qdd2),
+                    float(tau_nm[0]) - h1 - (d * qdd1 + e * qdd2),
+                    float(tau_nm[1]) - h2 - (e * qdd1 + f * qdd2)])
     lhs = np.array([[a, 0.0, -1.0],
                     [b, -l1 * c1, -l1 * s1],
                     [c, -l2 * c2, -l2 * s2]])
@@ -89,10 +88,8 @@ def estimate_step(model: RobotModel, params: ContactParams, est: ForceEstimate, 
     dt = t_s - est.t_s
     if not (math.isfinite(dt) and dt > 0.0 and all(map(math.isfinite, est.tau_nm))
             and all(map(math.isfinite, qd)) and all(map(math.isfinite, tau))):
-        return ForceEstimate(t_s, qd, tau, est.fx_n, est.fz_n, est.valid and math.isfinite(dt) and dt > 0.0)
+        return ForceEstimate(t_s, qd, tau, est.fx_n, est.fz_n, est.valid and dt > 0.0)
     qdd = np.array([(qd[0] - est.qd_rad_s[0]) / dt, (qd[1] - est.qd_rad_s[1]) / dt])
     _, fx, fz = toe_force_residual_n(model, q_rad, np.asarray(qd), qdd, np.asarray(est.tau_nm))
-    alpha = dt / (dt + 1.0 / (2.0 * math.pi * params.filter_hz))
-    if not est.valid:
-        alpha = 1.0
+    alpha = dt / (dt + 1.0 / (2.0 * math.pi * params.filter_hz)) if est.valid else 1.0
     return ForceEstimate(t_s, qd, tau, est.fx_n + alpha * (fx - est.fx_n), est.fz_n + alpha * (fz - est.fz_n), True)

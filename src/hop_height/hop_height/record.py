@@ -43,7 +43,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from hop_vmc.config import config_path, load_parameters
-from hop_vmc.conversions import time_from_ns
+from hop_vmc.conversions import STAMP_LABEL, time_from_ns
 from hop_vmc.ros_common import (
     CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, RECORD_ACK_TOPIC, REPORT_QOS, SETPOINT_QOS, WARN, declare_all,
     run, status)
@@ -69,8 +69,7 @@ HOP_TOPICS: dict[str, tuple[str, QoSProfile]] = {
     "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_QOS),
 }
 _INFINITE = QosTime(2147483647, 4294967295)   # how rosbag2 writes an infinite duration
-ACK_TOPIC = RECORD_ACK_TOPIC
-STAMP_LABEL = b"joint_state_stamp"   # hop_vmc.conversions.STAMP_LABEL
+STAMP_LABEL_BYTES = STAMP_LABEL.encode()
 
 
 def _endian(data: bytes) -> str:
@@ -99,7 +98,7 @@ def cdr_multiarray_stamp_ns(data: bytes) -> int | None:
         pos += (-(pos - 4)) % 4
         size, stride = struct.unpack_from(e + "II", data, pos)
         pos += 8
-        if label == STAMP_LABEL:
+        if label == STAMP_LABEL_BYTES:
             return size * 1_000_000_000 + stride
     return None
 
@@ -222,7 +221,7 @@ class RecorderNode(Node):
         # lockstep: the newest step each per-step topic has delivered, and the newest step acked
         self._step_ns = {t: -1 for t in s.lockstep_topics} if s.lockstep else {}
         self._acked_ns = -1
-        self._ack_pub = self.create_publisher(Header, ACK_TOPIC, CONTROL_QOS) if s.lockstep else None
+        self._ack_pub = self.create_publisher(Header, RECORD_ACK_TOPIC, CONTROL_QOS) if s.lockstep else None
         for name, (msgtype, qos) in HOP_TOPICS.items():
             if matches(name, s.topics):
                 self._subscribe(name, msgtype, [qos])
@@ -284,7 +283,7 @@ class RecorderNode(Node):
 
     def _discover(self) -> None:
         for name, types in self.get_topic_names_and_types():
-            if name == ACK_TOPIC:
+            if name == RECORD_ACK_TOPIC:
                 continue   # our own handshake with the simulator
             rec = self._topics.get(name)
             if rec is None:

@@ -57,6 +57,7 @@ from numpy.typing import NDArray
 from hop_vmc.actuator import friction_torque_nm, motor_torque_nm
 from hop_vmc.config import RobotModel
 from hop_vmc.kinematics import inverse_kinematics
+from hop_vmc.leg_dynamics import bias_terms, mass_entries
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -246,17 +247,7 @@ class _Mass(NamedTuple):
 
 def _mass(model: RobotModel, k: _Kin) -> _Mass:
     """M(q) of the module docstring from RobotModel.mass_terms()."""
-    t = model.mass_terms()
-    return _Mass(t.total, t.a1 * k.s1, t.a2 * k.s2, t.b11, t.b12 * (k.c1 * k.c2 + k.s1 * k.s2), t.b22)
-
-
-def mass_matrix(model: RobotModel, q_rad: FloatArray) -> FloatArray:
-    """M(q) as (..., 3, 3) arrays, for tests and analysis (the integrator uses _mass)."""
-    q = np.asarray(q_rad, dtype=float)
-    z = np.zeros(q.shape[:-1])
-    k = _kinematics(model, PlantState(z, z, q[..., 0], q[..., 1], z, z, z, z))
-    a, b, c, d, e, f = (np.broadcast_to(v, z.shape) for v in _mass(model, k))
-    return np.stack((np.stack((a, b, c), -1), np.stack((b, d, e), -1), np.stack((c, e, f), -1)), -2)
+    return _Mass(*mass_entries(model.mass_terms(), k.s1, k.c1, k.s2, k.c2))
 
 
 def solve_symmetric3(mm: _Mass, r0: Any, r1: Any, r2: Any) -> tuple[Any, Any, Any]:
@@ -295,12 +286,12 @@ def accelerations(model: RobotModel, ground: GroundParams, state: PlantState,
     tau1 = motor_torque_nm(act, i1, fxp) - friction_torque_nm(act, state.qd1_rad_s, fxp)
     tau2 = motor_torque_nm(act, i2, fxp) - friction_torque_nm(act, state.qd2_rad_s, fxp)
     w1, w2 = state.qd1_rad_s * state.qd1_rad_s, state.qd2_rad_s * state.qd2_rad_s
-    s12 = k.s1 * k.c2 - k.c1 * k.s2
+    h0, h1, h2 = bias_terms(t, g, k.s1, k.c1, k.s2, k.c2, w1, w2)
     rail = model.rail_friction_n * xp.tanh(state.zd_m_s / model.rail_friction_velocity_eps_m_s)
     # Q - h - dV/ds of the module docstring
-    r0 = f_z - t.total * g - rail - (t.a1 * k.c1 * w1 + t.a2 * k.c2 * w2)
-    r1 = tau1 + k.jx1 * f_x + k.jz1 * f_z - t.a1 * g * k.s1 - t.b12 * s12 * w2
-    r2 = tau2 + k.jx2 * f_x + k.jz2 * f_z - t.a2 * g * k.s2 + t.b12 * s12 * w1
+    r0 = f_z - rail - h0
+    r1 = tau1 + k.jx1 * f_x + k.jz1 * f_z - h1
+    r2 = tau2 + k.jx2 * f_x + k.jz2 * f_z - h2
     zdd, q1dd, q2dd = solve_symmetric3(_mass(model, k), r0, r1, r2)
     return zdd, q1dd, q2dd, f_z
 
@@ -421,12 +412,16 @@ class ScalarDynamics:
         tau1 = self.tpa * i1 - (self.b_visc * qd1 + self.s_stat * tanh(qd1 / self.eps_q))
         tau2 = self.tpa * i2 - (self.b_visc * qd2 + self.s_stat * tanh(qd2 / self.eps_q))
         w1, w2 = qd1 * qd1, qd2 * qd2
+        # bias_terms() written out (a call per term costs more than the step's arithmetic)
         s12 = s1 * c2 - c1 * s2
-        rail = self.rail * tanh(zd / self.eps_z)
         a1, a2, b12 = self.a1, self.a2, self.b12
-        r0 = f_z - self.a * g - rail - (a1 * c1 * w1 + a2 * c2 * w2)
-        r1 = tau1 + jx1 * f_x + jz1 * f_z - a1 * g * s1 - b12 * s12 * w2
-        r2 = tau2 + jx2 * f_x + jz2 * f_z - a2 * g * s2 + b12 * s12 * w1
+        h0 = self.a * g + (a1 * c1 * w1 + a2 * c2 * w2)
+        h1 = a1 * g * s1 + b12 * s12 * w2
+        h2 = a2 * g * s2 - b12 * s12 * w1
+        rail = self.rail * tanh(zd / self.eps_z)
+        r0 = f_z - rail - h0
+        r1 = tau1 + jx1 * f_x + jz1 * f_z - h1
+        r2 = tau2 + jx2 * f_x + jz2 * f_z - h2
         zdd, q1dd, q2dd = self._solve(s1, c1, s2, c2, r0, r1, r2)
         # semi-implicit Euler
         zd = zd + dt * zdd

@@ -50,7 +50,7 @@ from hop_vmc.ros_common import (
     run, status)
 from hop_height.report import TRUTH_FIELDS
 from hop_sim.calibrate import ground_from_parameters
-from hop_sim.dynamics import GroundParams, PlantState, ScalarDynamics, flight_state, step
+from hop_sim.dynamics import GroundParams, PlantState, ScalarDynamics, flight_state, step, toe_world
 
 NODE_NAME = "hop_sim"
 STALE_STEPS = 10          # steps without a fresh command before the current drops to zero
@@ -113,9 +113,7 @@ def ground_lift_m(plant: RobotModel, old_height_m: float, new_height_m: float, s
     lifted only if the new surface would be above it (then it stands on the top). 0 when lowered."""
     if bool(state.contact):
         return max(0.0, new_height_m - old_height_m)
-    toe_z = float(state.z_m) - plant.geometry.l1_m * math.cos(float(state.q1_rad)) \
-        - plant.geometry.l2_m * math.cos(float(state.q2_rad))
-    return max(0.0, new_height_m - toe_z)
+    return max(0.0, new_height_m - float(toe_world(plant, state)[1]))
 
 
 def sim_defaults() -> dict[str, Any]:

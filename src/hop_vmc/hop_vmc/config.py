@@ -14,6 +14,7 @@ Where config/ is:
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -140,7 +141,7 @@ class LinkParams:
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
             value = getattr(self, name)
-            if not (value == value and abs(value) < 1e6):
+            if not math.isfinite(value):
                 raise ConfigError(f"LinkParams.{name} must be finite, got {value}")
             if (name.endswith("_kg") or name.endswith("_kgm2")) and value < 0.0:
                 raise ConfigError(f"LinkParams.{name} must be >= 0, got {value}")

@@ -18,6 +18,12 @@ class ParamSpec(NamedTuple):
 
 INF = 1.0e9
 
+#: Where each link's centre of mass is measured from (hop_vmc.config.LinkParams).
+_LINK_COM = {"thigh": "from the hip along the thigh",
+             "shank": "from the knee towards the toe (negative: behind the knee)",
+             "crank": "from the hip along the crank (which points away from the shank's direction)",
+             "coupler": "from the crank's end along the coupler"}
+
 SPECS: dict[str, ParamSpec] = {
     # the robot (robot.yaml for the controller, sim.yaml for the plant)
     "joints": ParamSpec("joint names, in the order of /hop/current_cmd and of joint1, joint2 of the model"),
@@ -32,18 +38,11 @@ SPECS: dict[str, ParamSpec] = {
     "mass.trunk_kg": ParamSpec("trunk mass at the hip, without the links and the foot [kg]", 0.1, 100.0),
     "mass.foot_kg": ParamSpec("foot mass, a point mass at the toe [kg]", 0.0, 10.0),
     "gravity_m_s2": ParamSpec("gravity [m/s^2]", 0.1, 30.0),
-    "links.thigh_kg": ParamSpec("thigh mass [kg]", 0.0, 100.0),
-    "links.thigh_com_m": ParamSpec("thigh centre of mass, from the hip along the thigh [m]", -2.0, 2.0),
-    "links.thigh_inertia_kgm2": ParamSpec("thigh inertia about its centre of mass [kg m^2]", 0.0, 10.0),
-    "links.shank_kg": ParamSpec("shank mass [kg]", 0.0, 100.0),
-    "links.shank_com_m": ParamSpec("shank centre of mass, from the knee towards the toe (negative: behind the knee) [m]", -2.0, 2.0),
-    "links.shank_inertia_kgm2": ParamSpec("shank inertia about its centre of mass [kg m^2]", 0.0, 10.0),
-    "links.crank_kg": ParamSpec("crank mass [kg]", 0.0, 100.0),
-    "links.crank_com_m": ParamSpec("crank centre of mass, from the hip along the crank (which points away from the shank's direction) [m]", -2.0, 2.0),
-    "links.crank_inertia_kgm2": ParamSpec("crank inertia about its centre of mass [kg m^2]", 0.0, 10.0),
-    "links.coupler_kg": ParamSpec("coupler mass [kg]", 0.0, 100.0),
-    "links.coupler_com_m": ParamSpec("coupler centre of mass, from the crank's end along the coupler [m]", -2.0, 2.0),
-    "links.coupler_inertia_kgm2": ParamSpec("coupler inertia about its centre of mass [kg m^2]", 0.0, 10.0),
+    **{f"links.{link}_{what}": ParamSpec(f"{link} {text}", low, high)
+       for link, where in _LINK_COM.items()
+       for what, text, low, high in (("kg", "mass [kg]", 0.0, 100.0),
+                                     ("com_m", f"centre of mass, {where} [m]", -2.0, 2.0),
+                                     ("inertia_kgm2", "inertia about its centre of mass [kg m^2]", 0.0, 10.0))},
     "rail.friction_n": ParamSpec("Coulomb friction of the guide rail [N]", 0.0, 200.0),
     "rail.friction_velocity_eps_m_s": ParamSpec("velocity scale of the smoothed sign of the rail friction [m/s]", 1e-5, 1.0),
     "actuator.gear_ratio": ParamSpec("reduction ratio N", 1.0, 500.0),
