@@ -4,15 +4,15 @@ hop_planner:
   ros__parameters:
     height_map:
       coefficients:
-      - 0.7301099647952919
-      - 0.0012675921773741064
-      - -4.065643801087431
-      - -2.0732389584014916e-07
-      - -0.0002778139482541414
-      - -0.724297477578816
-      r_squared: 0.999077810259377
-      rms_residual_m: 0.007170968798453045
-      max_residual_m: 0.035378640345487655
+      - 0.8000700612559798
+      - 0.0012719191013357558
+      - -4.263143244111361
+      - -2.1185493365732e-07
+      - -0.00023944615615739117
+      - -0.6976408554936627
+      r_squared: 0.9990406799427455
+      rms_residual_m: 0.007354859948113563
+      max_residual_m: 0.035083348431589834
       k_range_n_per_m:
       - 1000.0
       - 2500.0
@@ -22,12 +22,12 @@ hop_planner:
       samples: 5000
 provenance:
   tool: hop-calibrate
-  written_utc: '2026-12-13T23:15:01+00:00'
+  written_utc: '2026-12-16T13:27:54+00:00'
   robot_file: /work/main/config/robot.yaml
   calibration_file: /work/main/config/calibration.yaml
   simulations: 5000
   failed_takeoffs: 0
-  wall_time_s: 27.5
+  wall_time_s: 34.11
   grid:
     k_n_per_m:
     - 1000.0
@@ -38,10 +38,10 @@ provenance:
     - 0.33
     - 50
   model:
-    trunk_mass_kg: 5.2
-    foot_mass_kg: 0.2
+    trunk_mass_kg: 4.5
+    foot_mass_kg: 0.05
     gravity_m_s2: 9.81
-    rail_friction_n: 6.5
+    rail_friction_n: 6.2
     control_period_s: 0.002
     leg:
       l1_m: 0.35
@@ -51,6 +51,19 @@ provenance:
       min_length_m: 0.22
       max_length_m: 0.66
       max_angle_rad: 0.6
+    links:
+      thigh_kg: 0.25
+      thigh_com_m: 0.175
+      thigh_inertia_kgm2: 0.00255
+      shank_kg: 0.2
+      shank_com_m: 0.0325
+      shank_inertia_kgm2: 0.00672
+      crank_kg: 0.1
+      crank_com_m: 0.1425
+      crank_inertia_kgm2: 0.000677
+      coupler_kg: 0.1
+      coupler_com_m: 0.175
+      coupler_inertia_kgm2: 0.00102
     actuator:
       gear_ratio: 31.0
       torque_constant_nm_per_a: 0.1
@@ -72,6 +85,7 @@ provenance:
     angle_k_nm_per_rad: 100.0
     angle_c_nms_per_rad: 4.0
     liftoff_length_m: 0.595
+    liftoff_force_n: 20.0
     dt_s: 2.5e-05
     max_time_s: 2.0
   ground:
@@ -83,9 +97,9 @@ provenance:
     friction_coefficient: 1.0
   paper_domain:
     ours_m:
-    - 0.11951823126276395
-    - 1.371615130648309
+    - 0.13792846499888844
+    - 1.4009247942162428
     paper_map_m:
     - 0.15640000000000032
     - 1.5707499999999996
-    quadratic_r_squared: 0.9964988495967887
+    quadratic_r_squared: 0.9963397058911231

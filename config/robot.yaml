@@ -16,21 +16,29 @@
       max_length_m: 0.66               # strictly below l1+l2 = 0.70 m, where J_P is singular
       max_angle_rad: 0.6               # |leg angle| from the downward vertical accepted as a target
     mass:
-      trunk_kg: 5.2                    # paper: leg mass 5.2 kg, lumped at the hip (point A)
-      foot_kg: 0.2                     # estimate: aluminium toe and the lower half of the carbon shank
-    # The links' masses (hop_sim/dynamics.py models them as rigid bodies). Zero here: the point-mass
-    # model the height map and the tests are calibrated for. The estimates for the real leg (trunk
-    # 4.55 kg, foot 0.05 kg; carbon tubes as slender rods, m L^2/12) are in tests/conftest.py
-    # (RIGID_LINKS): thigh 0.25 kg, COM 0.175 m; shank 0.20 kg, COM 0.0325 m below the knee; crank
-    # 0.10 kg, COM 0.1425 m; coupler 0.10 kg, COM 0.175 m.
+      trunk_kg: 4.5                    # trunk at the hip: the paper's 5.2 kg leg less the links and the foot below
+      foot_kg: 0.05                    # estimate: aluminium toe with its rubber ball (a point mass at the toe)
+    # The links as rigid bodies (hop_sim/dynamics.py, hop_height/contact.py). Estimates, as the paper
+    # gives only the total: carbon tubes with aluminium ends as slender rods (inertia m L^2/12 about
+    # the COM); with the trunk and the foot 5.2 kg on the rail, the paper's mass. COMs: thigh mid-link;
+    # shank 0.0325 m below the knee (its 0.285 m extension behind the knee balances most of it);
+    # crank mid-link; coupler mid-link. Identify them on the robot (README, "On the real robot").
     links:
-      thigh_kg: 0.0
-      shank_kg: 0.0
-      crank_kg: 0.0
-      coupler_kg: 0.0
+      thigh_kg: 0.25
+      thigh_com_m: 0.175
+      thigh_inertia_kgm2: 0.00255
+      shank_kg: 0.20
+      shank_com_m: 0.0325
+      shank_inertia_kgm2: 0.00672
+      crank_kg: 0.10
+      crank_com_m: 0.1425
+      crank_inertia_kgm2: 0.000677
+      coupler_kg: 0.10
+      coupler_com_m: 0.175
+      coupler_inertia_kgm2: 0.00102
     gravity_m_s2: 9.81
     rail:
-      friction_n: 6.5                  # Coulomb friction of the guide rail; gives g' = g + f/(M+m) = 11.0 m/s^2 (paper 5.1)
+      friction_n: 6.2                  # Coulomb friction of the guide rail; gives g' = g + f/m = 9.81 + 6.2/5.2 = 11.0 m/s^2 (paper 5.1)
       friction_velocity_eps_m_s: 0.01  # smoothing of sign(v) in tanh(v/eps)
     actuator:
       gear_ratio: 31.0                 # paper: harmonic drive 1:31
@@ -57,11 +65,11 @@
       min_k_n_per_m: 800.0
       max_k_n_per_m: 3000.0
     contact:                           # the toe's ground force from joints and currents (hop_height/contact.py)
-      estimate: false                  # true: touchdown and liftoff from the estimated ground force; false: from the leg length (the paper's rule)
+      estimate: true                   # true: touchdown and liftoff from the estimated ground force; false: from the leg length (the paper's rule)
       filter_hz: 60.0                  # first-order low-pass of the estimate
     state_machine:
       touchdown_force_n: 40.0          # touchdown when the estimated vertical ground force exceeds this (weight ~51 N)
-      liftoff_force_n: 5.0             # liftoff (in takeoff) when it falls below this: the physical liftoff
+      liftoff_force_n: 20.0            # liftoff (in takeoff) when the unfiltered estimate falls below this (joint friction the model lacks leaves +-12 N in flight)
       touchdown_compression_m: 0.004   # without an estimate: touchdown when l < flight length - this
       bottom_speed_m_s: 0.01           # paper 4.2: |toe velocity| below 0.01 m/s ...
       bottom_dwell_s: 0.004            # ... for this long

@@ -6,12 +6,24 @@
     control_period_s: 0.002
     leg: {l1_m: 0.35, l2_m: 0.35, l3_m: 0.35, l4_m: 0.285, min_length_m: 0.22, max_length_m: 0.66, max_angle_rad: 0.6}
     mass:
-      trunk_kg: 5.72                   # robot.yaml 5.2 kg + 10 %
-      foot_kg: 0.2
-    links: {thigh_kg: 0.0, shank_kg: 0.0, crank_kg: 0.0, coupler_kg: 0.0}   # massless, as robot.yaml
+      trunk_kg: 4.95                   # robot.yaml 4.5 kg + 10 %
+      foot_kg: 0.05
+    links:                             # as robot.yaml (the robustness sweep varies them: make robustness)
+      thigh_kg: 0.25
+      thigh_com_m: 0.175
+      thigh_inertia_kgm2: 0.00255
+      shank_kg: 0.20
+      shank_com_m: 0.0325
+      shank_inertia_kgm2: 0.00672
+      crank_kg: 0.10
+      crank_com_m: 0.1425
+      crank_inertia_kgm2: 0.000677
+      coupler_kg: 0.10
+      coupler_com_m: 0.175
+      coupler_inertia_kgm2: 0.00102
     gravity_m_s2: 9.81
     rail:
-      friction_n: 8.45                 # 6.5 N + 30 %
+      friction_n: 8.06                 # 6.2 N + 30 %
       friction_velocity_eps_m_s: 0.01
     actuator:
       gear_ratio: 31.0
@@ -45,6 +57,9 @@
       lockstep_wait_for_recorder: false  # also wait for the recorder's ack of each step (/hop/record/ack); the launcher sets it with --record
       lockstep_wait_for_planner: true  # also wait for the planner's tick, so its VMC target is in time
       seed: 1.0
+      command_delay_periods: 0         # extra control periods between a command and its current (make robustness tries 1)
+      effort_viscous_friction_nms_per_rad: 0.35   # the effort in /joint_states is what the driver reports: the torque
+      effort_static_friction_nm: 1.5              # from the current through robot.yaml's actuator model, not the plant's
       fall_height_m: 0.2               # hip this low above the ground: the leg has collapsed
     bench:
       timing_file: ""                  # make bench: the loop's timing per cycle (.npz) at exit; empty: off

@@ -102,6 +102,13 @@ class Probe:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.05)
 
+    def spin_until(self, cond, timeout_s: float, graph: Graph) -> bool:
+        """Spin until cond() holds, the graph ends, or timeout_s (a generous bound) passes."""
+        deadline = time.monotonic() + timeout_s
+        while not cond() and time.monotonic() < deadline and graph.popen.poll() is None:
+            self.executor.spin_once(timeout_sec=0.05)
+        return bool(cond())
+
     def wait_for_liftoffs(self, count: int, timeout_s: float, graph: Graph) -> bool:
         deadline = time.monotonic() + timeout_s
         while self.phases.count("liftoff") < count and time.monotonic() < deadline and graph.popen.poll() is None:

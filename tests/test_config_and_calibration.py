@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hop_vmc.config import ConfigError, RobotModel, find_config_dir, load_parameters
+from hop_vmc.config import ConfigError, RobotModel, config_path, find_config_dir, load_parameters
 from hop_height.height_map import load_height_map
 
 from conftest import CONFIG, REPO
@@ -78,7 +78,8 @@ def test_calibration_tool_end_to_end_on_a_small_grid(tmp_path, venv_bin):
     assert png.stat().st_size > 10_000
     # the file says where it came from
     doc = yaml.safe_load(out.read_text())
-    assert doc["provenance"]["model"]["trunk_mass_kg"] == 5.2
+    assert doc["provenance"]["model"]["trunk_mass_kg"] == load_parameters(config_path("robot.yaml"))["mass.trunk_kg"]
+    assert doc["provenance"]["model"]["links"]["thigh_kg"] > 0.0   # the rigid-body leg is what is calibrated
     assert doc["provenance"]["grid"]["k_n_per_m"][2] == 8
 
 

@@ -57,3 +57,46 @@ def test_flight_swing_reads_no_force_and_touchdown_reads_it_at_once(rigid_model)
     print(f"in the air: |F_z| <= {max(in_air):.1f} N; first sample in contact: {at_impact:.0f} N")
     assert len(in_air) > 20 and max(in_air) < 20.0   # half the touchdown threshold (40 N)
     assert at_impact is not None and at_impact > 100.0
+
+
+@pytest.fixture(scope="module")
+def loop_setup(rigid_model):
+    from hop_vmc.config import RobotModel, config_path, load_parameters
+    from hop_height.height_map import load_height_map
+    from hop_height.planner import planner_params_from_parameters
+    from hop_sim.calibrate import ground_from_parameters
+
+    sim = load_parameters(config_path("sim.yaml"))
+    params = planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())
+    return RobotModel.from_parameters(sim), rigid_model, params, ground_from_parameters(sim)
+
+
+def test_in_the_closed_loop_contact_is_declared_where_it_happens(loop_setup):
+    """sim.yaml's plant (heavier, more friction than the model) hopping at 0.6 m under the whole
+    controller (closed_loop.py, the nodes' core and timing): no touchdown declared in the air, each
+    landing dated within 0.2 ms of the true touchdown, each liftoff within 2.5 ms of the physical
+    one, and the summit estimate within 1 cm of the true rise."""
+    from hop_sim.closed_loop import run_closed_loop, true_rise_before
+
+    plant, controller, params, ground = loop_setup
+    trace = run_closed_loop(plant, controller, params, ground, 7.0, target_schedule=[(0.0, 0.6)],
+                            contact=ContactParams(60.0))
+    assert trace.touchdowns_in_air == 0
+    assert len(trace.reports) >= 5
+    touchdowns = np.array([t for t, _ in trace.apexes])
+    liftoffs = np.array(trace.liftoffs_s)
+    for report, t_report in zip(trace.reports, trace.report_t_s):
+        t_liftoff, t_landing, measured = report[7], report[8], report[2]
+        assert np.min(np.abs(touchdowns - t_landing)) < 2e-4
+        assert np.min(np.abs(liftoffs - t_liftoff)) < 2.5e-3
+        assert measured == pytest.approx(true_rise_before(trace, t_report), abs=0.01)
+
+
+def test_the_leg_length_rule_declares_touchdown_in_the_air_on_the_same_plant(loop_setup):
+    """What the force estimate replaces: the paper's kinematic rule (contact.estimate false) on the
+    leg with link inertia fires while the foot is still in the air."""
+    from hop_sim.closed_loop import run_closed_loop
+
+    plant, controller, params, ground = loop_setup
+    trace = run_closed_loop(plant, controller, params, ground, 7.0, target_schedule=[(0.0, 0.6)], contact=None)
+    assert trace.touchdowns_in_air > 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 import time
 
 import can
@@ -74,17 +75,25 @@ class Rig:
         self.client.create_timer(0.002, lambda: self.command is not None and pub.publish(Float64MultiArray(data=self.command)))
         self.client.create_subscription(JointState, "/joint_states", self.states.append, CONTROL_QOS)
         self.log: list[tuple[float, list[float], list[int]]] = []
+        self.used_qd: list[list[float]] = []   # per logged cycle: the joint rates its decision used
 
     def start(self) -> None:
         assert self.node.trigger_configure().value == 1 or self.node._master is not None
         master = self.node._master
-        original = master.cycle
+        original, original_reading = master.cycle, master.reading
+        last = []
+
+        def reading():
+            last[:] = [original_reading()]
+            return last[0]
 
         def recorded(current, controlwords):
             # stamped with the time the node's safety decision used, not when the frame went out
             self.log.append((self.node.cycle_time_s, [float(c) for c in current], list(controlwords)))
+            self.used_qd.append([float(v) for v in last[0].qd_rad_s] if last else [math.nan, math.nan])
             return original(current, controlwords)
 
+        master.reading = reading
         master.cycle = recorded
         self.node.trigger_activate()
 
@@ -220,8 +229,8 @@ def test_joint_limit_gives_damping_only_and_latches(rig):
     assert r.node._safety.fault.startswith("joint 1 position")
     r.spin_for(0.05)
     t, current, _ = r.log[-1]
-    qd = r.states[-1].velocity
-    assert current[0] == pytest.approx(-1.0 * qd[0], abs=0.5) and abs(current[0]) < 15.0
+    qd = r.used_qd[-1]   # the rates this very cycle's decision read (a later joint state may differ)
+    assert current[0] == pytest.approx(-1.0 * qd[0], abs=1e-6) and abs(current[0]) < 15.0
 
 
 def test_reset_fault_and_estop(rig):

@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from hop_vmc.config import LinkParams
 from hop_vmc.kinematics import cartesian_jacobian, inverse_kinematics, leg_polar
 from hop_vmc.vmc import vmc_step
 from hop_sim.dynamics import (
@@ -62,7 +63,7 @@ def test_takeoff_speed_of_an_ideal_spring(robot_model):
     with d the initial compression of the ground spring under the leg's force."""
     act = replace(robot_model.actuator, rotor_inertia_kgm2=1e-8, viscous_friction_nms_per_rad=0.0,
                   static_friction_nm=0.0)
-    model = replace(lossless(robot_model), actuator=act, foot_mass_kg=0.01)
+    model = replace(lossless(robot_model), actuator=act, foot_mass_kg=0.01, links=LinkParams())   # massless links
     k, h_b, l0 = np.array([600.0, 800.0, 1000.0]), 0.4, 0.6
     depth = k * (l0 - h_b) / STIFF.stiffness_n_per_m
     state = rest_state_on_ground(model, STIFF, np.full(3, h_b), penetration_m=depth)
@@ -80,15 +81,17 @@ def test_takeoff_speed_of_an_ideal_spring(robot_model):
 
 
 def test_ballistic_flight_on_the_rail_matches_the_closed_form(robot_model):
-    """The centre of mass decelerates by g + f/M rising and accelerates by g - f/M falling."""
+    """The centre of mass of trunk, links and foot decelerates by g + f/M rising and accelerates by
+    g - f/M falling, whatever the leg swings inside (the rigid-body leg of robot.yaml)."""
     model = robot_model
+    assert model.links.mass_kg > 0.0
     v0 = 3.0
     state = flight_state(model, np.array([1.0]), 0.5, v0)
     gains = np.array([[0.5, 0.0, 1000.0, 30.0, 100.0, 4.0]])
-    m, mt = model.foot_mass_kg, model.total_mass_kg
+    t = model.mass_terms()
 
-    def com(s):
-        return (model.trunk_mass_kg * s.z_m + m * toe_world(model, s)[:, 1]) / mt
+    def com(s):   # every body at (0, z) + a1 u(q1) + a2 u(q2), u(q) = (sin q, -cos q)
+        return s.z_m - (t.a1 * np.cos(s.q1_rad) + t.a2 * np.cos(s.q2_rad)) / t.total
 
     c0 = com(state)[0]
     times, heights = [], []
@@ -159,7 +162,7 @@ def test_the_simulators_scalar_dynamics_equal_step_to_the_last_bit(robot_model):
     x = astuple(ref)
     rng = np.random.default_rng(3)
     events = 0
-    for k in range(6000):
+    for k in range(12000):
         if k % 20 == 0:
             i1, i2 = (float(v) for v in rng.normal(0.0, 25.0, 2))
         ref, info = step(robot_model, ground, ref, (i1, i2), 1e-4, SCALAR)
@@ -211,3 +214,47 @@ def test_bad_ground_is_rejected():
         GroundParams(stiffness_n_per_m=0.0)
     with pytest.raises(ValueError, match="finite"):
         GroundParams(height_m=float("nan"))
+
+
+def _body_points(model, z, q1, q2):
+    """World (x, z) of every body's centre of mass, from the linkage's geometry drawn point by
+    point (hip, knee, crank end), with the angle each body turns with."""
+    g, k = model.geometry, model.links
+    u = lambda q: np.array([np.sin(q), -np.cos(q)])   # noqa: E731
+    hip = np.array([0.0, z])
+    knee, crank_end = hip + g.l1_m * u(q1), hip - g.l4_m * u(q2)
+    return [(model.trunk_mass_kg, 0.0, hip, None),
+            (k.thigh_kg, k.thigh_inertia_kgm2, hip + k.thigh_com_m * u(q1), 1),
+            (k.coupler_kg, k.coupler_inertia_kgm2, crank_end + k.coupler_com_m * u(q1), 1),
+            (k.crank_kg, k.crank_inertia_kgm2, hip - k.crank_com_m * u(q2), 2),
+            (k.shank_kg, k.shank_inertia_kgm2, knee + k.shank_com_m * u(q2), 2),
+            (model.foot_mass_kg, 0.0, knee + g.l2_m * u(q2), None)]
+
+
+def test_the_mass_matrix_is_symmetric_positive_definite_and_gives_the_kinetic_energy(robot_model):
+    """M(q) of the rigid-body leg over the working range: symmetric, positive definite, and
+    1/2 s_d^T M s_d equals the kinetic energy summed body by body (velocities by central differences
+    of the drawn linkage, rotors on each joint)."""
+    from hop_vmc.leg_dynamics import mass_entries
+
+    model = robot_model
+    assert model.links.mass_kg > 0.0
+    t = model.mass_terms()
+    rotor = model.actuator.reflected_inertia_kgm2
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        length, angle = rng.uniform(0.25, 0.65), rng.uniform(-0.5, 0.5)
+        q1, q2 = inverse_kinematics(model.geometry, np.array([length]), np.array([angle]))[0]
+        a, b, c, d, e, f = mass_entries(t, np.sin(q1), np.cos(q1), np.sin(q2), np.cos(q2))
+        m = np.array([[a, b, c], [b, d, e], [c, e, f]])
+        assert np.all(np.linalg.eigvalsh(m) > 0.0)
+        s_d = rng.normal(0.0, 1.0, 3) * np.array([2.0, 10.0, 10.0])
+        h = 1e-6
+        plus = _body_points(model, 0.5 + h * s_d[0], q1 + h * s_d[1], q2 + h * s_d[2])
+        minus = _body_points(model, 0.5 - h * s_d[0], q1 - h * s_d[1], q2 - h * s_d[2])
+        energy = 0.5 * rotor * (s_d[1] ** 2 + s_d[2] ** 2)
+        for (mass, inertia, p1, turns), (_, _, p0, _) in zip(plus, minus):
+            v = (p1 - p0) / (2 * h)
+            omega = s_d[turns] if turns else 0.0
+            energy += 0.5 * mass * v @ v + 0.5 * inertia * omega ** 2
+        assert 0.5 * s_d @ m @ s_d == pytest.approx(energy, rel=1e-7)

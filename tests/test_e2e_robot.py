@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 
 from graph import Probe, alive, launched
@@ -13,7 +15,9 @@ def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path):
 
     from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS
 
-    with launched("robot.py", ["--emulate", "--duration", "9"], tmp_path / "log.txt") as graph:
+    # the duration is only an upper bound: the test ends the graph with Ctrl-C once it has seen
+    # enough, however long a loaded machine takes to start the processes
+    with launched("robot.py", ["--emulate", "--duration", "120"], tmp_path / "log.txt") as graph:
         probe = Probe("hold")
         lengths: list[float] = []
         driver: dict[str, str] = {}
@@ -23,14 +27,15 @@ def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path):
             lambda m: [driver.update({kv.key: kv.value for kv in s.values}) for s in m.status if s.name.endswith("hop_driver")],
             DIAGNOSTICS_QOS)
         try:
-            probe.spin_for(6.0)
+            assert probe.spin_until(lambda: len(lengths) >= 1500 and "drive_states" in driver, 100, graph), \
+                (len(lengths), driver, graph.output()[-3000:])
         finally:
             probe.close()
         pids = graph.child_pids()
+        graph.popen.send_signal(signal.SIGINT)
         code = graph.wait(timeout_s=120)
         log = graph.output()
     assert code == 0, log[-3000:]
-    assert len(lengths) > 500
     held = np.array(lengths[len(lengths) // 2:])
     # the flight VMC holds l0 = 0.5 m against the emulated joints' spring-like load
     assert abs(held.mean() - 0.5) < 0.01 and held.std() < 0.005, (held.mean(), held.std())

@@ -1,7 +1,7 @@
 """The rigid-body leg of hop_sim.dynamics against MuJoCo's model of the same closed chain
 (tests/mujoco_leg.py): free swing, a drop with the leg swinging, and a stance on the ground under
 constant currents agree within 1 mm and 1 mrad over 0.5 s; the loop constraint holds in MuJoCo.
-Friction is off in both (what is compared is the linkage). The link parameters are the estimates of conftest.RIGID_LINKS."""
+Friction is off in both (what is compared is the linkage). The link parameters are robot.yaml's estimates."""
 
 from __future__ import annotations
 

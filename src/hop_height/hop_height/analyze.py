@@ -6,7 +6,7 @@ Reads bags written by hop-record and by `ros2 bag record` (MCAP or sqlite3). Wri
 (default: BAG-analysis beside the bag):
 - hops.csv: one row per hop (target, predicted, measured, true where the simulator recorded it,
   error, k, h_B, peak current), and the settling summary printed;
-- summit.png (paper Fig. 10 and 13), leg.png (Fig. 8 and 11: leg length, motor currents and toe
+- summit.png (paper Fig. 10 and 13), leg.png (Fig. 8 and 11: leg length, motor currents, the estimated ground force and toe
   velocity with the phases shaded), timing.png (joint-state period and joint-state-to-command
   latency, as the recorder received them);
 - report.md, which embeds the figures.
@@ -29,9 +29,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from hop_vmc.config import RobotModel, config_path, load_parameters
-from hop_vmc.conversions import MessageError, current_cmd_from_msg, labelled_from_msg
+from hop_vmc.conversions import MessageError, command_stamp_ns, current_cmd_from_msg, labelled_from_msg
 from hop_vmc.kinematics import cartesian_jacobian, leg_polar
 from hop_height.bag import BagError, open_reader
+from hop_height.contact import CONTACT_FORCE_FIELDS
 from hop_height.planner import HOP_REPORT_FIELDS
 from hop_height.report import (
     SETTLE_HOP, TOLERANCE_M, TRUTH_FIELDS, HopRow, Segment, format_summary, format_table, hop_rows,
@@ -62,6 +63,8 @@ class RunData:
     phases: list[tuple[int, str]] = field(default_factory=list)           # (receive ns, phase)
     targets: list[tuple[int, float]] = field(default_factory=list)
     grounds: list[tuple[int, float]] = field(default_factory=list)
+    force_stamp_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    force_n: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # /hop/contact_force fx, fz, fz raw
     notes: list[str] = field(default_factory=list)
 
     def sim_time(self, recv_ns: Sequence[int] | np.ndarray) -> np.ndarray:
@@ -77,9 +80,10 @@ def read_run(bag: Path, joints: Sequence[str]) -> RunData:
     d = RunData()
     js_t, js_recv, js_stamp, q, qd = [], [], [], [], []
     cmd_recv, cmd_stamp, cur = [], [], []
-    bad = {"joint_states": 0, "current_cmd": 0, "hop_report": 0, "truth": 0}
+    force_stamp, force = [], []
+    bad = {"joint_states": 0, "current_cmd": 0, "hop_report": 0, "truth": 0, "contact_force": 0}
     wanted = {"/joint_states", "/hop/current_cmd", "/hop/hop_report", "/hop/sim/truth", "/hop/phase",
-              "/hop/target_height", "/hop/sim/ground_height"}
+              "/hop/target_height", "/hop/sim/ground_height", "/hop/contact_force"}
     with open_reader(bag) as reader:
         for conn in reader.connections:
             d.topics[conn.topic] = d.topics.get(conn.topic, 0) + conn.msgcount
@@ -125,6 +129,16 @@ def read_run(bag: Path, joints: Sequence[str]) -> RunData:
                     d.truth_recv_ns.append(recv)
                 except MessageError:
                     bad["truth"] += 1
+            elif topic == "/hop/contact_force":
+                try:
+                    row = labelled_from_msg(msg, CONTACT_FORCE_FIELDS)
+                    stamp = command_stamp_ns(msg)
+                    if stamp is None:
+                        raise MessageError("contact force without its joint-state stamp")
+                    force_stamp.append(stamp)
+                    force.append([row[name] for name in CONTACT_FORCE_FIELDS])
+                except MessageError:
+                    bad["contact_force"] += 1
             elif topic == "/hop/phase":
                 d.phases.append((recv, str(msg.data)))
             elif topic == "/hop/target_height":
@@ -137,6 +151,8 @@ def read_run(bag: Path, joints: Sequence[str]) -> RunData:
     if cur:
         d.cmd_recv_ns, d.cmd_stamp_ns = np.array(cmd_recv, dtype=np.int64), np.array(cmd_stamp, dtype=np.int64)
         d.current_a = np.array(cur, dtype=float)
+    if force:
+        d.force_stamp_ns, d.force_n = np.array(force_stamp, dtype=np.int64), np.array(force, dtype=float)
     for name, count in bad.items():
         if count:
             d.notes.append(f"{count} malformed {name} messages were skipped")
@@ -238,7 +254,7 @@ def figure_leg(path: Path, d: RunData, model: RobotModel, window: tuple[float, f
     leg = leg_polar(model.geometry, d.q[sel], d.qd[sel])
     toe_v = (cartesian_jacobian(model.geometry, d.q[sel]) @ d.qd[sel][..., None])[..., 0]
     spans = phase_spans(d)
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
     axes[0].plot(d.js_t[sel], leg.length_m, color="tab:blue")
     axes[0].set_ylabel("leg length l [m]")
     if len(d.cmd_recv_ns):
@@ -255,15 +271,27 @@ def figure_leg(path: Path, d: RunData, model: RobotModel, window: tuple[float, f
     axes[2].plot(d.js_t[sel], toe_v[:, 1], color="tab:green", label="vertical")
     axes[2].plot(d.js_t[sel], np.hypot(toe_v[:, 0], toe_v[:, 1]), color="tab:olive", lw=0.8, label="|v|")
     axes[2].set_ylabel("toe velocity\nrel. to hip [m/s]")
-    axes[2].set_xlabel("time [s]")
     axes[2].legend(loc="upper right", fontsize=8)
+    if len(d.force_stamp_ns):
+        tf = d.force_stamp_ns * 1e-9
+        fsel = (tf >= t0) & (tf <= t1)
+        axes[3].plot(tf[fsel], d.force_n[fsel, 1], color="tab:red", label="F_z (low-passed: touchdown)")
+        axes[3].plot(tf[fsel], d.force_n[fsel, 2], color="tab:purple", lw=0.7, label="F_z unfiltered (liftoff)")
+        axes[3].plot(tf[fsel], d.force_n[fsel, 0], color="tab:gray", lw=0.7, label="F_x")
+        axes[3].legend(loc="upper right", fontsize=8)
+    else:
+        axes[3].text(0.5, 0.5, "no /hop/contact_force in the bag (contact.estimate off?)", ha="center",
+                     transform=axes[3].transAxes)
+    axes[3].set_ylabel("toe ground force,\nestimated [N]")
+    axes[3].set_xlabel("time [s]")
     for ax in axes:
         _shade(ax, spans, t0, t1)
         ax.grid(alpha=0.3)
     handles = [plt.Rectangle((0, 0), 1, 1, color=PHASE_COLOURS[p]) for p in ("touchdown", "bottom", "takeoff")]
     if spans:
         axes[0].legend(handles, ["touchdown", "bottom", "takeoff"], loc="lower right", ncol=3, fontsize=8)
-    axes[0].set_title("Leg length, motor current and toe velocity with the phases (paper Fig. 8 and 11)",
+    axes[0].set_title("Leg length, motor current, toe velocity and the estimated ground force with the phases "
+                      "(paper Fig. 8 and 11)",
                       fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -366,7 +394,7 @@ def markdown(bag: Path, a: Analysis, d: RunData) -> str:
                          f"{meas:.4f} / {true:.4f} |")
         lines.append("")
     for name, title in (("summit.png", "Summit height against target (Fig. 10, 13)"),
-                        ("leg.png", "Leg length, current and toe velocity (Fig. 8, 11)"),
+                        ("leg.png", "Leg length, current, toe velocity and estimated ground force (Fig. 8, 11)"),
                         ("timing.png", "Timing as recorded")):
         if name in a.figures:
             lines += [f"## {title}", "", f"![{title}]({name})", ""]

@@ -34,7 +34,7 @@ from hop_vmc.leg_dynamics import bias_terms, mass_entries
 
 
 #: Labels of /hop/contact_force (with a joint_state_stamp dimension after them).
-CONTACT_FORCE_FIELDS: tuple[str, ...] = ("fx_n", "fz_n")
+CONTACT_FORCE_FIELDS: tuple[str, ...] = ("fx_n", "fz_n", "fz_raw_n")
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,9 @@ class ContactParams:
 
 
 class ForceEstimate(NamedTuple):
-    """The estimator's memory and its output: the last joint state and torque, the filtered force."""
+    """The estimator's memory and its output: the last joint state and torque, the filtered force,
+    and the unfiltered vertical force of the last sample interval (the mean over the interval that
+    ended at t_s, so it belongs to t_s - dt/2)."""
 
     t_s: float = math.nan
     qd_rad_s: tuple[float, float] = (math.nan, math.nan)
@@ -57,6 +59,7 @@ class ForceEstimate(NamedTuple):
     fx_n: float = 0.0
     fz_n: float = 0.0
     valid: bool = False
+    fz_raw_n: float = math.nan
 
 
 def toe_force_residual_n(model: RobotModel, q_rad: np.ndarray, qd_rad_s: np.ndarray, qdd_rad_s2: np.ndarray,
@@ -88,8 +91,8 @@ def estimate_step(model: RobotModel, params: ContactParams, est: ForceEstimate, 
     dt = t_s - est.t_s
     if not (math.isfinite(dt) and dt > 0.0 and all(map(math.isfinite, est.tau_nm))
             and all(map(math.isfinite, qd)) and all(map(math.isfinite, tau))):
-        return ForceEstimate(t_s, qd, tau, est.fx_n, est.fz_n, est.valid and dt > 0.0)
+        return ForceEstimate(t_s, qd, tau, est.fx_n, est.fz_n, est.valid and dt > 0.0, math.nan)
     qdd = np.array([(qd[0] - est.qd_rad_s[0]) / dt, (qd[1] - est.qd_rad_s[1]) / dt])
     _, fx, fz = toe_force_residual_n(model, q_rad, np.asarray(qd), qdd, np.asarray(est.tau_nm))
     alpha = dt / (dt + 1.0 / (2.0 * math.pi * params.filter_hz)) if est.valid else 1.0
-    return ForceEstimate(t_s, qd, tau, est.fx_n + alpha * (fx - est.fx_n), est.fz_n + alpha * (fz - est.fz_n), True)
+    return ForceEstimate(t_s, qd, tau, est.fx_n + alpha * (fx - est.fx_n), est.fz_n + alpha * (fz - est.fz_n), True, fz)

@@ -128,15 +128,17 @@ class PlannerNode(Node):
             self._tick(msg)
             return
         t_s = stamp_ns(msg.header.stamp) * 1e-9
-        force_n = math.nan
+        force_n = force_raw_n = math.nan
         if self._use_force and len(msg.effort) == len(msg.position):
             tau = np.array([msg.effort[i] for i in self._index])
             self._force = estimate_step(self._model, self._contact, self._force, t_s, q, qd, tau)
             force_n = self._force.fz_n if self._force.valid else math.nan
+            force_raw_n = self._force.fz_raw_n
         if self._force_pub.get_subscription_count():   # an observation topic: built only when listened to
-            self._force_pub.publish(labelled_to_msg(CONTACT_FORCE_FIELDS, (self._force.fx_n if self._use_force else math.nan,
-                                                                          force_n), msg.header.stamp))
-        sample = sample_from_joints(geometry, q, qd, t_s, self._peak_a, force_n)
+            self._force_pub.publish(labelled_to_msg(
+                CONTACT_FORCE_FIELDS, (self._force.fx_n if self._use_force else math.nan, force_n, force_raw_n),
+                msg.header.stamp))
+        sample = sample_from_joints(geometry, q, qd, t_s, self._peak_a, force_n, force_raw_n)
         self._peak_a = 0.0
         self._state, out = planner_step(params, self._state, sample)
         if out.gains is not None:

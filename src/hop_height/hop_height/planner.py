@@ -4,13 +4,16 @@ One `planner_step(params, state, sample)` per joint-state sample returns the new
 publish. Per hop:
 
 - FLIGHT: flight VMC (l0 = 0.5 m, k = 1000 N/m, c = 30 N s/m in the paper).
-- TOUCHDOWN: the leg compressed; the time of contact is back-dated from the first compressed
-  sample with the compression rate, t_td = t - (l_hold - l) / (-l_dot), which removes most of the
-  up-to-2 ms sampling error from the flight time. The flight that just ended gives the summit
-  height (eq. 13, or the asymmetric estimator) and one hop report.
+- TOUCHDOWN: the ground force estimate rose (or, without one, the leg compressed); the time of
+  contact is back-dated within the last sample interval from the leg's rate before and after the
+  impact (_touchdown_time), which removes most of the up-to-2 ms sampling error from the flight
+  time. The flight that just ended gives the summit height (eq. 13, or the asymmetric estimator)
+  and one hop report.
 - BOTTOM: h_B is the lowest hip height seen in stance; the stiffness for the next takeoff is
   k = S(h_d + c, h_B) from the height map, where c is a per-hop correction (below).
-- TAKEOFF: takeoff VMC (k, c = 0, l0 = 0.6 m) until the leg reaches the liftoff length.
+- TAKEOFF: takeoff VMC (k, c = 0, l0 = 0.6 m) until the unfiltered force estimate falls below
+  liftoff_force_n (or the leg reaches the liftoff length); the liftoff is back-dated to where the
+  force reaches zero (_liftoff_time), and the hip's height there extrapolated with its rate.
 - LIFTOFF: back to the flight VMC.
 
 The correction is relative: the map is asked for h_d (1 + r), and after every hop
@@ -116,7 +119,8 @@ class Sample:
     trunk_rate_m_s: float       # -p_z_dot: the hip's velocity relative to the toe
     leg_length_rate_m_s: float
     current_abs_max_a: float = 0.0
-    contact_force_n: float = math.nan   # the toe's vertical ground force, estimated (contact.py) [N]
+    contact_force_n: float = math.nan   # the toe's vertical ground force, estimated (contact.py), low-passed [N]
+    contact_force_raw_n: float = math.nan   # the same unfiltered: the mean over the interval before t_s [N]
 
 
 @dataclass(frozen=True)
@@ -148,14 +152,15 @@ class PlannerOutput(NamedTuple):
 
 
 def sample_from_joints(geometry: LegGeometry, q_rad: np.ndarray, qd_rad_s: np.ndarray, t_s: float,
-                       current_abs_max_a: float = 0.0, contact_force_n: float = math.nan) -> Sample:
+                       current_abs_max_a: float = 0.0, contact_force_n: float = math.nan,
+                       contact_force_raw_n: float = math.nan) -> Sample:
     """The planner's view of one joint sample: leg length, the hip's height above the toe (-p_z)
     and its rate, from the encoders only."""
     p = forward_kinematics(geometry, q_rad)
     pd = cartesian_jacobian(geometry, q_rad) @ qd_rad_s
     length = math.hypot(float(p[0]), float(p[1]))
     return Sample(t_s, length, float(-p[1]), float(-pd[1]), float(p @ pd) / length, current_abs_max_a,
-                  contact_force_n)
+                  contact_force_n, contact_force_raw_n)
 
 
 def check_target(params: PlannerParams, target_m: float) -> float:
@@ -192,7 +197,8 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
         first_gains: Gains | None = params.flight_gains
     else:
         first_gains = None
-    machine = step(state.machine, Inputs(x.t_s, x.leg_length_m, x.trunk_rate_m_s, x.contact_force_n), params.machine)
+    machine = step(state.machine, Inputs(x.t_s, x.leg_length_m, x.trunk_rate_m_s, x.contact_force_n,
+                                         x.contact_force_raw_n), params.machine)
     peak = max(state.peak_current_a, x.current_abs_max_a if math.isfinite(x.current_abs_max_a) else 0.0)
     s = replace(state, machine=machine, prev=x, peak_current_a=peak)
     phase, gains, summit, report = None, first_gains, None, None
@@ -206,7 +212,8 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
         elif phase is Phase.BOTTOM:
             s, gains = _on_bottom(params, s, x, notes)
         elif phase is Phase.LIFTOFF:
-            s = replace(s, t_liftoff_s=x.t_s, hip_liftoff_m=x.hip_height_m)
+            t_lo = _liftoff_time(state.prev, x)
+            s = replace(s, t_liftoff_s=t_lo, hip_liftoff_m=x.hip_height_m + x.trunk_rate_m_s * (t_lo - x.t_s))
             gains = params.flight_gains
     if machine.phase is Phase.TOUCHDOWN:
         s = replace(s, h_b_m=min(s.h_b_m, x.hip_height_m))
@@ -215,14 +222,39 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     return s, PlannerOutput(phase, gains, summit, report, tuple(notes))
 
 
+def _liftoff_time(prev: Sample | None, x: Sample) -> float:
+    """When the toe left the ground: where the unfiltered force estimate, extrapolated through its
+    last two values, reaches zero. Each value is the mean over the interval before its sample, so
+    it belongs to the interval's middle. The sample's own time without a force estimate."""
+    if prev is None or not (math.isfinite(x.contact_force_raw_n) and math.isfinite(prev.contact_force_raw_n)):
+        return x.t_s
+    dt = x.t_s - prev.t_s
+    drop = prev.contact_force_raw_n - x.contact_force_raw_n
+    if not (dt > 0.0 and drop > 0.0):
+        return x.t_s
+    t_zero = x.t_s - 0.5 * dt + x.contact_force_raw_n / drop * dt
+    return min(max(t_zero, prev.t_s - dt), x.t_s + dt)
+
+
+def _touchdown_time(prev: Sample | None, x: Sample) -> tuple[float, float]:
+    """(time, hip height above the toe) of the impact within the last sample interval: the leg
+    moved at the previous sample's rate until the impact and at the current one after it (with
+    the links' inertia the flight leg is not still, so its previous rate is not zero)."""
+    if prev is None:
+        return x.t_s, x.hip_height_m
+    dt = x.t_s - prev.t_s
+    rate_change = prev.leg_length_rate_m_s - x.leg_length_rate_m_s
+    t_td = x.t_s
+    if dt > 0.0 and rate_change > 0.0:
+        # l_x = l_p + rate_p (t - t_p) + rate_x (t_x - t)  solved for t
+        t_td = prev.t_s + (x.leg_length_m - prev.leg_length_m - x.leg_length_rate_m_s * dt) / rate_change
+        t_td = min(max(t_td, prev.t_s), x.t_s)
+    return t_td, prev.hip_height_m + prev.trunk_rate_m_s * (t_td - prev.t_s)
+
+
 def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x: Sample,
                   notes: list[str]) -> tuple[PlannerState, float | None, tuple[float, ...] | None]:
-    hold = prev.leg_length_m if prev is not None else params.machine.flight_length_m
-    rate = x.leg_length_rate_m_s
-    t_td = x.t_s
-    if rate < 0.0 and prev is not None:
-        t_td = min(max(x.t_s - (hold - x.leg_length_m) / -rate, prev.t_s), x.t_s)
-    hip_td = prev.hip_height_m if prev is not None else x.hip_height_m
+    t_td, hip_td = _touchdown_time(prev, x)
     summit = None
     report = None
     if math.isfinite(s.t_liftoff_s):

@@ -1,8 +1,11 @@
 """Per-hop table and settling summary of a run. Pure Python.
 
-A segment starts at every target or ground change. Within a segment, hop i (1-based) is the
-i-th hop whose bottom (where the planner fixes k for its target) came after the change; "settled from hop 3" means every hop from the third
-on is within the tolerance of the target (measured, and true where the simulator knows it).
+A segment starts at every target or ground change. A hop belongs to the last target change before
+its bottom (where the planner fixes k for its target) and to the last ground change before its
+landing (the ground it lands on), whichever came later: the hop in whose flight the stool is
+removed lands on the floor and opens the stool-removed segment. Within a segment, hop i (1-based)
+is its i-th hop; "settled from hop 3" means every hop from the third on is within the tolerance of
+the target (measured, and true where the simulator knows it).
 """
 
 from __future__ import annotations
@@ -94,14 +97,23 @@ def hop_rows(reports: Sequence[dict[str, float]], landings: Sequence[tuple[float
     return out
 
 
+GROUND_LABEL = "ground"   # a change whose label starts with this moves the ground (else: a target)
+
+
 def segments(rows: Sequence[HopRow], changes: Sequence[tuple[float, str]]) -> list[Segment]:
-    """Split hops at the change times; a hop belongs to the segment in which its bottom came."""
+    """Split hops at the changes (module docstring): a target change takes the hops whose bottom
+    came after it, a ground change those that landed after it; each hop goes to the later of the two."""
     starts = sorted(changes) or [(0.0, "start")]
-    out = []
-    for i, (t0, label) in enumerate(starts):
-        t1 = starts[i + 1][0] if i + 1 < len(starts) else math.inf
-        out.append(Segment(t0, label, tuple(r for r in rows if t0 <= r.t_bottom_s < t1)))
-    return out
+    members: list[list[HopRow]] = [[] for _ in starts]
+    for r in rows:
+        owner = None
+        for i, (t0, label) in enumerate(starts):
+            t_hop = r.t_landing_s if label.startswith(GROUND_LABEL) else r.t_bottom_s
+            if t0 <= t_hop:
+                owner = i
+        if owner is not None:
+            members[owner].append(r)
+    return [Segment(t0, label, tuple(m)) for (t0, label), m in zip(starts, members)]
 
 
 def format_table(rows: Sequence[HopRow]) -> str:

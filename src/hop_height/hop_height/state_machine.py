@@ -5,8 +5,8 @@
     TOUCHDOWN --|trunk rate| < v_bottom for the dwell time, or the trunk rising again--> BOTTOM
     TOUCHDOWN --no bottom within touchdown_timeout_s--> BOTTOM
     BOTTOM --next sample (the planner picks k here)--> TAKEOFF
-    TAKEOFF --the force estimate below liftoff_force_n (the physical liftoff), or the leg
-              extended to liftoff_length_m--> LIFTOFF
+    TAKEOFF --the unfiltered force estimate of the last sample interval below liftoff_force_n
+              (the physical liftoff), or the leg extended to liftoff_length_m--> LIFTOFF
     TAKEOFF --no liftoff within takeoff_timeout_s--> TOUCHDOWN (thrust abandoned, flight VMC holds)
     LIFTOFF --next sample--> FLIGHT
 
@@ -72,7 +72,8 @@ class Inputs:
     t_s: float
     leg_length_m: float
     trunk_rate_m_s: float
-    contact_force_n: float = math.nan    # vertical ground force on the toe, estimated [N]; NaN: none
+    contact_force_n: float = math.nan    # vertical ground force on the toe, estimated and low-passed [N]; NaN: none
+    contact_force_raw_n: float = math.nan  # the same unfiltered, mean of the last sample interval [N]
 
 
 @dataclass(frozen=True)
@@ -103,8 +104,10 @@ def _touchdown_timed_out(s: MachineState, x: Inputs, p: StateMachineParams) -> b
 
 
 def _lifted_off(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
+    # unfiltered: the low-pass would add its ~3 ms lag to the flight time; a false liftoff in
+    # stance needs a noise excursion of hundreds of newtons
     return x.leg_length_m >= p.liftoff_length_m or (
-        math.isfinite(x.contact_force_n) and x.contact_force_n < p.liftoff_force_n)
+        math.isfinite(x.contact_force_raw_n) and x.contact_force_raw_n < p.liftoff_force_n)
 
 
 def _takeoff_timed_out(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
@@ -128,7 +131,8 @@ TRANSITIONS: dict[Phase, tuple[tuple[Guard, Phase], ...]] = {
 def step(state: MachineState, inputs: Inputs, params: StateMachineParams) -> MachineState:
     """The next state after one sample; a new phase starts with entered_s = inputs.t_s."""
     if not (math.isfinite(inputs.t_s) and math.isfinite(inputs.leg_length_m)
-            and math.isfinite(inputs.trunk_rate_m_s) and not math.isinf(inputs.contact_force_n)):
+            and math.isfinite(inputs.trunk_rate_m_s) and not math.isinf(inputs.contact_force_n)
+            and not math.isinf(inputs.contact_force_raw_n)):
         return state  # a non-finite sample carries no information; keep the phase
     for guard, nxt in TRANSITIONS[state.phase]:
         if guard(state, inputs, params):

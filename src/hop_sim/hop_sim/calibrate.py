@@ -41,6 +41,8 @@ def takeoff_setup_from_parameters(robot: Mapping[str, Any], dt_s: float, max_tim
         flight_length_m=v.flight_length_m, flight_k_n_per_m=v.flight_k_n_per_m,
         flight_c_ns_per_m=v.flight_c_ns_per_m, angle_k_nm_per_rad=v.angle_k_nm_per_rad,
         angle_c_nms_per_rad=v.angle_c_nms_per_rad, liftoff_length_m=v.liftoff_length_m,
+        liftoff_force_n=(float(robot["state_machine.liftoff_force_n"]) if bool(robot.get("contact.estimate", False))
+                         else 0.0),
         dt_s=dt_s, max_time_s=max_time_s)
 
 
@@ -150,7 +152,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "model": {"trunk_mass_kg": model.trunk_mass_kg, "foot_mass_kg": model.foot_mass_kg,
                   "gravity_m_s2": model.gravity_m_s2, "rail_friction_n": model.rail_friction_n,
                   "control_period_s": model.control_period_s,
-                  "leg": asdict(model.geometry), "actuator": asdict(model.actuator)},
+                  "leg": asdict(model.geometry), "links": asdict(model.links), "actuator": asdict(model.actuator)},
         "takeoff": asdict(setup), "ground": asdict(ground),
     }
     height_map = fit_height_map(k, h_b, result.rise_m, provenance)

@@ -1,59 +1,109 @@
-"""The whole control loop offline: plant, VMC and planner in one process, no ROS. Pure numpy.
+"""The whole control loop offline: plant, VMC, ground-force estimate and planner in one process,
+no ROS. Pure numpy.
 
 The same core as the nodes, with the same timing as the ROS graph in lockstep mode: the joints
-are sampled every control period, VMC and planner answer that sample, and the current is applied
-over the next period (one period of delay). Used by the tests, for tuning, and as a baseline.
+are sampled every control period (with the simulator's noise and encoder quantisation), the
+joint state's effort is the torque estimated from the applied current through the *controller's*
+actuator model (what the driver reports), VMC and planner answer that sample, and the current is
+applied over the next period (one period of delay, `extra_delay_periods` more on request). Used
+by the tests (the force estimate on simulated trajectories) and as a fast check of a plant.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from collections import deque
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
 
+from hop_vmc.actuator import estimated_output_torque_nm
 from hop_vmc.config import RobotModel
 from hop_vmc.vmc import vmc_step
+from hop_height.contact import ContactParams, ForceEstimate, estimate_step
 from hop_height.planner import PlannerParams, PlannerState, planner_step, sample_from_joints
-from hop_sim.dynamics import SCALAR, GroundParams, PlantState, flight_state, step
+from hop_sim.dynamics import FlightTruth, GroundParams, ScalarDynamics, flight_state
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """What the simulator does to the joint state (sim.yaml's sim.* noise settings)."""
+
+    angle_noise_rad: float = 0.0
+    velocity_noise_rad_s: float = 0.0
+    counts_per_rev: float = 0.0
+    seed: int = 1
 
 
 @dataclass
 class Trace:
-    t_s: list[float]
-    hip_m: list[float]
-    contact: list[bool]
-    phase: list[str]
-    summits: list[tuple[float, float]]   # (t, estimated)
-    reports: list[tuple[float, ...]]
-    report_t_s: list[float]
-    apexes: list[tuple[float, float]]    # (t, true rise above the last liftoff)
-    max_current_a: float
+    t_s: list[float] = field(default_factory=list)
+    hip_m: list[float] = field(default_factory=list)        # trunk above the ground
+    toe_m: list[float] = field(default_factory=list)        # toe above the ground (truth)
+    contact: list[bool] = field(default_factory=list)       # the plant's contact flag (truth)
+    phase: list[str] = field(default_factory=list)
+    force_n: list[float] = field(default_factory=list)      # the estimate's F_z (NaN: off)
+    force_raw_n: list[float] = field(default_factory=list)  # unfiltered, for the interval before the sample
+    summits: list[tuple[float, float]] = field(default_factory=list)   # (t, estimated)
+    reports: list[tuple[float, ...]] = field(default_factory=list)
+    report_t_s: list[float] = field(default_factory=list)
+    apexes: list[tuple[float, float]] = field(default_factory=list)    # (t touchdown, true rise above the liftoff)
+    liftoffs_s: list[float] = field(default_factory=list)              # true liftoff times
+    touchdowns_in_air: int = 0      # the planner entered touchdown while the toe was in the air
+    max_current_a: float = 0.0
 
 
 def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerParams,
                     ground: GroundParams, duration_s: float, dt_s: float = 1e-4,
                     target_schedule: Sequence[tuple[float, float]] = (),
                     ground_schedule: Sequence[tuple[float, float]] = (),
-                    initial_hip_m: float = 0.8, initial_target_m: float = 0.5) -> Trace:
-    """Simulate `duration_s` of hopping; schedules are (t_s, value) pairs applied in order."""
-    state: PlantState = flight_state(plant, np.array([initial_hip_m]), params.machine.flight_length_m).floats()
+                    initial_hip_m: float = 0.8, initial_target_m: float = 0.5,
+                    contact: ContactParams | None = None, sensing: Sensing = Sensing(),
+                    extra_delay_periods: int = 0) -> Trace:
+    """Simulate `duration_s` of hopping; schedules are (t_s, value) pairs applied in order.
+    `contact` None: the kinematic touchdown and liftoff rules (robot.yaml contact.estimate false)."""
+    s0 = flight_state(plant, np.array([initial_hip_m]), params.machine.flight_length_m).floats()
+    x = (s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s, s0.contact, s0.anchor_x_m)
+    dyn = ScalarDynamics(plant, ground)
+    rng = np.random.default_rng(sensing.seed)
     planner = PlannerState(target_m=initial_target_m)
+    estimate = ForceEstimate()
     substeps = max(1, int(round(plant.control_period_s / dt_s)))
     dt = plant.control_period_s / substeps
     targets, grounds = list(target_schedule), list(ground_schedule)
-    applied = np.zeros(2)
-    trace = Trace([], [], [], [], [], [], [], [], 0.0)
-    t, lo_z, apex = 0.0, math.nan, -math.inf
+    pipe: deque[np.ndarray] = deque(np.zeros(2) for _ in range(1 + extra_delay_periods))
+    trace = Trace()
+    t = 0.0
+    truth = FlightTruth()
+    l1, l2 = plant.geometry.l1_m, plant.geometry.l2_m
     for _ in range(int(round(duration_s / plant.control_period_s))):
         while targets and targets[0][0] <= t + 1e-9:
             planner = replace(planner, target_m=targets.pop(0)[1])
         while grounds and grounds[0][0] <= t + 1e-9:
             ground = replace(ground, height_m=grounds.pop(0)[1])
-        q, qd = state.q_rad, state.qd_rad_s
-        x = sample_from_joints(controller.geometry, q, qd, t, float(np.max(np.abs(applied))))
-        planner, out = planner_step(params, planner, x)
+            dyn = ScalarDynamics(plant, ground)
+        applied = pipe[0]
+        q = np.array([x[2], x[3]])
+        qd = np.array([x[4], x[5]])
+        if sensing.angle_noise_rad > 0.0:
+            q = q + rng.normal(0.0, sensing.angle_noise_rad, 2)
+        if sensing.velocity_noise_rad_s > 0.0:
+            qd = qd + rng.normal(0.0, sensing.velocity_noise_rad_s, 2)
+        if sensing.counts_per_rev > 0.0:
+            resolution = 2.0 * math.pi / sensing.counts_per_rev
+            q = np.round(q / resolution) * resolution
+        force = force_raw = math.nan
+        if contact is not None:
+            effort = estimated_output_torque_nm(controller.actuator, applied, qd)
+            estimate = estimate_step(controller, contact, estimate, t, q, qd, effort)
+            force = estimate.fz_n if estimate.valid else math.nan
+            force_raw = estimate.fz_raw_n
+        sample = sample_from_joints(controller.geometry, q, qd, t, float(np.max(np.abs(applied))), force, force_raw)
+        before = planner.machine.phase
+        planner, out = planner_step(params, planner, sample)
+        if planner.machine.phase.value == "touchdown" and before.value == "flight" and not x[6]:
+            trace.touchdowns_in_air += 1
         if out.summit_m is not None:
             trace.summits.append((t, out.summit_m))
         if out.report is not None:
@@ -61,23 +111,25 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
             trace.report_t_s.append(t)
         gains = np.array(planner.gains.as_tuple())
         command = vmc_step(controller.geometry, controller.actuator, q, qd, gains).current_a
-        current = (float(applied[0]), float(applied[1]))
-        for _ in range(substeps):
-            state, info = step(plant, ground, state, current, dt, SCALAR)
-            t += dt
-            if info.liftoff:
-                lo_z, apex = float(state.z_m), -math.inf
-            if not state.contact and math.isfinite(lo_z):
-                apex = max(apex, float(state.z_m))
-            if info.touchdown and math.isfinite(lo_z):
-                trace.apexes.append((t, apex - lo_z))
-                lo_z = math.nan
-        applied = command
-        trace.max_current_a = max(trace.max_current_a, float(np.abs(command).max()))
         trace.t_s.append(t)
-        trace.hip_m.append(float(state.z_m - ground.height_m))
-        trace.contact.append(bool(state.contact))
+        trace.hip_m.append(float(x[0] - ground.height_m))
+        trace.toe_m.append(float(x[0] - l1 * math.cos(x[2]) - l2 * math.cos(x[3]) - ground.height_m))
+        trace.contact.append(bool(x[6]))
         trace.phase.append(planner.machine.phase.value)
+        trace.force_n.append(force)
+        trace.force_raw_n.append(force_raw)
+        i1, i2 = float(applied[0]), float(applied[1])
+        for _ in range(substeps):
+            x, liftoff, touchdown = dyn.step(x, i1, i2, dt)
+            t += dt
+            truth.update(t, x[0], x[6], dyn.normal_force_n, liftoff, touchdown)
+            if liftoff:
+                trace.liftoffs_s.append(truth.liftoff_s)
+            if touchdown and math.isfinite(truth.rise_m) and truth.touchdown_s == t:
+                trace.apexes.append((t, truth.rise_m))
+        pipe.popleft()
+        pipe.append(command)
+        trace.max_current_a = max(trace.max_current_a, float(np.abs(command).max()))
     return trace
 
 

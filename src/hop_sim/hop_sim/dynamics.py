@@ -31,9 +31,12 @@ Hybrid events, checked after every step:
 - touchdown: the foot below the ground and moving down; a completely inelastic impact stops the
   foot (eq. 10): s_d+ = (1 - M^-1 J_f^T (J_f M^-1 J_f^T)^-1 J_f) s_d-;
 - liftoff: the foot is back above the ground surface. The normal force max(0, k d - c Z_dot)
-  has vanished by then (the damper cannot pull), so this is the paper's "ground reaction force
-  vanishes"; waiting for the surface avoids declaring liftoff, and then a second inelastic impact,
-  when the force only dips to zero in a vibration of the foot on the ground spring.
+  has vanished by then (the damper cannot pull); waiting for the surface avoids declaring
+  liftoff, and then a second inelastic impact, when the force only dips to zero in a vibration
+  of the foot on the ground spring. The *physical* liftoff, from which the flight is ballistic
+  and the true rise is counted, is the end of the last step with a normal force before that
+  (the unloaded toe can take a millisecond or more to leave a soft ground's surface, while the
+  trunk rises by centimetres per 10 ms): StepInfo.grf_z_n and ScalarDynamics.normal_force_n.
 
 Integration is semi-implicit (symplectic) Euler at a fixed step; the motor current is an input
 held over the step, saturated by the actuator model.
@@ -386,9 +389,11 @@ class ScalarDynamics:
                                        ground.friction_coefficient)
         self.a, self.d, self.f = t.total, t.b11, t.b22
         self.a1, self.a2, self.b12 = t.a1, t.a2, t.b12
+        self.normal_force_n = 0.0   # the ground's normal force during the last step [N]
 
     def step(self, s: tuple, i1: float, i2: float, dt: float) -> tuple[tuple, bool, bool]:
-        """One step of dt with currents i1, i2 held: (new state, liftoff, touchdown)."""
+        """One step of dt with currents i1, i2 held: (new state, liftoff, touchdown); the normal
+        force during the step is left in normal_force_n."""
         z, zd, q1, q2, qd1, qd2, contact, anchor = s
         l1, l2, g = self.l1, self.l2, self.g
         sin, cos, tanh = math.sin, math.cos, math.tanh
@@ -401,6 +406,7 @@ class ScalarDynamics:
         depth = self.gh - zt
         fn = self.gk * depth - self.gc * ztd
         f_z = contact * (fn if fn > 0.0 else 0.0)
+        self.normal_force_n = f_z
         f_x = -(self.gkt * (x - anchor) + self.gct * xd)
         cap = self.mu * f_z
         f_x = f_x if f_x > -cap else -cap
@@ -460,3 +466,38 @@ class ScalarDynamics:
         inv_det = 1.0 / (a * c00 + b * c01 + c * c02)
         return ((c00 * r0 + c01 * r1 + c02 * r2) * inv_det, (c01 * r0 + c11 * r1 + c12 * r2) * inv_det,
                 (c02 * r0 + c12 * r1 + c22 * r2) * inv_det)
+
+
+class FlightTruth:
+    """The true hop of one simulated robot, step by step: the physical liftoff (the end of the last
+    step with a normal force before the foot left the surface), the apex, and the rise of the
+    trunk from the one to the other once the flight has ended in a touchdown."""
+
+    def __init__(self) -> None:
+        self.rise_m = math.nan          # of the last completed flight
+        self.liftoff_s = math.nan       # the last physical liftoff
+        self.touchdown_s = math.nan     # the last touchdown
+        self._loaded = (math.nan, math.nan)   # (t, z) at the end of the last loaded step
+        self._lo_z = math.nan
+        self._apex = -math.inf
+
+    def forget_flight(self) -> None:
+        """The flight under way is no hop (the robot was lifted onto a raised ground)."""
+        self._lo_z, self._apex = math.nan, -math.inf
+
+    def update(self, t_s: float, z_m: float, contact: bool, normal_force_n: float, liftoff: bool,
+               touchdown: bool) -> None:
+        """After one step ending at t_s: the trunk height, the contact flag, the normal force
+        during the step and the step's events."""
+        if contact and normal_force_n > 0.0:
+            self._loaded = (t_s, z_m)
+        if liftoff:
+            t_lo, z_lo = self._loaded if math.isfinite(self._loaded[0]) else (t_s, z_m)
+            self.liftoff_s, self._lo_z, self._apex = t_lo, z_lo, z_m
+        if not contact and math.isfinite(self._lo_z):
+            self._apex = max(self._apex, z_m)
+        if touchdown:
+            if math.isfinite(self._lo_z):
+                self.rise_m = self._apex - self._lo_z
+            self._lo_z, self.touchdown_s = math.nan, t_s
+            self._loaded = (math.nan, math.nan)

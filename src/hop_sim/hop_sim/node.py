@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections import deque
 from dataclasses import astuple, dataclass, replace
 from typing import Any
 
@@ -38,19 +39,19 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, Header
+from std_msgs.msg import Float64, Float64MultiArray, Header, String
 
-from hop_vmc.actuator import estimated_output_torque_nm
+from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
 from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_vmc.loop_timing import LoopTiming
 from hop_vmc.conversions import (
     MessageError, current_cmd_from_msg, joint_state_to_msg, labelled_to_msg, stamp_ns, time_from_ns)
 from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, RECORD_ACK_TOPIC, SETPOINT_QOS, WARN, declare_all,
-    run, status)
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, LATCHED_QOS, OK, RECORD_ACK_TOPIC, SETPOINT_QOS, WARN,
+    declare_all, run, status)
 from hop_height.report import TRUTH_FIELDS
 from hop_sim.calibrate import ground_from_parameters
-from hop_sim.dynamics import GroundParams, PlantState, ScalarDynamics, flight_state, step, toe_world
+from hop_sim.dynamics import FlightTruth, GroundParams, PlantState, ScalarDynamics, flight_state, step, toe_world
 
 NODE_NAME = "hop_sim"
 STALE_STEPS = 10          # steps without a fresh command before the current drops to zero
@@ -80,6 +81,8 @@ class SimParams:
     fall_height_m: float
     start_after_nodes: tuple[str, ...] = ()
     wait_for_recorder: bool = False
+    command_delay_periods: int = 0
+    effort_actuator: ActuatorParams | None = None   # the driver's model, for the joint states' effort
 
     @property
     def substeps(self) -> int:
@@ -100,7 +103,9 @@ class SimParams:
                 float(v["sim.lockstep_timeout_s"]), bool(v["sim.lockstep_wait_for_planner"]), int(v["sim.seed"]),
                 float(v["sim.fall_height_m"]),
                 tuple(n.strip() for n in str(v["sim.start_after_nodes"]).split(",") if n.strip()),
-                bool(v["sim.lockstep_wait_for_recorder"]))
+                bool(v["sim.lockstep_wait_for_recorder"]), int(v["sim.command_delay_periods"]),
+                replace(plant.actuator, viscous_friction_nms_per_rad=float(v["sim.effort_viscous_friction_nms_per_rad"]),
+                        static_friction_nm=float(v["sim.effort_static_friction_nm"])))
         if p.initial_hip_m <= p.initial_leg_m:
             raise ValueError(f"sim.initial_hip_height_m ({p.initial_hip_m} m above the ground) must exceed "
                              f"sim.initial_leg_length_m ({p.initial_leg_m} m), so that the foot starts in the air")
@@ -134,10 +139,10 @@ class SimNode(Node):
         self._started = False
         self._stale = 0
         self._published_wall = 0.0
-        self._truth = {"lo_z": math.nan, "apex": -math.inf, "rise": math.nan, "t_lo": math.nan, "t_td": math.nan}
+        self._truth = FlightTruth()
         self._counts = {"steps": 0, "lockstep_misses": 0, "bad_commands": 0, "late_commands": 0, "falls": 0,
                         "commands_over_limit": 0, "zero_current_steps": 0, "recorder_misses": 0,
-                        "ground_lifts": 0}
+                        "ground_lifts": 0, "touchdowns_in_air": 0}
         self._max_cmd_a = 0.0
         self._fallen = False
         self._timing: LoopTiming | None = None
@@ -152,6 +157,7 @@ class SimNode(Node):
         self._dynamics = ScalarDynamics(p.plant, self._ground)
         self._reference_dynamics = os.environ.get(DYNAMICS_ENV, "scalar") == "reference"
         self._rng = np.random.default_rng(p.seed)
+        self._delay: deque[np.ndarray] = deque(np.zeros(2) for _ in range(p.command_delay_periods))
         self._state = flight_state(p.plant, np.array([self._ground.height_m + p.initial_hip_m]), p.initial_leg_m).floats()
         self._period_ns = int(round(p.plant.control_period_s * 1e9))
         self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
@@ -159,6 +165,9 @@ class SimNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._clock_pub = self.create_publisher(Clock, "/clock", CONTROL_QOS) if p.mode == "lockstep" else None
         self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command, CONTROL_QOS)
+        # the truth against the planner's phase: a touchdown declared while the toe is in the air
+        # (in lockstep the phase of a joint state arrives before the sim steps past it)
+        self.create_subscription(String, "/hop/phase", self._on_phase, LATCHED_QOS)
         self.create_subscription(Float64, "/hop/sim/ground_height", self._on_ground, SETPOINT_QOS)
         if p.mode == "lockstep" and p.wait_for_planner:
             self.create_subscription(Header, "/hop/planner/tick", self._on_tick, CONTROL_QOS)
@@ -178,6 +187,12 @@ class SimNode(Node):
             self._timing.save(self._timing_file)
 
     # --- inputs
+    def _on_phase(self, msg: String) -> None:
+        if msg.data == "touchdown" and self._state is not None and not self._state.contact:
+            self._counts["touchdowns_in_air"] += 1
+            self.get_logger().warning("the planner declared touchdown with the toe in the air",
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:
             current, stamp = current_cmd_from_msg(msg, 2)
@@ -226,7 +241,7 @@ class SimNode(Node):
         if lift > 0.0:   # raised into the foot: the robot stands on its top
             self._state = replace(self._state, z_m=self._state.z_m + lift)
             self._counts["ground_lifts"] += 1
-            self._truth.update(lo_z=math.nan, apex=-math.inf)   # no hop of its own: no true rise for it
+            self._truth.forget_flight()   # no hop of its own: no true rise for it
             self.get_logger().warning(f"ground raised to {height:.3f} m into the foot: the robot is lifted by "
                                       f"{lift * 1000:.1f} mm and stands on it")
         else:
@@ -284,23 +299,24 @@ class SimNode(Node):
         dt = p.plant.control_period_s / p.substeps
         t0 = self._t_ns * 1e-9
         i1, i2 = float(applied[0]), float(applied[1])
-        plant_step, track = self._dynamics.step, self._track
+        dynamics, track = self._dynamics, self._truth.update
         if self._reference_dynamics:   # dynamics.step on numpy scalars: the "before" of make bench
             state = PlantState(*(np.bool_(v) if isinstance(v, bool) else np.float64(v) for v in astuple(self._state)))
             for i in range(p.substeps):
                 state, info = step(p.plant, self._ground, state, applied, dt)
-                track(float(state.z_m), bool(state.contact), bool(info.liftoff), bool(info.touchdown),
-                      t0 + (i + 1) * dt)
+                track(t0 + (i + 1) * dt, float(state.z_m), bool(state.contact), float(info.grf_z_n),
+                      bool(info.liftoff), bool(info.touchdown))
             self._state = state = PlantState(*(bool(v) if isinstance(v, np.bool_) else float(v)
                                                for v in astuple(state)))
         else:
             s0 = self._state
             x = (s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s, s0.contact, s0.anchor_x_m)
             for i in range(p.substeps):
-                x, liftoff, touchdown = plant_step(x, i1, i2, dt)
-                track(x[0], x[6], liftoff, touchdown, t0 + (i + 1) * dt)
+                x, liftoff, touchdown = dynamics.step(x, i1, i2, dt)
+                track(t0 + (i + 1) * dt, x[0], x[6], dynamics.normal_force_n, liftoff, touchdown)
             self._state = state = PlantState(*x)
-        self._applied = self._latest.copy()
+        self._delay.append(self._latest.copy())
+        self._applied = self._delay.popleft()
         self._t_ns += self._period_ns
         self._counts["steps"] += 1
         hip = float(state.z_m) - self._ground.height_m
@@ -310,17 +326,6 @@ class SimNode(Node):
         self._fallen = hip < p.fall_height_m
         self._publish_state()
 
-    def _track(self, z_m: float, contact: bool, liftoff: bool, touchdown: bool, t_s: float) -> None:
-        tr = self._truth
-        if liftoff:
-            tr["lo_z"], tr["apex"], tr["t_lo"] = z_m, -math.inf, t_s
-        if not contact and math.isfinite(tr["lo_z"]):
-            tr["apex"] = max(tr["apex"], z_m)
-        if touchdown:
-            if math.isfinite(tr["lo_z"]):
-                tr["rise"] = tr["apex"] - tr["lo_z"]
-            tr["lo_z"], tr["t_td"] = math.nan, t_s
-
     # --- outputs
     def _publish_state(self) -> None:
         p, s = self._p, self._state
@@ -329,11 +334,13 @@ class SimNode(Node):
             self._clock_pub.publish(Clock(clock=stamp))
         q = np.array([float(s.q1_rad), float(s.q2_rad)])
         qd = np.array([float(s.qd1_rad_s), float(s.qd2_rad_s)])
-        effort = estimated_output_torque_nm(p.plant.actuator, self._applied, qd)
         if p.angle_noise_rad > 0.0:
             q = q + self._rng.normal(0.0, p.angle_noise_rad, 2)
         if p.velocity_noise_rad_s > 0.0:
             qd = qd + self._rng.normal(0.0, p.velocity_noise_rad_s, 2)
+        # what the driver reports: the torque from the current through *its* actuator model, at the
+        # measured rates (the plant's own friction is what the controller does not know)
+        effort = estimated_output_torque_nm(p.effort_actuator or p.plant.actuator, self._applied, qd)
         if p.counts_per_rev > 0.0:
             resolution = 2.0 * math.pi / p.counts_per_rev
             q = np.round(q / resolution) * resolution
@@ -345,8 +352,8 @@ class SimNode(Node):
         tr = self._truth
         if self._truth_pub.get_subscription_count():   # an observation topic: no work when nobody listens
             self._truth_pub.publish(labelled_to_msg(TRUTH_FIELDS, (
-                float(s.z_m), toe_z, self._ground.height_m, float(s.zd_m_s), float(bool(s.contact)), tr["rise"],
-                tr["t_lo"], tr["t_td"]), stamp))
+                float(s.z_m), toe_z, self._ground.height_m, float(s.zd_m_s), float(bool(s.contact)), tr.rise_m,
+                tr.liftoff_s, tr.touchdown_s), stamp))
         self._published_wall = time.monotonic()
 
     def _publish_diagnostics(self) -> None:

@@ -4,9 +4,12 @@ Each sample starts standing at hip height h_B with the leg vertical and at rest,
 takeoff VMC (stiffness k, damping c_takeoff, rest length l0_takeoff) and is simulated with the
 full dynamics of dynamics.py until the apex of the flight that follows. The controller runs as it
 does on the robot: it samples the joints every control period, and its current is applied one
-period later (zero-order hold). When the sampled leg length passes the planner's liftoff length
-the flight VMC takes over, as the planner does. The summit height is the rise of the trunk from
-the true liftoff (ground force vanished) to the apex.
+period later (zero-order hold). The flight VMC takes over when the planner would switch to it:
+when the sampled leg length passes the planner's liftoff length, or, with the force estimate on
+(liftoff_force_n > 0), at the first sample after a control period whose mean ground force was
+below liftoff_force_n (the planner's unfiltered estimate is that mean, contact.py). The summit
+height is the rise of the trunk from the physical liftoff (the end of the last step with a normal
+force, dynamics.FlightTruth) to the apex.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ class TakeoffSetup:
     angle_k_nm_per_rad: float = 100.0
     angle_c_nms_per_rad: float = 4.0
     liftoff_length_m: float = 0.595
+    liftoff_force_n: float = 0.0       # > 0: also switch when the period's mean ground force falls below it
     dt_s: float = 1.0e-4
     max_time_s: float = 2.0
 
@@ -88,21 +92,31 @@ def simulate_takeoff(model: RobotModel, ground: GroundParams, setup: TakeoffSetu
                        np.broadcast_to(flight_gains, (n, 6))).current_a
     periods = int(np.ceil(setup.max_time_s / model.control_period_s))
     t = 0.0
+    mean_force = np.full(n, np.inf)
+    loaded_t, loaded_z, loaded_zd = np.full(n, np.nan), state.z_m.copy(), state.zd_m_s.copy()
     for _ in range(periods):
         gains = np.where(switched[:, None], flight_gains, takeoff_gains[idx])
         out = vmc_step(model.geometry, model.actuator, state.q_rad, state.qd_rad_s, gains)
         switched |= out.leg.length_m >= setup.liftoff_length_m
+        if setup.liftoff_force_n > 0.0 and t > 0.0:
+            switched |= mean_force < setup.liftoff_force_n
         peak[idx] = np.maximum(peak[idx], np.abs(applied).max(axis=-1))
         done = np.zeros(idx.size, dtype=bool)
+        mean_force = np.zeros(idx.size)
         for _ in range(substeps):
             state, info = step(model, ground, state, applied, dt)
             t += dt
+            mean_force += info.grf_z_n / substeps
+            loaded = state.contact & (info.grf_z_n > 0.0)
+            loaded_t = np.where(loaded, t, loaded_t)
+            loaded_z = np.where(loaded, state.z_m, loaded_z)
+            loaded_zd = np.where(loaded, state.zd_m_s, loaded_zd)
             first = info.liftoff & ~lifted
             if np.any(first):
                 where = idx[first]
-                lo_speed[where] = state.zd_m_s[first]
-                lo_time[where] = t
-                lo_height[where] = state.z_m[first]
+                lo_speed[where] = loaded_zd[first]
+                lo_time[where] = loaded_t[first]
+                lo_height[where] = loaded_z[first]
                 lifted |= first
             # a foot that lands again before the apex (a stumble) is not a takeoff
             lifted &= ~info.touchdown
@@ -115,6 +129,7 @@ def simulate_takeoff(model: RobotModel, ground: GroundParams, setup: TakeoffSetu
             lifted_all[idx[done]] = lifted[done]
             keep = ~done
             idx, switched, lifted, applied = idx[keep], switched[keep], lifted[keep], applied[keep]
+            mean_force, loaded_t, loaded_z, loaded_zd = mean_force[keep], loaded_t[keep], loaded_z[keep], loaded_zd[keep]
             state = state.take(keep)
             if idx.size == 0:
                 break

@@ -108,6 +108,9 @@ SPECS: dict[str, ParamSpec] = {
     "sim.lockstep_wait_for_planner": ParamSpec("lockstep: also wait for the planner's tick of each step"),
     "sim.start_after_nodes": ParamSpec("hold the start until each node of this comma-separated list (the recorder, the scenario) subscribes to /hop/sim/truth; empty: no wait"),
     "sim.lockstep_wait_for_recorder": ParamSpec("lockstep: also wait for the recorder's ack of each step on /hop/record/ack"),
+    "sim.command_delay_periods": ParamSpec("control periods of delay added to each current command beyond the one of the loop (a slow bus or drive)", 0.0, 50.0),
+    "sim.effort_viscous_friction_nms_per_rad": ParamSpec("viscous friction the driver's actuator model subtracts when it reports the effort [N m s/rad] (robot.yaml's)", 0.0, 100.0),
+    "sim.effort_static_friction_nm": ParamSpec("static friction the driver's actuator model subtracts when it reports the effort [N m] (robot.yaml's)", 0.0, 100.0),
     "sim.seed": ParamSpec("seed of the sensor noise", 0.0, 2.0 ** 31),
     "sim.fall_height_m": ParamSpec("hip below this height above the ground counts as a fall [m]", 0.0, 2.0),
     # benchmarks (sim.yaml, driver.yaml)

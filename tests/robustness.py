@@ -1,0 +1,219 @@
+#!/usr/bin/env python3
+"""make robustness: the unchanged controller (robot.yaml, height_map.yaml) on plants it does not know.
+
+    python tests/robustness.py [--jobs 2] [--duration 33] [--out docs/robustness.md] [--only NAME,...]
+
+One tracking scenario per plant, through launch/sim.py in lockstep (the same nodes, topics and
+timing as `make demo`): 0.5 m on a 0.48 m stool, the stool removed at 4 s, then targets 0.3, 0.65,
+0.4 and 0.55 m. Each plant is config/sim.yaml with its trunk, links and friction set to robot.yaml's
+(the nominal plant) and one thing changed. Per plant: hops, touchdowns the planner declared while
+the simulator's toe was in the air, falls, the worst true error from the 3rd hop of each segment,
+and the worst |measured - true| summit (hops whose flight saw the ground move excluded: there the
+estimate cannot know). Each run gets a ROS_DOMAIN_ID of its own and the loopback-only discovery.
+Exit code 0 only if every row meets the goal (no touchdown in the air, no fall, <= 2 cm from the
+3rd hop, estimate within 1 cm).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+REPO = Path(__file__).resolve().parent.parent
+CONFIG = REPO / "config"
+TARGETS = "0.5@0,0.3@9,0.65@15,0.4@21,0.55@27"
+GROUNDS = "0.48@0,0@4"
+TOL_M, EST_TOL_M = 0.02, 0.01
+LINK_MASSES = ("thigh_kg", "shank_kg", "crank_kg", "coupler_kg")
+LINK_INERTIAS = ("thigh_inertia_kgm2", "shank_inertia_kgm2", "crank_inertia_kgm2", "coupler_inertia_kgm2")
+
+Params = dict[str, Any]
+
+
+def _scale_links(factor: float) -> Callable[[Params], None]:
+    def apply(p: Params) -> None:
+        for name in LINK_MASSES + LINK_INERTIAS:
+            p["links"][name] = p["links"][name] * factor
+    return apply
+
+
+def _trunk(factor: float) -> Callable[[Params], None]:
+    def apply(p: Params) -> None:
+        p["mass"]["trunk_kg"] = p["mass"]["trunk_kg"] * factor
+    return apply
+
+
+def _friction(factor: float) -> Callable[[Params], None]:
+    def apply(p: Params) -> None:
+        p["rail"]["friction_n"] *= factor
+        p["actuator"]["viscous_friction_nms_per_rad"] *= factor
+        p["actuator"]["static_friction_nm"] *= factor
+    return apply
+
+
+def _set(section: str, name: str, value: Any) -> Callable[[Params], None]:
+    def apply(p: Params) -> None:
+        p[section][name] = value
+    return apply
+
+
+def _all(*changes: Callable[[Params], None]) -> Callable[[Params], None]:
+    def apply(p: Params) -> None:
+        for change in changes:
+            change(p)
+    return apply
+
+
+#: name -> (what differs from the nominal plant, the change)
+PLANTS: dict[str, tuple[str, Callable[[Params], None]]] = {
+    "nominal": ("the plant is robot.yaml's model", lambda p: None),
+    "sim.yaml": ("trunk +10 %, friction +30 % (make demo's plant)", _all(_trunk(1.1), _friction(1.3))),
+    "links x0": ("massless links (the point-mass leg)", _scale_links(0.0)),
+    "links x0.5": ("link masses and inertias x 0.5", _scale_links(0.5)),
+    "links x1.5": ("link masses and inertias x 1.5", _scale_links(1.5)),
+    "trunk -10 %": ("trunk mass x 0.9", _trunk(0.9)),
+    "trunk +10 %": ("trunk mass x 1.1", _trunk(1.1)),
+    "friction +30 %": ("rail and joint friction x 1.3", _friction(1.3)),
+    "noise": ("velocity noise 0.05 rad/s, angle noise 0.0005 rad",
+              _all(_set("sim", "velocity_noise_rad_s", 0.05), _set("sim", "encoder_noise_rad", 0.0005))),
+    "ground 1e4": ("ground stiffness 1e4 N/m", _set("ground", "stiffness_n_per_m", 1.0e4)),
+    "ground 1e6": ("ground stiffness 1e6 N/m", _set("ground", "stiffness_n_per_m", 1.0e6)),
+    "delay +1": ("one more control period of command delay", _set("sim", "command_delay_periods", 1)),
+}
+
+
+def nominal_plant() -> dict:
+    """sim.yaml with the model parts (masses, links, friction) of robot.yaml."""
+    sim = yaml.safe_load((CONFIG / "sim.yaml").read_text())
+    robot = yaml.safe_load((CONFIG / "robot.yaml").read_text())
+    s, r = sim["/**"]["ros__parameters"], robot["/**"]["ros__parameters"]
+    s["mass"] = copy.deepcopy(r["mass"])
+    s["links"] = copy.deepcopy(r["links"])
+    s["rail"] = copy.deepcopy(r["rail"])
+    for name in ("viscous_friction_nms_per_rad", "static_friction_nm"):
+        s["actuator"][name] = r["actuator"][name]
+    return sim
+
+
+def plant_file(name: str, directory: Path) -> Path:
+    doc = nominal_plant()
+    PLANTS[name][1](doc["/**"]["ros__parameters"])
+    path = directory / (name.replace(" ", "_").replace("%", "pct").replace("+", "p").replace("-", "m") + ".yaml")
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def row_from_report(report: dict, grounds: list[tuple[float, float]]) -> dict:
+    hops = report["hops"]
+    changes = [t for t, _ in grounds if t > 0.0]
+
+    def ground_moved(h: dict) -> bool:
+        return any(h["t_bottom_s"] < t <= h["t_landing_s"] for t in changes)
+
+    est = [abs(h["measured_m"] - h["true_m"]) for h in hops if math.isfinite(h["true_m"]) and not ground_moved(h)]
+    segs = [s for s in report["segments"] if s["hops"] >= 3]
+    worst_true = max((s["max_true_error_from_hop3_m"] for s in segs), default=math.nan)
+    diag = report["sim_diagnostics"]
+    return {"hops": len(hops), "touchdowns_in_air": int(diag.get("touchdowns_in_air", "-1")),
+            "falls": int(diag["falls"]), "segments": len(segs), "worst_true_error_m": worst_true,
+            "worst_estimate_error_m": max(est) if est else math.nan}
+
+
+def meets_goal(row: dict) -> bool:
+    return (row["touchdowns_in_air"] == 0 and row["falls"] == 0 and row["segments"] >= 5
+            and row["worst_true_error_m"] <= TOL_M and row["worst_estimate_error_m"] <= EST_TOL_M)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="robustness.py", description=__doc__.splitlines()[0])
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--duration", type=float, default=33.0)
+    ap.add_argument("--out", default=str(REPO / "docs" / "robustness.md"))
+    ap.add_argument("--only", default="", help="comma-separated plant names (default: all)")
+    ap.add_argument("--domain-base", type=int, default=int(os.environ.get("HOP_ROBUSTNESS_DOMAIN", "140")))
+    args = ap.parse_args(argv)
+    names = [n.strip() for n in args.only.split(",") if n.strip()] or list(PLANTS)
+    unknown = [n for n in names if n not in PLANTS]
+    if unknown:
+        ap.error(f"unknown plants {unknown}; known: {list(PLANTS)}")
+    from hop_sim.schedule import parse_schedule
+    grounds = parse_schedule(GROUNDS)
+    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")}
+    t0 = time.monotonic()
+    rows: dict[str, dict] = {}
+    with tempfile.TemporaryDirectory(prefix="hop-robustness-") as tmp:
+        work = Path(tmp)
+        pending = list(enumerate(names))
+        running: list[tuple[str, subprocess.Popen, Path, Path]] = []
+        try:
+            while pending or running:
+                while pending and len(running) < max(1, args.jobs):
+                    i, name = pending.pop(0)
+                    report, log = work / f"report{i}.json", work / f"log{i}.txt"
+                    cmd = [sys.executable, str(REPO / "launch" / "sim.py"), "--lockstep", "--duration", str(args.duration),
+                           "--targets", TARGETS, "--grounds", GROUNDS, "--report", str(report),
+                           "--sim-params", str(plant_file(name, work)), "--domain-id", str(args.domain_base + i),
+                           "--timeout", "900"]
+                    with log.open("w") as out:
+                        running.append((name, subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env),
+                                        report, log))
+                for entry in list(running):
+                    name, proc, report, log = entry
+                    if proc.poll() is None:
+                        continue
+                    running.remove(entry)
+                    if proc.returncode == 0 and report.is_file():
+                        rows[name] = row_from_report(json.loads(report.read_text()), grounds)
+                    else:
+                        rows[name] = {"error": f"exit {proc.returncode}: " + log.read_text()[-600:]}
+                    print(f"robustness: {name}: {rows[name]}", flush=True)
+                time.sleep(0.2)
+        finally:
+            for _, proc, _, _ in running:   # only what this script started, by PID
+                if proc.poll() is None:
+                    proc.terminate()
+                    try:
+                        proc.wait(timeout=30)
+                    except subprocess.TimeoutExpired:
+                        proc.kill()
+                        proc.wait()
+    wall = time.monotonic() - t0
+    lines = [f"Measured by `make robustness` ({len(names)} plants, {args.duration:.0f} s each, {wall:.0f} s wall): "
+             f"targets {TARGETS}, ground {GROUNDS} (value@s). Goal: no touchdown in the air, no fall, within "
+             f"{TOL_M * 100:.0f} cm from the 3rd hop, estimate within {EST_TOL_M * 100:.0f} cm of the true rise.", "",
+             "| plant | differs from robot.yaml | hops | touchdowns in the air | falls | worst true error from hop 3 [mm] "
+             "| worst estimate - true [mm] | goal |",
+             "|---|---|---|---|---|---|---|---|"]
+    ok = True
+    for name in names:
+        row = rows.get(name, {"error": "not run"})
+        if "error" in row:
+            ok = False
+            lines.append(f"| {name} | {PLANTS[name][0]} | run failed | | | | | no |")
+            continue
+        good = meets_goal(row)
+        ok &= good
+        lines.append(f"| {name} | {PLANTS[name][0]} | {row['hops']} | {row['touchdowns_in_air']} | {row['falls']} | "
+                     f"{row['worst_true_error_m'] * 1000:.1f} | {row['worst_estimate_error_m'] * 1000:.1f} | "
+                     f"{'yes' if good else 'no'} |")
+    table = "\n".join(lines) + "\n"
+    print(table)
+    if args.out:
+        Path(args.out).write_text("# Robustness sweep\n\n" + table)
+        print(f"robustness: wrote {args.out}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
