@@ -12,7 +12,7 @@ PACKAGES := src/hop_vmc src/hop_height src/hop_sim src/hop_driver
 # Fast DDS must not multicast out of this machine; a user's own setting wins.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: all venv test test-inner test-loaded demo calibrate bench clean
+.PHONY: all venv test test-inner test-loaded robustness demo calibrate bench clean
 
 all: test
 
@@ -41,6 +41,15 @@ test-inner:
 LOADED_RUNS ?= 3
 test-loaded: venv
 	$(BIN)/python tests/loaded.py --runs $(LOADED_RUNS) --hogs 2 -- $(MAKE) -s test
+
+# The unchanged controller on plants it does not know (link masses, trunk, friction, noise, ground,
+# delay): one tracking run each, in lockstep; writes docs/robustness.md (README, "Robustness").
+robustness: venv
+	@if unshare -n true 2>/dev/null; then \
+	  unshare -n sh -c 'ip link set lo up && exec $(BIN)/python tests/robustness.py'; \
+	else \
+	  $(BIN)/python tests/robustness.py; \
+	fi
 
 calibrate: venv
 	$(BIN)/hop-calibrate --plot docs/height_map.png

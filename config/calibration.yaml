@@ -1,7 +1,8 @@
 # Offline calibration of the height map (hop-calibrate): the grid of simulated takeoffs.
 # The grid covers where the robot operates: bottom heights reached when landing from 0.3-0.7 m hops
 # with the flight VMC, and stiffnesses that reach those heights. The quadratic of eq. 17 fits
-# this region with R^2 >= 0.999; over the paper's wider k = 1000-2500 N/m, h_B = 0.25-0.40 m our
+# this region with R^2 = 0.998 (0.25-0.33 m: 0.999, but the first hops after a 0.3 m target land
+# their bottom at 0.33-0.35 m); over the paper's wider k = 1000-2500 N/m, h_B = 0.25-0.40 m our
 # torque-limited model departs from a quadratic (README, "Height map").
 hop_calibrate:
   ros__parameters:
@@ -10,7 +11,7 @@ hop_calibrate:
       k_max_n_per_m: 2500.0
       k_count: 100
       h_b_min_m: 0.25
-      h_b_max_m: 0.33
+      h_b_max_m: 0.36
       h_b_count: 50
     paper_domain:                  # also simulated, for the comparison in the report
       k_min_n_per_m: 1000.0

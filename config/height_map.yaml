@@ -4,30 +4,30 @@ hop_planner:
   ros__parameters:
     height_map:
       coefficients:
-      - 0.8000700612559798
-      - 0.0012719191013357558
-      - -4.263143244111361
-      - -2.1185493365732e-07
-      - -0.00023944615615739117
-      - -0.6976408554936627
-      r_squared: 0.9990406799427455
-      rms_residual_m: 0.007354859948113563
-      max_residual_m: 0.035083348431589834
+      - 0.7904632996254874
+      - 0.001258558784653776
+      - -4.139199660180787
+      - -1.8781020270700056e-07
+      - -0.0004910902902105991
+      - -0.14823319361966933
+      r_squared: 0.9984502737366909
+      rms_residual_m: 0.010216297847211633
+      max_residual_m: 0.0632232069685792
       k_range_n_per_m:
       - 1000.0
       - 2500.0
       h_b_range_m:
       - 0.25
-      - 0.33
+      - 0.36
       samples: 5000
 provenance:
   tool: hop-calibrate
-  written_utc: '2026-12-16T13:27:54+00:00'
+  written_utc: '2026-12-16T13:43:32+00:00'
   robot_file: /work/main/config/robot.yaml
   calibration_file: /work/main/config/calibration.yaml
   simulations: 5000
   failed_takeoffs: 0
-  wall_time_s: 34.11
+  wall_time_s: 25.71
   grid:
     k_n_per_m:
     - 1000.0
@@ -35,7 +35,7 @@ provenance:
     - 100
     h_b_m:
     - 0.25
-    - 0.33
+    - 0.36
     - 50
   model:
     trunk_mass_kg: 4.5

@@ -8,8 +8,9 @@ timing as `make demo`): 0.5 m on a 0.48 m stool, the stool removed at 4 s, then 
 0.4 and 0.55 m. Each plant is config/sim.yaml with its trunk, links and friction set to robot.yaml's
 (the nominal plant) and one thing changed. Per plant: hops, touchdowns the planner declared while
 the simulator's toe was in the air, falls, the worst true error from the 3rd hop of each segment,
-and the worst |measured - true| summit (hops whose flight saw the ground move excluded: there the
-estimate cannot know). Each run gets a ROS_DOMAIN_ID of its own and the loopback-only discovery.
+and the worst |measured - true| summit (hops whose stance or flight saw the ground move excluded:
+there the estimate cannot know). "In the air": the toe more than 2 mm above the ground when the
+planner declares touchdown (hop_sim.dynamics.IN_AIR_CLEARANCE_M). Each run gets a ROS_DOMAIN_ID of its own and the loopback-only discovery.
 Exit code 0 only if every row meets the goal (no touchdown in the air, no fall, <= 2 cm from the
 3rd hop, estimate within 1 cm).
 """
@@ -118,10 +119,12 @@ def row_from_report(report: dict, grounds: list[tuple[float, float]]) -> dict:
     hops = report["hops"]
     changes = [t for t, _ in grounds if t > 0.0]
 
-    def ground_moved(h: dict) -> bool:
-        return any(h["t_bottom_s"] < t <= h["t_landing_s"] for t in changes)
+    def ground_moved(i: int) -> bool:   # between the landing before this hop's stance and its own landing
+        start = hops[i - 1]["t_landing_s"] if i > 0 else 0.0
+        return any(start < t <= hops[i]["t_landing_s"] for t in changes)
 
-    est = [abs(h["measured_m"] - h["true_m"]) for h in hops if math.isfinite(h["true_m"]) and not ground_moved(h)]
+    est = [abs(h["measured_m"] - h["true_m"]) for i, h in enumerate(hops)
+           if math.isfinite(h["true_m"]) and not ground_moved(i)]
     segs = [s for s in report["segments"] if s["hops"] >= 3]
     worst_true = max((s["max_true_error_from_hop3_m"] for s in segs), default=math.nan)
     diag = report["sim_diagnostics"]

@@ -17,8 +17,10 @@ publish. Per hop:
 - LIFTOFF: back to the flight VMC.
 
 The correction is relative: the map is asked for h_d (1 + r), and after every hop
-r += gain (h_d - h_measured) / h_d, clamped, skipping hops whose error is an outlier (the ground
-moved, as in the paper's stool experiment, where the measured height is meaningless). A plant that
+r += gain (h_d - h_measured) / h_d, clamped, skipping a hop whose error is an outlier (the ground
+moved, as in the paper's stool experiment, where the measured height is meaningless); a second
+outlier in a row is learned from (a plant far from the model misses every hop by that much, a
+moved ground only one). A plant that
 differs from the model (mass, friction) misses every target by about the same fraction, so r
 carries over from one target to the next, where an offset would not. This is the online
 rectification the paper proposes in its discussion; with gain 0 the planner is the paper's open loop.
@@ -140,6 +142,7 @@ class PlannerState:
     predicted_m: float = math.nan
     peak_current_a: float = 0.0
     hops: int = 0
+    outliers_in_row: int = 0
     gains: Gains | None = None
 
 
@@ -266,7 +269,9 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
             error = s.takeoff_target_m - measured
             ratio = s.correction_ratio
             # the planner expected to measure its target
-            if abs(error) > params.outlier_m:
+            outlier = abs(error) > params.outlier_m
+            outliers = s.outliers_in_row + 1 if outlier else 0
+            if outlier and outliers == 1:
                 notes.append(f"hop {s.hops + 1}: measured {measured:.3f} m for a target of {s.takeoff_target_m:.3f} m: "
                              "outlier (ground moved?), not used for the correction")
             elif math.isfinite(error):
@@ -274,7 +279,7 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
                                 -params.max_correction_ratio), params.max_correction_ratio)
             report = (s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
                       s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.takeoff_target_m * s.correction_ratio)
-            s = replace(s, correction_ratio=ratio, hops=s.hops + 1)
+            s = replace(s, correction_ratio=ratio, hops=s.hops + 1, outliers_in_row=outliers)
         else:
             notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")
     return replace(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,

@@ -23,7 +23,7 @@ from hop_vmc.config import RobotModel
 from hop_vmc.vmc import vmc_step
 from hop_height.contact import ContactParams, ForceEstimate, estimate_step
 from hop_height.planner import PlannerParams, PlannerState, planner_step, sample_from_joints
-from hop_sim.dynamics import FlightTruth, GroundParams, ScalarDynamics, flight_state
+from hop_sim.dynamics import IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, ScalarDynamics, flight_state
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ class Trace:
     report_t_s: list[float] = field(default_factory=list)
     apexes: list[tuple[float, float]] = field(default_factory=list)    # (t touchdown, true rise above the liftoff)
     liftoffs_s: list[float] = field(default_factory=list)              # true liftoff times
-    touchdowns_in_air: int = 0      # the planner entered touchdown while the toe was in the air
+    touchdowns_in_air: int = 0      # the planner entered touchdown with the toe > IN_AIR_CLEARANCE_M up
     max_current_a: float = 0.0
 
 
@@ -102,7 +102,8 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         sample = sample_from_joints(controller.geometry, q, qd, t, float(np.max(np.abs(applied))), force, force_raw)
         before = planner.machine.phase
         planner, out = planner_step(params, planner, sample)
-        if planner.machine.phase.value == "touchdown" and before.value == "flight" and not x[6]:
+        toe_clearance = x[0] - l1 * math.cos(x[2]) - l2 * math.cos(x[3]) - ground.height_m
+        if planner.machine.phase.value == "touchdown" and before.value == "flight" and toe_clearance > IN_AIR_CLEARANCE_M:
             trace.touchdowns_in_air += 1
         if out.summit_m is not None:
             trace.summits.append((t, out.summit_m))

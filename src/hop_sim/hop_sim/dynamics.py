@@ -65,6 +65,14 @@ from hop_vmc.leg_dynamics import bias_terms, mass_entries
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
+#: A touchdown declared with the toe this far above the ground counts as declared in the air (a
+#: bounce off a stiff ground, a fraction of a millimetre, does not): the simulator's check of the
+#: planner's phase (hop_sim.node, closed_loop, make robustness) [m].
+IN_AIR_CLEARANCE_M = 0.002
+
+#: A flight shorter than this is the foot bouncing on a stiff ground, not a hop (FlightTruth) [s].
+BOUNCE_S = 0.02
+
 
 class _ScalarMath:
     """The numpy functions used below, for one robot in Python floats and bools."""
@@ -471,7 +479,8 @@ class ScalarDynamics:
 class FlightTruth:
     """The true hop of one simulated robot, step by step: the physical liftoff (the end of the last
     step with a normal force before the foot left the surface), the apex, and the rise of the
-    trunk from the one to the other once the flight has ended in a touchdown."""
+    trunk from the one to the other once the flight has ended in a touchdown. A flight shorter
+    than BOUNCE_S is a bounce of the landing foot: it leaves the landing's rise and time as they were."""
 
     def __init__(self) -> None:
         self.rise_m = math.nan          # of the last completed flight
@@ -479,6 +488,7 @@ class FlightTruth:
         self.touchdown_s = math.nan     # the last touchdown
         self._loaded = (math.nan, math.nan)   # (t, z) at the end of the last loaded step
         self._lo_z = math.nan
+        self._lo_t = math.nan
         self._apex = -math.inf
 
     def forget_flight(self) -> None:
@@ -493,11 +503,14 @@ class FlightTruth:
             self._loaded = (t_s, z_m)
         if liftoff:
             t_lo, z_lo = self._loaded if math.isfinite(self._loaded[0]) else (t_s, z_m)
-            self.liftoff_s, self._lo_z, self._apex = t_lo, z_lo, z_m
+            self.liftoff_s, self._lo_t, self._lo_z, self._apex = t_lo, t_lo, z_lo, z_m
         if not contact and math.isfinite(self._lo_z):
             self._apex = max(self._apex, z_m)
         if touchdown:
-            if math.isfinite(self._lo_z):
-                self.rise_m = self._apex - self._lo_z
-            self._lo_z, self.touchdown_s = math.nan, t_s
+            bounce = t_s - self._lo_t < BOUNCE_S
+            if math.isfinite(self._lo_z) and not bounce:
+                self.rise_m, self.touchdown_s = self._apex - self._lo_z, t_s
+            elif not math.isfinite(self._lo_z):
+                self.touchdown_s = t_s
+            self._lo_z = math.nan
             self._loaded = (math.nan, math.nan)

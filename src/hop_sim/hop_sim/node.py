@@ -51,7 +51,7 @@ from hop_vmc.ros_common import (
     declare_all, run, status)
 from hop_height.report import TRUTH_FIELDS
 from hop_sim.calibrate import ground_from_parameters
-from hop_sim.dynamics import FlightTruth, GroundParams, PlantState, ScalarDynamics, flight_state, step, toe_world
+from hop_sim.dynamics import IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, PlantState, ScalarDynamics, flight_state, step, toe_world
 
 NODE_NAME = "hop_sim"
 STALE_STEPS = 10          # steps without a fresh command before the current drops to zero
@@ -121,6 +121,11 @@ def ground_lift_m(plant: RobotModel, old_height_m: float, new_height_m: float, s
     return max(0.0, new_height_m - float(toe_world(plant, state)[1]))
 
 
+def toe_clearance_m(plant: RobotModel, ground_height_m: float, state: PlantState) -> float:
+    """The toe's height above the ground [m] (<= 0 in contact)."""
+    return float(toe_world(plant, state)[1]) - ground_height_m
+
+
 def sim_defaults() -> dict[str, Any]:
     return load_parameters(config_path("sim.yaml"), NODE_NAME)
 
@@ -188,7 +193,8 @@ class SimNode(Node):
 
     # --- inputs
     def _on_phase(self, msg: String) -> None:
-        if msg.data == "touchdown" and self._state is not None and not self._state.contact:
+        if msg.data == "touchdown" and self._state is not None and toe_clearance_m(
+                self._p.plant, self._ground.height_m, self._state) > IN_AIR_CLEARANCE_M:
             self._counts["touchdowns_in_air"] += 1
             self.get_logger().warning("the planner declared touchdown with the toe in the air",
                                       throttle_duration_sec=LOG_THROTTLE_S)
