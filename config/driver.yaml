@@ -5,7 +5,7 @@
     joints: ["joint1", "joint2"]
     control_period_s: 0.002            # SYNC period = communication cycle period 0x1006
     emulate: true                      # true: two emulated drives on a virtual bus in this process
-    autostart: false                   # configure and activate at start (the launcher sets it; on the robot, activate by hand)
+    autostart: false                   # configure at start, activate once /hop/current_cmd has a publisher (the launcher sets it; on the robot, activate by hand)
     can:
       interface: "virtual"             # python-can interface: socketcan, pcan, kvaser, virtual, ...
       channel: "hop0"                  # can0 on the robot
@@ -14,12 +14,13 @@
       node_ids: [1, 2]                 # CANopen node IDs of joint1, joint2
       polarity: [1, -1]                # +1: the drive's positive direction is the joint's
       encoder_counts_per_rev: 16384.0  # motor-side encoder [counts/rev]
-      zero_offsets_rad: [0.0, 0.0]     # joint angle at encoder zero, subtracted [rad]
+      zero_offsets_rad: [0.0, 0.0]     # what the encoder reads (joint side) with the joint at its zero; subtracted from each reading [rad]
       heartbeat_ms: 20.0               # heartbeat producer time written to 0x1017
       heartbeat_timeout_s: 0.1         # no heartbeat this long: fault
       tpdo_timeout_cycles: 10.0        # no TPDO1 or TPDO2 for this many SYNCs on the bus (20 ms): fault
       receive_lag_timeout_s: 0.1       # our own SYNCs not seen back on the bus for this long (receive thread stalled): fault
       enable_timeout_s: 1.0            # CiA 402 enable sequence must finish within this
+      fault_reset_timeout_s: 0.1       # ~/reset_fault: a drive still in Fault this long after the reset edge: the fault is latched again
       sdo_timeout_s: 0.3
     actuator:
       gear_ratio: 31.0
@@ -47,6 +48,8 @@
       viscous_nms_per_rad: 0.35
       static_nm: 1.5
       load_stiffness_nm_per_rad: 20.0  # a stance-like load pulling back to the start pose
+      rated_torque_nm: 0.0             # 0x6076 [N m, motor side]; 0: torque constant x rated current (1.5 N m)
+      max_torque_permille: 0.0         # 0x6072 [per mille of 0x6076]; 0: what max_current_a gives
     emulator_initial_rad: [0.7754, -0.7754]   # leg length 0.5 m, vertical
     bench:
       timing_file: ""                  # make bench: the loop's timing per cycle (.npz) at exit; empty: off

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import itertools
 import math
+import struct
 import time
 
 import can
+import numpy as np
 import pytest
 import rclpy
 from lifecycle_msgs.msg import Transition
@@ -71,11 +73,12 @@ class Rig:
         self.command: list[float] | None = [0.0, 0.0]
         self.states: list[JointState] = []
         self.diag: list = []
-        pub = self.client.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
+        self.pub = pub = self.client.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
         self.client.create_timer(0.002, lambda: self.command is not None and pub.publish(Float64MultiArray(data=self.command)))
         self.client.create_subscription(JointState, "/joint_states", self.states.append, CONTROL_QOS)
         self.log: list[tuple[float, list[float], list[int]]] = []
         self.used_qd: list[list[float]] = []   # per logged cycle: the joint rates its decision used
+        self.sent_s: list[float] = []          # per logged cycle: when it was sent (monotonic)
 
     def start(self) -> None:
         assert self.node.trigger_configure().value == 1 or self.node._master is not None
@@ -91,10 +94,15 @@ class Rig:
             # stamped with the time the node's safety decision used, not when the frame went out
             self.log.append((self.node.cycle_time_s, [float(c) for c in current], list(controlwords)))
             self.used_qd.append([float(v) for v in last[0].qd_rad_s] if last else [math.nan, math.nan])
+            self.sent_s.append(time.monotonic())
             return original(current, controlwords)
 
         master.reading = reading
         master.cycle = recorded
+        # activate once the command topic is matched both ways (as autostart does): discovery on
+        # a loaded machine can take longer than the command watchdog's 0.5 s
+        assert self.spin_until(lambda: self.pub.get_subscription_count() > 0
+                               and self.node.count_publishers("/hop/current_cmd") > 0, 30.0)
         self.node.trigger_activate()
 
     def spin_for(self, seconds: float) -> None:
@@ -252,15 +260,141 @@ def test_reset_fault_and_estop(rig):
     assert r.node._safety.fault is None
 
 
+def test_a_reset_that_meets_a_present_cause_latches_again_and_a_second_reset_recovers(rig):
+    """CiA 402 resets on the rising edge of bit 7 only. With the fault's cause still there at the
+    edge the drive stays in Fault: the driver must say so (a fault latched, not OK with a drive in
+    Fault) and take a second reset, which makes a new edge once the cause is gone."""
+    r = rig(NO_SOFT_START)
+    r.start()
+    r.command = [1.0, 1.0]
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    drive = r.node._master.emulated[0]
+    drive.inject("fault_cause")
+    assert r.spin_until(lambda: r.node._safety.fault is not None)
+    assert r.call("reset_fault").success
+    assert r.spin_until(lambda: r.node._safety.fault is not None and "did not clear" in r.node._safety.fault, 3.0), \
+        r.node._safety.fault
+    assert r.emulated_states()[0] is State.FAULT
+    drive.clear("fault_cause")
+    r.spin_for(0.05)
+    assert r.emulated_states()[0] is State.FAULT     # no new edge: still in Fault
+    assert r.call("reset_fault").success
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    assert r.spin_until(lambda: r.log[-1][1] == [1.0, 1.0])
+    assert r.node._safety.fault is None
+    # the reset went out as an edge: bit 7 low in a cycle before each cycle it was high
+    words = [cw[0] for _, _, cw in r.log]
+    rises = [i for i in range(1, len(words)) if words[i] & 0x80 and not words[i - 1] & 0x80]
+    assert len(rises) >= 2 and all(not words[i - 1] & 0x80 for i in rises)
+
+
+def test_emcy_by_class_a_warning_is_shown_an_error_reset_is_logged_an_error_stops(rig):
+    from hop_driver.protocol import Cob, Emcy, encode_emcy
+
+    r = rig(NO_SOFT_START)
+    r.start()
+    r.command = [1.0, 1.0]
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    drive = r.node._master.emulated[0]
+    drive._send(Cob.EMCY + drive.node_id, encode_emcy(Emcy(0x8120, 0x11, b"")))   # CAN error passive
+    drive._send(Cob.EMCY + drive.node_id, encode_emcy(Emcy(0x0000, 0x00, b"")))   # error reset
+    assert r.spin_until(lambda: r.node._counts["emcy_warnings"] == 1)
+    r.spin_for(0.05)
+    assert r.node._safety.fault is None and r.log[-1][1] == [1.0, 1.0]
+    assert "error passive" in r.node._last_warning
+    drive._send(Cob.EMCY + drive.node_id, encode_emcy(Emcy(0x4310, 0x09, b"")))   # drive temperature
+    assert r.spin_until(lambda: r.node._safety.fault is not None)
+    assert "EMCY 0x4310" in r.node._safety.fault
+
+
+def test_configure_disables_a_drive_left_enabled_and_sets_up_what_it_does_not_use(rig):
+    """A drive still enabled from an earlier run (its old set point acting) is disabled and its set
+    point zeroed before the PDOs start; the PDOs we do not use are disabled; 0x60C2 is the cycle."""
+    from hop_driver.protocol import UNUSED_PDOS, Obj
+
+    from hop_driver import master as master_module
+
+    r = rig(NO_SOFT_START)
+    node = r.node
+
+    real_open = master_module.ElmoMaster.open
+
+    def open_with_enabled_drives(self):
+        real_open(self)
+        for d in self.emulated:   # as an earlier run left them: enabled, 300 per mille
+            d.state, d.target_permille = State.OPERATION_ENABLED, 300
+
+    master_module.ElmoMaster.open = open_with_enabled_drives
+    try:
+        r.start()
+    finally:
+        master_module.ElmoMaster.open = real_open
+    for d in node._master.emulated:
+        assert d.state_at_start is State.SWITCH_ON_DISABLED and d.target_at_start == 0
+        for comm, base in UNUSED_PDOS:
+            assert struct.unpack("<I", d.od[(comm, 1)])[0] == 0x8000_0000 | (base + d.node_id)
+        assert struct.unpack("<B", d.od[(Obj.INTERPOLATION_PERIOD, 1)])[0] == 2
+        assert struct.unpack("<b", d.od[(Obj.INTERPOLATION_PERIOD, 2)])[0] == -3
+
+
+def test_the_torque_set_point_is_per_mille_of_the_rated_torque_and_the_drive_limit_is_reported(rig):
+    """0x6071 is per mille of 0x6076 (here 2.0 N m, not 0.1 N m/A x 15 A); a drive whose 0x6072
+    allows only 20 A clamps a 30 A command, and the driver says so."""
+    r = rig(NO_SOFT_START, Parameter("emulator.rated_torque_nm", value=2.0),
+            Parameter("emulator.max_torque_permille", value=1000.0))   # 2.0 N m = 20 A
+    r.start()
+    assert r.node._master.rated_torque_nm == [2.0, 2.0]
+    assert r.node._master.drive_max_current_a == [pytest.approx(20.0)] * 2
+    assert r.node._master.to_permille(0, 5.0) == 250   # 5 A x 0.1 N m/A / 2.0 N m
+    r.command = [5.0, 0.0]
+    assert r.spin_until(lambda: abs(r.node._master.emulated[0].current_a - 5.0) < 1e-9)
+    r.command = [30.0, 0.0]
+    assert r.spin_until(lambda: r.node._counts["drive_limit_cycles"] > 0 or
+                        abs(r.node._master.emulated[0].current_a - 20.0) < 1e-9)
+    assert abs(r.node._master.emulated[0].current_a) <= 20.0 + 1e-9
+
+
+def test_an_sdo_that_times_out_is_retried(rig):
+    """A drive that does not answer its first SDOs (still booting) is configured on the retry."""
+    from hop_driver import master as master_module
+
+    real_open = master_module.ElmoMaster.open
+
+    def open_with_a_slow_drive(self):
+        real_open(self)
+        self.emulated[1].inject("sdo_timeout", count=2)
+
+    r = rig(NO_SOFT_START, Parameter("drives.sdo_timeout_s", value=0.05))
+    master_module.ElmoMaster.open = open_with_a_slow_drive
+    try:
+        r.start()
+    finally:
+        master_module.ElmoMaster.open = real_open
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+
+
+def test_the_shutdown_disables_with_syncs_one_cycle_apart(rig):
+    r = rig(NO_SOFT_START)
+    r.start()
+    r.command = [1.0, 1.0]
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    before = len(r.log)
+    r.node._close()
+    last = r.log[before:]
+    assert len(last) >= 3 and all(cw == [0, 0] and cur == [0.0, 0.0] for _, cur, cw in last[-3:])
+    gaps = np.diff(r.sent_s[-3:])
+    assert np.all(gaps >= 0.9 * r.node._p.config.cycle_period_s), gaps
+
+
 def test_soft_start_ramps_the_current(rig):
     r = rig(Parameter("safety.soft_start_s", value=1.0))
-    r.command = [5.0, 5.0]   # small enough to stay inside the joint limits
+    r.command = [5.0, 5.0]   # small enough to stay inside the joint limits while it ramps
     r.start()
-    r.spin_for(0.3)
+    # until the command got through once (not "the last cycle": on a loaded machine a late
+    # command is zeroed by the command timeout now and then, while the joints keep moving)
+    assert r.spin_until(lambda: any(c == [5.0, 5.0] for _, c, _ in r.log), 5.0)
     activated = r.node._safety.activated_t_s
-    for t, current, _ in r.log:
-        assert abs(current[0]) <= min(5.0, 40.0 * max(t - activated, 0.0) / 1.0) + 1e-6
-    assert r.spin_until(lambda: r.log[-1][1] == [5.0, 5.0], 5.0)
+    assert r.node._safety.fault is None, r.node._safety.fault
     ramping = [c[0] for t, c, _ in r.log if 0.0 < c[0] < 5.0]
     assert ramping   # it ramped, then reached the command
     for t, current, _ in r.log:
@@ -335,17 +469,21 @@ class ReceiveStall:
             self.release.wait(5.0)
 
 
-def _stall_receive(r, seconds: float) -> int:
-    """Stall the receive thread for `seconds` while the node cycles; the most SYNCs it lagged."""
+def _stall_receive(r, cycles: int, until=lambda: False) -> int:
+    """Stall the receive thread while the node cycles, until it lags `cycles` SYNCs (counted, not
+    timed: a loaded machine runs fewer cycles in a given time) or `until()` holds; the most SYNCs
+    it lagged."""
     stall = ReceiveStall(r.node._master)
     stall.armed = True
     assert r.spin_until(stall.entered.is_set)
     most = 0
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        r.executor.spin_once(timeout_sec=0.002)
-        most = max(most, r.node._master.receive_lag_cycles())
-    stall.release.set()
+    end = time.monotonic() + 30.0   # a generous bound only
+    try:
+        while most < cycles and not until() and time.monotonic() < end:
+            r.executor.spin_once(timeout_sec=0.002)
+            most = max(most, r.node._master.receive_lag_cycles())
+    finally:
+        stall.release.set()
     return most
 
 
@@ -358,9 +496,9 @@ def test_a_stalled_receive_thread_is_not_a_silent_drive(rig):
     r.start()
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     r.command = [1.0, 1.0]
-    lagged = _stall_receive(r, 0.06)
+    lagged = _stall_receive(r, r.node._p.config.tpdo_timeout_cycles + 10)   # 40 ms < receive_lag_timeout_s
     r.spin_for(0.3)
-    assert lagged > r.node._p.config.tpdo_timeout_cycles + 5, lagged
+    assert lagged >= r.node._p.config.tpdo_timeout_cycles + 10, lagged
     assert r.node._safety.fault is None, r.node._safety.fault
     assert all(s is State.OPERATION_ENABLED for s in r.emulated_states())
     assert r.log[-1][1] == [1.0, 1.0]
@@ -372,7 +510,7 @@ def test_a_receive_thread_stalled_too_long_latches(rig):
     r.start()
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     r.command = [1.0, 1.0]
-    _stall_receive(r, 0.3)
+    _stall_receive(r, 1000, until=lambda: r.node._safety.fault is not None)
     assert r.spin_until(lambda: r.node._safety.fault is not None)
     assert "receive path" in r.node._safety.fault
     r.spin_for(0.05)

@@ -9,7 +9,12 @@ TPDO1/TPDO2 sent, a heartbeat every producer time, and EMCY on faults. Behind it
 Faults on request (`inject`): "emcy" (EMCY 0x2310 and FAULT), "fault_bit" (FAULT, no EMCY),
 "silent" (answers nothing, no heartbeat), "missing_tpdo" (skips the next n TPDO pairs),
 "missing_tpdo1" (sends TPDO2 but not TPDO1 for the next n SYNCs), "late_tpdo" (sends each TPDO
-pair one SYNC late), "no_heartbeat" (everything but the heartbeat).
+pair one SYNC late), "no_heartbeat" (everything but the heartbeat), "fault_cause" (FAULT with
+EMCY 0x2310, and the cause stays until clear("fault_cause"): a reset edge while it lasts leaves
+the drive in FAULT). As in CiA 402, a fault is reset on the rising edge of controlword bit 7
+only, and the reset is announced with EMCY 0x0000 ("error reset"). "sdo_timeout" (leaves the next n
+SDO downloads unanswered, as a drive still booting). The set point 0x6071 is per mille of the
+rated torque 0x6076 and is clamped to 0x6072/0x6073, with statusword bit 11 set while it is.
 
 Timing as on a real bus: a real drive answers a SYNC within microseconds, before the master's next
 frame, whatever the master's computer is doing. A thread of our own process cannot promise that
@@ -31,7 +36,7 @@ from typing import Sequence
 import can
 
 from hop_driver.protocol import (
-    STATUSWORD_OF, Cob, Emcy, Mode, Nmt, NmtState, Obj, State, Tpdo1, Tpdo2, decode_rpdo1, drive_next_state,
+    STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, Cob, Emcy, Mode, Nmt, NmtState, Obj, State, Tpdo1, Tpdo2, decode_rpdo1, drive_next_state,
     encode_emcy, encode_tpdo1, encode_tpdo2)
 
 SDO_ABORT_NOT_FOUND = 0x0602_0000
@@ -57,6 +62,12 @@ class MotorModel:
     polarity: int = 1
     zero_offset_rad: float = 0.0
     initial_position_rad: float = 0.0
+    rated_torque_nm: float = 0.0          # 0x6076, motor side; 0: torque constant x rated current
+    max_torque_permille: float = 0.0      # 0x6072; 0: what max_current_a gives
+
+    @property
+    def rated_torque(self) -> float:
+        return self.rated_torque_nm or self.torque_constant_nm_per_a * self.rated_current_a
 
 
 def od_defaults(motor: MotorModel) -> dict[tuple[int, int], bytes]:
@@ -68,6 +79,19 @@ def od_defaults(motor: MotorModel) -> dict[tuple[int, int], bytes]:
         (Obj.MODES_OF_OPERATION, 0): struct.pack("<b", 0),
         (Obj.MODES_DISPLAY, 0): struct.pack("<b", 0),
         (Obj.MOTOR_RATED_CURRENT, 0): struct.pack("<I", int(round(motor.rated_current_a * 1000))),
+        (Obj.MOTOR_RATED_TORQUE, 0): struct.pack("<I", int(round(motor.rated_torque * 1000))),
+        (Obj.MAX_TORQUE, 0): struct.pack("<H", int(round(motor.max_torque_permille or motor.max_current_a
+                                                           * motor.torque_constant_nm_per_a / motor.rated_torque * 1000))),
+        (Obj.MAX_CURRENT, 0): struct.pack("<H", int(round(motor.max_current_a / motor.rated_current_a * 1000))),
+        (Obj.CONTROLWORD, 0): struct.pack("<H", 0),
+        (Obj.TARGET_TORQUE, 0): struct.pack("<h", 0),
+        (Obj.TORQUE_SLOPE, 0): struct.pack("<I", 0),
+        (Obj.INTERPOLATION_PERIOD, 1): struct.pack("<B", 1),
+        (Obj.INTERPOLATION_PERIOD, 2): struct.pack("<b", -3),
+        # PDOs we do not use, valid as a drive may come: the master must disable them
+        **{(comm, 1): struct.pack("<I", base) for comm, base in ((Obj.RPDO2_COMM, 0x300), (Obj.RPDO3_COMM, 0x400),
+                                                                 (Obj.RPDO4_COMM, 0x500), (Obj.TPDO3_COMM, 0x380),
+                                                                 (Obj.TPDO4_COMM, 0x480))},
         (Obj.SUPPORTED_MODES, 0): struct.pack("<I", (1 << (Mode.PROFILE_TORQUE - 1)) | (1 << (Mode.CYCLIC_SYNC_TORQUE - 1))),
         **{(idx, sub): struct.pack("<I", 0) for idx in (Obj.RPDO1_COMM, Obj.TPDO1_COMM, Obj.TPDO2_COMM) for sub in (1, 2)},
         **{(idx, sub): struct.pack("<I", 0) for idx in (Obj.RPDO1_MAP, Obj.TPDO1_MAP, Obj.TPDO2_MAP) for sub in range(0, 9)},
@@ -82,6 +106,10 @@ class EmulatedDrive:
         self.nmt = NmtState.PRE_OPERATIONAL
         self.state = State.SWITCH_ON_DISABLED
         self.controlword = 0
+        self.state_at_start: State | None = None   # power state and set point when NMT start came
+        self.target_at_start = 0
+        self.limit_active = False                  # the set point was clamped (statusword bit 11)
+        self._last_controlword = 0   # as applied at the previous SYNC (bit 7's edge)
         self.target_permille = 0
         self.q = motor.initial_position_rad
         self.qd = 0.0
@@ -111,6 +139,9 @@ class EmulatedDrive:
         with self._lock:
             if fault in ("emcy", "fault_bit"):
                 self._enter_fault(EMCY_OVERCURRENT, send=fault == "emcy")
+            elif fault == "fault_cause":
+                self.faults[fault] = 1
+                self._enter_fault(EMCY_OVERCURRENT, send=True)
             else:
                 self.faults[fault] = count
 
@@ -147,6 +178,7 @@ class EmulatedDrive:
         command = data[0]
         if command == Nmt.START:
             self.nmt = NmtState.OPERATIONAL
+            self.state_at_start, self.target_at_start = self.state, self.target_permille
         elif command == Nmt.STOP:
             self.nmt = NmtState.STOPPED
         elif command == Nmt.PRE_OPERATIONAL:
@@ -168,9 +200,20 @@ class EmulatedDrive:
             if key not in self.od:
                 self._send(reply, struct.pack("<BHBI", 0x80, index, sub, SDO_ABORT_NOT_FOUND))
                 return
+            if "sdo_timeout" in self.faults:   # booting: no answer yet
+                self.faults["sdo_timeout"] -= 1
+                if self.faults["sdo_timeout"] <= 0:
+                    del self.faults["sdo_timeout"]
+                return
             self.od[key] = req[4:4 + size]
             if key == (Obj.MODES_OF_OPERATION, 0):
                 self.od[(Obj.MODES_DISPLAY, 0)] = req[4:5]
+            elif key == (Obj.CONTROLWORD, 0):
+                self.controlword = struct.unpack("<H", req[4:6])[0]
+                if self.state is not State.FAULT:
+                    self.state = drive_next_state(self.state, self.controlword)
+            elif key == (Obj.TARGET_TORQUE, 0):
+                self.target_permille = struct.unpack("<h", req[4:6])[0]
             self._send(reply, struct.pack("<BHB4x", 0x60, index, sub))
         elif ccs == 2:   # initiate upload
             if key == (Obj.STATUSWORD, 0):
@@ -182,6 +225,8 @@ class EmulatedDrive:
                 value = self.od[key]
             n = len(value)
             self._send(reply, struct.pack("<BHB", 0x43 | ((4 - n) << 2), index, sub) + value.ljust(4, b"\0"))
+        elif ccs == 4:   # the client aborted the transfer: nothing to answer
+            return
         else:
             self._send(reply, struct.pack("<BHBI", 0x80, index, sub, SDO_ABORT_COMMAND))
 
@@ -197,12 +242,16 @@ class EmulatedDrive:
             self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
         if self.nmt != NmtState.OPERATIONAL:
             return
+        rising = bool(self.controlword & 0x80) and not self._last_controlword & 0x80
+        self._last_controlword = self.controlword
         if self.state is not State.FAULT:
             self.state = drive_next_state(self.state, self.controlword)
-        elif self.controlword & 0x80:
+        elif rising and "fault_cause" not in self.faults:
             self.state = drive_next_state(self.state, self.controlword)
             if self.state is not State.FAULT:
                 self.od[(Obj.ERROR_CODE, 0)] = struct.pack("<H", 0)
+                self.od[(Obj.ERROR_REGISTER, 0)] = b"\x00"
+                self._send(Cob.EMCY + self.node_id, encode_emcy(Emcy(0x0000, 0x00, b"")))
         self._step_motor(period)
         frames = [(Cob.TPDO1 + self.node_id, encode_tpdo1(self._tpdo1())),
                   (Cob.TPDO2 + self.node_id, encode_tpdo2(self._tpdo2()))]
@@ -224,8 +273,13 @@ class EmulatedDrive:
     def _step_motor(self, period_s: float) -> None:
         m = self.motor
         enabled = self.state is State.OPERATION_ENABLED
-        current = m.rated_current_a * self.target_permille / 1000.0 if enabled else 0.0
-        self.current_a = max(-m.max_current_a, min(m.max_current_a, current))
+        # the set point is per mille of the rated torque 0x6076; the drive clamps it to 0x6072/0x6073
+        rated_torque = struct.unpack("<I", self.od[(Obj.MOTOR_RATED_TORQUE, 0)])[0] / 1000.0
+        current = rated_torque * self.target_permille / 1000.0 / m.torque_constant_nm_per_a if enabled else 0.0
+        max_torque_a = struct.unpack("<H", self.od[(Obj.MAX_TORQUE, 0)])[0] / 1000.0 * rated_torque / m.torque_constant_nm_per_a
+        limit = min(m.max_current_a, max_torque_a)
+        self.limit_active = abs(current) > limit + 1e-9
+        self.current_a = max(-limit, min(limit, current))
         dt = period_s / MODEL_SUBSTEPS
         for _ in range(MODEL_SUBSTEPS):
             torque = (m.polarity * m.gear_ratio * m.torque_constant_nm_per_a * self.current_a
@@ -244,7 +298,8 @@ class EmulatedDrive:
 
     def _tpdo2(self) -> Tpdo2:
         m = self.motor
-        return Tpdo2(STATUSWORD_OF[self.state], int(round(self.current_a / m.rated_current_a * 1000.0)))
+        statusword = STATUSWORD_OF[self.state] | (STATUSWORD_LIMIT_ACTIVE if self.limit_active else 0)
+        return Tpdo2(statusword, int(round(self.current_a / m.rated_current_a * 1000.0)))
 
 
 class PolledBus(can.BusABC):

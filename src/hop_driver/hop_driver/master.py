@@ -27,8 +27,12 @@ import numpy as np
 
 from hop_driver.emulator import EmulatedDrive, MotorModel, PolledBus
 from hop_driver.protocol import (
-    ENABLE_PATH, PDO_DISABLED, RPDO1_MAP, TPDO1_MAP, TPDO2_MAP, TRANSMISSION_SYNC, Cob, Control, Mode, Nmt, Obj,
-    Rpdo1, State, decode_emcy, decode_tpdo1, decode_tpdo2, encode_rpdo1, pdo_mapping_entry, state_from_statusword)
+    ENABLE_PATH, PDO_DISABLED, RPDO1_MAP, TORQUE_SLOPE_STEP, TPDO1_MAP, TPDO2_MAP, TRANSMISSION_SYNC, UNUSED_PDOS, Cob,
+    Control, Mode, Nmt, Obj, Rpdo1, State, decode_emcy, decode_tpdo1, decode_tpdo2, encode_rpdo1, pdo_mapping_entry,
+    state_from_statusword)
+
+#: Attempts of an SDO transfer that times out (a drive that boots late, a lost frame).
+SDO_ATTEMPTS = 3
 
 
 class DriveError(Exception):
@@ -63,6 +67,7 @@ class DriverConfig:
     tpdo_timeout_cycles: int = 10
     receive_lag_timeout_s: float = 0.1
     enable_timeout_s: float = 1.0
+    fault_reset_timeout_s: float = 0.1
     sdo_timeout_s: float = 0.3
     emulate: bool = True
     emulator: MotorModel = field(default_factory=MotorModel)
@@ -79,7 +84,7 @@ class DriverConfig:
             raise ValueError(f"DriverConfig.polarity entries must be 1 or -1, got {self.polarity}")
         for name in ("encoder_counts_per_rev", "gear_ratio", "torque_constant_nm_per_a", "rated_current_a",
                      "max_current_a", "cycle_period_s", "heartbeat_timeout_s", "enable_timeout_s", "sdo_timeout_s",
-                     "receive_lag_timeout_s"):
+                     "receive_lag_timeout_s", "fault_reset_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"DriverConfig.{name} must be > 0, got {value}")
@@ -104,6 +109,7 @@ class DriverConfig:
             heartbeat_timeout_s=float(v["drives.heartbeat_timeout_s"]), tpdo_timeout_cycles=int(v["drives.tpdo_timeout_cycles"]),
             receive_lag_timeout_s=float(v["drives.receive_lag_timeout_s"]),
             enable_timeout_s=float(v["drives.enable_timeout_s"]), sdo_timeout_s=float(v["drives.sdo_timeout_s"]),
+            fault_reset_timeout_s=float(v["drives.fault_reset_timeout_s"]),
             emulate=bool(v["emulate"]), emulator=replace_motor(motor, v),
             emulator_initial_rad=tuple(float(x) for x in v["emulator_initial_rad"]))
 
@@ -137,7 +143,7 @@ class _Latest:
         self.tpdo1_sync = -1      # the bus's SYNC count when TPDO1 (position, velocity) last came
         self.tpdo2_sync = -1      # ... and TPDO2 (statusword, current)
         self.heartbeat_sync = 0
-        self.emcy: tuple[int, int] | None = None
+        self.emcy: list[tuple[int, int]] = []   # every EMCY since the last pop_emcy, oldest first
 
     @property
     def tpdo_sync(self) -> int:
@@ -158,6 +164,10 @@ class ElmoMaster:
         self.cycles = 0
         self._sync_task: Any = None
         self.rated_current_a = [config.rated_current_a] * len(config.node_ids)
+        # torque set points are per mille of the motor's rated torque (0x6076), read at configure
+        self.rated_torque_nm = [config.torque_constant_nm_per_a * config.rated_current_a] * len(config.node_ids)
+        self.drive_max_current_a = [config.max_current_a] * len(config.node_ids)   # from 0x6072 and 0x6073
+        self.notes: list[str] = []   # what configure found worth a warning
 
     # --- lifecycle
     def open(self) -> None:
@@ -212,8 +222,7 @@ class ElmoMaster:
     def _emcy_callback(self, i: int):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
             e = decode_emcy(data)
-            if e.error_code:
-                self.latest[i].emcy = (e.error_code, e.error_register)
+            self.latest[i].emcy.append((e.error_code, e.error_register))
         return cb
 
     def _heartbeat_callback(self, i: int):
@@ -222,16 +231,27 @@ class ElmoMaster:
         return cb
 
     def _sdo_write(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str, value: int) -> None:
-        try:
-            node.sdo.download(index, sub, struct.pack(fmt, value))
-        except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as err:
-            raise DriveTimeoutError(f"drive {node.id}: SDO write 0x{index:04X}:{sub} failed: {err}") from err
+        self._sdo(node, f"write 0x{index:04X}:{sub}", lambda: node.sdo.download(index, sub, struct.pack(fmt, value)))
 
     def _sdo_read(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str) -> int:
+        raw = self._sdo(node, f"read 0x{index:04X}:{sub}", lambda: node.sdo.upload(index, sub))
         try:
-            return struct.unpack(fmt, node.sdo.upload(index, sub)[:struct.calcsize(fmt)])[0]
-        except (canopen.SdoCommunicationError, canopen.SdoAbortedError, struct.error) as err:
-            raise DriveTimeoutError(f"drive {node.id}: SDO read 0x{index:04X}:{sub} failed: {err}") from err
+            return struct.unpack(fmt, raw[:struct.calcsize(fmt)])[0]
+        except struct.error as err:
+            raise DriveTimeoutError(f"drive {node.id}: SDO read 0x{index:04X}:{sub}: {len(raw)} bytes: {err}") from err
+
+    def _sdo(self, node: canopen.RemoteNode, what: str, call: Any) -> Any:
+        """One SDO transfer; a time-out (a drive still booting, a lost frame) is retried up to
+        SDO_ATTEMPTS times, an abort (the drive refused) is not."""
+        for attempt in range(1, SDO_ATTEMPTS + 1):
+            try:
+                return call()
+            except canopen.SdoAbortedError as err:
+                raise DriveTimeoutError(f"drive {node.id}: SDO {what} refused: {err}") from err
+            except canopen.SdoCommunicationError as err:
+                if attempt == SDO_ATTEMPTS:
+                    raise DriveTimeoutError(f"drive {node.id}: SDO {what} failed {SDO_ATTEMPTS} times: {err}") from err
+        raise AssertionError("unreachable")
 
     def configure(self) -> None:
         """SDO configuration (pre-operational): mode, cycle, heartbeat, PDO mapping; then start."""
@@ -239,16 +259,38 @@ class ElmoMaster:
         assert self.network is not None
         self.network.send_message(Cob.NMT, bytes([Nmt.PRE_OPERATIONAL, 0]))
         modes = []
+        self.notes = []
         for i, node in enumerate(self.nodes):
+            # a drive left enabled by an earlier run keeps acting on its old set point while we
+            # configure it: disable it and zero its set point first
+            self._sdo_write(node, Obj.CONTROLWORD, 0, "<H", int(Control.DISABLE_VOLTAGE))
+            self._sdo_write(node, Obj.TARGET_TORQUE, 0, "<h", 0)
             supported = self._sdo_read(node, Obj.SUPPORTED_MODES, 0, "<I")
             mode = Mode.CYCLIC_SYNC_TORQUE if supported & (1 << (Mode.CYCLIC_SYNC_TORQUE - 1)) else Mode.PROFILE_TORQUE
             if not supported & (1 << (mode - 1)):
                 raise DriveError(f"drive {node.id} supports neither cyclic synchronous nor profile torque")
             modes.append(mode)
             self._sdo_write(node, Obj.MODES_OF_OPERATION, 0, "<b", mode)
+            if mode == Mode.PROFILE_TORQUE:   # the set point ramps at this slope: make it a step
+                self._sdo_write(node, Obj.TORQUE_SLOPE, 0, "<I", TORQUE_SLOPE_STEP)
             self._sdo_write(node, Obj.COMM_CYCLE_PERIOD, 0, "<I", int(round(c.cycle_period_s * 1e6)))
+            period_ms = int(round(c.cycle_period_s * 1e3))
+            self._sdo_write(node, Obj.INTERPOLATION_PERIOD, 1, "<B", period_ms)
+            self._sdo_write(node, Obj.INTERPOLATION_PERIOD, 2, "<b", -3)
             self._sdo_write(node, Obj.HEARTBEAT_PRODUCER, 0, "<H", c.heartbeat_ms)
             self.rated_current_a[i] = self._sdo_read(node, Obj.MOTOR_RATED_CURRENT, 0, "<I") / 1000.0 or c.rated_current_a
+            rated_torque = self._sdo_read(node, Obj.MOTOR_RATED_TORQUE, 0, "<I") / 1000.0
+            self.rated_torque_nm[i] = rated_torque or c.torque_constant_nm_per_a * self.rated_current_a[i]
+            max_torque_a = (self._sdo_read(node, Obj.MAX_TORQUE, 0, "<H") / 1000.0 * self.rated_torque_nm[i]
+                            / c.torque_constant_nm_per_a)
+            max_current_a = self._sdo_read(node, Obj.MAX_CURRENT, 0, "<H") / 1000.0 * self.rated_current_a[i]
+            self.drive_max_current_a[i] = min(max_torque_a, max_current_a)
+            if self.drive_max_current_a[i] < c.max_current_a - 1e-6:
+                self.notes.append(f"drive {node.id} limits the current to {self.drive_max_current_a[i]:.1f} A "
+                                  f"(0x6072 torque {max_torque_a:.1f} A, 0x6073 current {max_current_a:.1f} A), below "
+                                  f"actuator.max_current_a {c.max_current_a:.1f} A: commands are clamped to it")
+            for comm, cob in UNUSED_PDOS:
+                self._sdo_write(node, comm, 1, "<I", PDO_DISABLED | (cob + node.id))
             for comm, mapping, entries, cob in ((Obj.RPDO1_COMM, Obj.RPDO1_MAP, RPDO1_MAP, Cob.RPDO1),
                                                 (Obj.TPDO1_COMM, Obj.TPDO1_MAP, TPDO1_MAP, Cob.TPDO1),
                                                 (Obj.TPDO2_COMM, Obj.TPDO2_MAP, TPDO2_MAP, Cob.TPDO2)):
@@ -287,7 +329,12 @@ class ElmoMaster:
 
     # --- the cycle
     def to_permille(self, i: int, current_a: float) -> int:
-        return int(round(self.config.polarity[i] * current_a / self.rated_current_a[i] * 1000.0))
+        """The target torque 0x6071 for a current: per mille of the motor's rated torque 0x6076,
+        the current clamped to what the drive allows (0x6072, 0x6073)."""
+        limit = self.drive_max_current_a[i]
+        current = min(max(current_a, -limit), limit)
+        torque = current * self.config.torque_constant_nm_per_a
+        return int(round(self.config.polarity[i] * torque / self.rated_torque_nm[i] * 1000.0))
 
     def cycle(self, current_a: Sequence[float], controlwords: Sequence[int]) -> Reading:
         """Send set points and SYNC; return the readings (of the SYNC before). Raises DriveError
@@ -331,9 +378,8 @@ class ElmoMaster:
         """(node id, error code, register) of EMCY frames since the last call."""
         out = []
         for i, latest in enumerate(self.latest):
-            if latest.emcy is not None:
-                out.append((self.config.node_ids[i], *latest.emcy))
-                latest.emcy = None
+            while latest.emcy:
+                out.append((self.config.node_ids[i], *latest.emcy.pop(0)))
         return out
 
 
@@ -344,3 +390,13 @@ def enable_controlwords(states: Sequence[State]) -> list[int]:
 
 def disable_controlwords(count: int) -> list[int]:
     return [int(Control.DISABLE_VOLTAGE)] * count
+
+
+def fault_reset_controlwords(cycle: int, states: Sequence[State]) -> list[int]:
+    """Controlwords of cycle `cycle` (0, 1, ...) of a fault reset. A CiA 402 drive resets on the
+    rising edge of bit 7 only (DS402 transition 15), so the first cycle sends it low to every drive;
+    then a drive still in Fault gets 0x0080, the others stay disabled."""
+    if cycle == 0:
+        return disable_controlwords(len(states))
+    return [int(Control.FAULT_RESET) if st in (State.FAULT, State.FAULT_REACTION_ACTIVE) else int(Control.DISABLE_VOLTAGE)
+            for st in states]

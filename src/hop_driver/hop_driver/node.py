@@ -31,12 +31,14 @@ from hop_vmc.config import config_path, load_parameters
 from hop_vmc.conversions import command_stamp_ns, joint_state_to_msg, stamp_ns
 from hop_vmc.loop_timing import LoopTiming
 from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, WARN, declare_all, run, status
-from hop_driver.master import DriveError, DriverConfig, ElmoMaster, disable_controlwords, enable_controlwords
-from hop_driver.protocol import Control, State
+from hop_driver.master import (
+    DriveError, DriverConfig, ElmoMaster, disable_controlwords, enable_controlwords, fault_reset_controlwords)
+from hop_driver.protocol import EMCY_WARNINGS, STATUSWORD_LIMIT_ACTIVE, State, emcy_class
 from hop_driver.safety import DISABLE, SafetyParams, SafetyState, accept_command, latch, safe_output
 
 NODE_NAME = "hop_driver"
 LOG_THROTTLE_S = 1.0
+AUTOSTART_POLL_S = 0.05
 SHUTDOWN_CYCLES = 3   # cycles of zero current and disable sent on the way out
 STARTUP_CYCLES = 250  # a drive must send its first TPDO within this many cycles of configure
 #: The bus is read by python-can's notifier thread; with CPython's default 5 ms GIL switch
@@ -81,10 +83,13 @@ class DriverNode(LifecycleNode):
         self._safety = SafetyState()
         self._want_enabled = False
         self._enable_started = math.nan
-        self._reset_pending = False
+        self._reset_started_s: float | None = None   # a fault reset in progress since (monotonic)
+        self._last_warning = ""
+        self._reset_cycle = 0
         self._timer: Any = None
         self._fault_code: dict[str, str] = {}
-        self._counts = {"cycles": 0, "rejected_commands": 0, "faults": 0}
+        self._counts = {"cycles": 0, "rejected_commands": 0, "faults": 0, "emcy_warnings": 0,
+                        "drive_limit_cycles": 0}
         self._last_current = np.zeros(2)
         self._last_states: tuple[State, ...] = ()
         self._cycle_cpu_s = 0.0
@@ -102,10 +107,22 @@ class DriverNode(LifecycleNode):
         self.create_service(Trigger, "~/estop", self._on_estop)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self._guard_change_state()
+        self._autostart_timer = None
         if values["autostart"]:
             self.trigger_configure()
             if self._master is not None:
-                self.trigger_activate()
+                # activate once a controller publishes the commands: the command watchdog (no valid
+                # command within disable_timeout_s of activation: fault) must not race the start
+                # of the VMC's process, which on a loaded machine takes seconds
+                self._autostart_timer = self.create_timer(AUTOSTART_POLL_S, self._autostart_when_commanded)
+
+    def _autostart_when_commanded(self) -> None:
+        if self.count_publishers("/hop/current_cmd") == 0:
+            return
+        self.destroy_timer(self._autostart_timer)
+        self._autostart_timer = None
+        self.get_logger().info("autostart: a controller publishes /hop/current_cmd, activating")
+        self.trigger_activate()
 
     def _guard_change_state(self) -> None:
         """rclpy 7.1.6 (ros2/rclpy#1209): a transition that is invalid in the current state raises
@@ -140,6 +157,8 @@ class DriverNode(LifecycleNode):
         self._timer = self.create_timer(self._p.config.cycle_period_s, self._cycle)
         self.get_logger().info(f"drives {list(self._p.config.node_ids)} on {self._p.config.interface}:"
                                f"{self._p.config.channel} configured, mode {int(master.mode or 0)}")
+        for note in master.notes:
+            self.get_logger().warning(note)
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -174,7 +193,10 @@ class DriverNode(LifecycleNode):
     def _send_disable(self) -> None:
         if self._master is None:
             return
-        for _ in range(SHUTDOWN_CYCLES):
+        period = self._p.config.cycle_period_s if self._p is not None else 0.002
+        for k in range(SHUTDOWN_CYCLES):
+            if k:   # one cycle period apart, as the drives expect their SYNCs (0x1006)
+                time.sleep(period)
             try:
                 self._master.cycle([0.0, 0.0], disable_controlwords(2))
             except DriveError:
@@ -219,7 +241,7 @@ class DriverNode(LifecycleNode):
             self._master.pop_emcy()  # EMCY frames received so far belong to the fault being reset
         self._safety = SafetyState(command_a=None, activated_t_s=time.monotonic() if self._want_enabled else math.nan)
         self._fault_code = {}
-        self._reset_pending = True
+        self._reset_started_s, self._reset_cycle = time.monotonic(), 0
         self._enable_started = time.monotonic()
         resp.success, resp.message = True, f"cleared: {old}"
         self.get_logger().info(f"fault reset ({old})")
@@ -236,9 +258,18 @@ class DriverNode(LifecycleNode):
         p, master = self._p, self._master
         assert p is not None and master is not None
         for node_id, code, register in master.pop_emcy():
-            self._latch(f"EMCY 0x{code:04X} (register 0x{register:02X}) from drive {node_id}", DISABLE, f"0x{code:04X}")
+            kind = emcy_class(code, register)
+            text = f"EMCY 0x{code:04X} (register 0x{register:02X}) from drive {node_id}"
+            if kind == "error":
+                self._latch(text, DISABLE, f"0x{code:04X}")
+            elif kind == "warning":
+                self._counts["emcy_warnings"] += 1
+                self._last_warning = f"{text}: {EMCY_WARNINGS.get(code, 'no error active')}"
+                self.get_logger().warning(self._last_warning)
+            else:
+                self.get_logger().info(f"{text}: error reset")
         for i, state in enumerate(reading.states):
-            if state in (State.FAULT, State.FAULT_REACTION_ACTIVE) and not self._reset_pending:
+            if state in (State.FAULT, State.FAULT_REACTION_ACTIVE) and self._reset_started_s is None:
                 self._latch(f"drive {p.config.node_ids[i]} reports a fault (statusword 0x{reading.statusword[i]:04X})",
                             DISABLE)
         for i, age in enumerate(reading.tpdo_age_cycles):
@@ -252,6 +283,11 @@ class DriverNode(LifecycleNode):
         if lag_s > p.config.receive_lag_timeout_s:
             self._latch(f"CAN receive path {lag_s * 1000:.0f} ms behind the cycle (our SYNCs not seen on the bus: "
                         f"receive thread stalled, or an interface that does not echo sent frames)", DISABLE)
+        for i, word in enumerate(reading.statusword):
+            if word & STATUSWORD_LIMIT_ACTIVE:   # the drive clamps the set point: say so
+                self._counts["drive_limit_cycles"] += 1
+                self._last_warning = f"drive {p.config.node_ids[i]} limits the set point (statusword bit 11)"
+                self.get_logger().warning(self._last_warning, throttle_duration_sec=LOG_THROTTLE_S)
         for i, age in enumerate(master.heartbeat_age_s()):
             if age > p.config.heartbeat_timeout_s:
                 self._latch(f"drive {p.config.node_ids[i]} heartbeat lost ({age * 1000:.0f} ms)", DISABLE)
@@ -270,9 +306,19 @@ class DriverNode(LifecycleNode):
             self._latch(verdict.new_fault, verdict.fault_action or DISABLE)
             verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s)
         enabled = self._want_enabled and verdict.enable
-        if self._reset_pending:
-            controlwords = [int(Control.FAULT_RESET)] * 2
-            self._reset_pending = any(s is State.FAULT for s in reading.states)
+        if self._reset_started_s is not None:
+            in_fault = [i for i, st in enumerate(reading.states) if st in (State.FAULT, State.FAULT_REACTION_ACTIVE)]
+            if self._reset_cycle > 0 and not in_fault:
+                self._reset_started_s = None        # every drive out of Fault: enable as usual
+                self._enable_started = now
+            elif now - self._reset_started_s > p.config.fault_reset_timeout_s:
+                self._reset_started_s = None
+                self._latch(f"fault reset did not clear drive {p.config.node_ids[in_fault[0]]} (statusword "
+                            f"0x{reading.statusword[in_fault[0]]:04X}): its cause is still present; reset again "
+                            f"once it is gone", DISABLE)
+        if self._reset_started_s is not None:
+            controlwords = fault_reset_controlwords(self._reset_cycle, reading.states)
+            self._reset_cycle += 1
         elif enabled:
             controlwords = enable_controlwords(reading.states)
             if (not all(s is State.OPERATION_ENABLED for s in reading.states)
@@ -303,8 +349,12 @@ class DriverNode(LifecycleNode):
             level, message = ERROR, s.fault
         elif self._counts["rejected_commands"]:
             level, message = WARN, "commands rejected"
+        elif self._last_warning:
+            level, message = WARN, self._last_warning
         cycles = max(self._counts["cycles"], 1)
         values = {**self._counts, **self._fault_code, "fault": s.fault or "", "enabled": self._want_enabled,
+                  "fault_reset": "in progress" if self._reset_started_s is not None else "",
+                  "last_warning": self._last_warning,
                   "drive_states": [st.value for st in self._last_states],
                   "current_a": list(np.round(self._last_current, 3)),
                   "cycle_cpu_us": f"{self._cycle_cpu_s / cycles * 1e6:.0f}"}

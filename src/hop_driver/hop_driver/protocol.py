@@ -25,9 +25,14 @@ class Obj(IntEnum):
     COMM_CYCLE_PERIOD = 0x1006        # u32 [us]
     HEARTBEAT_PRODUCER = 0x1017       # u16 [ms]
     RPDO1_COMM = 0x1400
+    RPDO2_COMM = 0x1401
+    RPDO3_COMM = 0x1402
+    RPDO4_COMM = 0x1403
     RPDO1_MAP = 0x1600
     TPDO1_COMM = 0x1800
     TPDO2_COMM = 0x1801
+    TPDO3_COMM = 0x1802
+    TPDO4_COMM = 0x1803
     TPDO1_MAP = 0x1A00
     TPDO2_MAP = 0x1A01
     ERROR_CODE = 0x603F               # u16
@@ -37,9 +42,14 @@ class Obj(IntEnum):
     MODES_DISPLAY = 0x6061            # i8
     POSITION_ACTUAL = 0x6064          # i32 [counts]
     VELOCITY_ACTUAL = 0x606C          # i32 [counts/s]
-    TARGET_TORQUE = 0x6071            # i16 [per mille of rated torque]
+    TARGET_TORQUE = 0x6071            # i16 [per mille of rated torque 0x6076]
+    MAX_TORQUE = 0x6072               # u16 [per mille of rated torque 0x6076]
+    MAX_CURRENT = 0x6073              # u16 [per mille of rated current 0x6075]
     MOTOR_RATED_CURRENT = 0x6075      # u32 [mA]
+    MOTOR_RATED_TORQUE = 0x6076       # u32 [mN m], motor side
     CURRENT_ACTUAL = 0x6078           # i16 [per mille of rated current]
+    TORQUE_SLOPE = 0x6087             # u32 [per mille of rated torque per s], profile torque mode
+    INTERPOLATION_PERIOD = 0x60C2     # sub 1 u8 value, sub 2 i8 power of ten [s]
     SUPPORTED_MODES = 0x6502          # u32, bit (mode - 1)
 
 
@@ -251,6 +261,25 @@ def decode_tpdo2(data: bytes) -> Tpdo2:
     return Tpdo2(*_TPDO2.unpack(bytes(data[:4])))
 
 
+#: EMCY codes (CiA 301 table 21) that report a degraded but working link: logged and shown, no stop.
+EMCY_WARNINGS: dict[int, str] = {
+    0x8110: "CAN overrun (a frame was lost)",
+    0x8120: "CAN in error passive mode",
+    0x8140: "recovered from bus-off",
+}
+
+
+def emcy_class(code: int, register: int) -> str:
+    """'reset' for 0x00xx (error reset / no error: the drive's earlier error is gone), 'warning'
+    for EMCY_WARNINGS and for any code sent with an empty error register (no error active),
+    'error' for everything else: the drive has an error, the driver stops."""
+    if code & 0xFF00 == 0x0000:
+        return "reset"
+    if code in EMCY_WARNINGS or register == 0:
+        return "warning"
+    return "error"
+
+
 def encode_emcy(e: Emcy) -> bytes:
     return _EMCY.pack(e.error_code, e.error_register, e.vendor.ljust(5, b"\0")[:5])
 
@@ -270,3 +299,11 @@ TPDO1_MAP = ((Obj.POSITION_ACTUAL, 0, 32), (Obj.VELOCITY_ACTUAL, 0, 32))
 TPDO2_MAP = ((Obj.STATUSWORD, 0, 16), (Obj.CURRENT_ACTUAL, 0, 16))
 PDO_DISABLED = 0x8000_0000
 TRANSMISSION_SYNC = 1   # act on / send at every SYNC
+#: 0x6087 in profile torque mode (4): rated torque per millisecond, i.e. a set point is a step
+#: within one 2 ms cycle, as in cyclic synchronous torque mode [per mille of rated torque per s].
+TORQUE_SLOPE_STEP = 1_000_000
+STATUSWORD_LIMIT_ACTIVE = 0x0800   # bit 11: internal limit active (the drive clamped the set point)
+#: The PDOs we do not use, disabled at configure (COB-ID with bit 31) whatever the drive had:
+#: (communication object, COB-ID base).
+UNUSED_PDOS = ((Obj.RPDO2_COMM, 0x300), (Obj.RPDO3_COMM, 0x400), (Obj.RPDO4_COMM, 0x500),
+               (Obj.TPDO3_COMM, 0x380), (Obj.TPDO4_COMM, 0x480))

@@ -12,15 +12,16 @@ publish. Per hop:
 - BOTTOM: h_B is the lowest hip height seen in stance; the stiffness for the next takeoff is
   k = S(h_d + c, h_B) from the height map, where c is a per-hop correction (below).
 - TAKEOFF: takeoff VMC (k, c = 0, l0 = 0.6 m) until the unfiltered force estimate falls below
-  liftoff_force_n (or the leg reaches the liftoff length); the liftoff is back-dated to where the
-  force reaches zero (_liftoff_time), and the hip's height there extrapolated with its rate.
+  liftoff_force_n (or the leg reaches the liftoff length); the liftoff is back-dated to where a
+  line through the last three force values reaches zero (_liftoff_time), and the hip's height
+  there extrapolated with its rate.
 - LIFTOFF: back to the flight VMC.
 
 The correction is relative: the map is asked for h_d (1 + r), and after every hop
 r += gain (h_d - h_measured) / h_d, clamped, skipping a hop whose error is an outlier (the ground
 moved, as in the paper's stool experiment, where the measured height is meaningless); a second
 outlier in a row is learned from (a plant far from the model misses every hop by that much, a
-moved ground only one). A plant that
+moved ground only one), and so is the first hop at a new target. A plant that
 differs from the model (mass, friction) misses every target by about the same fraction, so r
 carries over from one target to the next, where an offset would not. This is the online
 rectification the paper proposes in its discussion; with gain 0 the planner is the paper's open loop.
@@ -143,6 +144,8 @@ class PlannerState:
     peak_current_a: float = 0.0
     hops: int = 0
     outliers_in_row: int = 0
+    last_target_m: float = math.nan   # the target of the last reported hop
+    raw_forces: tuple[tuple[float, float], ...] = ()   # (interval middle [s], unfiltered F_z [N]), newest last
     gains: Gains | None = None
 
 
@@ -203,7 +206,8 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     machine = step(state.machine, Inputs(x.t_s, x.leg_length_m, x.trunk_rate_m_s, x.contact_force_n,
                                          x.contact_force_raw_n), params.machine)
     peak = max(state.peak_current_a, x.current_abs_max_a if math.isfinite(x.current_abs_max_a) else 0.0)
-    s = replace(state, machine=machine, prev=x, peak_current_a=peak)
+    window = _force_window(state, x)
+    s = replace(state, machine=machine, prev=x, peak_current_a=peak, raw_forces=window)
     phase, gains, summit, report = None, first_gains, None, None
     if machine.phase is not state.machine.phase:
         phase = machine.phase
@@ -215,7 +219,7 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
         elif phase is Phase.BOTTOM:
             s, gains = _on_bottom(params, s, x, notes)
         elif phase is Phase.LIFTOFF:
-            t_lo = _liftoff_time(state.prev, x)
+            t_lo = _liftoff_time(window, x)
             s = replace(s, t_liftoff_s=t_lo, hip_liftoff_m=x.hip_height_m + x.trunk_rate_m_s * (t_lo - x.t_s))
             gains = params.flight_gains
     if machine.phase is Phase.TOUCHDOWN:
@@ -225,18 +229,33 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     return s, PlannerOutput(phase, gains, summit, report, tuple(notes))
 
 
-def _liftoff_time(prev: Sample | None, x: Sample) -> float:
-    """When the toe left the ground: where the unfiltered force estimate, extrapolated through its
-    last two values, reaches zero. Each value is the mean over the interval before its sample, so
-    it belongs to the interval's middle. The sample's own time without a force estimate."""
-    if prev is None or not (math.isfinite(x.contact_force_raw_n) and math.isfinite(prev.contact_force_raw_n)):
+#: The liftoff is extrapolated through this many of the last unfiltered force values (least squares).
+LIFTOFF_FIT_SAMPLES = 3
+
+
+def _force_window(state: PlannerState, x: Sample) -> tuple[tuple[float, float], ...]:
+    """The last LIFTOFF_FIT_SAMPLES (time, unfiltered force) pairs with x's. Each value is the mean
+    over the interval before its sample, so it belongs to the interval's middle."""
+    if not (math.isfinite(x.contact_force_raw_n) and state.prev is not None and x.t_s > state.prev.t_s):
+        return ()
+    mid = x.t_s - 0.5 * (x.t_s - state.prev.t_s)
+    return (state.raw_forces + ((mid, x.contact_force_raw_n),))[-LIFTOFF_FIT_SAMPLES:]
+
+
+def _liftoff_time(window: tuple[tuple[float, float], ...], x: Sample) -> float:
+    """When the toe left the ground: where the unfiltered force estimate, a straight line fitted
+    through its last values (three: the velocity noise differentiated in the estimate averages
+    down), reaches zero; the sample's own time without a falling force estimate."""
+    if len(window) < 2:
         return x.t_s
-    dt = x.t_s - prev.t_s
-    drop = prev.contact_force_raw_n - x.contact_force_raw_n
-    if not (dt > 0.0 and drop > 0.0):
+    t = np.array([w[0] for w in window])
+    f = np.array([w[1] for w in window])
+    slope, offset = np.polyfit(t - t[-1], f, 1)
+    if not slope < 0.0:
         return x.t_s
-    t_zero = x.t_s - 0.5 * dt + x.contact_force_raw_n / drop * dt
-    return min(max(t_zero, prev.t_s - dt), x.t_s + dt)
+    t_zero = float(t[-1] - offset / slope)
+    span = t[-1] - t[0]
+    return min(max(t_zero, float(t[0]) - span), x.t_s + span)
 
 
 def _touchdown_time(prev: Sample | None, x: Sample) -> tuple[float, float]:
@@ -269,7 +288,9 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
             error = s.takeoff_target_m - measured
             ratio = s.correction_ratio
             # the planner expected to measure its target
-            outlier = abs(error) > params.outlier_m
+            # the first hop at a new target may miss by much (a plant far from the map): it is
+            # learned from; a miss that large at an unchanged target is an outlier
+            outlier = abs(error) > params.outlier_m and s.takeoff_target_m == s.last_target_m
             outliers = s.outliers_in_row + 1 if outlier else 0
             if outlier and outliers == 1:
                 notes.append(f"hop {s.hops + 1}: measured {measured:.3f} m for a target of {s.takeoff_target_m:.3f} m: "
@@ -279,7 +300,8 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
                                 -params.max_correction_ratio), params.max_correction_ratio)
             report = (s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
                       s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.takeoff_target_m * s.correction_ratio)
-            s = replace(s, correction_ratio=ratio, hops=s.hops + 1, outliers_in_row=outliers)
+            s = replace(s, correction_ratio=ratio, hops=s.hops + 1, outliers_in_row=outliers,
+                        last_target_m=s.takeoff_target_m)
         else:
             notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")
     return replace(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,

@@ -125,7 +125,7 @@ SPECS: dict[str, ParamSpec] = {
     "record.lockstep": ParamSpec("join a lockstep simulator: ack each step on /hop/record/ack once its messages are taken"),
     "record.lockstep_topics": ParamSpec("lockstep: the per-step topics whose every message must be taken before the ack"),
     # the driver (driver.yaml)
-    "autostart": ParamSpec("configure and activate the driver at start (otherwise through its lifecycle services)"),
+    "autostart": ParamSpec("configure the driver at start and activate it once a controller publishes /hop/current_cmd (otherwise through its lifecycle services)"),
     "emulate": ParamSpec("run two emulated drives on a virtual bus in the driver's process"),
     "can.interface": ParamSpec("python-can interface (socketcan, pcan, kvaser, virtual, ...)"),
     "can.channel": ParamSpec("CAN channel (can0 on the robot)"),
@@ -133,12 +133,13 @@ SPECS: dict[str, ParamSpec] = {
     "drives.node_ids": ParamSpec("CANopen node IDs of the drives, in joint order"),
     "drives.polarity": ParamSpec("+1 or -1 per drive: its positive direction against the joint's"),
     "drives.encoder_counts_per_rev": ParamSpec("motor-side encoder resolution [counts/rev]", 1.0, 1e9),
-    "drives.zero_offsets_rad": ParamSpec("joint angle at encoder zero, per joint [rad]"),
+    "drives.zero_offsets_rad": ParamSpec("what the encoder reads (joint side) with each joint at its zero, subtracted from the readings [rad]"),
     "drives.heartbeat_ms": ParamSpec("heartbeat producer time written to the drives [ms]", 1.0, 10000.0),
     "drives.heartbeat_timeout_s": ParamSpec("no heartbeat this long: fault [s]", 0.001, 10.0),
     "drives.tpdo_timeout_cycles": ParamSpec("no TPDO1 or TPDO2 for this many SYNCs seen on the bus: fault", 1.0, 1000.0),
     "drives.receive_lag_timeout_s": ParamSpec(
         "our own SYNCs not seen back on the bus for this long (receive thread stalled): fault [s]", 0.004, 10.0),
+    "drives.fault_reset_timeout_s": ParamSpec("a drive still in Fault this long after the fault-reset edge (controlword bit 7 rising): the fault is latched again [s]", 0.001, 10.0),
     "drives.enable_timeout_s": ParamSpec("the CiA 402 enable sequence must finish within this [s]", 0.01, 10.0),
     "drives.sdo_timeout_s": ParamSpec("SDO response time-out [s]", 0.001, 10.0),
     "safety.max_current_a": ParamSpec("current commands are clamped to this [A]", 0.0, 200.0),
@@ -153,5 +154,7 @@ SPECS: dict[str, ParamSpec] = {
     "emulator.viscous_nms_per_rad": ParamSpec("emulated joint viscous friction [N m s/rad]", 0.0, 100.0),
     "emulator.static_nm": ParamSpec("emulated joint static friction [N m]", 0.0, 100.0),
     "emulator.load_stiffness_nm_per_rad": ParamSpec("emulated load spring back to the start pose [N m/rad]", 0.0, 1e4),
+    "emulator.rated_torque_nm": ParamSpec("emulated drive's motor rated torque 0x6076 [N m], motor side; 0: torque constant x rated current", 0.0, 100.0),
+    "emulator.max_torque_permille": ParamSpec("emulated drive's max torque 0x6072 [per mille of 0x6076]; 0: what actuator.max_current_a gives", 0.0, 10000.0),
     "emulator_initial_rad": ParamSpec("start angles of the emulated joints [rad]"),
 }
