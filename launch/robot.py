@@ -4,7 +4,9 @@
     launch/robot.py [--emulate] [--duration S] [--targets 0.5@0,...] [--driver-params FILE]
                     [--robot-params FILE] [--report FILE] [--record DIR [--analyze]]
 
---emulate runs the driver against two emulated drives on a virtual bus (no hardware). Without it
+--emulate runs the driver against two emulated drives in a process of their own
+(hop-emulated-drives, on a hop_unix bus over a Unix-domain socket), as real drives are: they keep
+their own clock and stop by themselves when the driver's heartbeat stops. Without it
 the driver uses config/driver.yaml as it is (socketcan can0 on the robot: set `emulate: false`,
 `can.interface: socketcan`, `can.channel: can0`). The driver configures and activates itself at
 start (autostart); Ctrl-C stops everything and leaves the drives disabled.
@@ -13,7 +15,9 @@ start (autostart); Ctrl-C stops everything and leaves the drives disabled.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -24,7 +28,7 @@ CONFIG = REPO / "config"
 
 def parse(argv: list[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="launch/robot.py", description=__doc__.splitlines()[0])
-    ap.add_argument("--emulate", action="store_true", help="emulated drives on a virtual CAN bus")
+    ap.add_argument("--emulate", action="store_true", help="emulated drives in their own process (hop_unix bus)")
     ap.add_argument("--duration", type=float, default=0.0, help="seconds to run; 0: until Ctrl-C")
     ap.add_argument("--targets", default="", help="target summit heights, value@seconds,... [m]")
     ap.add_argument("--report", default="", help="write the per-hop report as JSON here")
@@ -41,8 +45,13 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
 
     targets = parse_schedule(args.targets)
     driver = ["--ros-args", "--params-file", args.driver_params, "-p", "autostart:=true"]
+    drives = []
     if args.emulate:
-        driver += ["-p", "emulate:=true", "-p", "can.interface:=virtual"]
+        sock = str(Path(tempfile.gettempdir()) / f"hop-can-{os.getpid()}.sock")
+        driver += ["-p", "emulate:=false", "-p", "can.interface:=hop_unix", "-p", f"can.channel:={sock}"]
+        # stopped after the driver, so that its last frames (zero, disable) reach them
+        drives = [Proc("drives", executable("hop_driver", "hop-emulated-drives")
+                       + ["--socket", sock, "--params", args.driver_params], stop_last=True)]
     common = ["--ros-args", "--params-file", args.robot_params]
     planner = list(common)
     initial = [v for t, v in targets if t == 0.0]
@@ -52,7 +61,7 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
     if args.report:
         scenario += ["--out", args.report]
     scenario_proc = Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True)
-    return [
+    return drives + [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),
         Proc("planner", executable("hop_height", "planner_node") + planner),
         scenario_proc,

@@ -100,3 +100,17 @@ def test_the_leg_length_rule_declares_touchdown_in_the_air_on_the_same_plant(loo
     plant, controller, params, ground = loop_setup
     trace = run_closed_loop(plant, controller, params, ground, 7.0, target_schedule=[(0.0, 0.6)], contact=None)
     assert trace.touchdowns_in_air > 0
+
+
+def test_a_stretched_leg_gives_no_estimate_and_no_exception(rigid_model):
+    """q1 = q2 (a driver's first joint state before its drives report, or a leg pulled straight):
+    the equations are singular; the estimate says so (NaN, not valid) and the next sample goes on."""
+    params = ContactParams(60.0)
+    est = estimate_step(rigid_model, params, ForceEstimate(), 0.0, np.zeros(2), np.zeros(2), np.zeros(2))
+    est = estimate_step(rigid_model, params, est, 0.002, np.zeros(2), np.zeros(2), np.zeros(2))
+    assert not est.valid and np.isnan(est.fz_raw_n)
+    assert np.isnan(toe_force_residual_n(rigid_model, np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))[2])
+    q = np.array([0.7754, -0.7754])
+    est = estimate_step(rigid_model, params, est, 0.004, q, np.zeros(2), np.zeros(2))
+    est = estimate_step(rigid_model, params, est, 0.006, q, np.zeros(2), np.zeros(2))
+    assert est.valid and np.isfinite(est.fz_n)

@@ -5,7 +5,9 @@ from __future__ import annotations
 import signal
 
 import numpy as np
+import yaml
 
+from conftest import CONFIG
 from graph import Probe, alive, launched
 
 
@@ -16,8 +18,15 @@ def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path):
     from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS
 
     # the duration is only an upper bound: the test ends the graph with Ctrl-C once it has seen
-    # enough, however long a loaded machine takes to start the processes
-    with launched("robot.py", ["--emulate", "--duration", "120"], tmp_path / "log.txt") as graph:
+    # enough, however long a loaded machine takes to start the processes. The drives' supervision
+    # of our heartbeat gets 2 s instead of 100 ms: on a busy test machine the driver's process can
+    # stall for longer than that, and then the drives rightly stop (tests/test_drive_supervision.py)
+    doc = yaml.safe_load((CONFIG / "driver.yaml").read_text())
+    doc["/**"]["ros__parameters"]["drives"]["consumer_heartbeat_ms"] = 2000.0
+    params = tmp_path / "driver.yaml"
+    params.write_text(yaml.safe_dump(doc))
+    with launched("robot.py", ["--emulate", "--duration", "120", "--driver-params", str(params)],
+                  tmp_path / "log.txt") as graph:
         probe = Probe("hold")
         lengths: list[float] = []
         driver: dict[str, str] = {}
@@ -42,4 +51,4 @@ def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path):
     assert driver["fault"] == "" and "operation enabled" in driver["drive_states"], driver
     assert "drives disabled, bus closed" in log
     assert not any(alive(pid) for pid in pids.values())
-    assert set(pids) == {"vmc", "planner", "scenario", "driver"}
+    assert set(pids) == {"drives", "vmc", "planner", "scenario", "driver"}   # the drives in a process of their own

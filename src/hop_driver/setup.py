@@ -28,6 +28,11 @@ setup(
     entry_points={
         "console_scripts": [
             "driver_node = hop_driver.node:main",
+            "hop-emulated-drives = hop_driver.drives_process:main",
+        ],
+        # python-can finds the interface by this name: can.Bus(interface="hop_unix", channel=PATH)
+        "can.interface": [
+            "hop_unix = hop_driver.unixbus:UnixSocketBus",
         ],
     },
 )

@@ -30,13 +30,14 @@ from __future__ import annotations
 import math
 import struct
 import threading
+import time
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 import can
 
 from hop_driver.protocol import (
-    STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, Cob, Emcy, Mode, Nmt, NmtState, Obj, State, Tpdo1, Tpdo2, decode_rpdo1, drive_next_state,
+    EMCY_HEARTBEAT, STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, Cob, Emcy, Mode, Nmt, NmtState, Obj, State, Tpdo1, Tpdo2, decode_rpdo1, drive_next_state,
     encode_emcy, encode_tpdo1, encode_tpdo2)
 
 SDO_ABORT_NOT_FOUND = 0x0602_0000
@@ -93,13 +94,23 @@ def od_defaults(motor: MotorModel) -> dict[tuple[int, int], bytes]:
                                                                  (Obj.RPDO4_COMM, 0x500), (Obj.TPDO3_COMM, 0x380),
                                                                  (Obj.TPDO4_COMM, 0x480))},
         (Obj.SUPPORTED_MODES, 0): struct.pack("<I", (1 << (Mode.PROFILE_TORQUE - 1)) | (1 << (Mode.CYCLIC_SYNC_TORQUE - 1))),
+        (Obj.CONSUMER_HEARTBEAT, 0): struct.pack("<B", 1),
+        (Obj.CONSUMER_HEARTBEAT, 1): struct.pack("<I", 0),
+        (Obj.ABORT_CONNECTION, 0): struct.pack("<h", 0),
         **{(idx, sub): struct.pack("<I", 0) for idx in (Obj.RPDO1_COMM, Obj.TPDO1_COMM, Obj.TPDO2_COMM) for sub in (1, 2)},
         **{(idx, sub): struct.pack("<I", 0) for idx in (Obj.RPDO1_MAP, Obj.TPDO1_MAP, Obj.TPDO2_MAP) for sub in range(0, 9)},
     }
 
 
 class EmulatedDrive:
-    def __init__(self, node_id: int, channel: str, motor: MotorModel, interface: str = "virtual") -> None:
+    """One drive. On a python-can bus of its own (`channel`, in-process, answered through
+    PolledBus), or, with `send`, on a Hub in the drives' own process (hop-emulated-drives): then
+    frames come in through on_message_received and `tick()` keeps the drive's own clock
+    (heartbeat producer by time, heartbeat consumer 0x1016 with the reaction 0x6007), as a
+    real drive does whatever the master's computer does."""
+
+    def __init__(self, node_id: int, channel: str, motor: MotorModel, interface: str = "virtual",
+                 send: Any = None) -> None:
         self.node_id = node_id
         self.motor = motor
         self.od = od_defaults(motor)
@@ -118,15 +129,62 @@ class EmulatedDrive:
         self.faults: dict[str, int] = {}
         self._pending: list[tuple[int, bytes]] = []
         self._lock = threading.RLock()
-        self.bus = can.Bus(interface=interface, channel=channel, receive_own_messages=False)
+        self.timed = send is not None          # keeps its own clock (tick)
+        self._send_fn = send
+        self.bus = None if send is not None else can.Bus(interface=interface, channel=channel, receive_own_messages=False)
+        self._master_heartbeat_s: float | None = None   # last heartbeat of the consumed node (monotonic)
+        self._heartbeat_sent_s = 0.0
+        self._last_sync_s = 0.0
+        self.events: list[str] = []   # what happened, for the drives' process to print
         self._send(Cob.HEARTBEAT + node_id, bytes([NmtState.BOOTUP]))
 
     # --- plumbing
     def _send(self, cob_id: int, data: bytes) -> None:
-        self.bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
+        msg = can.Message(arbitration_id=cob_id, data=data, is_extended_id=False)
+        if self._send_fn is not None:
+            self._send_fn(msg)
+        else:
+            self.bus.send(msg)
 
     def close(self) -> None:
-        self.bus.shutdown()
+        if self.bus is not None:
+            self.bus.shutdown()
+
+    def tick(self, now_s: float) -> None:
+        """The drive's own clock (timed drives only): heartbeat producer, heartbeat consumer."""
+        with self._lock:
+            if "silent" in self.faults:
+                return
+            heartbeat_ms = struct.unpack("<H", self.od[(Obj.HEARTBEAT_PRODUCER, 0)])[0] / 1000.0
+            # while SYNCs come, the heartbeat follows them (_on_sync): this process may run late
+            # (a real drive's clock does not), and the master counts our heartbeat's age in its
+            # SYNCs; without SYNCs, the wall clock
+            if (heartbeat_ms and "no_heartbeat" not in self.faults and now_s - self._heartbeat_sent_s >= heartbeat_ms
+                    and now_s - self._last_sync_s >= heartbeat_ms):
+                self._heartbeat_sent_s = now_s
+                self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
+            consumer = struct.unpack("<I", self.od[(Obj.CONSUMER_HEARTBEAT, 1)])[0]
+            time_ms = consumer & 0xFFFF
+            if time_ms and self._master_heartbeat_s is not None and now_s - self._master_heartbeat_s > time_ms / 1000.0:
+                silent_ms = (now_s - self._master_heartbeat_s) * 1000.0
+                self._master_heartbeat_s = None   # one event; monitoring again from the next heartbeat
+                self._heartbeat_event(silent_ms)
+
+    def _heartbeat_event(self, silent_ms: float) -> None:
+        """CiA 301 heartbeat event: EMCY 0x8130, then the reaction of 0x6007."""
+        option = struct.unpack("<h", self.od[(Obj.ABORT_CONNECTION, 0)])[0]
+        self._send(Cob.EMCY + self.node_id, encode_emcy(Emcy(EMCY_HEARTBEAT, 0x11, b"")))
+        if option == 1:
+            self.state = State.FAULT
+            self.od[(Obj.ERROR_CODE, 0)] = struct.pack("<H", EMCY_HEARTBEAT)
+        elif option == 2:
+            self.state = State.SWITCH_ON_DISABLED
+        elif option == 3 and self.state is State.OPERATION_ENABLED:
+            self.state = State.QUICK_STOP_ACTIVE
+        self.target_permille = 0
+        self.current_a = 0.0
+        self.events.append(f"drive {self.node_id}: heartbeat of the master missing for {silent_ms:.1f} ms: "
+                           f"EMCY 0x8130, 0x6007 = {option}, now {self.state.value}")
 
     def poll(self) -> None:
         """Take and answer every frame waiting on the bus (PolledBus calls this after each send)."""
@@ -162,6 +220,9 @@ class EmulatedDrive:
             if "silent" in self.faults:
                 return
             cob = msg.arbitration_id
+            consumer = struct.unpack("<I", self.od[(Obj.CONSUMER_HEARTBEAT, 1)])[0]
+            if consumer and cob == Cob.HEARTBEAT + (consumer >> 16 & 0x7F):
+                self._master_heartbeat_s = time.monotonic()
             if cob == Cob.NMT:
                 self._on_nmt(msg.data)
             elif cob == Cob.SDO_RX + self.node_id:
@@ -237,8 +298,11 @@ class EmulatedDrive:
         self.sync_count += 1
         period = self._period_s()
         heartbeat_ms = struct.unpack("<H", self.od[(Obj.HEARTBEAT_PRODUCER, 0)])[0]
+        if self.timed:
+            self._last_sync_s = time.monotonic()
         if (heartbeat_ms and "no_heartbeat" not in self.faults
                 and (self.sync_count * period * 1000.0) % heartbeat_ms < period * 1000.0):
+            self._heartbeat_sent_s = self._last_sync_s
             self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
         if self.nmt != NmtState.OPERATIONAL:
             return

@@ -33,6 +33,7 @@ from hop_driver.protocol import (
 
 #: Attempts of an SDO transfer that times out (a drive that boots late, a lost frame).
 SDO_ATTEMPTS = 3
+NMT_OPERATIONAL = 0x05   # the state our heartbeat announces
 
 
 class DriveError(Exception):
@@ -64,6 +65,9 @@ class DriverConfig:
     cycle_period_s: float = 0.002
     heartbeat_ms: int = 20
     heartbeat_timeout_s: float = 0.1
+    master_node_id: int = 100            # our heartbeat's node ID (COB 0x700 + it), every heartbeat_ms
+    consumer_heartbeat_ms: int = 100     # 0x1016 on the drives: our heartbeat missing this long is a heartbeat event; 0: off
+    abort_connection_option: int = 1     # 0x6007 on the drives: the reaction to it (1 fault, 2 disable voltage, 3 quick stop)
     tpdo_timeout_cycles: int = 10
     receive_lag_timeout_s: float = 0.1
     enable_timeout_s: float = 1.0
@@ -77,6 +81,13 @@ class DriverConfig:
         n = len(self.node_ids)
         if n != 2 or len(set(self.node_ids)) != 2 or not all(1 <= i <= 127 for i in self.node_ids):
             raise ValueError(f"DriverConfig.node_ids must be two different IDs in 1..127, got {self.node_ids}")
+        if not 1 <= self.master_node_id <= 127 or self.master_node_id in self.node_ids:
+            raise ValueError(f"DriverConfig.master_node_id must be in 1..127 and not a drive's, got {self.master_node_id}")
+        if self.abort_connection_option not in (0, 1, 2, 3):
+            raise ValueError(f"DriverConfig.abort_connection_option must be 0..3, got {self.abort_connection_option}")
+        if self.consumer_heartbeat_ms and self.consumer_heartbeat_ms <= self.heartbeat_ms:
+            raise ValueError(f"DriverConfig.consumer_heartbeat_ms ({self.consumer_heartbeat_ms}) must exceed "
+                             f"heartbeat_ms ({self.heartbeat_ms}), our heartbeat's period")
         for name in ("joints", "polarity", "zero_offsets_rad", "emulator_initial_rad"):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"DriverConfig.{name} needs {n} entries, got {getattr(self, name)}")
@@ -110,6 +121,8 @@ class DriverConfig:
             receive_lag_timeout_s=float(v["drives.receive_lag_timeout_s"]),
             enable_timeout_s=float(v["drives.enable_timeout_s"]), sdo_timeout_s=float(v["drives.sdo_timeout_s"]),
             fault_reset_timeout_s=float(v["drives.fault_reset_timeout_s"]),
+            master_node_id=int(v["drives.master_node_id"]), consumer_heartbeat_ms=int(v["drives.consumer_heartbeat_ms"]),
+            abort_connection_option=int(v["drives.abort_connection_option"]),
             emulate=bool(v["emulate"]), emulator=replace_motor(motor, v),
             emulator_initial_rad=tuple(float(x) for x in v["emulator_initial_rad"]))
 
@@ -230,6 +243,12 @@ class ElmoMaster:
             self.latest[i].heartbeat_sync = self.bus_syncs
         return cb
 
+    def _send_heartbeat(self) -> None:
+        """Our heartbeat (NMT state operational), which the drives consume (0x1016)."""
+        assert self.bus is not None
+        self.bus.send(can.Message(arbitration_id=Cob.HEARTBEAT + self.config.master_node_id,
+                                  data=bytes([NMT_OPERATIONAL]), is_extended_id=False))
+
     def _sdo_write(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str, value: int) -> None:
         self._sdo(node, f"write 0x{index:04X}:{sub}", lambda: node.sdo.download(index, sub, struct.pack(fmt, value)))
 
@@ -278,6 +297,11 @@ class ElmoMaster:
             self._sdo_write(node, Obj.INTERPOLATION_PERIOD, 1, "<B", period_ms)
             self._sdo_write(node, Obj.INTERPOLATION_PERIOD, 2, "<b", -3)
             self._sdo_write(node, Obj.HEARTBEAT_PRODUCER, 0, "<H", c.heartbeat_ms)
+            # drive-side supervision: the drive watches our heartbeat and stops by itself when it
+            # stops (this process hung or died), whatever happens on this computer
+            self._sdo_write(node, Obj.CONSUMER_HEARTBEAT, 1, "<I",
+                            (c.master_node_id << 16) | c.consumer_heartbeat_ms if c.consumer_heartbeat_ms else 0)
+            self._sdo_write(node, Obj.ABORT_CONNECTION, 0, "<h", c.abort_connection_option)
             self.rated_current_a[i] = self._sdo_read(node, Obj.MOTOR_RATED_CURRENT, 0, "<I") / 1000.0 or c.rated_current_a
             rated_torque = self._sdo_read(node, Obj.MOTOR_RATED_TORQUE, 0, "<I") / 1000.0
             self.rated_torque_nm[i] = rated_torque or c.torque_constant_nm_per_a * self.rated_current_a[i]
@@ -302,6 +326,7 @@ class ElmoMaster:
                 self._sdo_write(node, comm, 2, "<B", TRANSMISSION_SYNC)
                 self._sdo_write(node, comm, 1, "<I", cob + node.id)
         self.mode = modes[0]
+        self._send_heartbeat()
         self.network.send_message(Cob.NMT, bytes([Nmt.START, 0]))
         if c.interface == "socketcan":  # kernel-timed SYNC
             self._sync_task = self.bus.send_periodic(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False),
@@ -346,6 +371,9 @@ class ElmoMaster:
                 self.bus.send(can.Message(arbitration_id=Cob.RPDO1 + node_id, data=data, is_extended_id=False))
             if self._sync_task is None:
                 self.bus.send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
+            every = max(1, int(round(self.config.heartbeat_ms / 1000.0 / self.config.cycle_period_s)))
+            if self.cycles % every == 0:
+                self._send_heartbeat()
         except can.CanError as err:
             raise DriveError(f"CAN write failed: {err}") from err
         self.cycles += 1

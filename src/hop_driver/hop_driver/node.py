@@ -122,7 +122,10 @@ class DriverNode(LifecycleNode):
         self.destroy_timer(self._autostart_timer)
         self._autostart_timer = None
         self.get_logger().info("autostart: a controller publishes /hop/current_cmd, activating")
-        self.trigger_activate()
+        try:
+            self.trigger_activate()
+        except RuntimeError as err:   # not inactive (a failed configure, a transition by hand meanwhile)
+            self.get_logger().error(f"autostart: activate refused: {err}")
 
     def _guard_change_state(self) -> None:
         """rclpy 7.1.6 (ros2/rclpy#1209): a transition that is invalid in the current state raises

@@ -23,7 +23,9 @@ class Obj(IntEnum):
 
     ERROR_REGISTER = 0x1001
     COMM_CYCLE_PERIOD = 0x1006        # u32 [us]
+    CONSUMER_HEARTBEAT = 0x1016       # sub 1: u32 (node id << 16) | time [ms]
     HEARTBEAT_PRODUCER = 0x1017       # u16 [ms]
+    ABORT_CONNECTION = 0x6007         # i16: reaction to a heartbeat event (1 fault, 2 disable voltage, 3 quick stop)
     RPDO1_COMM = 0x1400
     RPDO2_COMM = 0x1401
     RPDO3_COMM = 0x1402
@@ -260,6 +262,8 @@ def encode_tpdo2(p: Tpdo2) -> bytes:
 def decode_tpdo2(data: bytes) -> Tpdo2:
     return Tpdo2(*_TPDO2.unpack(bytes(data[:4])))
 
+
+EMCY_HEARTBEAT = 0x8130   # life guard / heartbeat error (CiA 301)
 
 #: EMCY codes (CiA 301 table 21) that report a degraded but working link: logged and shown, no stop.
 EMCY_WARNINGS: dict[int, str] = {

@@ -64,7 +64,8 @@ class ForceEstimate(NamedTuple):
 
 def toe_force_residual_n(model: RobotModel, q_rad: np.ndarray, qd_rad_s: np.ndarray, qdd_rad_s2: np.ndarray,
                          tau_nm: np.ndarray) -> tuple[float, float, float]:
-    """(z_dd [m/s^2], F_x [N], F_z [N]) that explain the joint motion with torques tau (module docstring)."""
+    """(z_dd [m/s^2], F_x [N], F_z [N]) that explain the joint motion with torques tau (module
+    docstring); NaN where the leg is stretched straight (the three equations are singular)."""
     t = model.mass_terms()
     l1, l2 = model.geometry.l1_m, model.geometry.l2_m
     q1, q2 = float(q_rad[0]), float(q_rad[1])
@@ -79,7 +80,10 @@ def toe_force_residual_n(model: RobotModel, q_rad: np.ndarray, qd_rad_s: np.ndar
     lhs = np.array([[a, 0.0, -1.0],
                     [b, -l1 * c1, -l1 * s1],
                     [c, -l2 * c2, -l2 * s2]])
-    zdd, fx, fz = np.linalg.solve(lhs, rhs)
+    try:
+        zdd, fx, fz = np.linalg.solve(lhs, rhs)
+    except np.linalg.LinAlgError:   # a stretched leg (q1 = q2: the toe's force has no lever): no estimate
+        return math.nan, math.nan, math.nan
     return float(zdd), float(fx), float(fz)
 
 
@@ -94,5 +98,7 @@ def estimate_step(model: RobotModel, params: ContactParams, est: ForceEstimate, 
         return ForceEstimate(t_s, qd, tau, est.fx_n, est.fz_n, est.valid and dt > 0.0, math.nan)
     qdd = np.array([(qd[0] - est.qd_rad_s[0]) / dt, (qd[1] - est.qd_rad_s[1]) / dt])
     _, fx, fz = toe_force_residual_n(model, q_rad, np.asarray(qd), qdd, np.asarray(est.tau_nm))
+    if not (math.isfinite(fx) and math.isfinite(fz)):
+        return ForceEstimate(t_s, qd, tau, est.fx_n, est.fz_n, False, math.nan)
     alpha = dt / (dt + 1.0 / (2.0 * math.pi * params.filter_hz)) if est.valid else 1.0
     return ForceEstimate(t_s, qd, tau, est.fx_n + alpha * (fx - est.fx_n), est.fz_n + alpha * (fz - est.fz_n), True, fz)

@@ -319,6 +319,10 @@ class RecorderNode(Node):
         level, message = (WARN, f"{missed} messages missed") if missed else (OK, "recording")
         self._diag_pub.publish(status(self, level, message, values))
 
+    def messages_taken(self) -> int:
+        """Every message taken so far (the stop drains until this stands still: ros_common.run)."""
+        return sum(count for count, _ in self.counts().values())
+
     def on_exit(self) -> None:
         """Close the bag (Ctrl-C, SIGTERM or the end of the run): every message received is in it."""
         writer, self._writer = self._writer, None

@@ -140,6 +140,9 @@ SPECS: dict[str, ParamSpec] = {
     "drives.receive_lag_timeout_s": ParamSpec(
         "our own SYNCs not seen back on the bus for this long (receive thread stalled): fault [s]", 0.004, 10.0),
     "drives.fault_reset_timeout_s": ParamSpec("a drive still in Fault this long after the fault-reset edge (controlword bit 7 rising): the fault is latched again [s]", 0.001, 10.0),
+    "drives.master_node_id": ParamSpec("the node ID of our heartbeat (COB-ID 0x700 + it), sent every heartbeat_ms", 1.0, 127.0),
+    "drives.consumer_heartbeat_ms": ParamSpec("0x1016 on the drives: our heartbeat missing this long makes them stop by themselves [ms]; 0: off", 0.0, 65535.0),
+    "drives.abort_connection_option": ParamSpec("0x6007 on the drives: their reaction to our missing heartbeat (0 none, 1 fault, 2 disable voltage, 3 quick stop)", 0.0, 3.0),
     "drives.enable_timeout_s": ParamSpec("the CiA 402 enable sequence must finish within this [s]", 0.01, 10.0),
     "drives.sdo_timeout_s": ParamSpec("SDO response time-out [s]", 0.001, 10.0),
     "safety.max_current_a": ParamSpec("current commands are clamped to this [A]", 0.0, 200.0),

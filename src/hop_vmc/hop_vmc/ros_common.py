@@ -8,6 +8,7 @@ from __future__ import annotations
 import gc
 import os
 import signal
+import time
 import sys
 import threading
 from typing import Any, Callable, Mapping, Sequence
@@ -164,6 +165,7 @@ def run(node_factory: Callable[[], Any], args: list[str] | None = None, executor
             # spin_once, not spin_until_future_complete(timeout): with Jazzy's EventsExecutor the
             # latter did not come back (seen here: the loop hung and took no signal)
             spinner.spin_once(timeout_sec=SPIN_WAKE_S)  # wakes up so that the flag is seen with no timer due
+        _drain(spinner, [n for n in nodes if hasattr(n, "messages_taken")])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, KeyError) as err:  # ConfigError, WorkspaceError, a bad parameter value
@@ -179,6 +181,25 @@ def run(node_factory: Callable[[], Any], args: list[str] | None = None, executor
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+#: On a stop, a node that counts what it takes (the recorder: messages_taken()) is spun on until
+#: nothing new arrived for DRAIN_IDLE_S, at most DRAIN_MAX_S: what was already on its way when
+#: Ctrl-C came (a loaded machine delivers late) goes into the bag too.
+DRAIN_IDLE_S = 0.3
+DRAIN_MAX_S = 10.0
+
+
+def _drain(spinner: Any, nodes: Sequence[Any]) -> None:
+    if not nodes:
+        return
+    start = idle_since = time.monotonic()
+    last = sum(n.messages_taken() for n in nodes)
+    while time.monotonic() - idle_since < DRAIN_IDLE_S and time.monotonic() - start < DRAIN_MAX_S:
+        spinner.spin_once(timeout_sec=0.01)
+        taken = sum(n.messages_taken() for n in nodes)
+        if taken != last:
+            last, idle_since = taken, time.monotonic()
 
 
 def composed_overrides(path: str, extra: Sequence[str], node: str) -> list[Parameter]:

@@ -1,0 +1,201 @@
+"""A CAN bus between processes on one machine, over a Unix-domain socket: python-can interface
+`hop_unix` (registered as an entry point), for machines without vcan. Nothing leaves the machine.
+
+    can.Bus(interface="hop_unix", channel="/tmp/hop-can.sock", receive_own_messages=True)
+
+A `Hub` owns the socket (the process that plays the bus and the drives: hop-emulated-drives) and
+hands every frame a client sends to every other client, in the order it receives them, and to
+the hub's own listeners (the emulated drives in its process), in the order it reads them. A
+client that asks for its own messages gets them back from the hub in that same order (bus
+order): the hub hands a SYNC to the drives in its process, which answer at once, before it reads
+the master's next frame, so the master sees SYNC, the drives' TPDOs, the next SYNC, as on a real
+bus, however late either process runs.
+
+Frames are SOCK_SEQPACKET datagrams of FRAME: arbitration id, flags (extended, remote, error),
+DLC and 8 data bytes; the time stamp is the receiver's clock.
+"""
+
+from __future__ import annotations
+
+import os
+import selectors
+import socket
+import struct
+import threading
+import time
+from typing import Any, Callable
+
+import can
+
+FRAME = struct.Struct("<IBB8s")
+HELLO_ECHO = b"E"   # a client's first datagram when it wants its own frames back
+_EXTENDED, _REMOTE, _ERROR = 0x01, 0x02, 0x04
+
+
+def encode(msg: can.Message) -> bytes:
+    flags = (_EXTENDED if msg.is_extended_id else 0) | (_REMOTE if msg.is_remote_frame else 0) | (
+        _ERROR if msg.is_error_frame else 0)
+    data = bytes(msg.data)
+    if len(data) > 8:
+        raise can.CanOperationError(f"hop_unix carries classic CAN frames (8 bytes), got {len(data)}")
+    return FRAME.pack(msg.arbitration_id, flags, len(data), data.ljust(8, b"\0"))
+
+
+def decode(raw: bytes, channel: str) -> can.Message:
+    arbitration_id, flags, dlc, data = FRAME.unpack(raw)
+    return can.Message(timestamp=time.time(), arbitration_id=arbitration_id, is_extended_id=bool(flags & _EXTENDED),
+                       is_remote_frame=bool(flags & _REMOTE), is_error_frame=bool(flags & _ERROR), dlc=dlc,
+                       data=data[:dlc], channel=channel)
+
+
+class Hub:
+    """The bus: accepts clients on `path` and passes each frame to all others and to `listeners`
+    (callables taking a can.Message, run on the hub's thread). `send` puts a frame of the hub's
+    own (an emulated drive's) on the bus."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        if os.path.exists(path):
+            os.unlink(path)
+        self._server = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        self._server.bind(path)
+        self._server.listen(8)
+        self._clients: list[socket.socket] = []
+        self._echo: set[socket.socket] = set()   # clients that receive their own frames
+        self._lock = threading.Lock()
+        self.listeners: list[Callable[[can.Message], None]] = []
+        # called on the hub's thread after every round in which all waiting frames were handed
+        # on, and at least every idle_s: the drives' clock (their supervision then judges the
+        # master's heartbeat only after every frame that had arrived has been read)
+        self.on_idle: Callable[[], None] | None = None
+        self.idle_s = 0.001
+        self._selector = selectors.DefaultSelector()
+        self._selector.register(self._server, selectors.EVENT_READ)
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._selector.register(self._wake_r, selectors.EVENT_READ)
+        self._running = True
+        self._thread = threading.Thread(target=self._run, name="hop-can-hub", daemon=True)
+        self._thread.start()
+
+    def send(self, msg: can.Message) -> None:
+        """A frame from the hub's side (a drive in this process) to every client."""
+        self._broadcast(encode(msg), None)
+
+    def _broadcast(self, raw: bytes, source: socket.socket | None) -> None:
+        with self._lock:
+            clients = list(self._clients)
+        for client in clients:
+            if client is source and client not in self._echo:
+                continue
+            try:
+                client.setblocking(True)   # a full receiver makes the bus wait, as a real bus does
+                client.send(raw)
+                client.setblocking(False)
+            except OSError:
+                self._drop(client)
+
+    def _drop(self, client: socket.socket) -> None:
+        with self._lock:
+            self._echo.discard(client)
+            if client in self._clients:
+                self._clients.remove(client)
+                try:
+                    self._selector.unregister(client)
+                except (KeyError, ValueError):
+                    pass
+                client.close()
+
+    def _run(self) -> None:
+        while self._running:
+            for key, _ in self._selector.select(timeout=self.idle_s if self.on_idle else 0.5):
+                sock = key.fileobj
+                if sock is self._wake_r:
+                    return
+                if sock is self._server:
+                    client, _ = self._server.accept()
+                    client.setblocking(False)
+                    with self._lock:
+                        self._clients.append(client)
+                    self._selector.register(client, selectors.EVENT_READ)
+                    continue
+                self._drain(sock)
+            if self.on_idle is not None:
+                self.on_idle()
+
+    def _drain(self, sock: Any) -> None:
+        """Hand on every frame waiting on one client's socket, in order."""
+        while True:
+            try:
+                raw = sock.recv(FRAME.size)
+            except BlockingIOError:
+                return
+            except OSError:
+                raw = b""
+            if raw == HELLO_ECHO:
+                self._echo.add(sock)
+                continue
+            if len(raw) != FRAME.size:   # closed (or garbage): the client is gone
+                self._drop(sock)
+                return
+            self._broadcast(raw, sock)
+            msg = decode(raw, self.path)
+            for listener in self.listeners:
+                listener(msg)
+
+    def close(self) -> None:
+        self._running = False
+        self._wake_w.send(b"x")
+        self._thread.join(timeout=2.0)
+        with self._lock:
+            for client in self._clients:
+                client.close()
+            self._clients = []
+        self._server.close()
+        if os.path.exists(self.path):
+            os.unlink(self.path)
+
+
+class UnixSocketBus(can.BusABC):
+    """python-can bus `hop_unix`: a client of a Hub at `channel` (a socket path)."""
+
+    def __init__(self, channel: str, receive_own_messages: bool = False, connect_timeout_s: float = 30.0,
+                 **kwargs: Any) -> None:
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        deadline = time.monotonic() + connect_timeout_s
+        while True:   # the hub's process may still be starting
+            try:
+                self._sock.connect(channel)
+                break
+            except (FileNotFoundError, ConnectionRefusedError) as err:
+                if time.monotonic() > deadline:
+                    self._sock.close()
+                    raise can.CanInitializationError(f"no hop_unix bus at {channel}: {err}") from err
+                time.sleep(0.05)
+        if receive_own_messages:   # the hub echoes our frames, in bus order
+            self._sock.send(HELLO_ECHO)
+        self.channel_info = f"hop_unix {channel}"
+        self._channel = channel
+        super().__init__(channel=channel, **kwargs)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        raw = encode(msg)
+        try:
+            self._sock.send(raw)
+        except OSError as err:
+            raise can.CanOperationError(f"hop_unix send failed: {err}") from err
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        self._sock.settimeout(timeout)
+        try:
+            raw = self._sock.recv(FRAME.size)
+        except socket.timeout:
+            return None, False
+        except OSError as err:
+            raise can.CanOperationError(f"hop_unix receive failed: {err}") from err
+        if len(raw) != FRAME.size:
+            raise can.CanOperationError("hop_unix bus closed")
+        return decode(raw, self._channel), False
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self._sock.close()

@@ -1,0 +1,140 @@
+"""Drive-side supervision with the emulated drives in their own process (hop-emulated-drives on a
+hop_unix bus): the python-can interface between processes, and the drives stopping by themselves
+when the driver's process is killed (kill -9: no shutdown, no last frame)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import pytest
+
+from conftest import CONFIG
+
+BIN = Path(sys.executable).parent
+
+
+def test_the_hop_unix_bus_carries_frames_between_clients_in_order_with_own_echo(tmp_path):
+    from hop_driver.unixbus import Hub
+
+    hub = Hub(str(tmp_path / "bus.sock"))
+    heard: list[int] = []
+    hub.listeners.append(lambda m: heard.append(m.arbitration_id))
+    a = can.Bus(interface="hop_unix", channel=hub.path, receive_own_messages=True)
+    b = can.Bus(interface="hop_unix", channel=hub.path)
+    try:
+        time.sleep(0.1)   # both accepted by the hub
+        for i in range(5):
+            a.send(can.Message(arbitration_id=0x100 + i, data=bytes([i] * i), is_extended_id=False))
+        got_b = [b.recv(2.0) for _ in range(5)]
+        got_a = [a.recv(2.0) for _ in range(5)]   # its own, as echoes
+        assert [m.arbitration_id for m in got_b] == [0x100 + i for i in range(5)]
+        assert [bytes(m.data) for m in got_b] == [bytes([i] * i) for i in range(5)]
+        assert [m.arbitration_id for m in got_a] == [0x100 + i for i in range(5)]
+        hub.send(can.Message(arbitration_id=0x80, data=b"", is_extended_id=False))   # from the hub's side
+        assert a.recv(2.0).arbitration_id == 0x80 and b.recv(2.0).arbitration_id == 0x80
+        assert b.recv(0.05) is None   # b does not get its own frames back, nor a's twice
+        deadline = time.monotonic() + 2.0
+        while len(heard) < 5 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert heard == [0x100 + i for i in range(5)]
+    finally:
+        a.shutdown()
+        b.shutdown()
+        hub.close()
+
+
+class Lines:
+    """A process's stdout, read line by line on a thread of its own (select() on a buffered
+    text stream misses lines already in its buffer)."""
+
+    def __init__(self, stream) -> None:
+        import threading
+        self.lines: list[str] = []
+        self._thread = threading.Thread(target=self._read, args=(stream,), daemon=True)
+        self._thread.start()
+
+    def _read(self, stream) -> None:
+        for line in stream:
+            self.lines.append(line)
+
+    def count(self, text: str) -> int:
+        return sum(text in line for line in list(self.lines))
+
+    def wait_for(self, text: str, n: int, timeout_s: float, spin=None) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while self.count(text) < n and time.monotonic() < deadline:
+            if spin is not None:
+                spin()
+            else:
+                time.sleep(0.01)
+        return self.count(text) >= n
+
+    def text(self) -> str:
+        return "".join(self.lines)
+
+
+def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_killed(tmp_path):
+    """The driver configures the drives to consume its heartbeat (0x1016, 100 ms) and to fault
+    when it stops (0x6007 = 1). After kill -9 of the driver's process nothing is sent any more;
+    the drives, on their own clock, must raise EMCY 0x8130 and fault."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64MultiArray
+
+    from hop_vmc.ros_common import CONTROL_QOS
+
+    sock = str(tmp_path / "bus.sock")
+    drives = subprocess.Popen([str(BIN / "hop-emulated-drives"), "--socket", sock], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True, bufsize=1)
+    driver = None
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("supervision_probe", context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    out = Lines(drives.stdout)
+    try:
+        assert out.wait_for("on hop_unix", 1, 60), out.text()
+        driver_log = (tmp_path / "driver.txt").open("w")
+        driver = subprocess.Popen(
+            [str(BIN / "driver_node"), "--ros-args", "--params-file", str(CONFIG / "driver.yaml"),
+             "-p", "emulate:=false", "-p", "can.interface:=hop_unix", "-p", f"can.channel:={sock}",
+             "-p", "autostart:=true", "-p", "safety.soft_start_s:=0.0"],
+            stdout=driver_log, stderr=subprocess.STDOUT)
+        pub = node.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
+        node.create_timer(0.002, lambda: pub.publish(Float64MultiArray(data=[0.5, 0.5])))
+        spin = lambda: executor.spin_once(timeout_sec=0.01)   # noqa: E731
+        assert out.wait_for("operation enabled", 2, 90, spin), out.text() + (tmp_path / "driver.txt").read_text()[-3000:]
+        for _ in range(20):
+            spin()
+        os.kill(driver.pid, signal.SIGKILL)   # the driver process dies: no frame goes out any more
+        driver.wait(timeout=30)
+        assert out.wait_for("0x8130", 2, 30), out.text()   # both drives
+        events = [line for line in out.lines if "0x8130" in line]
+        assert all("now fault" in e for e in events), events
+        lines = out.lines
+        # when: measured by the drives' own clock, from the master's last heartbeat (a generous
+        # bound here; the number itself is the README's, from make bench-free runs)
+        silent_ms = [float(line.split("missing for ")[1].split(" ms")[0]) for line in lines if "0x8130" in line]
+        print(f"supervision: the drives faulted {silent_ms} ms after the master's last heartbeat")
+        assert all(100.0 < ms < 1000.0 for ms in silent_ms), silent_ms
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        for proc in (driver, drives):
+            if proc is not None and proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+                try:
+                    proc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+
