@@ -55,6 +55,18 @@ def alive(pid: int) -> bool:
         return True
 
 
+def stop_process(popen: subprocess.Popen | None, sig: int, timeout_s: float) -> None:
+    """End a process this test started, by its PID: `sig`, then SIGKILL after timeout_s."""
+    if popen is None or popen.poll() is not None:
+        return
+    popen.send_signal(sig)
+    try:
+        popen.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        popen.kill()
+        popen.wait()
+
+
 @contextmanager
 def launched(script: str, args: list[str], log: Path, env: dict[str, str] | None = None) -> Iterator[Graph]:
     """Run launch/<script> with args; stop it and everything it started afterwards."""
@@ -65,13 +77,7 @@ def launched(script: str, args: list[str], log: Path, env: dict[str, str] | None
     try:
         yield graph
     finally:
-        if popen.poll() is None:
-            popen.send_signal(signal.SIGINT)
-            try:
-                popen.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                popen.kill()
-                popen.wait()
+        stop_process(popen, signal.SIGINT, 30)
         for pid in graph.child_pids().values():
             if alive(pid):
                 os.kill(pid, signal.SIGKILL)

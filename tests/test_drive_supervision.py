@@ -12,9 +12,9 @@ import time
 from pathlib import Path
 
 import can
-import pytest
 
 from conftest import CONFIG
+from graph import stop_process
 
 BIN = Path(sys.executable).parent
 
@@ -130,11 +130,5 @@ def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_kille
         node.destroy_node()
         rclpy.shutdown(context=ctx)
         for proc in (driver, drives):
-            if proc is not None and proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)
-                try:
-                    proc.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+            stop_process(proc, signal.SIGTERM, 10)
 
