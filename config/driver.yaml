@@ -5,7 +5,7 @@
     joints: ["joint1", "joint2"]
     control_period_s: 0.002            # SYNC period = communication cycle period 0x1006
     emulate: true                      # true: two emulated drives on a virtual bus in this process
-    autostart: false                   # configure at start, activate once /hop/current_cmd has a publisher (the launcher sets it; on the robot, activate by hand)
+    autostart: false                   # configure at start, activate once the controller's commands arrive (the launcher sets it; on the robot, activate by hand)
     can:
       interface: "virtual"             # python-can interface: socketcan, pcan, kvaser, virtual, ...
       channel: "hop0"                  # can0 on the robot

@@ -54,7 +54,7 @@
       clock_mode: "lockstep"           # or "realtime" (wall clock at 500 Hz)
       lockstep_timeout_s: 5.0          # wall time to wait for each step's command, tick or ack before going on: only for a dead node (a loaded 2-core machine stalls for 50-100 ms, a heavily loaded one for seconds)
       start_after_nodes: ""            # e.g. "hop_record,hop_scenario": hold the start until these nodes subscribe /hop/sim/truth
-      lockstep_wait_for_recorder: false  # also wait for the recorder's ack of each step (/hop/record/ack); the launcher sets it with --record
+      lockstep_wait_for_recorder: false  # also wait for the recorder's ack of each step (/hop/record/ack), as long as the recorder is in the graph; the launcher sets it with --record
       lockstep_wait_for_planner: true  # also wait for the planner's tick, so its VMC target is in time
       seed: 1.0
       command_delay_periods: 0         # extra control periods between a command and its current (make robustness tries 1)

@@ -18,11 +18,14 @@ def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path):
     from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS
 
     # the duration is only an upper bound: the test ends the graph with Ctrl-C once it has seen
-    # enough, however long a loaded machine takes to start the processes. The drives' supervision
-    # of our heartbeat gets 2 s instead of 100 ms: on a busy test machine the driver's process can
-    # stall for longer than that, and then the drives rightly stop (tests/test_drive_supervision.py)
+    # enough, however long a loaded machine takes to start the processes. Two watchdogs get 2 s
+    # instead of 100 ms, because on a busy test machine a process can stall for longer than that:
+    # the drives' supervision of our heartbeat (the driver's process stalls; then the drives rightly
+    # stop, tests/test_drive_supervision.py), and the driver's receive-lag watch (here the bus, which
+    # echoes our SYNCs, lives in the emulated drives' process; a real CAN controller echoes at once)
     doc = yaml.safe_load((CONFIG / "driver.yaml").read_text())
     doc["/**"]["ros__parameters"]["drives"]["consumer_heartbeat_ms"] = 2000.0
+    doc["/**"]["ros__parameters"]["drives"]["receive_lag_timeout_s"] = 2.0
     params = tmp_path / "driver.yaml"
     params.write_text(yaml.safe_dump(doc))
     with launched("robot.py", ["--emulate", "--duration", "120", "--driver-params", str(params)],

@@ -160,6 +160,39 @@ def test_sim_node_steps_in_lockstep_only_for_the_matching_command(ros):
     assert sim._t_ns == 2_000_000  # a bad command does not step the simulator
 
 
+def test_sim_node_waits_for_a_late_recorder_and_steps_on_without_a_gone_one(ros):
+    """A recorder in the graph that has not acked yet (a loaded machine) is waited for past
+    sim.lockstep_timeout_s: a step without its ack would be a hole in the bag. A recorder that is
+    gone from the graph is not: the sim steps on and counts the miss."""
+    from std_msgs.msg import Header
+
+    from hop_sim.node import SimNode
+    from hop_vmc.ros_common import RECORD_ACK_TOPIC
+
+    ctx, add, spin_until = ros
+    sim = add(SimNode(context=ctx, parameter_overrides=[
+        Parameter("sim.clock_mode", value="lockstep"), Parameter("sim.lockstep_wait_for_planner", value=False),
+        Parameter("sim.lockstep_wait_for_recorder", value=True), Parameter("sim.lockstep_timeout_s", value=0.05)]))
+    client = add(_client(ctx))
+    recorder = rclpy.create_node("fake_recorder", context=ctx)
+    add(recorder)
+    ack = recorder.create_publisher(Header, RECORD_ACK_TOPIC, CONTROL_QOS)
+    cmd = client.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
+    assert spin_until(lambda: cmd.get_subscription_count() > 0 and ack.get_subscription_count() > 0
+                      and sim.count_publishers(RECORD_ACK_TOPIC) > 0)
+    cmd.publish(current_cmd_to_msg([0.0, 0.0], time_from_ns(0)))
+    ack.publish(Header(stamp=time_from_ns(0), frame_id="hop_record"))
+    assert spin_until(lambda: sim._t_ns == 2_000_000)   # both answered: one step
+    cmd.publish(current_cmd_to_msg([0.0, 0.0], time_from_ns(2_000_000)))   # the recorder is late
+    deadline = time.monotonic() + 0.5   # ten times the lockstep timeout
+    while time.monotonic() < deadline:
+        spin_until(lambda: False, 0.05)
+    assert sim._t_ns == 2_000_000 and sim._counts["recorder_misses"] == 0
+    recorder.destroy_publisher(ack)   # gone from the graph
+    assert spin_until(lambda: sim._t_ns > 2_000_000, 10.0)
+    assert sim._counts["recorder_misses"] >= 1
+
+
 @pytest.mark.parametrize("contact,toe_z,new,expect", [
     (False, 0.30, 0.48, 0.18),    # raised into a hanging foot: lifted until it stands on the top
     (False, 0.30, 0.20, 0.0),     # raised, still under the foot: it lands on it later

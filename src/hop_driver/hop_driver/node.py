@@ -111,17 +111,20 @@ class DriverNode(LifecycleNode):
         if values["autostart"]:
             self.trigger_configure()
             if self._master is not None:
-                # activate once a controller publishes the commands: the command watchdog (no valid
+                # activate once the controller's commands arrive: the command watchdog (no valid
                 # command within disable_timeout_s of activation: fault) must not race the start
                 # of the VMC's process, which on a loaded machine takes seconds
                 self._autostart_timer = self.create_timer(AUTOSTART_POLL_S, self._autostart_when_commanded)
 
     def _autostart_when_commanded(self) -> None:
-        if self.count_publishers("/hop/current_cmd") == 0:
+        # the controller answers the joint states we publish while inactive: a valid command fresh
+        # within command_timeout_s (a publisher alone can still be seconds from its first message)
+        s, p = self._safety, self._p
+        if p is None or s.command_a is None or time.monotonic() - s.command_t_s > p.safety.command_timeout_s:
             return
         self.destroy_timer(self._autostart_timer)
         self._autostart_timer = None
-        self.get_logger().info("autostart: a controller publishes /hop/current_cmd, activating")
+        self.get_logger().info("autostart: the controller's commands arrive on /hop/current_cmd, activating")
         try:
             self.trigger_activate()
         except RuntimeError as err:   # not inactive (a failed configure, a transition by hand meanwhile)

@@ -282,6 +282,12 @@ class SimNode(Node):
             return
         if waited < self._p.lockstep_timeout_s:
             return
+        if (self._p.wait_for_recorder and self._ack_for != self._t_ns
+                and self.count_publishers(RECORD_ACK_TOPIC) > 0):
+            # the recorder is still there, only late (a loaded machine): a step without its ack
+            # would be a hole in the bag, so wait on; only a recorder gone from the graph is skipped
+            self.get_logger().warning("lockstep: waiting for the recorder's ack", throttle_duration_sec=LOG_THROTTLE_S)
+            return
         self._counts["lockstep_misses"] += 1
         if self._p.wait_for_recorder and self._ack_for != self._t_ns:
             self._counts["recorder_misses"] += 1

@@ -107,7 +107,7 @@ SPECS: dict[str, ParamSpec] = {
     "sim.lockstep_timeout_s": ParamSpec("lockstep: wall time to wait for a command, tick or ack before stepping without it [s]", 0.001, 10.0),
     "sim.lockstep_wait_for_planner": ParamSpec("lockstep: also wait for the planner's tick of each step"),
     "sim.start_after_nodes": ParamSpec("hold the start until each node of this comma-separated list (the recorder, the scenario) subscribes to /hop/sim/truth; empty: no wait"),
-    "sim.lockstep_wait_for_recorder": ParamSpec("lockstep: also wait for the recorder's ack of each step on /hop/record/ack"),
+    "sim.lockstep_wait_for_recorder": ParamSpec("lockstep: also wait for the recorder's ack of each step on /hop/record/ack, past sim.lockstep_timeout_s as long as the recorder is in the graph"),
     "sim.command_delay_periods": ParamSpec("control periods of delay added to each current command beyond the one of the loop (a slow bus or drive)", 0.0, 50.0),
     "sim.effort_viscous_friction_nms_per_rad": ParamSpec("viscous friction the driver's actuator model subtracts when it reports the effort [N m s/rad] (robot.yaml's)", 0.0, 100.0),
     "sim.effort_static_friction_nm": ParamSpec("static friction the driver's actuator model subtracts when it reports the effort [N m] (robot.yaml's)", 0.0, 100.0),
@@ -125,7 +125,7 @@ SPECS: dict[str, ParamSpec] = {
     "record.lockstep": ParamSpec("join a lockstep simulator: ack each step on /hop/record/ack once its messages are taken"),
     "record.lockstep_topics": ParamSpec("lockstep: the per-step topics whose every message must be taken before the ack"),
     # the driver (driver.yaml)
-    "autostart": ParamSpec("configure the driver at start and activate it once a controller publishes /hop/current_cmd (otherwise through its lifecycle services)"),
+    "autostart": ParamSpec("configure the driver at start and activate it once the controller's commands arrive on /hop/current_cmd (otherwise through its lifecycle services)"),
     "emulate": ParamSpec("run two emulated drives on a virtual bus in the driver's process"),
     "can.interface": ParamSpec("python-can interface (socketcan, pcan, kvaser, virtual, ...)"),
     "can.channel": ParamSpec("CAN channel (can0 on the robot)"),
