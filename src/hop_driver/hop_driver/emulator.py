@@ -37,8 +37,8 @@ from typing import Any, Sequence
 import can
 
 from hop_driver.protocol import (
-    EMCY_HEARTBEAT, STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, Cob, Emcy, Mode, Nmt, NmtState, Obj, State, Tpdo1, Tpdo2, decode_rpdo1, drive_next_state,
-    encode_emcy, encode_tpdo1, encode_tpdo2)
+    EMCY_HEARTBEAT, INTERPOLATION_PERIOD_EXPONENT, STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, UNUSED_PDOS, Cob, Emcy, Mode,
+    Nmt, NmtState, Obj, State, Tpdo1, Tpdo2, decode_rpdo1, drive_next_state, encode_emcy, encode_tpdo1, encode_tpdo2)
 
 SDO_ABORT_NOT_FOUND = 0x0602_0000
 SDO_ABORT_COMMAND = 0x0504_0001
@@ -88,11 +88,9 @@ def od_defaults(motor: MotorModel) -> dict[tuple[int, int], bytes]:
         (Obj.TARGET_TORQUE, 0): struct.pack("<h", 0),
         (Obj.TORQUE_SLOPE, 0): struct.pack("<I", 0),
         (Obj.INTERPOLATION_PERIOD, 1): struct.pack("<B", 1),
-        (Obj.INTERPOLATION_PERIOD, 2): struct.pack("<b", -3),
+        (Obj.INTERPOLATION_PERIOD, 2): struct.pack("<b", INTERPOLATION_PERIOD_EXPONENT),
         # PDOs we do not use, valid as a drive may come: the master must disable them
-        **{(comm, 1): struct.pack("<I", base) for comm, base in ((Obj.RPDO2_COMM, 0x300), (Obj.RPDO3_COMM, 0x400),
-                                                                 (Obj.RPDO4_COMM, 0x500), (Obj.TPDO3_COMM, 0x380),
-                                                                 (Obj.TPDO4_COMM, 0x480))},
+        **{(comm, 1): struct.pack("<I", base) for comm, base in UNUSED_PDOS},
         (Obj.SUPPORTED_MODES, 0): struct.pack("<I", (1 << (Mode.PROFILE_TORQUE - 1)) | (1 << (Mode.CYCLIC_SYNC_TORQUE - 1))),
         (Obj.CONSUMER_HEARTBEAT, 0): struct.pack("<B", 1),
         (Obj.CONSUMER_HEARTBEAT, 1): struct.pack("<I", 0),
@@ -155,12 +153,12 @@ class EmulatedDrive:
         with self._lock:
             if "silent" in self.faults:
                 return
-            heartbeat_ms = struct.unpack("<H", self.od[(Obj.HEARTBEAT_PRODUCER, 0)])[0] / 1000.0
+            heartbeat_s = struct.unpack("<H", self.od[(Obj.HEARTBEAT_PRODUCER, 0)])[0] / 1000.0
             # while SYNCs come, the heartbeat follows them (_on_sync): this process may run late
             # (a real drive's clock does not), and the master counts our heartbeat's age in its
             # SYNCs; without SYNCs, the wall clock
-            if (heartbeat_ms and "no_heartbeat" not in self.faults and now_s - self._heartbeat_sent_s >= heartbeat_ms
-                    and now_s - self._last_sync_s >= heartbeat_ms):
+            if (heartbeat_s and "no_heartbeat" not in self.faults and now_s - self._heartbeat_sent_s >= heartbeat_s
+                    and now_s - self._last_sync_s >= heartbeat_s):
                 self._heartbeat_sent_s = now_s
                 self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
             consumer = struct.unpack("<I", self.od[(Obj.CONSUMER_HEARTBEAT, 1)])[0]

@@ -27,13 +27,12 @@ import numpy as np
 
 from hop_driver.emulator import EmulatedDrive, MotorModel, PolledBus
 from hop_driver.protocol import (
-    ENABLE_PATH, PDO_DISABLED, RPDO1_MAP, TORQUE_SLOPE_STEP, TPDO1_MAP, TPDO2_MAP, TRANSMISSION_SYNC, UNUSED_PDOS, Cob,
-    Control, Mode, Nmt, Obj, Rpdo1, State, decode_emcy, decode_tpdo1, decode_tpdo2, encode_rpdo1, pdo_mapping_entry,
-    state_from_statusword)
+    ENABLE_PATH, FAULT_STATES, INTERPOLATION_PERIOD_EXPONENT, PDO_DISABLED, RPDO1_MAP, TORQUE_SLOPE_STEP, TPDO1_MAP,
+    TPDO2_MAP, TRANSMISSION_SYNC, UNUSED_PDOS, Cob, Control, Mode, Nmt, NmtState, Obj, Rpdo1, State, decode_emcy,
+    decode_tpdo1, decode_tpdo2, encode_rpdo1, pdo_mapping_entry, state_from_statusword)
 
 #: Attempts of an SDO transfer that times out (a drive that boots late, a lost frame).
 SDO_ATTEMPTS = 3
-NMT_OPERATIONAL = 0x05   # the state our heartbeat announces
 
 
 class DriveError(Exception):
@@ -181,6 +180,7 @@ class ElmoMaster:
         self.rated_torque_nm = [config.torque_constant_nm_per_a * config.rated_current_a] * len(config.node_ids)
         self.drive_max_current_a = [config.max_current_a] * len(config.node_ids)   # from 0x6072 and 0x6073
         self.notes: list[str] = []   # what configure found worth a warning
+        self._heartbeat_every = max(1, int(round(config.heartbeat_ms / 1000.0 / config.cycle_period_s)))   # cycles
 
     # --- lifecycle
     def open(self) -> None:
@@ -247,7 +247,7 @@ class ElmoMaster:
         """Our heartbeat (NMT state operational), which the drives consume (0x1016)."""
         assert self.bus is not None
         self.bus.send(can.Message(arbitration_id=Cob.HEARTBEAT + self.config.master_node_id,
-                                  data=bytes([NMT_OPERATIONAL]), is_extended_id=False))
+                                  data=bytes([NmtState.OPERATIONAL]), is_extended_id=False))
 
     def _sdo_write(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str, value: int) -> None:
         self._sdo(node, f"write 0x{index:04X}:{sub}", lambda: node.sdo.download(index, sub, struct.pack(fmt, value)))
@@ -295,7 +295,7 @@ class ElmoMaster:
             self._sdo_write(node, Obj.COMM_CYCLE_PERIOD, 0, "<I", int(round(c.cycle_period_s * 1e6)))
             period_ms = int(round(c.cycle_period_s * 1e3))
             self._sdo_write(node, Obj.INTERPOLATION_PERIOD, 1, "<B", period_ms)
-            self._sdo_write(node, Obj.INTERPOLATION_PERIOD, 2, "<b", -3)
+            self._sdo_write(node, Obj.INTERPOLATION_PERIOD, 2, "<b", INTERPOLATION_PERIOD_EXPONENT)
             self._sdo_write(node, Obj.HEARTBEAT_PRODUCER, 0, "<H", c.heartbeat_ms)
             # drive-side supervision: the drive watches our heartbeat and stops by itself when it
             # stops (this process hung or died), whatever happens on this computer
@@ -371,8 +371,7 @@ class ElmoMaster:
                 self.bus.send(can.Message(arbitration_id=Cob.RPDO1 + node_id, data=data, is_extended_id=False))
             if self._sync_task is None:
                 self.bus.send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
-            every = max(1, int(round(self.config.heartbeat_ms / 1000.0 / self.config.cycle_period_s)))
-            if self.cycles % every == 0:
+            if self.cycles % self._heartbeat_every == 0:
                 self._send_heartbeat()
         except can.CanError as err:
             raise DriveError(f"CAN write failed: {err}") from err
@@ -426,5 +425,4 @@ def fault_reset_controlwords(cycle: int, states: Sequence[State]) -> list[int]:
     then a drive still in Fault gets 0x0080, the others stay disabled."""
     if cycle == 0:
         return disable_controlwords(len(states))
-    return [int(Control.FAULT_RESET) if st in (State.FAULT, State.FAULT_REACTION_ACTIVE) else int(Control.DISABLE_VOLTAGE)
-            for st in states]
+    return [int(Control.FAULT_RESET) if st in FAULT_STATES else int(Control.DISABLE_VOLTAGE) for st in states]

@@ -33,7 +33,7 @@ from hop_vmc.loop_timing import LoopTiming
 from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, WARN, declare_all, run, status
 from hop_driver.master import (
     DriveError, DriverConfig, ElmoMaster, disable_controlwords, enable_controlwords, fault_reset_controlwords)
-from hop_driver.protocol import EMCY_WARNINGS, STATUSWORD_LIMIT_ACTIVE, State, emcy_class
+from hop_driver.protocol import EMCY_WARNINGS, FAULT_STATES, STATUSWORD_LIMIT_ACTIVE, State, emcy_class
 from hop_driver.safety import DISABLE, SafetyParams, SafetyState, accept_command, latch, safe_output
 
 NODE_NAME = "hop_driver"
@@ -199,7 +199,8 @@ class DriverNode(LifecycleNode):
     def _send_disable(self) -> None:
         if self._master is None:
             return
-        period = self._p.config.cycle_period_s if self._p is not None else 0.002
+        assert self._p is not None   # a master exists only after configure read the parameters
+        period = self._p.config.cycle_period_s
         for k in range(SHUTDOWN_CYCLES):
             if k:   # one cycle period apart, as the drives expect their SYNCs (0x1006)
                 time.sleep(period)
@@ -275,7 +276,7 @@ class DriverNode(LifecycleNode):
             else:
                 self.get_logger().info(f"{text}: error reset")
         for i, state in enumerate(reading.states):
-            if state in (State.FAULT, State.FAULT_REACTION_ACTIVE) and self._reset_started_s is None:
+            if state in FAULT_STATES and self._reset_started_s is None:
                 self._latch(f"drive {p.config.node_ids[i]} reports a fault (statusword 0x{reading.statusword[i]:04X})",
                             DISABLE)
         for i, age in enumerate(reading.tpdo_age_cycles):
@@ -313,11 +314,11 @@ class DriverNode(LifecycleNode):
             verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s)
         enabled = self._want_enabled and verdict.enable
         if self._reset_started_s is not None:
-            in_fault = [i for i, st in enumerate(reading.states) if st in (State.FAULT, State.FAULT_REACTION_ACTIVE)]
+            in_fault = [i for i, st in enumerate(reading.states) if st in FAULT_STATES]
             if self._reset_cycle > 0 and not in_fault:
                 self._reset_started_s = None        # every drive out of Fault: enable as usual
                 self._enable_started = now
-            elif now - self._reset_started_s > p.config.fault_reset_timeout_s:
+            elif in_fault and now - self._reset_started_s > p.config.fault_reset_timeout_s:
                 self._reset_started_s = None
                 self._latch(f"fault reset did not clear drive {p.config.node_ids[in_fault[0]]} (statusword "
                             f"0x{reading.statusword[in_fault[0]]:04X}): its cause is still present; reset again "

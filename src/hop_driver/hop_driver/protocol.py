@@ -115,6 +115,10 @@ class State(Enum):
     FAULT = "fault"
 
 
+#: The power states in which a drive is in fault (a reset is needed to leave them).
+FAULT_STATES = frozenset({State.FAULT, State.FAULT_REACTION_ACTIVE})
+
+
 #: (mask, value, state) of the statusword, CiA 402 table 30.
 STATUSWORD_STATES: tuple[tuple[int, int, State], ...] = (
     (0x4F, 0x00, State.NOT_READY_TO_SWITCH_ON),
@@ -303,6 +307,7 @@ TPDO1_MAP = ((Obj.POSITION_ACTUAL, 0, 32), (Obj.VELOCITY_ACTUAL, 0, 32))
 TPDO2_MAP = ((Obj.STATUSWORD, 0, 16), (Obj.CURRENT_ACTUAL, 0, 16))
 PDO_DISABLED = 0x8000_0000
 TRANSMISSION_SYNC = 1   # act on / send at every SYNC
+INTERPOLATION_PERIOD_EXPONENT = -3   # 0x60C2 sub 2: the period in 0x60C2 sub 1 is in milliseconds
 #: 0x6087 in profile torque mode (4): rated torque per millisecond, i.e. a set point is a step
 #: within one 2 ms cycle, as in cyclic synchronous torque mode [per mille of rated torque per s].
 TORQUE_SLOPE_STEP = 1_000_000

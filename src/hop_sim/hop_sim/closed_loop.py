@@ -23,17 +23,10 @@ from hop_vmc.config import RobotModel
 from hop_vmc.vmc import vmc_step
 from hop_height.contact import ContactParams, ForceEstimate, estimate_step
 from hop_height.planner import PlannerParams, PlannerState, planner_step, sample_from_joints
-from hop_sim.dynamics import IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, ScalarDynamics, flight_state
+from hop_height.state_machine import Phase
+from hop_sim.dynamics import IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, ScalarDynamics, Sensing, flight_state
 
-
-@dataclass(frozen=True)
-class Sensing:
-    """What the simulator does to the joint state (sim.yaml's sim.* noise settings)."""
-
-    angle_noise_rad: float = 0.0
-    velocity_noise_rad_s: float = 0.0
-    counts_per_rev: float = 0.0
-    seed: int = 1
+__all__ = ["Sensing", "Trace", "run_closed_loop", "true_rise_before"]
 
 
 @dataclass
@@ -84,15 +77,7 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
             ground = replace(ground, height_m=grounds.pop(0)[1])
             dyn = ScalarDynamics(plant, ground)
         applied = pipe[0]
-        q = np.array([x[2], x[3]])
-        qd = np.array([x[4], x[5]])
-        if sensing.angle_noise_rad > 0.0:
-            q = q + rng.normal(0.0, sensing.angle_noise_rad, 2)
-        if sensing.velocity_noise_rad_s > 0.0:
-            qd = qd + rng.normal(0.0, sensing.velocity_noise_rad_s, 2)
-        if sensing.counts_per_rev > 0.0:
-            resolution = 2.0 * math.pi / sensing.counts_per_rev
-            q = np.round(q / resolution) * resolution
+        q, qd = sensing.measure(rng, np.array([x[2], x[3]]), np.array([x[4], x[5]]))
         force = force_raw = math.nan
         if contact is not None:
             effort = estimated_output_torque_nm(controller.actuator, applied, qd)
@@ -103,7 +88,7 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         before = planner.machine.phase
         planner, out = planner_step(params, planner, sample)
         toe_clearance = x[0] - l1 * math.cos(x[2]) - l2 * math.cos(x[3]) - ground.height_m
-        if planner.machine.phase.value == "touchdown" and before.value == "flight" and toe_clearance > IN_AIR_CLEARANCE_M:
+        if planner.machine.phase is Phase.TOUCHDOWN and before is Phase.FLIGHT and toe_clearance > IN_AIR_CLEARANCE_M:
             trace.touchdowns_in_air += 1
         if out.summit_m is not None:
             trace.summits.append((t, out.summit_m))
@@ -114,7 +99,7 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         command = vmc_step(controller.geometry, controller.actuator, q, qd, gains).current_a
         trace.t_s.append(t)
         trace.hip_m.append(float(x[0] - ground.height_m))
-        trace.toe_m.append(float(x[0] - l1 * math.cos(x[2]) - l2 * math.cos(x[3]) - ground.height_m))
+        trace.toe_m.append(float(toe_clearance))
         trace.contact.append(bool(x[6]))
         trace.phase.append(planner.machine.phase.value)
         trace.force_n.append(force)

@@ -476,6 +476,29 @@ class ScalarDynamics:
                 (c02 * r0 + c12 * r1 + c22 * r2) * inv_det)
 
 
+@dataclass(frozen=True)
+class Sensing:
+    """What the encoders do to the true joint state (sim.yaml's sim.encoder_noise_rad,
+    sim.velocity_noise_rad_s, sim.encoder_counts_per_rev): the simulator node and closed_loop."""
+
+    angle_noise_rad: float = 0.0
+    velocity_noise_rad_s: float = 0.0
+    counts_per_rev: float = 0.0    # 0: no quantisation
+    seed: int = 1
+
+    def measure(self, rng: np.random.Generator, q_rad: FloatArray, qd_rad_s: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(q, q_d) as measured: white noise on both, then q quantised to the encoder's counts."""
+        q, qd = np.asarray(q_rad, dtype=float), np.asarray(qd_rad_s, dtype=float)
+        if self.angle_noise_rad > 0.0:
+            q = q + rng.normal(0.0, self.angle_noise_rad, q.shape)
+        if self.velocity_noise_rad_s > 0.0:
+            qd = qd + rng.normal(0.0, self.velocity_noise_rad_s, qd.shape)
+        if self.counts_per_rev > 0.0:
+            resolution = 2.0 * math.pi / self.counts_per_rev
+            q = np.round(q / resolution) * resolution
+        return q, qd
+
+
 class FlightTruth:
     """The true hop of one simulated robot, step by step: the physical liftoff (the end of the last
     step with a normal force before the foot left the surface), the apex, and the rise of the

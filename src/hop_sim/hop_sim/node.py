@@ -51,7 +51,8 @@ from hop_vmc.ros_common import (
     declare_all, run, status)
 from hop_height.report import TRUTH_FIELDS
 from hop_sim.calibrate import ground_from_parameters
-from hop_sim.dynamics import IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, PlantState, ScalarDynamics, flight_state, step, toe_world
+from hop_sim.dynamics import (
+    IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, PlantState, ScalarDynamics, Sensing, flight_state, step, toe_world)
 
 NODE_NAME = "hop_sim"
 STALE_STEPS = 10          # steps without a fresh command before the current drops to zero
@@ -162,6 +163,7 @@ class SimNode(Node):
         self._dynamics = ScalarDynamics(p.plant, self._ground)
         self._reference_dynamics = os.environ.get(DYNAMICS_ENV, "scalar") == "reference"
         self._rng = np.random.default_rng(p.seed)
+        self._sensing = Sensing(p.angle_noise_rad, p.velocity_noise_rad_s, p.counts_per_rev, p.seed)
         self._delay: deque[np.ndarray] = deque(np.zeros(2) for _ in range(p.command_delay_periods))
         self._state = flight_state(p.plant, np.array([self._ground.height_m + p.initial_hip_m]), p.initial_leg_m).floats()
         self._period_ns = int(round(p.plant.control_period_s * 1e9))
@@ -346,16 +348,10 @@ class SimNode(Node):
             self._clock_pub.publish(Clock(clock=stamp))
         q = np.array([float(s.q1_rad), float(s.q2_rad)])
         qd = np.array([float(s.qd1_rad_s), float(s.qd2_rad_s)])
-        if p.angle_noise_rad > 0.0:
-            q = q + self._rng.normal(0.0, p.angle_noise_rad, 2)
-        if p.velocity_noise_rad_s > 0.0:
-            qd = qd + self._rng.normal(0.0, p.velocity_noise_rad_s, 2)
+        q, qd = self._sensing.measure(self._rng, q, qd)
         # what the driver reports: the torque from the current through *its* actuator model, at the
         # measured rates (the plant's own friction is what the controller does not know)
         effort = estimated_output_torque_nm(p.effort_actuator or p.plant.actuator, self._applied, qd)
-        if p.counts_per_rev > 0.0:
-            resolution = 2.0 * math.pi / p.counts_per_rev
-            q = np.round(q / resolution) * resolution
         self._js_pub.publish(joint_state_to_msg(stamp, p.joints, q, qd, effort))
         if self._timing is not None:
             self._timing.published(self._t_ns)

@@ -98,7 +98,7 @@ def simulate_takeoff(model: RobotModel, ground: GroundParams, setup: TakeoffSetu
         gains = np.where(switched[:, None], flight_gains, takeoff_gains[idx])
         out = vmc_step(model.geometry, model.actuator, state.q_rad, state.qd_rad_s, gains)
         switched |= out.leg.length_m >= setup.liftoff_length_m
-        if setup.liftoff_force_n > 0.0 and t > 0.0:
+        if setup.liftoff_force_n > 0.0:   # mean_force starts at inf: no switch before the first period
             switched |= mean_force < setup.liftoff_force_n
         peak[idx] = np.maximum(peak[idx], np.abs(applied).max(axis=-1))
         done = np.zeros(idx.size, dtype=bool)

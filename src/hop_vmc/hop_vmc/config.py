@@ -14,6 +14,7 @@ Where config/ is:
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass, field
@@ -194,7 +195,13 @@ class RobotModel:
         return self.trunk_mass_kg + self.foot_mass_kg + self.links.mass_kg
 
     def mass_terms(self) -> MassTerms:
-        """MassTerms of this robot (see there); (a1, a2) per body from the docstring of LinkParams."""
+        """MassTerms of this robot (see there); computed once per model (the force estimate asks
+        for them on every joint state)."""
+        return self._mass_terms
+
+    @functools.cached_property
+    def _mass_terms(self) -> MassTerms:
+        """(a1, a2) per body from the docstring of LinkParams."""
         g, k, m_f = self.geometry, self.links, self.foot_mass_kg
         bodies = ((k.thigh_kg, k.thigh_com_m, 0.0), (k.coupler_kg, k.coupler_com_m, -g.l4_m),
                   (k.crank_kg, 0.0, -k.crank_com_m), (k.shank_kg, g.l1_m, k.shank_com_m), (m_f, g.l1_m, g.l2_m))
