@@ -10,6 +10,7 @@ import argparse
 import sys
 import time
 
+from hop_driver.emulator import in_process_drives
 from hop_driver.master import DriverConfig, ElmoMaster, enable_controlwords
 
 
@@ -18,7 +19,7 @@ def main() -> int:
     ap.add_argument("--cycles", type=int, default=5000)
     args = ap.parse_args()
     sys.setswitchinterval(0.0005)  # as the driver node does
-    master = ElmoMaster(DriverConfig(channel="bench"))
+    master = ElmoMaster(DriverConfig(channel="bench"), in_process_drives)
     master.open()
     master.configure()
     reading = master.cycle([0.0, 0.0], [0, 0])

@@ -11,7 +11,9 @@ simulator, measured side by side in one run. Writes build/bench/results.{md,json
    rclpy's default executor (the baseline), the same with the EventsExecutor, and sim + VMC +
    planner composed in one process. Also the CPU of every process per cycle and the period jitter
    of the sim's loop.
-2. The same with the CAN driver against two emulated drives (launch/robot.py --emulate).
+2. The same with the CAN driver against two emulated drives and the leg in their own process
+   (launch/robot.py --emulate): from the driver publishing a complete sample to the command back at
+   the driver, with each node in its own process and with driver, VMC and planner composed.
 3. The calibration sweep: the vectorised batch against a loop of scipy's solve_ivp (bench/takeoff_ivp.py).
 4. Lockstep speed of sim + VMC + planner: simulated seconds per wall second, separate and composed.
 Everything runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a domain of its own.
@@ -156,12 +158,12 @@ def bench_loop(seconds: float, env: dict[str, str]) -> dict[str, Any]:
 
 def bench_driver(seconds: float, env: dict[str, str]) -> dict[str, Any]:
     results = {}
-    for label, tag in (("a process per node", "separate"),):
+    for label, tag in (("a process per node", "separate"), ("driver, VMC, planner composed", "compose")):
         timing = OUT / f"loop_driver_{tag}.npz"
         timing.unlink(missing_ok=True)
         drv = params_file(REPO / "config" / "driver.yaml", OUT / f"driver_{tag}.yaml", {"bench.timing_file": str(timing)})
         print(f"bench: driver with emulated drives, {label}, {seconds:.0f} s ...", flush=True)
-        results[label] = measured_loop("robot.py", ["--emulate", "--targets", "0.5@0", "--driver-params",
+        results[label] = measured_loop("robot.py", ["--emulate", f"--{tag}", "--targets", "0.5@0", "--driver-params",
                                                     str(drv)], env, timing, seconds, f"loop_driver_{tag}")
     return results
 

@@ -1,12 +1,15 @@
 #!/usr/bin/env python3
 """The robot: CAN driver, VMC and planner nodes, in real time.
 
-    launch/robot.py [--emulate] [--duration S] [--targets 0.5@0,...] [--driver-params FILE]
+    launch/robot.py [--emulate [--sim-params FILE]] [--compose | --separate] [--duration S] [--targets 0.5@0,...] [--driver-params FILE]
                     [--robot-params FILE] [--report FILE] [--record DIR [--analyze]]
 
 --emulate runs the driver against two emulated drives in a process of their own
 (hop-emulated-drives, on a hop_unix bus over a Unix-domain socket), as real drives are: they keep
-their own clock and stop by themselves when the driver's heartbeat stops. Without it
+their own clock and stop by themselves when the driver's heartbeat stops. Behind them is the leg
+(the simulator's rigid-body dynamics with the plant of --sim-params), turned by the drives'
+currents and read through their encoders: the robot stack hops through the real CAN path (driver,
+PDOs, VMC, planner) without the robot; the drives' process prints each hop's true rise. Without it
 the driver uses config/driver.yaml as it is (socketcan can0 on the robot: set `emulate: false`,
 `can.interface: socketcan`, `can.channel: can0`). The driver configures and activates itself at
 start (autostart); Ctrl-C stops everything and leaves the drives disabled.
@@ -21,19 +24,24 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from launcher import REPO, Proc, add_record_arguments, executable, launch_main  # noqa: E402
+from launcher import REPO, Proc, add_record_arguments, composed, executable, launch_main  # noqa: E402
 
 CONFIG = REPO / "config"
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="launch/robot.py", description=__doc__.splitlines()[0])
-    ap.add_argument("--emulate", action="store_true", help="emulated drives in their own process (hop_unix bus)")
+    ap.add_argument("--emulate", action="store_true", help="emulated drives and the leg in their own process (hop_unix bus)")
+    ap.add_argument("--sim-params", default=str(CONFIG / "sim.yaml"), help="the emulated leg's plant (with --emulate)")
     ap.add_argument("--duration", type=float, default=0.0, help="seconds to run; 0: until Ctrl-C")
     ap.add_argument("--targets", default="", help="target summit heights, value@seconds,... [m]")
     ap.add_argument("--report", default="", help="write the per-hop report as JSON here")
     ap.add_argument("--driver-params", default=str(CONFIG / "driver.yaml"))
     ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"))
+    layout = ap.add_mutually_exclusive_group()
+    layout.add_argument("--compose", dest="compose", action="store_true", default=True,
+                        help="driver, VMC and planner in one process (hop-composed --driver-params; default)")
+    layout.add_argument("--separate", dest="compose", action="store_false", help="each node in its own process")
     ap.add_argument("--domain-id", type=int, default=None)
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
     add_record_arguments(ap)
@@ -51,7 +59,8 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         driver += ["-p", "emulate:=false", "-p", "can.interface:=hop_unix", "-p", f"can.channel:={sock}"]
         # stopped after the driver, so that its last frames (zero, disable) reach them
         drives = [Proc("drives", executable("hop_driver", "hop-emulated-drives")
-                       + ["--socket", sock, "--params", args.driver_params], stop_last=True)]
+                       + ["--socket", sock, "--params", args.driver_params, "--physics", args.sim_params],
+                       stop_last=True)]
     common = ["--ros-args", "--params-file", args.robot_params]
     planner = list(common)
     initial = [v for t, v in targets if t == 0.0]
@@ -61,6 +70,10 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
     if args.report:
         scenario += ["--out", args.report]
     scenario_proc = Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True)
+    if args.compose:
+        command = executable("hop_sim", "hop-composed") + ["--driver-params", args.driver_params,
+                                                         "--robot-params", args.robot_params]
+        return drives + [composed(command, [("driver", driver), ("vmc", common), ("planner", planner)]), scenario_proc]
     return drives + [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),
         Proc("planner", executable("hop_height", "planner_node") + planner),

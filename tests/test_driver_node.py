@@ -20,6 +20,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from hop_driver.emulator import in_process_drives
 from hop_driver.master import DriverConfig, ElmoMaster
 from hop_driver.protocol import State
 from hop_vmc.ros_common import CONTROL_QOS
@@ -29,7 +30,7 @@ CHANNELS = itertools.count()
 
 def test_configuration_frames_byte_by_byte():
     channel = f"cfg{next(CHANNELS)}"
-    master = ElmoMaster(DriverConfig(channel=channel))
+    master = ElmoMaster(DriverConfig(channel=channel), in_process_drives)
     master.open()
     sniffer = can.Bus(interface="virtual", channel=channel)
     try:
@@ -423,7 +424,7 @@ def test_profile_torque_where_the_drive_has_no_cyclic_synchronous_torque():
 
     from hop_driver.protocol import Obj
 
-    master = ElmoMaster(DriverConfig(channel=f"cfg{next(CHANNELS)}"))
+    master = ElmoMaster(DriverConfig(channel=f"cfg{next(CHANNELS)}"), in_process_drives)
     master.open()
     try:
         for drive in master.emulated:

@@ -11,11 +11,22 @@ from conftest import CONFIG
 from graph import Probe, alive, launched
 
 
-def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path):
-    from diagnostic_msgs.msg import DiagnosticArray
-    from sensor_msgs.msg import JointState
+TARGET_M = 0.45
+HOPS = 12
 
-    from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS
+
+def rises_m(log: str) -> list[float]:
+    """The true rise of each hop, as the emulated drives' process prints it."""
+    return [float(line.split("true rise ")[1].split(" m")[0]) for line in log.splitlines() if "true rise" in line]
+
+
+def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_path):
+    """launch/robot.py --emulate: driver, VMC and planner as on the robot, the drives and the leg
+    (the simulator's rigid-body dynamics) in a process of their own behind the hop_unix CAN bus, in
+    real time. The leg must hop at the commanded height, seen from the leg's own physics."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from hop_vmc.ros_common import DIAGNOSTICS_QOS
 
     # the duration is only an upper bound: the test ends the graph with Ctrl-C once it has seen
     # enough, however long a loaded machine takes to start the processes. Two watchdogs get 2 s
@@ -28,19 +39,18 @@ def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path):
     doc["/**"]["ros__parameters"]["drives"]["receive_lag_timeout_s"] = 2.0
     params = tmp_path / "driver.yaml"
     params.write_text(yaml.safe_dump(doc))
-    with launched("robot.py", ["--emulate", "--duration", "120", "--driver-params", str(params)],
-                  tmp_path / "log.txt") as graph:
-        probe = Probe("hold")
-        lengths: list[float] = []
+    with launched("robot.py", ["--emulate", "--targets", f"{TARGET_M}@0", "--duration", "300",
+                               "--driver-params", str(params)], tmp_path / "log.txt") as graph:
+        probe = Probe("hops")
         driver: dict[str, str] = {}
-        probe.node.create_subscription(JointState, "/hop/leg_state", lambda m: lengths.append(m.position[0]), CONTROL_QOS)
         probe.node.create_subscription(
             DiagnosticArray, "/diagnostics",
             lambda m: [driver.update({kv.key: kv.value for kv in s.values}) for s in m.status if s.name.endswith("hop_driver")],
             DIAGNOSTICS_QOS)
         try:
-            assert probe.spin_until(lambda: len(lengths) >= 1500 and "drive_states" in driver, 100, graph), \
-                (len(lengths), driver, graph.output()[-3000:])
+            assert probe.spin_until(lambda: len(rises_m(graph.output())) >= HOPS or "fall:" in graph.output(), 240, graph), \
+                graph.output()[-3000:]
+            assert probe.spin_until(lambda: "drive_states" in driver, 30, graph)
         finally:
             probe.close()
         pids = graph.child_pids()
@@ -48,10 +58,14 @@ def test_robot_launcher_holds_the_leg_at_its_commanded_length(tmp_path):
         code = graph.wait(timeout_s=120)
         log = graph.output()
     assert code == 0, log[-3000:]
-    held = np.array(lengths[len(lengths) // 2:])
-    # the flight VMC holds l0 = 0.5 m against the emulated joints' spring-like load
-    assert abs(held.mean() - 0.5) < 0.01 and held.std() < 0.005, (held.mean(), held.std())
+    assert "fall:" not in log, log[-3000:]
+    rises = np.array(rises_m(log)[3:HOPS])
+    errors = np.abs(rises - TARGET_M)
+    print(f"robot path: true rises from hop 4 {np.round(rises, 3).tolist()}, median |error| {np.median(errors):.3f} m")
+    # height control through the CAN path, in real time on a test machine: the median hop within
+    # 5 cm, none off by more than 15 cm (README "Robot path" has the numbers of a quiet run)
+    assert np.median(errors) < 0.05 and errors.max() < 0.15, rises
     assert driver["fault"] == "" and "operation enabled" in driver["drive_states"], driver
     assert "drives disabled, bus closed" in log
     assert not any(alive(pid) for pid in pids.values())
-    assert set(pids) == {"drives", "vmc", "planner", "scenario", "driver"}   # the drives in a process of their own
+    assert "drives" in pids and len(pids) >= 3   # the drives in a process of their own

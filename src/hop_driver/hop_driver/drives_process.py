@@ -1,12 +1,17 @@
 """hop-emulated-drives: the two emulated drives in a process of their own, on a `hop_unix` bus.
 
-    hop-emulated-drives --socket /tmp/hop-can.sock [--params config/driver.yaml]
+    hop-emulated-drives --socket /tmp/hop-can.sock [--params config/driver.yaml] [--physics config/sim.yaml]
 
 As real drives are: the driver's process (can.interface hop_unix, can.channel the socket, emulate
 false) does only the master's work, and the drives keep their own clock. They produce their
 heartbeat by time and consume the master's (0x1016, set by the driver at configure); when the
 master's heartbeat stops (the driver hangs or is killed) they raise EMCY 0x8130 and react as
 0x6007 says (fault: motors off). Events go to stdout, a line each. SIGINT or SIGTERM ends it.
+
+--physics: behind the drives is the leg itself (hop_sim.leg_load, the simulator's rigid-body
+dynamics with the plant of that sim.yaml), turned by both drives' currents and read through their
+encoders; each hop's true rise is printed ("hop N: true rise ... m"). Without it each drive turns
+a joint of its own (emulator.* of driver.yaml).
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ import time
 from dataclasses import replace
 from typing import Sequence
 
-from hop_driver.emulator import EmulatedDrive
+from hop_driver.emulator import drive_motors, emulated_drives
 from hop_driver.master import DriverConfig
 from hop_driver.unixbus import Hub
 from hop_vmc.config import config_path, load_parameters
@@ -31,15 +36,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="hop-emulated-drives", description=__doc__.splitlines()[0])
     ap.add_argument("--socket", required=True, help="path of the hop_unix bus socket (created here)")
     ap.add_argument("--params", default=str(config_path("driver.yaml")), help="driver.yaml (node IDs, motor model)")
+    ap.add_argument("--physics", default="", help="sim.yaml: the leg's dynamics behind the drives")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     config = DriverConfig.from_parameters(load_parameters(args.params, "hop_driver"))
+    motors = drive_motors(config)
+    leg = None
+    if args.physics:
+        from hop_sim.leg_load import LegLoad   # the simulator's dynamics: only where asked for
+
+        leg = LegLoad(args.physics, config.polarity)
+        motors = [replace(m, initial_position_rad=q) for m, q in zip(motors, leg.initial_q_rad)]
     hub = Hub(args.socket)
-    drives = []
-    for node_id, start, pol, off in zip(config.node_ids, config.emulator_initial_rad, config.polarity,
-                                        config.zero_offsets_rad):
-        motor = replace(config.emulator, polarity=pol, zero_offset_rad=off, initial_position_rad=start)
-        drives.append(EmulatedDrive(node_id, "", motor, send=hub.send))
+    drives = emulated_drives(config.node_ids, motors, send=hub.send, load=leg)
     states = [d.state for d in drives]
+    reported = [0, 0]   # hops and falls printed
 
     def tick() -> None:   # on the hub's thread, after every frame that had arrived was handed on
         now = time.monotonic()
@@ -50,6 +60,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             if d.state is not states[i]:
                 states[i] = d.state
                 print(f"hop-emulated-drives: drive {d.node_id}: {d.state.value}", flush=True)
+        if leg is not None:
+            leg.advance_to(time.time())   # the leg moves in real time, between SYNCs too (the bus's clock)
+            for t_s, rise_m in leg.rises[reported[0]:]:
+                reported[0] += 1
+                print(f"hop-emulated-drives: hop {reported[0]}: true rise {rise_m:.4f} m, landed at {t_s:.3f} s",
+                      flush=True)
+            if leg.falls > reported[1]:
+                reported[1] = leg.falls
+                print(f"hop-emulated-drives: fall: hip {leg.hip_m():.3f} m above the ground", flush=True)
 
     hub.listeners = [d.on_message_received for d in drives]
     hub.idle_s, hub.on_idle = TICK_S, tick

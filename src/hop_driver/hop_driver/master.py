@@ -18,14 +18,15 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass, field, replace
-from typing import Any, Mapping, NamedTuple, Sequence
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import can
 import canopen
 import numpy as np
 
-from hop_driver.emulator import EmulatedDrive, MotorModel, PolledBus
 from hop_driver.protocol import (
     ENABLE_PATH, FAULT_STATES, INTERPOLATION_PERIOD_EXPONENT, PDO_DISABLED, RPDO1_MAP, TORQUE_SLOPE_STEP, TPDO1_MAP,
     TPDO2_MAP, TRANSMISSION_SYNC, UNUSED_PDOS, Cob, Control, Mode, Nmt, NmtState, Obj, Rpdo1, State, decode_emcy,
@@ -33,6 +34,10 @@ from hop_driver.protocol import (
 
 #: Attempts of an SDO transfer that times out (a drive that boots late, a lost frame).
 SDO_ATTEMPTS = 3
+#: SYNC times kept (by the SYNC's number on the bus), for the sample time of a reading.
+SYNC_TIMES = 64
+#: Interfaces whose frames carry the time they were on the bus (time.time() clock).
+BUS_STAMPED = ("socketcan", "hop_unix")
 
 
 class DriveError(Exception):
@@ -73,7 +78,7 @@ class DriverConfig:
     fault_reset_timeout_s: float = 0.1
     sdo_timeout_s: float = 0.3
     emulate: bool = True
-    emulator: MotorModel = field(default_factory=MotorModel)
+    emulator: Mapping[str, float] = field(default_factory=dict)   # emulator.* (hop_driver.emulator.MotorModel)
     emulator_initial_rad: tuple[float, ...] = (0.6, -0.6)
 
     def __post_init__(self) -> None:
@@ -105,8 +110,6 @@ class DriverConfig:
 
     @classmethod
     def from_parameters(cls, v: Mapping[str, Any]) -> "DriverConfig":
-        motor = MotorModel(**{k.removeprefix("emulator."): float(val) for k, val in v.items()
-                              if k.startswith("emulator.") and k.removeprefix("emulator.") in MotorModel.__dataclass_fields__})
         return cls(
             interface=str(v["can.interface"]), channel=str(v["can.channel"]), bitrate=int(v["can.bitrate"]),
             node_ids=tuple(int(i) for i in v["drives.node_ids"]), joints=tuple(str(j) for j in v["joints"]),
@@ -122,15 +125,35 @@ class DriverConfig:
             fault_reset_timeout_s=float(v["drives.fault_reset_timeout_s"]),
             master_node_id=int(v["drives.master_node_id"]), consumer_heartbeat_ms=int(v["drives.consumer_heartbeat_ms"]),
             abort_connection_option=int(v["drives.abort_connection_option"]),
-            emulate=bool(v["emulate"]), emulator=replace_motor(motor, v),
+            emulate=bool(v["emulate"]),
+            emulator={k.removeprefix("emulator."): float(val) for k, val in v.items() if k.startswith("emulator.")},
             emulator_initial_rad=tuple(float(x) for x in v["emulator_initial_rad"]))
 
 
-def replace_motor(motor: MotorModel, v: Mapping[str, Any]) -> MotorModel:
-    return replace(motor, gear_ratio=float(v["actuator.gear_ratio"]),
-                   torque_constant_nm_per_a=float(v["actuator.torque_constant_nm_per_a"]),
-                   rated_current_a=float(v["actuator.rated_current_a"]), max_current_a=float(v["actuator.max_current_a"]),
-                   encoder_counts_per_rev=float(v["drives.encoder_counts_per_rev"]))
+class PolledBus(can.BusABC):
+    """The master's bus with in-process devices on it (test doubles, hop_driver.emulator): after
+    each frame sent, every device takes and answers what is waiting for it (`poll()`), so that its
+    answers are on the bus before the master's next frame, as a real drive's are."""
+
+    def __init__(self, inner: can.BusABC, devices: Sequence[Any]) -> None:
+        self._inner = inner
+        self._devices = list(devices)
+        self._lock = threading.Lock()
+        super().__init__(channel=getattr(inner, "channel_info", "polled"))
+        self.channel_info = f"polled {getattr(inner, 'channel_info', '')}"
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        with self._lock:
+            self._inner.send(msg, timeout)
+            for device in self._devices:
+                device.poll()
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return self._inner.recv(timeout), False
+
+    def shutdown(self) -> None:
+        self._inner.shutdown()
+        super().shutdown()
 
 
 class Reading(NamedTuple):
@@ -142,6 +165,8 @@ class Reading(NamedTuple):
     statusword: tuple[int, ...]
     states: tuple[State, ...]
     tpdo_age_cycles: tuple[int, ...]
+    sample_time_s: float = math.nan   # when the drives sampled these values: their SYNC on the bus [s, time.time()]
+    sample_sync: int = 0              # that SYNC's number on the bus (0: none yet)
 
 
 class _Latest:
@@ -164,12 +189,17 @@ class _Latest:
 
 
 class ElmoMaster:
-    def __init__(self, config: DriverConfig) -> None:
+    """`devices`: where the drives are test doubles in this process (hop_driver.emulator
+    .in_process_drives), a factory of them, put on the bus at open() and answered through
+    PolledBus; None on the robot and with the drives in their own process."""
+
+    def __init__(self, config: DriverConfig, devices: Callable[[DriverConfig], Sequence[Any]] | None = None) -> None:
         self.config = config
         self.bus: can.BusABC | None = None
         self.network: canopen.Network | None = None
         self.nodes: list[canopen.RemoteNode] = []
-        self.emulated: list[EmulatedDrive] = []
+        self._devices = devices
+        self.emulated: list[Any] = []
         self.bus_syncs = 0        # echoes of our SYNC seen by the receive thread: the bus's own count
         self.latest = [_Latest() for _ in config.node_ids]
         self.mode: Mode | None = None
@@ -180,18 +210,24 @@ class ElmoMaster:
         self.rated_torque_nm = [config.torque_constant_nm_per_a * config.rated_current_a] * len(config.node_ids)
         self.drive_max_current_a = [config.max_current_a] * len(config.node_ids)   # from 0x6072 and 0x6073
         self.notes: list[str] = []   # what configure found worth a warning
+        # when each SYNC went on the bus (time.time()), by its number there: the echo's time stamp
+        # where the bus stamps its frames (socketcan's kernel, the hop_unix hub), else our send time
+        self._sync_time_s = [math.nan] * SYNC_TIMES
+        self._bus_stamps = config.interface in BUS_STAMPED
+        #: Called on the receive thread with each complete sample (both TPDOs of every drive after
+        #: one SYNC), once per SYNC: the driver publishes it at once.
+        self.on_sample: Callable[[Reading], None] | None = None
+        self._sampled_sync = 0
         self._heartbeat_every = max(1, int(round(config.heartbeat_ms / 1000.0 / config.cycle_period_s)))   # cycles
 
     # --- lifecycle
     def open(self) -> None:
         c = self.config
         try:
-            if c.emulate:
+            if self._devices is not None:
                 if c.interface != "virtual":
-                    raise DriveError("emulated drives need the 'virtual' interface")
-                for node_id, start, pol, off in zip(c.node_ids, c.emulator_initial_rad, c.polarity, c.zero_offsets_rad):
-                    motor = replace(c.emulator, polarity=pol, zero_offset_rad=off, initial_position_rad=start)
-                    self.emulated.append(EmulatedDrive(node_id, c.channel, motor))
+                    raise DriveError("emulated drives in this process need the 'virtual' interface")
+                self.emulated = list(self._devices(c))
             kwargs: dict[str, Any] = {"interface": c.interface, "channel": c.channel, "receive_own_messages": True}
             if c.interface not in ("virtual",):
                 kwargs["bitrate"] = c.bitrate
@@ -215,6 +251,8 @@ class ElmoMaster:
 
     def _sync_echo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         self.bus_syncs += 1
+        if self._bus_stamps:
+            self._sync_time_s[self.bus_syncs % SYNC_TIMES] = timestamp
 
     def _tpdo1_callback(self, i: int):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
@@ -222,6 +260,7 @@ class ElmoMaster:
             latest = self.latest[i]
             latest.position, latest.velocity = p.position_counts, p.velocity_counts_s
             latest.tpdo1_sync = self.bus_syncs
+            self._maybe_sample()
         return cb
 
     def _tpdo2_callback(self, i: int):
@@ -230,7 +269,18 @@ class ElmoMaster:
             latest = self.latest[i]
             latest.statusword, latest.current = p.statusword, p.current_permille
             latest.tpdo2_sync = self.bus_syncs
+            self._maybe_sample()
         return cb
+
+    def _maybe_sample(self) -> None:
+        """On the receive thread after each TPDO: hand on the sample once every drive's TPDOs of
+        one SYNC are in."""
+        sync = self.latest[0].tpdo1_sync
+        if self.on_sample is None or sync <= self._sampled_sync:
+            return
+        if all(latest.tpdo1_sync == sync and latest.tpdo2_sync == sync for latest in self.latest):
+            self._sampled_sync = sync
+            self.on_sample(self.reading())
 
     def _emcy_callback(self, i: int):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
@@ -370,6 +420,8 @@ class ElmoMaster:
                 data = encode_rpdo1(Rpdo1(controlwords[i], self.to_permille(i, current_a[i])))
                 self.bus.send(can.Message(arbitration_id=Cob.RPDO1 + node_id, data=data, is_extended_id=False))
             if self._sync_task is None:
+                if not self._bus_stamps:
+                    self._sync_time_s[(self.cycles + 1) % SYNC_TIMES] = time.time()
                 self.bus.send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
             if self.cycles % self._heartbeat_every == 0:
                 self._send_heartbeat()
@@ -389,7 +441,10 @@ class ElmoMaster:
             sw.append(latest.statusword)
             st.append(state_from_statusword(latest.statusword))
             age.append(self.bus_syncs - latest.tpdo_sync if latest.tpdo_sync >= 0 else self.bus_syncs)
-        return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(age))
+        # the values are from the SYNC of the oldest TPDO: the drives sampled them then
+        sync = min(latest.tpdo_sync for latest in self.latest)
+        sampled = self._sync_time_s[sync % SYNC_TIMES] if 0 < sync and self.bus_syncs - sync < SYNC_TIMES - 1 else math.nan
+        return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(age), sampled, max(sync, 0))
 
     def receive_lag_cycles(self) -> int:
         """SYNCs sent that the receive thread has not yet seen on the bus: how old the readings are."""

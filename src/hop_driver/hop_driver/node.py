@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.time import Time
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -89,7 +91,10 @@ class DriverNode(LifecycleNode):
         self._timer: Any = None
         self._fault_code: dict[str, str] = {}
         self._counts = {"cycles": 0, "rejected_commands": 0, "faults": 0, "emcy_warnings": 0,
-                        "drive_limit_cycles": 0}
+                        "drive_limit_cycles": 0, "stale_readings": 0}
+        self._published_sync = 0   # the bus's number of the SYNC whose sample was published last
+        self._cycle_sync = 0       # ... and of the newest sample the last cycle saw
+        self._publish_lock = threading.Lock()
         self._last_current = np.zeros(2)
         self._last_states: tuple[State, ...] = ()
         self._cycle_cpu_s = 0.0
@@ -150,7 +155,11 @@ class DriverNode(LifecycleNode):
     # --- lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         assert self._p is not None
-        master = ElmoMaster(self._p.config)
+        devices = None
+        if self._p.config.emulate:   # test doubles: imported only where asked for
+            from hop_driver.emulator import in_process_drives
+            devices = in_process_drives
+        master = ElmoMaster(self._p.config, devices)
         try:
             master.open()
             master.configure()
@@ -159,6 +168,8 @@ class DriverNode(LifecycleNode):
             self.get_logger().error(f"configure failed: {err}")
             return TransitionCallbackReturn.FAILURE
         self._master = master
+        self._published_sync = self._cycle_sync = 0
+        master.on_sample = self._on_sample
         self._safety = SafetyState()
         self._timer = self.create_timer(self._p.config.cycle_period_s, self._cycle)
         self.get_logger().info(f"drives {list(self._p.config.node_ids)} on {self._p.config.interface}:"
@@ -341,13 +352,33 @@ class DriverNode(LifecycleNode):
             self._latch(f"CAN error: {err}", DISABLE)
         self._last_current = current
         self._last_states = reading.states
-        effort = estimated_output_torque_nm(p.actuator, reading.current_a, reading.qd_rad_s)
-        stamp = self.get_clock().now().to_msg()
-        self._js_pub.publish(joint_state_to_msg(stamp, p.config.joints, reading.q_rad, reading.qd_rad_s, effort))
-        if self._timing is not None:
-            self._timing.published(stamp_ns(stamp))
+        if reading.sample_sync <= self._cycle_sync:   # no complete sample came in the last period
+            self._counts["stale_readings"] += 1
+        self._cycle_sync = reading.sample_sync
         self._counts["cycles"] += 1
         self._cycle_cpu_s += time.process_time() - cpu0
+
+    def _on_sample(self, reading: Any) -> None:
+        """A complete sample (both drives' TPDOs of one SYNC), on the bus's receive thread: published
+        at once, not at our next cycle, so that the VMC's answer is back before the next SYNC (one
+        period from sample to set point, as the simulator has it). Each sample once, stamped when
+        the drives took it (their SYNC), not when we got round to publishing: the planner
+        differentiates the rates over these stamps, and a late thread must not look like a longer
+        sample interval."""
+        p = self._p
+        with self._publish_lock:
+            if reading.sample_sync <= self._published_sync:
+                return
+            self._published_sync = reading.sample_sync
+            if math.isfinite(reading.sample_time_s):
+                stamp = Time(nanoseconds=int(reading.sample_time_s * 1e9)).to_msg()
+            else:
+                stamp = self.get_clock().now().to_msg()
+            effort = estimated_output_torque_nm(p.actuator, reading.current_a, reading.qd_rad_s)
+            msg = joint_state_to_msg(stamp, p.config.joints, reading.q_rad, reading.qd_rad_s, effort)
+            if self._timing is not None:   # before: the answer may come on the executor's thread at once
+                self._timing.published(stamp_ns(stamp))
+            self._js_pub.publish(msg)
 
     def _publish_diagnostics(self) -> None:
         s = self._safety

@@ -12,7 +12,9 @@ the master's next frame, so the master sees SYNC, the drives' TPDOs, the next SY
 bus, however late either process runs.
 
 Frames are SOCK_SEQPACKET datagrams of FRAME: arbitration id, flags (extended, remote, error),
-DLC and 8 data bytes; the time stamp is the receiver's clock.
+DLC, 8 data bytes and the frame's time on the bus (time.time(), set by the hub as it hands the frame
+on, as a CAN controller stamps what it sees): every client, and the drives in the hub's process,
+get the same time stamp for a frame, as they would from one bus.
 """
 
 from __future__ import annotations
@@ -27,23 +29,28 @@ from typing import Any, Callable
 
 import can
 
-FRAME = struct.Struct("<IBB8s")
+FRAME = struct.Struct("<IBB8sd")
 HELLO_ECHO = b"E"   # a client's first datagram when it wants its own frames back
 _EXTENDED, _REMOTE, _ERROR = 0x01, 0x02, 0x04
 
 
-def encode(msg: can.Message) -> bytes:
+def encode(msg: can.Message, bus_time_s: float = 0.0) -> bytes:
     flags = (_EXTENDED if msg.is_extended_id else 0) | (_REMOTE if msg.is_remote_frame else 0) | (
         _ERROR if msg.is_error_frame else 0)
     data = bytes(msg.data)
     if len(data) > 8:
         raise can.CanOperationError(f"hop_unix carries classic CAN frames (8 bytes), got {len(data)}")
-    return FRAME.pack(msg.arbitration_id, flags, len(data), data.ljust(8, b"\0"))
+    return FRAME.pack(msg.arbitration_id, flags, len(data), data.ljust(8, b"\0"), bus_time_s)
+
+
+def stamped(raw: bytes, bus_time_s: float) -> bytes:
+    """The frame with its time on the bus."""
+    return raw[:-8] + struct.pack("<d", bus_time_s)
 
 
 def decode(raw: bytes, channel: str) -> can.Message:
-    arbitration_id, flags, dlc, data = FRAME.unpack(raw)
-    return can.Message(timestamp=time.time(), arbitration_id=arbitration_id, is_extended_id=bool(flags & _EXTENDED),
+    arbitration_id, flags, dlc, data, bus_time_s = FRAME.unpack(raw)
+    return can.Message(timestamp=bus_time_s or time.time(), arbitration_id=arbitration_id, is_extended_id=bool(flags & _EXTENDED),
                        is_remote_frame=bool(flags & _REMOTE), is_error_frame=bool(flags & _ERROR), dlc=dlc,
                        data=data[:dlc], channel=channel)
 
@@ -79,7 +86,7 @@ class Hub:
 
     def send(self, msg: can.Message) -> None:
         """A frame from the hub's side (a drive in this process) to every client."""
-        self._broadcast(encode(msg), None)
+        self._broadcast(encode(msg, time.time()), None)
 
     def _broadcast(self, raw: bytes, source: socket.socket | None) -> None:
         with self._lock:
@@ -137,6 +144,7 @@ class Hub:
             if len(raw) != FRAME.size:   # closed (or garbage): the client is gone
                 self._drop(sock)
                 return
+            raw = stamped(raw, time.time())
             self._broadcast(raw, sock)
             msg = decode(raw, self.path)
             for listener in self.listeners:

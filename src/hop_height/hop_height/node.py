@@ -53,7 +53,10 @@ class PlannerNode(Node):
         self._index_names: tuple[str, ...] = ()
         self._state = PlannerState()
         self._peak_a = 0.0
-        self._counts = {"joint_states": 0, "hops": 0, "rejected_targets": 0, "bad_joint_states": 0, "notes": 0}
+        self._counts = {"joint_states": 0, "hops": 0, "rejected_targets": 0, "bad_joint_states": 0, "notes": 0,
+                        "stale_joint_states": 0}
+        self._last_t_s = -math.inf   # the stamp of the last joint state used [s]
+        self._last_force = (math.nan, math.nan, math.nan)   # its contact force estimate (fx, fz, fz raw) [N]
         self._last = {"summit_m": math.nan, "error_m": math.nan, "k_n_per_m": math.nan, "note": ""}
         self._height_map: HeightMap | None = None
         self._model: RobotModel | None = None
@@ -128,16 +131,23 @@ class PlannerNode(Node):
             self._tick(msg)
             return
         t_s = stamp_ns(msg.header.stamp) * 1e-9
+        if t_s <= self._last_t_s:
+            # not newer than the last (the sim offering its first state again, a driver's repeat):
+            # nothing new for the state machine, and no time to differentiate over; the per-step
+            # outputs still answer it (a lockstep recorder waits for them)
+            self._counts["stale_joint_states"] += 1
+            self._publish_force(self._last_force, msg)
+            self._tick(msg)
+            return
+        self._last_t_s = t_s
         force_n = force_raw_n = math.nan
         if self._use_force and len(msg.effort) == len(msg.position):
             tau = np.array([msg.effort[i] for i in self._index])
             self._force = estimate_step(self._model, self._contact, self._force, t_s, q, qd, tau)
             force_n = self._force.fz_n if self._force.valid else math.nan
             force_raw_n = self._force.fz_raw_n
-        if self._force_pub.get_subscription_count():   # an observation topic: built only when listened to
-            self._force_pub.publish(labelled_to_msg(
-                CONTACT_FORCE_FIELDS, (self._force.fx_n if self._use_force else math.nan, force_n, force_raw_n),
-                msg.header.stamp))
+        self._last_force = (self._force.fx_n if self._use_force else math.nan, force_n, force_raw_n)
+        self._publish_force(self._last_force, msg)
         sample = sample_from_joints(geometry, q, qd, t_s, self._peak_a, force_n, force_raw_n)
         self._peak_a = 0.0
         self._state, out = planner_step(params, self._state, sample)
@@ -158,6 +168,10 @@ class PlannerNode(Node):
             self._last["note"] = note
             self.get_logger().warning(note, throttle_duration_sec=LOG_THROTTLE_S)
         self._tick(msg)
+
+    def _publish_force(self, values: tuple[float, float, float], msg: JointState) -> None:
+        if self._force_pub.get_subscription_count():   # an observation topic: built only when listened to
+            self._force_pub.publish(labelled_to_msg(CONTACT_FORCE_FIELDS, values, msg.header.stamp))
 
     def _tick(self, msg: JointState) -> None:
         if self._tick_pub is not None:

@@ -1,10 +1,12 @@
-"""hop-composed: the loop's nodes (sim, VMC, planner) in one process and one executor.
+"""hop-composed: the loop's nodes (sim or CAN driver, VMC, planner) in one process and one executor.
 
-    hop-composed [--sim-params FILE] [--robot-params FILE] [-p node:name:=value ...]
+    hop-composed (--sim-params FILE | --driver-params FILE) --robot-params FILE [-p node:name:=value ...]
 
 Same nodes, topics and parameters as when each runs in its own process; only the transport
 changes (one DDS participant, no process switches), which is what lets lockstep run faster than
-real time on this 2-core machine. launch/sim.py --compose uses it.
+real time on this 2-core machine, and what takes two process switches out of the robot's loop
+(joint state -> VMC -> command back at the driver). launch/sim.py --compose and launch/robot.py
+--compose use it.
 """
 
 from __future__ import annotations
@@ -15,26 +17,34 @@ from typing import Any, Sequence
 
 from hop_vmc.ros_common import composed_overrides, run
 
-NODES = ("sim", "vmc", "planner")
+NODES = ("sim", "driver", "vmc", "planner")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="hop-composed", description=__doc__.splitlines()[0])
-    ap.add_argument("--sim-params", required=True)
+    plant = ap.add_mutually_exclusive_group(required=True)
+    plant.add_argument("--sim-params", help="the simulator's sim.yaml: compose the sim node")
+    plant.add_argument("--driver-params", help="the driver's driver.yaml: compose the CAN driver node")
     ap.add_argument("--robot-params", required=True)
     ap.add_argument("-p", dest="params", action="append", default=[],
-                    help="node:name:=value, node one of sim, vmc, planner")
+                    help="node:name:=value, node one of sim, driver, vmc, planner")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
 
     def make() -> list[Any]:
         from hop_height.node import PlannerNode
-        from hop_sim.node import SimNode
         from hop_vmc.node import VmcNode
 
         common = {"use_global_arguments": False}
-        return [VmcNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "vmc"), **common),
-                PlannerNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "planner"), **common),
-                SimNode(parameter_overrides=composed_overrides(args.sim_params, args.params, "sim"), **common)]
+        nodes = [VmcNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "vmc"), **common),
+                 PlannerNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "planner"), **common)]
+        if args.driver_params:
+            from hop_driver.node import DriverNode
+
+            return nodes + [DriverNode(parameter_overrides=composed_overrides(args.driver_params, args.params, "driver"),
+                                       **common)]
+        from hop_sim.node import SimNode
+
+        return nodes + [SimNode(parameter_overrides=composed_overrides(args.sim_params, args.params, "sim"), **common)]
 
     return run(make, [])
 

@@ -159,5 +159,7 @@ SPECS: dict[str, ParamSpec] = {
     "emulator.load_stiffness_nm_per_rad": ParamSpec("emulated load spring back to the start pose [N m/rad]", 0.0, 1e4),
     "emulator.rated_torque_nm": ParamSpec("emulated drive's motor rated torque 0x6076 [N m], motor side; 0: torque constant x rated current", 0.0, 100.0),
     "emulator.max_torque_permille": ParamSpec("emulated drive's max torque 0x6072 [per mille of 0x6076]; 0: what actuator.max_current_a gives", 0.0, 10000.0),
+    "emulator.enable_delay_s": ParamSpec("emulated drive: switched on -> operation enabled takes this long [s]", 0.0, 1.0),
+    "emulator.fault_reaction_s": ParamSpec("emulated drive: 'fault reaction active' this long before Fault [s]", 0.0, 1.0),
     "emulator_initial_rad": ParamSpec("start angles of the emulated joints [rad]"),
 }
