@@ -170,6 +170,21 @@ def test_commands_in_joint_states_out(rig):
     assert last.effort[0] > 5.0 and last.effort[1] < -5.0
 
 
+def test_joint_states_are_the_drives_samples_each_once_stamped_at_its_sync(rig):
+    """A joint state is published once per complete sample (both drives' TPDOs of one SYNC), and
+    stamped with that SYNC's time on the bus, not the time it was published: the planner
+    differentiates over these stamps (a late cycle must not look like a longer interval)."""
+    r = rig(NO_SOFT_START)
+    r.start()
+    assert r.spin_until(lambda: len(r.states) > 300, 20.0)
+    syncs = list(r.node._master._sync_time_s)   # the last SYNC_TIMES SYNCs' times [s]
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in r.states]
+    assert all(b > a for a, b in zip(stamps, stamps[1:])), "a sample published twice or out of order"
+    recent = [t for t in stamps if t >= min(syncs)]
+    assert len(recent) > 10
+    assert all(min(abs(t - s) for s in syncs) < 1e-6 for t in recent)   # each one a SYNC's time
+
+
 def test_watchdog_zero_current_after_command_timeout_then_disable(rig):
     r = rig(NO_SOFT_START, Parameter("safety.disable_timeout_s", value=0.3))
     r.start()

@@ -54,12 +54,13 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
         finally:
             probe.close()
         pids = graph.child_pids()
+        running = graph.output()   # what happened while the robot ran (at the stop the drives let the leg fall)
         graph.popen.send_signal(signal.SIGINT)
         code = graph.wait(timeout_s=120)
         log = graph.output()
     assert code == 0, log[-3000:]
-    assert "fall:" not in log, log[-3000:]
-    rises = np.array(rises_m(log)[3:HOPS])
+    assert "fall:" not in running and "fault latched" not in running, running[-3000:]
+    rises = np.array(rises_m(running)[3:HOPS])
     errors = np.abs(rises - TARGET_M)
     print(f"robot path: true rises from hop 4 {np.round(rises, 3).tolist()}, median |error| {np.median(errors):.3f} m")
     # height control through the CAN path, in real time on a test machine: the median hop within

@@ -10,7 +10,8 @@ master's heartbeat stops (the driver hangs or is killed) they raise EMCY 0x8130 
 
 --physics: behind the drives is the leg itself (hop_sim.leg_load, the simulator's rigid-body
 dynamics with the plant of that sim.yaml), turned by both drives' currents and read through their
-encoders; each hop's true rise is printed ("hop N: true rise ... m"). Without it each drive turns
+encoders; each hop's true rise is printed ("hop N: true rise ... m"). The trunk hangs at
+sim.initial_hip_height_m until the drives have been enabled for safety.soft_start_s + 0.5 s. Without it each drive turns
 a joint of its own (emulator.* of driver.yaml).
 """
 
@@ -30,6 +31,8 @@ from hop_driver.unixbus import Hub
 from hop_vmc.config import config_path, load_parameters
 
 TICK_S = 0.001   # the drives' clock
+RELEASE_MARGIN_S = 0.5   # the leg is let go this long after the driver's soft start is over
+IDLE_SYNC_PERIODS = 5    # no SYNC for this many periods: the leg moves on by the clock
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -44,7 +47,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.physics:
         from hop_sim.leg_load import LegLoad   # the simulator's dynamics: only where asked for
 
-        leg = LegLoad(args.physics, config.polarity)
+        # the operator lets go of the leg once the driver's soft start is over (the current limit
+        # ramps up over safety.soft_start_s after enabling), and a little later
+        values = load_parameters(args.params, "hop_driver")
+        leg = LegLoad(args.physics, config.polarity, float(values["safety.soft_start_s"]) + RELEASE_MARGIN_S)
         motors = [replace(m, initial_position_rad=q) for m, q in zip(motors, leg.initial_q_rad)]
     hub = Hub(args.socket)
     drives = emulated_drives(config.node_ids, motors, send=hub.send, load=leg)
@@ -61,7 +67,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 states[i] = d.state
                 print(f"hop-emulated-drives: drive {d.node_id}: {d.state.value}", flush=True)
         if leg is not None:
-            leg.advance_to(time.time())   # the leg moves in real time, between SYNCs too (the bus's clock)
+            # while SYNCs come, they move the leg on (each to its time on the bus, whenever this
+            # process gets to read it: a backlog of them is not a silent master); without them,
+            # the clock does (the master stopped)
+            if now - max(d.last_sync_read_s for d in drives) > IDLE_SYNC_PERIODS * config.cycle_period_s:
+                leg.advance_to(time.time())
             for t_s, rise_m in leg.rises[reported[0]:]:
                 reported[0] += 1
                 print(f"hop-emulated-drives: hop {reported[0]}: true rise {rise_m:.4f} m, landed at {t_s:.3f} s",

@@ -334,7 +334,7 @@ class EmulatedDrive:
         self.qd = 0.0
         self.current_a = 0.0
         self.sync_count = 0
-        self.drive_time_s = 0.0       # the drive's own time: interpolation periods at SYNC
+        self.drive_time_s = 0.0       # the drive's time at its last SYNC (see _on_sync) [s]
         self.faults: dict[str, int] = {}
         self.emcy_sent: list[int] = []    # every EMCY code this drive sent, oldest first
         self._pending: list[tuple[int, bytes]] = []
@@ -350,7 +350,7 @@ class EmulatedDrive:
         self.bus = None if send is not None else can.Bus(interface=interface, channel=channel, receive_own_messages=False)
         self._master_heartbeat_s: float | None = None   # last heartbeat of the consumed node (monotonic)
         self._heartbeat_sent_s = time.monotonic()
-        self._last_sync_s = 0.0
+        self.last_sync_read_s = 0.0   # when the last SYNC was read here (monotonic) [s]
         self.events: list[str] = []   # what happened, for the drives' process to print
         self._boot()
 
@@ -410,14 +410,14 @@ class EmulatedDrive:
             if "silent" in self.faults:
                 return
             if self.state is State.FAULT_REACTION_ACTIVE and self._fault_at_s is not None \
-                    and now_s - self._last_sync_s > self.motor.fault_reaction_s:
+                    and now_s - self.last_sync_read_s > self.motor.fault_reaction_s:
                 self._finish_fault_reaction()
             heartbeat_s = self._get(Obj.HEARTBEAT_PRODUCER) / 1000.0
             # while SYNCs come, the heartbeat follows them (_on_sync): this process may run late
             # (a real drive's clock does not), and the master counts our heartbeat's age in its
             # SYNCs; without SYNCs, the wall clock
             if (heartbeat_s and "no_heartbeat" not in self.faults and now_s - self._heartbeat_sent_s >= heartbeat_s
-                    and now_s - self._last_sync_s >= heartbeat_s):
+                    and now_s - self.last_sync_read_s >= heartbeat_s):
                 self._heartbeat_sent_s = now_s
                 self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
             time_ms = self._get(Obj.CONSUMER_HEARTBEAT, 1) & 0xFFFF
@@ -456,7 +456,7 @@ class EmulatedDrive:
             now = time.monotonic()
             heartbeat_s = self._get(Obj.HEARTBEAT_PRODUCER) / 1000.0
             if (heartbeat_s and "silent" not in self.faults and "no_heartbeat" not in self.faults
-                    and now - self._heartbeat_sent_s >= heartbeat_s and now - self._last_sync_s >= heartbeat_s):
+                    and now - self._heartbeat_sent_s >= heartbeat_s and now - self.last_sync_read_s >= heartbeat_s):
                 self._heartbeat_sent_s = now
                 self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
 
@@ -717,15 +717,18 @@ class EmulatedDrive:
         self.sync_count += 1
         period = self._period_s()
         heartbeat_ms = self._get(Obj.HEARTBEAT_PRODUCER)
-        self._last_sync_s = time.monotonic()
+        self.last_sync_read_s = time.monotonic()
         comm_period_ms = (self._get(Obj.COMM_CYCLE_PERIOD) / 1000.0) or period * 1000.0
         if (heartbeat_ms and "no_heartbeat" not in self.faults
                 and (self.sync_count * comm_period_ms) % heartbeat_ms < comm_period_ms):
-            self._heartbeat_sent_s = self._last_sync_s
+            self._heartbeat_sent_s = self.last_sync_read_s
             self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
         if self.nmt != NmtState.OPERATIONAL:
             return
-        self.drive_time_s += period
+        # the drive's time: where it has a clock of its own, the SYNC's time on the bus (the leg
+        # behind it moves in real time as the master paces it, and the drive samples it at the
+        # SYNC, as the master stamps the sample), else one interpolation period per SYNC
+        self.drive_time_s = (bus_time_s or time.time()) if self.timed else self.drive_time_s + period
         if self._rpdo_buffer:
             entries = {n: e for n, _, _, e in self._pdo_config()[0]}
             for n, data in sorted(self._rpdo_buffer.items()):

@@ -12,9 +12,11 @@ the master's next frame, so the master sees SYNC, the drives' TPDOs, the next SY
 bus, however late either process runs.
 
 Frames are SOCK_SEQPACKET datagrams of FRAME: arbitration id, flags (extended, remote, error),
-DLC, 8 data bytes and the frame's time on the bus (time.time(), set by the hub as it hands the frame
-on, as a CAN controller stamps what it sees): every client, and the drives in the hub's process,
-get the same time stamp for a frame, as they would from one bus.
+DLC, 8 data bytes and the frame's time on the bus (time.time()): when its sender sent it, since a
+real bus carries a frame within microseconds. Every client, and the drives in the hub's process,
+get the same time stamp for a frame, as a CAN controller's would be, however late their process
+reads it (a drives' process that the machine starves for 100 ms then still sees each SYNC at its
+time, and its leg moves as the real one would between them).
 """
 
 from __future__ import annotations
@@ -144,7 +146,8 @@ class Hub:
             if len(raw) != FRAME.size:   # closed (or garbage): the client is gone
                 self._drop(sock)
                 return
-            raw = stamped(raw, time.time())
+            if not FRAME.unpack(raw)[4]:   # a sender that gave no time: now
+                raw = stamped(raw, time.time())
             self._broadcast(raw, sock)
             msg = decode(raw, self.path)
             for listener in self.listeners:
@@ -186,7 +189,7 @@ class UnixSocketBus(can.BusABC):
         super().__init__(channel=channel, **kwargs)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        raw = encode(msg)
+        raw = encode(msg, time.time())
         try:
             self._sock.send(raw)
         except OSError as err:

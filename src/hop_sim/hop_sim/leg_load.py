@@ -5,15 +5,17 @@ planner) as on the robot. No ROS.
 
 It is a `JointLoad` of hop_driver.emulator (joint i = drive i): at each SYNC a drive advances the
 leg to its time with the currents held, reads its joint there and applies its new current, as real
-drives sample their encoders at the SYNC and act on the set point until the next. The time is the
-drives' own clock (hop-emulated-drives also advances the leg between SYNCs), so the leg moves in
-real time whatever the master does: a master that runs late lets it move on the old currents, as
-the robot would.
+drives sample their encoders at the SYNC and act on the set point until the next. The time is each
+SYNC's time on the bus (when the master sent it), so the leg moves in real time as the master
+paces it: a late SYNC lets it move on the old currents longer, as on the robot, and a drives'
+process that runs late still samples every SYNC at its own time. Without SYNCs (the master stopped)
+hop-emulated-drives moves it on by the clock.
 
 The drives' motor current is in the motor's sense; the leg's joint current is polarity x it, the
 joint angle is the leg's (the driver's joint frame). The trunk is held on the rail at
-sim.initial_hip_height_m until both drives are first in operation enabled (the leg hangs from the
-operator's hand until the motors hold it), as the simulator node holds it until the first command.
+sim.initial_hip_height_m until both drives have been in operation enabled for release_delay_s (the
+operator holds the leg until the motors have it: hop-emulated-drives lets go after the driver's
+soft start), as the simulator node holds it until the first command.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ NODE_NAME = "hop_sim"
 
 
 class LegLoad:
-    def __init__(self, sim_params: Path | str, polarity: Sequence[int]) -> None:
+    def __init__(self, sim_params: Path | str, polarity: Sequence[int], release_delay_s: float = 0.0) -> None:
         v = load_parameters(sim_params, NODE_NAME)
         self.plant = RobotModel.from_parameters(v)
         self.ground = ground_from_parameters(v)
@@ -43,7 +45,9 @@ class LegLoad:
         self.state = (s.z_m, s.zd_m_s, s.q1_rad, s.q2_rad, s.qd1_rad_s, s.qd2_rad_s, s.contact, s.anchor_x_m)
         self.current_a = [0.0, 0.0]      # joint frame
         self.released = False
+        self.release_delay_s = release_delay_s
         self._enabled = [False, False]
+        self._enabled_since_s: float | None = None   # the drives' time when both were first enabled
         self._clock_s: float | None = None   # the drives' time the leg has reached [s]
         self.t_s = 0.0                       # time since the release [s]
         self.truth = FlightTruth()
@@ -62,7 +66,8 @@ class LegLoad:
     def apply(self, joint: int, current_a: float, enabled: bool) -> None:
         self.current_a[joint] = self.polarity[joint] * current_a
         self._enabled[joint] = enabled
-        self.released = self.released or all(self._enabled)
+        if all(self._enabled) and self._enabled_since_s is None:
+            self._enabled_since_s = self._clock_s
 
     def advance_to(self, t_s: float) -> None:
         """Move the leg on to the drives' time t_s [s] with the currents held, in steps of at most
@@ -73,6 +78,9 @@ class LegLoad:
         duration = t_s - self._clock_s
         if duration <= 0.0:
             return
+        if not self.released:   # let go (from the start of this interval) once the delay is over
+            since = self._enabled_since_s
+            self.released = since is not None and self._clock_s - since >= self.release_delay_s - 1e-9
         self._clock_s = t_s
         if not self.released:
             return
