@@ -172,17 +172,17 @@ def test_commands_in_joint_states_out(rig):
 
 def test_joint_states_are_the_drives_samples_each_once_stamped_at_its_sync(rig):
     """A joint state is published once per complete sample (both drives' TPDOs of one SYNC), and
-    stamped with that SYNC's time on the bus, not the time it was published: the planner
-    differentiates over these stamps (a late cycle must not look like a longer interval)."""
+    stamped at that SYNC on the SYNC grid (the emulated drives count their time in SYNCs, as
+    socketcan's kernel-timed SYNC is periodic on the robot), not when it was published: the
+    planner differentiates over these stamps, and a late cycle must not look like a longer interval."""
     r = rig(NO_SOFT_START)
     r.start()
     assert r.spin_until(lambda: len(r.states) > 300, 20.0)
-    syncs = list(r.node._master._sync_time_s)   # the last SYNC_TIMES SYNCs' times [s]
-    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in r.states]
-    assert all(b > a for a, b in zip(stamps, stamps[1:])), "a sample published twice or out of order"
-    recent = [t for t in stamps if t >= min(syncs)]
-    assert len(recent) > 10
-    assert all(min(abs(t - s) for s in syncs) < 1e-6 for t in recent)   # each one a SYNC's time
+    period = r.node._p.config.cycle_period_s
+    stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in r.states]
+    steps = [(b - a) * 1e-9 / period for a, b in zip(stamps, stamps[1:])]
+    assert all(s >= 0.999 for s in steps), "a sample published twice or out of order"
+    assert all(abs(s - round(s)) < 1e-3 for s in steps), "a stamp off the SYNC grid"
 
 
 def test_watchdog_zero_current_after_command_timeout_then_disable(rig):

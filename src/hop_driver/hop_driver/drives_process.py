@@ -32,7 +32,6 @@ from hop_vmc.config import config_path, load_parameters
 
 TICK_S = 0.001   # the drives' clock
 RELEASE_MARGIN_S = 0.5   # the leg is let go this long after the driver's soft start is over
-IDLE_SYNC_PERIODS = 5    # no SYNC for this many periods: the leg moves on by the clock
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -67,11 +66,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                 states[i] = d.state
                 print(f"hop-emulated-drives: drive {d.node_id}: {d.state.value}", flush=True)
         if leg is not None:
-            # while SYNCs come, they move the leg on (each to its time on the bus, whenever this
-            # process gets to read it: a backlog of them is not a silent master); without them,
-            # the clock does (the master stopped)
-            if now - max(d.last_sync_read_s for d in drives) > IDLE_SYNC_PERIODS * config.cycle_period_s:
-                leg.advance_to(time.time())
             for t_s, rise_m in leg.rises[reported[0]:]:
                 reported[0] += 1
                 print(f"hop-emulated-drives: hop {reported[0]}: true rise {rise_m:.4f} m, landed at {t_s:.3f} s",

@@ -48,9 +48,10 @@ frame, whatever the master's computer is doing. A thread of our own process cann
 the drive has no thread: `poll()` takes every frame waiting on its bus and answers it, and the
 master's bus (`PolledBus`) calls it right after each frame it sends. In the drives' own process
 (hop-emulated-drives) the Hub hands each frame over in bus order and `tick()` keeps the drive's
-own clock. The drive's time for its load, the enable delay and the fault reaction is that clock
-(the SYNC's time on the bus, time.time()) in its own process, and in the driver's process one interpolation period (0x60C2, the
-time base of the cyclic synchronous modes) per SYNC.
+own clock (heartbeats, supervision). The drive's time for its load, the enable delay and the fault
+reaction is one interpolation period (0x60C2, the time base of the cyclic synchronous modes) per
+SYNC: the emulated bus has a perfect SYNC clock, as socketcan's kernel-timed SYNC on the robot, so
+the master's own jitter does not reach the leg (its commands that come late still do).
 """
 
 from __future__ import annotations
@@ -512,7 +513,7 @@ class EmulatedDrive:
             if cob == Cob.SDO_RX + self.node_id:
                 self._on_sdo(bytes(msg.data))
             elif cob == Cob.SYNC:
-                self._on_sync(msg.timestamp)
+                self._on_sync()
             elif self.nmt == NmtState.OPERATIONAL:
                 for n, cob_id, kind, entries in self._pdo_config()[0]:
                     if cob == cob_id:
@@ -713,7 +714,7 @@ class EmulatedDrive:
         self._enable_at_s = None
         self.state = nxt
 
-    def _on_sync(self, bus_time_s: float = 0.0) -> None:
+    def _on_sync(self) -> None:
         self.sync_count += 1
         period = self._period_s()
         heartbeat_ms = self._get(Obj.HEARTBEAT_PRODUCER)
@@ -725,10 +726,9 @@ class EmulatedDrive:
             self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
         if self.nmt != NmtState.OPERATIONAL:
             return
-        # the drive's time: where it has a clock of its own, the SYNC's time on the bus (the leg
-        # behind it moves in real time as the master paces it, and the drive samples it at the
-        # SYNC, as the master stamps the sample), else one interpolation period per SYNC
-        self.drive_time_s = (bus_time_s or time.time()) if self.timed else self.drive_time_s + period
+        # the drive's time: one interpolation period per SYNC (the SYNC is the time base of the
+        # cyclic synchronous modes; the master stamps its samples on the same grid)
+        self.drive_time_s += period
         if self._rpdo_buffer:
             entries = {n: e for n, _, _, e in self._pdo_config()[0]}
             for n, data in sorted(self._rpdo_buffer.items()):

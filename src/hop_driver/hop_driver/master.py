@@ -36,8 +36,8 @@ from hop_driver.protocol import (
 SDO_ATTEMPTS = 3
 #: SYNC times kept (by the SYNC's number on the bus), for the sample time of a reading.
 SYNC_TIMES = 64
-#: Interfaces whose frames carry the time they were on the bus (time.time() clock).
-BUS_STAMPED = ("socketcan", "hop_unix")
+#: Buses of emulated drives, whose time is the SYNC: one interpolation period per SYNC.
+EMULATED_BUSES = ("virtual", "hop_unix")
 
 
 class DriveError(Exception):
@@ -210,10 +210,13 @@ class ElmoMaster:
         self.rated_torque_nm = [config.torque_constant_nm_per_a * config.rated_current_a] * len(config.node_ids)
         self.drive_max_current_a = [config.max_current_a] * len(config.node_ids)   # from 0x6072 and 0x6073
         self.notes: list[str] = []   # what configure found worth a warning
-        # when each SYNC went on the bus (time.time()), by its number there: the echo's time stamp
-        # where the bus stamps its frames (socketcan's kernel, the hop_unix hub), else our send time
+        # when each SYNC went on the bus (time.time()), by its number there. On the SYNC grid
+        # (the first SYNC's time + one period per SYNC) where the SYNCs are periodic by the bus:
+        # socketcan's kernel-timed SYNC (configure decides), and the emulated buses, whose drives
+        # count their time in SYNCs; else when our thread sent each one.
         self._sync_time_s = [math.nan] * SYNC_TIMES
-        self._bus_stamps = config.interface in BUS_STAMPED
+        self._sync_grid = config.interface in EMULATED_BUSES
+        self._first_sync_s = math.nan
         #: Called on the receive thread with each complete sample (both TPDOs of every drive after
         #: one SYNC), once per SYNC: the driver publishes it at once.
         self.on_sample: Callable[[Reading], None] | None = None
@@ -251,8 +254,8 @@ class ElmoMaster:
 
     def _sync_echo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         self.bus_syncs += 1
-        if self._bus_stamps:
-            self._sync_time_s[self.bus_syncs % SYNC_TIMES] = timestamp
+        if self.bus_syncs == 1 and self._sync_task is not None:   # kernel-timed: the echo's time stamp
+            self._first_sync_s = timestamp
 
     def _tpdo1_callback(self, i: int):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
@@ -420,8 +423,10 @@ class ElmoMaster:
                 data = encode_rpdo1(Rpdo1(controlwords[i], self.to_permille(i, current_a[i])))
                 self.bus.send(can.Message(arbitration_id=Cob.RPDO1 + node_id, data=data, is_extended_id=False))
             if self._sync_task is None:
-                if not self._bus_stamps:
-                    self._sync_time_s[(self.cycles + 1) % SYNC_TIMES] = time.time()
+                sent_s = time.time()
+                self._sync_time_s[(self.cycles + 1) % SYNC_TIMES] = sent_s
+                if self.cycles == 0:
+                    self._first_sync_s = sent_s
                 self.bus.send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
             if self.cycles % self._heartbeat_every == 0:
                 self._send_heartbeat()
@@ -443,7 +448,10 @@ class ElmoMaster:
             age.append(self.bus_syncs - latest.tpdo_sync if latest.tpdo_sync >= 0 else self.bus_syncs)
         # the values are from the SYNC of the oldest TPDO: the drives sampled them then
         sync = min(latest.tpdo_sync for latest in self.latest)
-        sampled = self._sync_time_s[sync % SYNC_TIMES] if 0 < sync and self.bus_syncs - sync < SYNC_TIMES - 1 else math.nan
+        if self._sync_grid or self._sync_task is not None:
+            sampled = self._first_sync_s + (sync - 1) * c.cycle_period_s if sync > 0 else math.nan
+        else:
+            sampled = self._sync_time_s[sync % SYNC_TIMES] if 0 < sync and self.bus_syncs - sync < SYNC_TIMES - 1 else math.nan
         return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(age), sampled, max(sync, 0))
 
     def receive_lag_cycles(self) -> int:

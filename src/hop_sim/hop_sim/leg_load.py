@@ -5,11 +5,11 @@ planner) as on the robot. No ROS.
 
 It is a `JointLoad` of hop_driver.emulator (joint i = drive i): at each SYNC a drive advances the
 leg to its time with the currents held, reads its joint there and applies its new current, as real
-drives sample their encoders at the SYNC and act on the set point until the next. The time is each
-SYNC's time on the bus (when the master sent it), so the leg moves in real time as the master
-paces it: a late SYNC lets it move on the old currents longer, as on the robot, and a drives'
-process that runs late still samples every SYNC at its own time. Without SYNCs (the master stopped)
-hop-emulated-drives moves it on by the clock.
+drives sample their encoders at the SYNC and act on the set point until the next. The time is the
+drives': one interpolation period per SYNC, a perfect SYNC clock like socketcan's kernel-timed SYNC
+on the robot, on which the master stamps its samples too. So neither the master's jitter nor a
+drives' process that runs late reaches the leg; a command that comes too late for its SYNC does.
+Without SYNCs the leg waits.
 
 The drives' motor current is in the motor's sense; the leg's joint current is polarity x it, the
 joint angle is the leg's (the driver's joint frame). The trunk is held on the rail at
