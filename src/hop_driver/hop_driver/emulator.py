@@ -70,7 +70,7 @@ from canopen.objectdictionary import datatypes as dt
 from canopen.sdo import SdoAbortedError
 
 from hop_driver.protocol import (
-    EMCY_HEARTBEAT, STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, UNUSED_PDOS, Cob, Emcy, Mode, Nmt, NmtState, Obj, State,
+    EMCY_HEARTBEAT, STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, Cob, Emcy, Mode, Nmt, NmtState, Obj, State,
     drive_next_state, encode_emcy)
 
 # SDO abort codes (CiA 301 table 22)
