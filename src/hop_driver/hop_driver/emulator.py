@@ -413,14 +413,7 @@ class EmulatedDrive:
             if self.state is State.FAULT_REACTION_ACTIVE and self._fault_at_s is not None \
                     and now_s - self.last_sync_read_s > self.motor.fault_reaction_s:
                 self._finish_fault_reaction()
-            heartbeat_s = self._get(Obj.HEARTBEAT_PRODUCER) / 1000.0
-            # while SYNCs come, the heartbeat follows them (_on_sync): this process may run late
-            # (a real drive's clock does not), and the master counts our heartbeat's age in its
-            # SYNCs; without SYNCs, the wall clock
-            if (heartbeat_s and "no_heartbeat" not in self.faults and now_s - self._heartbeat_sent_s >= heartbeat_s
-                    and now_s - self.last_sync_read_s >= heartbeat_s):
-                self._heartbeat_sent_s = now_s
-                self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
+            self._heartbeat_by_clock(now_s)
             time_ms = self._get(Obj.CONSUMER_HEARTBEAT, 1) & 0xFFFF
             if time_ms and self._master_heartbeat_s is not None and now_s - self._master_heartbeat_s > time_ms / 1000.0:
                 silent_ms = (now_s - self._master_heartbeat_s) * 1000.0
@@ -449,17 +442,18 @@ class EmulatedDrive:
         with self._lock:
             while (msg := self.bus.recv(0.0)) is not None:
                 self.on_message_received(msg)
-            self.tick_polled()
+            if not self.timed and "silent" not in self.faults:   # no clock of its own: asked now
+                self._heartbeat_by_clock(time.monotonic())
 
-    def tick_polled(self) -> None:
-        """The heartbeat by the wall clock for a drive without a clock of its own (between SYNCs)."""
-        if not self.timed:
-            now = time.monotonic()
-            heartbeat_s = self._get(Obj.HEARTBEAT_PRODUCER) / 1000.0
-            if (heartbeat_s and "silent" not in self.faults and "no_heartbeat" not in self.faults
-                    and now - self._heartbeat_sent_s >= heartbeat_s and now - self.last_sync_read_s >= heartbeat_s):
-                self._heartbeat_sent_s = now
-                self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
+    def _heartbeat_by_clock(self, now_s: float) -> None:
+        """The heartbeat producer between SYNCs. While SYNCs come, the heartbeat follows them
+        (_on_sync): this process may run late (a real drive's clock does not), and the master
+        counts our heartbeat's age in its SYNCs; without SYNCs, the wall clock."""
+        heartbeat_s = self._get(Obj.HEARTBEAT_PRODUCER) / 1000.0
+        if (heartbeat_s and "no_heartbeat" not in self.faults and now_s - self._heartbeat_sent_s >= heartbeat_s
+                and now_s - self.last_sync_read_s >= heartbeat_s):
+            self._heartbeat_sent_s = now_s
+            self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
 
     def inject(self, fault: str, count: int = 1) -> None:
         """Start a fault (see module docstring); count = how many TPDO pairs for missing_tpdo."""

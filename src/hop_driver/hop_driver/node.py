@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -34,7 +33,7 @@ from hop_vmc.conversions import command_stamp_ns, joint_state_to_msg, stamp_ns
 from hop_vmc.loop_timing import LoopTiming
 from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, WARN, declare_all, run, status
 from hop_driver.master import (
-    DriveError, DriverConfig, ElmoMaster, disable_controlwords, enable_controlwords, fault_reset_controlwords)
+    DriveError, DriverConfig, ElmoMaster, Reading, disable_controlwords, enable_controlwords, fault_reset_controlwords)
 from hop_driver.protocol import EMCY_WARNINGS, FAULT_STATES, STATUSWORD_LIMIT_ACTIVE, State, emcy_class
 from hop_driver.safety import DISABLE, SafetyParams, SafetyState, accept_command, latch, safe_output
 
@@ -92,9 +91,7 @@ class DriverNode(LifecycleNode):
         self._fault_code: dict[str, str] = {}
         self._counts = {"cycles": 0, "rejected_commands": 0, "faults": 0, "emcy_warnings": 0,
                         "drive_limit_cycles": 0, "stale_readings": 0}
-        self._published_sync = 0   # the bus's number of the SYNC whose sample was published last
-        self._cycle_sync = 0       # ... and of the newest sample the last cycle saw
-        self._publish_lock = threading.Lock()
+        self._cycle_sync = 0       # the bus's number of the SYNC of the newest sample the last cycle saw
         self._last_current = np.zeros(2)
         self._last_states: tuple[State, ...] = ()
         self._cycle_cpu_s = 0.0
@@ -168,7 +165,7 @@ class DriverNode(LifecycleNode):
             self.get_logger().error(f"configure failed: {err}")
             return TransitionCallbackReturn.FAILURE
         self._master = master
-        self._published_sync = self._cycle_sync = 0
+        self._cycle_sync = 0
         master.on_sample = self._on_sample
         self._safety = SafetyState()
         self._timer = self.create_timer(self._p.config.cycle_period_s, self._cycle)
@@ -358,27 +355,23 @@ class DriverNode(LifecycleNode):
         self._counts["cycles"] += 1
         self._cycle_cpu_s += time.process_time() - cpu0
 
-    def _on_sample(self, reading: Any) -> None:
+    def _on_sample(self, reading: Reading) -> None:
         """A complete sample (both drives' TPDOs of one SYNC), on the bus's receive thread: published
         at once, not at our next cycle, so that the VMC's answer is back before the next SYNC (one
         period from sample to set point, as the simulator has it). Each sample once, stamped when
         the drives took it (their SYNC), not when we got round to publishing: the planner
         differentiates the rates over these stamps, and a late thread must not look like a longer
         sample interval."""
-        p = self._p
-        with self._publish_lock:
-            if reading.sample_sync <= self._published_sync:
-                return
-            self._published_sync = reading.sample_sync
-            if math.isfinite(reading.sample_time_s):
-                stamp = Time(nanoseconds=int(reading.sample_time_s * 1e9)).to_msg()
-            else:
-                stamp = self.get_clock().now().to_msg()
-            effort = estimated_output_torque_nm(p.actuator, reading.current_a, reading.qd_rad_s)
-            msg = joint_state_to_msg(stamp, p.config.joints, reading.q_rad, reading.qd_rad_s, effort)
-            if self._timing is not None:   # before: the answer may come on the executor's thread at once
-                self._timing.published(stamp_ns(stamp))
-            self._js_pub.publish(msg)
+        p = self._p   # the master hands each SYNC's sample on once (ElmoMaster._maybe_sample)
+        if math.isfinite(reading.sample_time_s):
+            stamp = Time(nanoseconds=int(reading.sample_time_s * 1e9)).to_msg()
+        else:
+            stamp = self.get_clock().now().to_msg()
+        effort = estimated_output_torque_nm(p.actuator, reading.current_a, reading.qd_rad_s)
+        msg = joint_state_to_msg(stamp, p.config.joints, reading.q_rad, reading.qd_rad_s, effort)
+        if self._timing is not None:   # before: the answer may come on the executor's thread at once
+            self._timing.published(stamp_ns(stamp))
+        self._js_pub.publish(msg)
 
     def _publish_diagnostics(self) -> None:
         s = self._safety
