@@ -124,7 +124,9 @@ def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_kille
         # bound here; the number itself is the README's, from make bench-free runs)
         silent_ms = [float(line.split("missing for ")[1].split(" ms")[0]) for line in lines if "0x8130" in line]
         print(f"supervision: the drives faulted {silent_ms} ms after the master's last heartbeat")
-        assert all(100.0 < ms < 1000.0 for ms in silent_ms), silent_ms
+        # the consumer fires once the heartbeat is older than 100 ms; the log rounds to 0.1 ms, so
+        # a timeout 100.04 ms after the last heartbeat reads 100.0
+        assert all(100.0 <= ms < 1000.0 for ms in silent_ms), silent_ms
     finally:
         executor.shutdown()
         node.destroy_node()
