@@ -12,7 +12,7 @@ PACKAGES := src/hop_vmc src/hop_height src/hop_sim src/hop_driver
 # Fast DDS must not multicast out of this machine; a user's own setting wins.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: all venv test test-inner test-loaded robustness demo calibrate bench clean
+.PHONY: all venv test test-inner test-loaded robustness demo calibrate bench docs clean
 
 all: test
 
@@ -65,13 +65,17 @@ DEMO_DURATION ?= 39
 
 demo: venv
 	$(BIN)/python launch/sim.py --lockstep --compose --duration $(DEMO_DURATION) --targets $(DEMO_TARGETS) \
-	  --grounds $(DEMO_GROUNDS) --report build/demo/report.json --record build/demo/bags --analyze
+	  --grounds $(DEMO_GROUNDS) --report build/demo/report.json --record build/demo/bags --analyze --animate
 
 # Benchmarks (under 10 minutes on this 2-core machine): the 2 ms loop in real time with each node
 # in its own process (default executor, EventsExecutor) and composed, the driver with emulated
 # drives, the calibration sweep against a solve_ivp loop, lockstep speed. build/bench/results.md.
 bench: venv
 	$(BIN)/python bench/run.py
+
+# docs/parameters.md from hop_vmc/parameters.py and config/ (tests/test_docs.py fails when it is stale)
+docs: venv
+	$(BIN)/python -m hop_vmc.param_docs --out docs/parameters.md
 
 clean:
 	rm -rf build install log $(VENV)

@@ -3,7 +3,7 @@
 # with the flight VMC, and stiffnesses that reach those heights. The quadratic of eq. 17 fits
 # this region with R^2 = 0.998 (0.25-0.33 m: 0.999, but the first hops after a 0.3 m target land
 # their bottom at 0.33-0.35 m); over the paper's wider k = 1000-2500 N/m, h_B = 0.25-0.40 m our
-# torque-limited model departs from a quadratic (README, "Height map").
+# torque-limited model departs from a quadratic (docs/model.md, "Height map").
 hop_calibrate:
   ros__parameters:
     grid:

@@ -1,5 +1,5 @@
 # The CAN driver (hop_driver) for the two Elmo drives. On the robot: interface socketcan, channel
-# can0, emulate false (README, "Running on the robot").
+# can0, emulate false (docs/driver.md, "Running on the robot").
 /**:
   ros__parameters:
     joints: ["joint1", "joint2"]

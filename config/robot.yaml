@@ -2,7 +2,7 @@
 # ROS 2 parameter-file format: the `/**` section applies to every node that loads this file.
 # Sources: link lengths, gear ratio, peak torque, control period and g' are from the paper
 # (Controllable Height Hopping of a Parallel Legged Robot, sections 2, 3.2, 5.1). Everything the
-# paper does not state is an engineering estimate, with its reasoning next to it; see README.
+# paper does not state is an engineering estimate, with its reasoning next to it; see docs/model.md.
 /**:
   ros__parameters:
     joints: ["joint1", "joint2"]
@@ -22,7 +22,7 @@
     # gives only the total: carbon tubes with aluminium ends as slender rods (inertia m L^2/12 about
     # the COM); with the trunk and the foot 5.2 kg on the rail, the paper's mass. COMs: thigh mid-link;
     # shank 0.0325 m below the knee (its 0.285 m extension behind the knee balances most of it);
-    # crank mid-link; coupler mid-link. Identify them on the robot (README, "On the real robot").
+    # crank mid-link; coupler mid-link. Identify them on the robot (docs/driver.md, "Running on the robot").
     links:
       thigh_kg: 0.25
       thigh_com_m: 0.175
@@ -67,6 +67,10 @@
     contact:                           # the toe's ground force from joints and currents (hop_height/contact.py)
       estimate: true                   # true: touchdown and liftoff from the estimated ground force; false: from the leg length (the paper's rule)
       filter_hz: 60.0                  # first-order low-pass of the estimate
+    markers:                           # /hop/leg_markers, the leg to look at (hop_height/leg_view.py), built only while subscribed
+      rate_hz: 30.0
+      ground_step_m: 0.05              # the trunk's height is estimated (stance: kinematics; flight: ballistic); a larger step at touchdown is a new ground
+      bias_weight: 0.5                 # a smaller one is the flight estimate's error, learnt
     state_machine:
       touchdown_force_n: 40.0          # touchdown when the estimated vertical ground force exceeds this (weight ~51 N)
       liftoff_force_n: 20.0            # liftoff (in takeoff) when the unfiltered estimate falls below this (joint friction the model lacks leaves +-12 N in flight)

@@ -133,10 +133,14 @@ def add_record_arguments(ap: Any) -> None:
                     help="record a rosbag2 bag (MCAP) of the run into a new timestamped folder in DIR")
     ap.add_argument("--record-storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (--record)")
     ap.add_argument("--analyze", action="store_true", help="after the run, hop-analyze the bag (--record)")
+    ap.add_argument("--animate", action="store_true",
+                    help="with --analyze: also an animation of the leg (hop-analyze --animate: leg.gif)")
 
 
 def recorder(args: Any) -> tuple[Proc | None, Path | None]:
     """The hop-record process of --record DIR, and the bag it will write (DIR/hop_<time>)."""
+    if args.animate and not args.analyze:
+        raise ValueError("--animate needs --analyze")
     if not args.record:
         if args.analyze:
             raise ValueError("--analyze needs --record DIR")
@@ -170,6 +174,7 @@ def launch_main(prog: str, parse: Any, build: Any, argv: list[str] | None) -> in
         if not (bag / "metadata.yaml").exists():
             print(f"launcher: the bag {bag} was not closed; see `hop-bag repair`", file=sys.stderr, flush=True)
             return code or 1
-        analyzed = subprocess.run(executable("hop_height", "hop-analyze") + [str(bag)], env=env)
+        analyzed = subprocess.run(executable("hop_height", "hop-analyze") + [str(bag)]
+                                  + (["--animate"] if args.animate else []), env=env)
         code = code or analyzed.returncode
     return code

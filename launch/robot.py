@@ -2,7 +2,7 @@
 """The robot: CAN driver, VMC and planner nodes, in real time.
 
     launch/robot.py [--emulate [--sim-params FILE]] [--compose | --separate] [--duration S] [--targets 0.5@0,...] [--driver-params FILE]
-                    [--robot-params FILE] [--report FILE] [--record DIR [--analyze]]
+                    [--robot-params FILE] [--report FILE] [--record DIR [--analyze [--animate]]]
 
 --emulate runs the driver against two emulated drives in a process of their own
 (hop-emulated-drives, on a hop_unix bus over a Unix-domain socket), as real drives are: they keep

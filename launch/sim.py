@@ -3,7 +3,7 @@
 
     launch/sim.py [--lockstep | --realtime] [--duration S] [--targets 0.5@0,0.3@8] [--grounds 0.48@0,0@3]
                   [--report FILE] [--sim-params FILE] [--robot-params FILE] [--compose | --separate]
-                  [--record DIR [--record-storage mcap|sqlite3] [--analyze]]
+                  [--record DIR [--record-storage mcap|sqlite3] [--analyze [--animate]]]
 
 Target and ground schedules are value@seconds lists in sim time; entries at 0 s become the planner's
 initial target and the simulator's initial ground. Without --duration it runs until Ctrl-C.

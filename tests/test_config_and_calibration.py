@@ -57,7 +57,7 @@ def test_g_prime_of_the_default_model_is_the_papers(robot_model):
 
 def test_committed_height_map_is_a_good_fit_in_the_papers_range():
     hm = load_height_map(CONFIG / "height_map.yaml")
-    assert hm.r_squared >= 0.998   # eq. 17 on h_B 0.25-0.36 m (README, "Height map"); the paper: 0.9997
+    assert hm.r_squared >= 0.998   # eq. 17 on h_B 0.25-0.36 m (docs/model.md, "Height map"); the paper: 0.9997
     assert hm.samples >= 5000
     doc = yaml.safe_load((CONFIG / "height_map.yaml").read_text())
     assert doc["provenance"]["simulations"] >= 5000
@@ -128,11 +128,3 @@ def test_every_parameter_in_config_has_a_descriptor(name, node):
         spec = SPECS[key]
         if spec.low is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
             assert spec.low <= value <= spec.high, (key, value)
-
-
-def test_the_readme_lists_every_parameter():
-    from hop_vmc.parameters import SPECS
-
-    readme = (REPO / "README.md").read_text()
-    missing = [name for name in SPECS if f"`{name}`" not in readme]
-    assert not missing, f"README.md does not list {missing}"

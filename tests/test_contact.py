@@ -83,6 +83,14 @@ def test_in_the_closed_loop_contact_is_declared_where_it_happens(loop_setup):
                             contact=ContactParams(60.0))
     assert trace.touchdowns_in_air == 0
     assert len(trace.reports) >= 5
+    # the estimate with the toe in the air (joint friction the controller's model lacks): below
+    # the liftoff threshold, or liftoff would come late and touchdown early
+    raw = np.array(trace.force_raw_n)
+    airborne = np.array(trace.toe_m) > 0.001
+    in_air_n = float(np.nanmax(np.abs(raw[airborne][5:])))
+    print(f"unfiltered F_z with the toe in the air: |F_z| <= {in_air_n:.1f} N "
+          f"(liftoff threshold {params.machine.liftoff_force_n:.0f} N)")
+    assert in_air_n < params.machine.liftoff_force_n
     touchdowns = np.array([t for t, _ in trace.apexes])
     liftoffs = np.array(trace.liftoffs_s)
     for report, t_report in zip(trace.reports, trace.report_t_s):

@@ -121,7 +121,7 @@ def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_kille
         assert all("now fault" in e for e in events), events
         lines = out.lines
         # when: measured by the drives' own clock, from the master's last heartbeat (a generous
-        # bound here; the number itself is the README's, from make bench-free runs)
+        # bound here; the number itself is docs/driver.md's, from quiet runs of this test with -s)
         silent_ms = [float(line.split("missing for ")[1].split(" ms")[0]) for line in lines if "0x8130" in line]
         print(f"supervision: the drives faulted {silent_ms} ms after the master's last heartbeat")
         # the consumer fires once the heartbeat is older than 100 ms; the log rounds to 0.1 ms, so

@@ -64,7 +64,7 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
     errors = np.abs(rises - TARGET_M)
     print(f"robot path: true rises from hop 4 {np.round(rises, 3).tolist()}, median |error| {np.median(errors):.3f} m")
     # height control through the CAN path, in real time on a test machine: the median hop within
-    # 2 cm, none off by more than 6 cm (README: the measured runs, quiet and beside CPU hogs)
+    # 2 cm, none off by more than 6 cm (docs/driver.md: the measured runs, quiet and beside CPU hogs)
     assert np.median(errors) < 0.02 and errors.max() < 0.06, rises
     assert driver["fault"] == "" and "operation enabled" in driver["drive_states"], driver
     assert "drives disabled, bus closed" in log

@@ -103,6 +103,38 @@ def test_the_bag_holds_every_step_from_the_start(demo, demo_bag):
     assert re.search(r"/joint_states: \d+ messages, 0 missed", log) and " missed" in log
 
 
+def test_the_bag_shows_the_leg_where_the_simulator_had_it(demo, demo_bag):
+    """/hop/leg_markers went into the bag at markers.rate_hz of sim time (the recorder listened from
+    the start), and the picture's trunk, estimated from the joint states alone, is where the sim's
+    truth had it: within 5 cm, measured from the first ground (the stool) as the picture is."""
+    from hop_height.bag import open_reader
+    from hop_height.report import TRUTH_FIELDS
+    from hop_vmc.conversions import command_stamp_ns
+    import numpy as np
+    result, _ = demo
+    truth_at: dict[int, tuple[float, float]] = {}
+    trunk_at: dict[int, float] = {}
+    with open_reader(demo_bag) as reader:
+        conns = [c for c in reader.connections if c.topic in ("/hop/leg_markers", "/hop/sim/truth")]
+        for c, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, c.msgtype)
+            if c.topic == "/hop/leg_markers":
+                trunk = next(m for m in msg.markers if m.ns == "trunk")
+                assert trunk.header.frame_id == "world"
+                trunk_at[trunk.header.stamp.sec * 10**9 + trunk.header.stamp.nanosec] = trunk.pose.position.z
+            else:
+                stamp = command_stamp_ns(msg)
+                row = dict(zip(TRUTH_FIELDS, msg.data))
+                truth_at[stamp] = (row["trunk_height_m"], row["ground_height_m"])
+    steps = int(result["sim_diagnostics"]["steps"])
+    assert len(trunk_at) >= 0.9 * steps * 0.002 * 30.0   # 30 Hz of sim time
+    first_ground = truth_at[min(truth_at)][1]
+    errors = [abs(z - (truth_at[t][0] - first_ground)) for t, z in trunk_at.items() if t in truth_at and t > 0.5e9]
+    assert len(errors) >= 0.9 * len(trunk_at) - 20
+    print(f"the picture's trunk against the truth: median {1000 * np.median(errors):.1f} mm, worst {1000 * max(errors):.1f} mm")
+    assert max(errors) < 0.05
+
+
 def test_analysis_of_the_bag_matches_the_live_report_and_the_truth(demo, demo_bag, tmp_path):
     """hop-analyze on the recorded bag: the same hops as the scenario saw live, the true summit from
     the sim's truth, the figures and the report."""

@@ -136,6 +136,46 @@ def test_planner_node_validates_targets_and_sets_the_flight_vmc(ros):
     assert [d.label for d in targets[-1].layout.dim] == list(VMC_TARGET_FIELDS)
 
 
+def test_planner_node_draws_the_leg_only_while_someone_looks(ros):
+    """/hop/leg_markers: nothing is built without a subscriber; with one, a MarkerArray in frame
+    world at markers.rate_hz of the joint states' time (not of the wall clock), with the toe where
+    the joint angles put it and the spring coloured by the phase."""
+    from visualization_msgs.msg import MarkerArray
+
+    from hop_height.leg_markers import PHASE_RGBA
+    from hop_height.node import PlannerNode
+    from hop_vmc.kinematics import forward_kinematics
+
+    ctx, add, spin_until = ros
+    planner = add(PlannerNode(context=ctx, parameter_overrides=[Parameter("markers.rate_hz", value=25.0)]))
+    client = add(_client(ctx))
+    js = client.create_publisher(JointState, "/joint_states", CONTROL_QOS)
+    assert spin_until(lambda: js.get_subscription_count() > 0)
+    model = load_robot_model(CONFIG / "robot.yaml")
+    q = inverse_kinematics(model.geometry, 0.5, 0.0)
+    js.publish(joint_state_to_msg(time_from_ns(1_000_000), ["joint1", "joint2"], q, [0.0, 0.0], [0, 0]))
+    assert spin_until(lambda: planner._counts["joint_states"] == 1)
+    assert planner._tracker is None   # nobody listens: no picture built
+    got: list[MarkerArray] = []
+    client.create_subscription(MarkerArray, "/hop/leg_markers", got.append, SETPOINT_QOS)
+    assert spin_until(lambda: planner._marker_pub.get_subscription_count() > 0
+                      and client.count_publishers("/hop/leg_markers") > 0)
+    for k in range(100):   # 0.2 s of joint states, 2 ms apart
+        js.publish(joint_state_to_msg(time_from_ns(2_000_000 * (k + 1)), ["joint1", "joint2"], q, [0.0, 0.0], [0, 0]))
+        spin_until(lambda: planner._counts["joint_states"] == k + 2, 5.0)
+    assert spin_until(lambda: len(got) >= 5, 5.0)
+    spin_until(lambda: False, 0.2)
+    assert len(got) == 5   # 0.2 s at 25 Hz of the joint states' stamps
+    markers = {(m.ns, m.id): m for m in got[-1].markers}
+    assert all(m.header.frame_id == "world" for m in got[-1].markers)
+    assert {ns for ns, _ in markers} == {"rail", "trunk", "ground", "foot", "spring", "phase", "links"}
+    foot, trunk = markers[("foot", 0)].pose.position, markers[("trunk", 0)].pose.position
+    toe = forward_kinematics(model.geometry, q)
+    assert foot.x == pytest.approx(toe[0]) and foot.z - trunk.z == pytest.approx(toe[1])
+    spring = markers[("spring", 0)].color
+    assert (spring.r, spring.g, spring.b) == pytest.approx(PHASE_RGBA[planner._state.machine.phase.value][:3])
+
+
 def test_sim_node_steps_in_lockstep_only_for_the_matching_command(ros):
     from hop_sim.node import SimNode
 

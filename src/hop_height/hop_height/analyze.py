@@ -1,6 +1,6 @@
 """hop-analyze: a bag of a hop run -> per-hop table (CSV), the paper's figures and a Markdown report.
 
-    hop-analyze BAG [--out DIR] [--robot-params FILE] [--window T0,T1]
+    hop-analyze BAG [--out DIR] [--robot-params FILE] [--window T0,T1] [--animate [--fps N]]
 
 Reads bags written by hop-record and by `ros2 bag record` (MCAP or sqlite3). Writes into DIR
 (default: BAG-analysis beside the bag):
@@ -9,6 +9,10 @@ Reads bags written by hop-record and by `ros2 bag record` (MCAP or sqlite3). Wri
 - summit.png (paper Fig. 10 and 13), leg.png (Fig. 8 and 11: leg length, motor currents, the estimated ground force and toe
   velocity with the phases shaded), timing.png (joint-state period and joint-state-to-command
   latency, as the recorder received them);
+- with --animate, leg.gif (leg.mp4 where ffmpeg is installed): the leg moving over the window in
+  real time, drawn from the joint states and the planner's phases with the same shapes as
+  /hop/leg_markers (hop_height/leg_view.py estimates the trunk's height on the rail), the ground,
+  the phase, and each hop's target and measured summit;
 - report.md, which embeds the figures.
 A topic that is missing leaves out what needs it, with a line that says so.
 
@@ -33,6 +37,8 @@ from hop_vmc.conversions import MessageError, command_stamp_ns, current_cmd_from
 from hop_vmc.kinematics import cartesian_jacobian, leg_polar
 from hop_height.bag import BagError, open_reader
 from hop_height.contact import CONTACT_FORCE_FIELDS
+from hop_height.leg_markers import Shape, leg_shapes
+from hop_height.leg_view import STANCE_PHASES, TrunkEstimate, ViewParams, track
 from hop_height.planner import HOP_REPORT_FIELDS
 from hop_height.report import (
     SETTLE_HOP, TOLERANCE_M, TRUTH_FIELDS, HopRow, Segment, format_summary, format_table, hop_rows,
@@ -41,6 +47,9 @@ from hop_height.report import (
 PHASE_COLOURS = {"flight": "#ffffff", "touchdown": "#cfe3ff", "bottom": "#ffd9a8", "takeoff": "#ffb3b3",
                  "liftoff": "#e3f5d0"}
 WINDOW_HOPS = 3          # the leg figure shows this many hops by default
+ANIMATION_FPS = 25       # frames per second of --animate (real time)
+MAX_FRAMES = 1500        # --animate refuses longer windows (a minute at 25 fps)
+SUMMIT_LEAD_S = 0.15     # a hop's target line shows from this long before its liftoff
 CSV_FIELDS = ("hop", "t_landing_s", "t_bottom_s", "target_m", "predicted_m", "measured_m", "true_m", "error_m",
               "true_error_m", "estimate_error_m", "k_n_per_m", "h_b_m", "peak_current_a", "segment")
 
@@ -319,6 +328,101 @@ def figure_timing(path: Path, tm: Timing, period_s: float) -> None:
     plt.close(fig)
 
 
+def phase_at(d: RunData, t_s: np.ndarray) -> list[str]:
+    """The planner's phase at each time (the last phase published before it); 'flight' before any."""
+    spans = phase_spans(d)
+    starts = np.array([a for a, _, _ in spans])
+    names = [n for _, _, n in spans]
+    if not spans:
+        return ["flight"] * len(t_s)
+    idx = np.searchsorted(starts, t_s, side="right") - 1
+    return [names[i] if i >= 0 else "flight" for i in idx]
+
+
+def draw_shapes(ax: Any, shapes: Sequence[Shape]) -> None:
+    """leg_markers.Shape (the /hop/leg_markers shapes) as matplotlib artists in the x-z plane."""
+    import matplotlib.patches as patches
+    for s in shapes:
+        x, _, z = s.position
+        if s.kind in ("cube", "cylinder"):
+            w, h = s.scale[0], s.scale[2]
+            ax.add_patch(patches.Rectangle((x - w / 2, z - h / 2), w, h, color=s.rgba[:3], alpha=s.rgba[3], lw=0))
+        elif s.kind == "sphere":
+            ax.add_patch(patches.Circle((x, z), s.scale[0] / 2, color=s.rgba[:3], alpha=s.rgba[3]))
+        elif s.kind in ("line_list", "line_strip"):
+            pts = np.array([(p[0], p[2]) for p in s.points])
+            width_pt = max(1.0, s.scale[0] * 300.0)
+            if s.kind == "line_list":
+                for a, b in zip(pts[::2], pts[1::2]):
+                    ax.plot([a[0], b[0]], [a[1], b[1]], color=s.rgba[:3], lw=width_pt, solid_capstyle="round")
+            else:
+                ax.plot(pts[:, 0], pts[:, 1], color=s.rgba[:3], lw=width_pt)
+        elif s.kind == "text":
+            ax.text(x - 0.3, z, s.text, color=s.rgba[:3], fontsize=9, va="center")
+
+
+def animate(out: Path, d: RunData, model: RobotModel, view: ViewParams, window: tuple[float, float],
+            fps: int = ANIMATION_FPS) -> Path:
+    """leg.gif (leg.mp4 with ffmpeg) of the window; see the module docstring."""
+    import shutil
+
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+
+    if len(d.js_t) < 2:
+        raise ValueError("--animate needs /joint_states in the bag")
+    t0, t1 = max(window[0], float(d.js_t[0])), min(window[1], float(d.js_t[-1]))
+    frames = int((t1 - t0) * fps) + 1
+    if frames < 2:
+        raise ValueError(f"--animate: the window {window[0]:.2f}-{window[1]:.2f} s holds no joint states")
+    if frames > MAX_FRAMES:
+        raise ValueError(f"--animate: a window of {t1 - t0:.1f} s is {frames} frames, more than {MAX_FRAMES}; "
+                         "choose a shorter --window")
+    phases = phase_at(d, d.js_t)
+    stance = np.array([p in STANCE_PHASES for p in phases])
+    hip, ground = track(view, model, d.js_t, d.q, d.qd, stance)
+    reports = [r for r in d.reports if math.isfinite(r.get("t_liftoff_s", math.nan))]
+    lo_idx = {id(r): int(np.searchsorted(d.js_t, r["t_liftoff_s"])) for r in reports}
+    in_window = (d.js_t >= t0) & (d.js_t <= t1) & np.isfinite(hip)
+    z_lo = float(np.min(ground[in_window])) - 0.1 if in_window.any() else -0.1
+    z_hi = float(np.max(hip[in_window])) + 0.35 if in_window.any() else 1.5
+    fig, ax = plt.subplots(figsize=(4.0, 6.0 * min(1.6, max(0.8, (z_hi - z_lo) / 1.4))))
+
+    def frame(k: int) -> None:
+        t = t0 + k / fps
+        i = min(int(np.searchsorted(d.js_t, t)), len(d.js_t) - 1)
+        ax.clear()
+        ax.set_xlim(-0.35, 0.65)
+        ax.set_ylim(z_lo, z_hi)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("height [m]")
+        est = TrunkEstimate(float(hip[i]), float(ground[i]), bool(stance[i]))
+        if math.isfinite(est.hip_m):
+            draw_shapes(ax, leg_shapes(model.geometry, d.q[i], est, phases[i]))
+        current = [r for r in reports if r["t_liftoff_s"] - SUMMIT_LEAD_S <= t]
+        if current and lo_idx[id(current[-1])] < len(d.js_t):   # this hop: its target, its summit once landed
+            r = current[-1]
+            base = float(hip[lo_idx[id(r)]])
+            ax.axhline(base + r["target_m"], color="k", lw=0.8, ls="--")
+            ax.text(0.64, base + r["target_m"], f"target {r['target_m']:.2f} m", ha="right", va="bottom", fontsize=7)
+            if t >= r["t_landing_s"]:
+                ax.plot([0.05, 0.3], [base + r["measured_m"]] * 2, color="tab:blue", lw=2)
+                ax.text(0.64, base + r["measured_m"], f"measured {r['measured_m']:.2f} m", ha="right", va="top",
+                        fontsize=7, color="tab:blue")
+        ax.set_title(f"t = {t:6.2f} s   {phases[i]}", fontsize=9, family="monospace")
+
+    fig.subplots_adjust(left=0.2, right=0.97, top=0.95, bottom=0.08)
+    anim = FuncAnimation(fig, frame, frames=frames, interval=1000 / fps)
+    if shutil.which("ffmpeg"):
+        path, writer = out / "leg.mp4", FFMpegWriter(fps=fps)
+    else:
+        path, writer = out / "leg.gif", PillowWriter(fps=fps)
+    anim.save(path, writer=writer, dpi=72)
+    plt.close(fig)
+    return path
+
+
 # ---------------------------------------------------------------------------------------------
 
 @dataclass
@@ -340,7 +444,8 @@ def default_window(rows: Sequence[HopRow], d: RunData) -> tuple[float, float]:
 
 
 def analyze(bag: Path | str, out: Path | str | None = None, robot_params: Path | str | None = None,
-            window: tuple[float, float] | None = None) -> Analysis:
+            window: tuple[float, float] | None = None, animation: bool = False,
+            fps: int = ANIMATION_FPS) -> Analysis:
     import matplotlib
     matplotlib.use("Agg")
     bag = Path(bag)
@@ -372,9 +477,17 @@ def analyze(bag: Path | str, out: Path | str | None = None, robot_params: Path |
         tm = timing(d)
         figure_timing(out / "timing.png", tm, model.control_period_s)
         figures.append("timing.png")
+    if animation:
+        figures.append(animate(out, d, model, view_params(params, model), window or default_window(rows, d), fps).name)
     result = Analysis(out, rows, segs, tm, figures, notes, summary)
     (out / "report.md").write_text(markdown(bag, result, d))
     return result
+
+
+def view_params(params: dict[str, Any], model: RobotModel) -> ViewParams:
+    """The trunk estimate's parameters, as the planner node has them (the rail model's g_up, g_down)."""
+    return ViewParams(model.g_up_m_s2, model.g_down_m_s2, float(params["markers.ground_step_m"]),
+                      float(params["markers.bias_weight"]))
 
 
 def markdown(bag: Path, a: Analysis, d: RunData) -> str:
@@ -395,7 +508,9 @@ def markdown(bag: Path, a: Analysis, d: RunData) -> str:
         lines.append("")
     for name, title in (("summit.png", "Summit height against target (Fig. 10, 13)"),
                         ("leg.png", "Leg length, current, toe velocity and estimated ground force (Fig. 8, 11)"),
-                        ("timing.png", "Timing as recorded")):
+                        ("timing.png", "Timing as recorded"),
+                        ("leg.gif", "The leg (from the joint states and the phases)"),
+                        ("leg.mp4", "The leg (from the joint states and the phases)")):
         if name in a.figures:
             lines += [f"## {title}", "", f"![{title}]({name})", ""]
     if a.timing is not None:
@@ -425,10 +540,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("bag", help="a rosbag2 bag folder (MCAP or sqlite3)")
     parser.add_argument("--out", default="", help="output folder (default BAG-analysis)")
     parser.add_argument("--robot-params", default="", help="the robot's geometry (default config/robot.yaml)")
-    parser.add_argument("--window", default="", help="time span of the leg figure, T0,T1 [s]")
+    parser.add_argument("--window", default="", help="time span of the leg figure and the animation, T0,T1 [s]")
+    parser.add_argument("--animate", action="store_true", help="write leg.gif (leg.mp4 with ffmpeg) of the window")
+    parser.add_argument("--fps", type=int, default=ANIMATION_FPS, help="frames per second of --animate (real time)")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     try:
-        result = analyze(args.bag, args.out or None, args.robot_params or None, parse_window(args.window))
+        if not 1 <= args.fps <= 100:
+            raise ValueError(f"--fps must be 1-100, got {args.fps}")
+        result = analyze(args.bag, args.out or None, args.robot_params or None, parse_window(args.window),
+                         args.animate, args.fps)
     except (BagError, ValueError) as err:
         print(f"hop-analyze: {err}", file=sys.stderr)
         return 2

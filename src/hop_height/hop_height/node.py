@@ -3,7 +3,9 @@
 Subscribes /joint_states, /hop/target_height and /hop/current_cmd (for the peak current of a hop);
 publishes /hop/vmc_target and /hop/phase (transient local) on every change, /hop/summit_height and
 /hop/hop_report once per hop, /diagnostics at 1 Hz, and, for a lockstep simulator,
-/hop/planner/tick (std_msgs/Header with the stamp of each joint state it has handled).
+/hop/planner/tick (std_msgs/Header with the stamp of each joint state it has handled), and
+/hop/leg_markers (visualization_msgs/MarkerArray in frame `world`, the leg to look at, at
+markers.rate_hz) only while someone subscribes.
 A target height that is not finite or outside what the height map reaches is rejected with a log
 and the previous target is kept.
 """
@@ -19,7 +21,9 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, Header, String
+from geometry_msgs.msg import Point
+from std_msgs.msg import ColorRGBA, Float64, Float64MultiArray, Header, String
+from visualization_msgs.msg import Marker, MarkerArray
 
 from hop_vmc.config import config_path, load_parameters
 from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, labelled_to_msg, stamp_ns
@@ -31,12 +35,35 @@ from hop_vmc.ros_common import (
 from hop_vmc.vmc import VMC_TARGET_FIELDS
 from hop_height.contact import CONTACT_FORCE_FIELDS, ContactParams, ForceEstimate, estimate_step
 from hop_height.height_map import HeightMap, load_height_map
+from hop_height.leg_markers import FRAME_ID, Shape, leg_shapes
+from hop_height.leg_view import STANCE_PHASES, TrunkTracker, ViewParams, leg_measures_at
 from hop_height.planner import (
     HOP_REPORT_FIELDS, PlannerParams, PlannerState, TargetRejected, check_target, planner_params_from_parameters,
     planner_step, sample_from_joints)
 
 NODE_NAME = "hop_planner"
 LOG_THROTTLE_S = 1.0
+MARKER_TYPES = {"cube": Marker.CUBE, "sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER,
+                "line_list": Marker.LINE_LIST, "line_strip": Marker.LINE_STRIP, "text": Marker.TEXT_VIEW_FACING}
+
+
+def markers_to_msg(shapes: list[Shape], stamp: Any) -> MarkerArray:
+    """leg_markers.Shape -> visualization_msgs/MarkerArray (ADD, same ns/id each time: updated in place)."""
+    out = MarkerArray()
+    for s in shapes:
+        m = Marker()
+        m.header.stamp = stamp
+        m.header.frame_id = FRAME_ID
+        m.ns, m.id, m.type, m.action = s.ns, s.id, MARKER_TYPES[s.kind], Marker.ADD
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = s.position
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = s.scale
+        m.color = ColorRGBA(r=s.rgba[0], g=s.rgba[1], b=s.rgba[2], a=s.rgba[3])
+        m.points = [Point(x=p[0], y=p[1], z=p[2]) for p in s.points]
+        m.text = s.text
+        m.frame_locked = True
+        out.markers.append(m)
+    return out
 
 
 def planner_defaults() -> dict[str, Any]:
@@ -63,6 +90,9 @@ class PlannerNode(Node):
         self._contact = ContactParams()
         self._use_force = True
         self._force = ForceEstimate()
+        self._tracker: TrunkTracker | None = None   # the leg's picture, while /hop/leg_markers is listened to
+        self._marker_period_s = 0.0
+        self._next_marker_s = -math.inf
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_all(self, planner_defaults())
         map_file = str(self._values["planner.height_map_file"]) or str(config_path("height_map.yaml"))
@@ -77,6 +107,7 @@ class PlannerNode(Node):
         self._report_pub = self.create_publisher(Float64MultiArray, "/hop/hop_report", REPORT_QOS)
         self._force_pub = self.create_publisher(Float64MultiArray, "/hop/contact_force", CONTROL_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self._marker_pub = self.create_publisher(MarkerArray, "/hop/leg_markers", SETPOINT_QOS)
         self._tick_pub = (self.create_publisher(Header, "/hop/planner/tick", CONTROL_QOS)
                           if self._values["planner.publish_tick"] else None)
         self.create_subscription(Float64, "/hop/target_height", self._on_target, SETPOINT_QOS)
@@ -98,6 +129,10 @@ class PlannerNode(Node):
         self._geometry = self._model.geometry
         self._contact = ContactParams(float(values["contact.filter_hz"]))
         self._use_force = bool(values["contact.estimate"])
+        self._view = ViewParams(self._model.g_up_m_s2, self._model.g_down_m_s2, float(values["markers.ground_step_m"]),
+                                float(values["markers.bias_weight"]))
+        self._marker_period_s = 1.0 / float(values["markers.rate_hz"])
+        self._tracker = None
 
     def _on_target(self, msg: Float64) -> None:
         assert self._params is not None
@@ -163,6 +198,7 @@ class PlannerNode(Node):
             self._counts["hops"] += 1
             self._last["error_m"] = out.report[2] - out.report[0]
             self._last["k_n_per_m"] = out.report[3]
+        self._publish_markers(t_s, q, qd, msg)
         for note in out.notes:
             self._counts["notes"] += 1
             self._last["note"] = note
@@ -172,6 +208,20 @@ class PlannerNode(Node):
     def _publish_force(self, values: tuple[float, float, float], msg: JointState) -> None:
         if self._force_pub.get_subscription_count():   # an observation topic: built only when listened to
             self._force_pub.publish(labelled_to_msg(CONTACT_FORCE_FIELDS, values, msg.header.stamp))
+
+    def _publish_markers(self, t_s: float, q: np.ndarray, qd: np.ndarray, msg: JointState) -> None:
+        """The leg's picture: the trunk tracked every sample while someone listens, sent at markers.rate_hz."""
+        if not self._marker_pub.get_subscription_count():
+            self._tracker = None
+            return
+        if self._tracker is None:
+            self._tracker = TrunkTracker(self._view)
+        phase = self._state.machine.phase.value
+        assert self._model is not None and self._geometry is not None
+        estimate = self._tracker.update(t_s, leg_measures_at(self._model, q, qd), phase in STANCE_PHASES)
+        if t_s >= self._next_marker_s:
+            self._next_marker_s = t_s + self._marker_period_s
+            self._marker_pub.publish(markers_to_msg(leg_shapes(self._geometry, q, estimate, phase), msg.header.stamp))
 
     def _tick(self, msg: JointState) -> None:
         if self._tick_pub is not None:

@@ -51,7 +51,7 @@ from hop_height.bag import STORAGES, BackgroundWriter, BagError
 
 NODE_NAME = "hop_record"
 
-#: The hop interface (README, "Topics"): type and the QoS its publishers offer. Subscribed at
+#: The hop interface (docs/topics.md): type and the QoS its publishers offer. Subscribed at
 #: start, so that nothing is missed while the graph is being discovered.
 HOP_TOPICS: dict[str, tuple[str, QoSProfile]] = {
     "/joint_states": ("sensor_msgs/msg/JointState", CONTROL_QOS),
@@ -66,6 +66,7 @@ HOP_TOPICS: dict[str, tuple[str, QoSProfile]] = {
     "/hop/sim/truth": ("std_msgs/msg/Float64MultiArray", CONTROL_QOS),
     "/hop/contact_force": ("std_msgs/msg/Float64MultiArray", CONTROL_QOS),
     "/hop/sim/ground_height": ("std_msgs/msg/Float64", SETPOINT_QOS),
+    "/hop/leg_markers": ("visualization_msgs/msg/MarkerArray", SETPOINT_QOS),
     "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_QOS),
 }
 _INFINITE = QosTime(2147483647, 4294967295)   # how rosbag2 writes an infinite duration

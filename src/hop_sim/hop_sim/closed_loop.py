@@ -33,6 +33,10 @@ __all__ = ["Sensing", "Trace", "run_closed_loop", "true_rise_before"]
 class Trace:
     t_s: list[float] = field(default_factory=list)
     hip_m: list[float] = field(default_factory=list)        # trunk above the ground
+    hip_world_m: list[float] = field(default_factory=list)  # trunk in the world (truth)
+    ground_m: list[float] = field(default_factory=list)     # the ground's height (truth)
+    q_rad: list[np.ndarray] = field(default_factory=list)   # the joint angles and rates as measured
+    qd_rad_s: list[np.ndarray] = field(default_factory=list)
     toe_m: list[float] = field(default_factory=list)        # toe above the ground (truth)
     contact: list[bool] = field(default_factory=list)       # the plant's contact flag (truth)
     phase: list[str] = field(default_factory=list)
@@ -99,6 +103,10 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         command = vmc_step(controller.geometry, controller.actuator, q, qd, gains).current_a
         trace.t_s.append(t)
         trace.hip_m.append(float(x[0] - ground.height_m))
+        trace.hip_world_m.append(float(x[0]))
+        trace.ground_m.append(float(ground.height_m))
+        trace.q_rad.append(q)
+        trace.qd_rad_s.append(qd)
         trace.toe_m.append(float(toe_clearance))
         trace.contact.append(bool(x[6]))
         trace.phase.append(planner.machine.phase.value)

@@ -1,7 +1,7 @@
 """Every parameter of the hop nodes: name, description, range, and whether it may change live.
 
-Pure data (no ROS): the nodes turn each row into a ParameterDescriptor, the README's parameter
-table is this table, and the tests check that every key in config/*.yaml has a row here.
+Pure data (no ROS): the nodes turn each row into a ParameterDescriptor, docs/parameters.md is
+generated from this table (hop_vmc/param_docs.py), and the tests check that every key in config/*.yaml has a row here.
 """
 
 from __future__ import annotations
@@ -70,6 +70,9 @@ SPECS: dict[str, ParamSpec] = {
     "takeoff_vmc.min_k_n_per_m": ParamSpec("lowest takeoff stiffness the planner commands [N/m]", 1.0, 1e5),
     "takeoff_vmc.max_k_n_per_m": ParamSpec("highest takeoff stiffness the planner commands [N/m]", 1.0, 1e5),
     "contact.estimate": ParamSpec("estimate the toe's ground force from joints and currents for touchdown and liftoff"),
+    "markers.rate_hz": ParamSpec("rate of /hop/leg_markers while someone subscribes [Hz]", 1.0, 500.0),
+    "markers.ground_step_m": ParamSpec("in the leg's picture, a ground found this much away from the last at touchdown is a new ground (a stool); less is the estimate's error [m]", 0.001, 1.0),
+    "markers.bias_weight": ParamSpec("how much of each touchdown's error the picture's flight estimate learns (0-1)", 0.0, 1.0),
     "contact.filter_hz": ParamSpec("low-pass of the ground force estimate [Hz]", 1.0, 1000.0),
     "state_machine.touchdown_force_n": ParamSpec("touchdown when the estimated vertical ground force exceeds this [N]", 0.0, 10000.0),
     "state_machine.liftoff_force_n": ParamSpec("liftoff (in takeoff) when the estimated ground force falls below this [N]", 0.0, 10000.0),

@@ -27,7 +27,7 @@ from hop_vmc.parameters import SPECS
 
 #: /joint_states and /hop/current_cmd: reliable, newest only. Measured here between two processes
 #: at 500 Hz, best effort lost 3-12 % of the messages and reliable ~0 %; with depth 1 a late
-#: retransmission never queues behind a newer sample (README, "QoS").
+#: retransmission never queues behind a newer sample (docs/topics.md, "QoS").
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 #: Targets, reports, summit heights: reliable, a few deep.

@@ -1,0 +1,220 @@
+"""The leg to look at: every link, the trunk on its rail and the ground, in the world, from what the
+robot measures (joint angles and rates) and the planner's phase. Pure numpy, no ROS.
+
+Used by the planner node for /hop/leg_markers (visualization_msgs/MarkerArray) and by
+`hop-analyze --animate`; the same code draws the leg live and from a bag.
+
+World frame `world`: x forward, z up, the rail along z at x = 0; the leg moves in the x-z plane
+(y = 0). The robot has no sensor of its height on the rail, so the trunk's height is estimated
+(TrunkTracker):
+- in stance (phases touchdown, bottom, takeoff) the toe stands on the ground: hip = ground + (-p_z);
+- in flight the centre of mass of trunk, links and foot is ballistic from the last stance sample
+  (or an earlier one of the last LIFTOFF_SAMPLES when the speed jumped faster than
+  max_liftoff_accel_m_s2 allows: the planner may declare liftoff a sample after the toe left, and
+  a leg pushing into the air then reads a trunk speed it does not have, as when a stool is taken
+  away under the foot),
+  with the rail friction's two decelerations of the summit estimator (g_up rising, g_down
+  falling, paper eq. 9, 13), and the trunk is where the joint angles put it relative to that
+  centre of mass (the links swinging in flight move the trunk; ballistic trunk would be 3-5 cm
+  off after one flight of the rigid-body leg);
+- at touchdown the toe is where the ground is. The flight's estimate errs by a few cm, the same
+  way from hop to hop (the plant's rail friction is not the model's): a reading within
+  ground_step_m of the ground is that error, learnt as a bias, and the ground stays (so the
+  picture does not drift); a larger change (a stool put down or taken away) is a new ground,
+  the reading less the bias.
+- `track` (a whole recording, for the animation) also knows where each flight ended, and spreads
+  the landing's mismatch over the flight (proportional to the time since liftoff).
+The linkage (kinematics.py): hip A, knee B = A + L1 u(q1), crank end C = A - L4 u(q2), the
+coupler C-D parallel to the thigh, D = B - L4 u(q2) on the shank's extension behind the knee,
+toe = B + L2 u(q2).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from hop_vmc.config import RobotModel
+from hop_vmc.kinematics import FloatArray, LegGeometry, cartesian_jacobian, forward_kinematics, link_direction
+
+#: The liftoff is the slowest of this many last stance samples (see the module docstring).
+LIFTOFF_SAMPLES = 3
+#: The phases in which the toe stands on the ground (state_machine.Phase values).
+STANCE_PHASES = ("touchdown", "bottom", "takeoff")
+#: The joints of the linkage, in the order linkage_points returns them.
+POINT_NAMES = ("hip", "knee", "crank_end", "coupler_joint", "toe")
+#: The four links as pairs of POINT_NAMES indices: thigh L1, shank L2 (with its extension
+#: behind the knee to the coupler joint), crank L4, coupler L3.
+LINKS = {"thigh": (0, 1), "shank": (3, 4), "crank": (0, 2), "coupler": (2, 3)}
+
+
+def linkage_points(geometry: LegGeometry, q_rad: FloatArray) -> FloatArray:
+    """The linkage's joints in the hip frame [m], shape (..., 5, 2) as (x, z), POINT_NAMES order."""
+    q = np.asarray(q_rad, dtype=float)
+    u1, u2 = link_direction(q[..., 0]), link_direction(q[..., 1])
+    hip = np.zeros_like(u1)
+    knee = geometry.l1_m * u1
+    crank_end = -geometry.l4_m * u2
+    coupler_joint = knee - geometry.l4_m * u2
+    toe = knee + geometry.l2_m * u2
+    return np.stack((hip, knee, crank_end, coupler_joint, toe), axis=-2)
+
+
+@dataclass(frozen=True)
+class ViewParams:
+    """What the height estimate needs: the decelerations of the trunk [m/s^2] and the ground step."""
+
+    g_up_m_s2: float = 11.0
+    g_down_m_s2: float = 8.6
+    ground_step_m: float = 0.05
+    bias_weight: float = 0.5        # how much of a touchdown's reading error the bias learns
+    max_liftoff_accel_m_s2: float = 200.0   # faster speed changes at liftoff are the leg in the air
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.bias_weight <= 1.0:
+            raise ValueError(f"ViewParams.bias_weight must be in [0, 1], got {self.bias_weight}")
+        for name in ("g_up_m_s2", "g_down_m_s2", "ground_step_m", "max_liftoff_accel_m_s2"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0.0:
+                raise ValueError(f"ViewParams.{name} must be a positive finite number, got {value}")
+
+
+class TrunkEstimate(NamedTuple):
+    hip_m: float      # the hip (trunk) height in the world [m]
+    ground_m: float   # the ground's height under the leg [m]
+    stance: bool
+
+
+class LegMeasures(NamedTuple):
+    """What the tracker needs from one joint state (leg_measures)."""
+
+    hip_above_toe_m: float     # -p_z
+    hip_rate_m_s: float        # -p_z_dot: the trunk's velocity while the toe stands
+    com_below_hip_m: float     # the system's centre of mass below the hip, (A1 c1 + A2 c2) / m
+    com_below_hip_rate_m_s: float
+
+
+def leg_measures(model: RobotModel, q_rad: FloatArray, qd_rad_s: FloatArray) -> LegMeasures:
+    """LegMeasures from joint angles [rad] and rates [rad/s], any leading shape (arrays then)."""
+    q = np.asarray(q_rad, dtype=float)
+    qd = np.asarray(qd_rad_s, dtype=float)
+    terms = model.mass_terms()
+    height, rate = hip_above_toe(model.geometry, q, qd)
+    s1, c1, s2, c2 = np.sin(q[..., 0]), np.cos(q[..., 0]), np.sin(q[..., 1]), np.cos(q[..., 1])
+    below = (terms.a1 * c1 + terms.a2 * c2) / terms.total
+    below_rate = -(terms.a1 * s1 * qd[..., 0] + terms.a2 * s2 * qd[..., 1]) / terms.total
+    return LegMeasures(height, rate, below, below_rate)
+
+
+def leg_measures_at(model: RobotModel, q_rad: Sequence[float], qd_rad_s: Sequence[float]) -> LegMeasures:
+    """leg_measures for one joint state, in Python floats (the planner node's per-sample path)."""
+    g, t = model.geometry, model.mass_terms()
+    s1, c1, s2, c2 = math.sin(q_rad[0]), math.cos(q_rad[0]), math.sin(q_rad[1]), math.cos(q_rad[1])
+    w1, w2 = float(qd_rad_s[0]), float(qd_rad_s[1])
+    height = g.l1_m * c1 + g.l2_m * c2                     # -p_z
+    rate = -(g.l1_m * s1 * w1 + g.l2_m * s2 * w2)         # -p_z_dot
+    below = (t.a1 * c1 + t.a2 * c2) / t.total
+    below_rate = -(t.a1 * s1 * w1 + t.a2 * s2 * w2) / t.total
+    return LegMeasures(height, rate, below, below_rate)
+
+
+@dataclass
+class TrunkTracker:
+    """The trunk's height on the rail from joint states and phases (see the module docstring)."""
+
+    params: ViewParams
+    ground_m: float = 0.0
+    stance: bool | None = None      # None: nothing seen yet
+    hip_m: float = math.nan
+    recent: deque[tuple[float, float, float]] = field(default_factory=lambda: deque(maxlen=LIFTOFF_SAMPLES))
+    # the last stance samples: (t [s], centre of mass [m], its vertical velocity [m/s])
+    t_liftoff_s: float = math.nan
+    com_liftoff_m: float = math.nan
+    v_liftoff_m_s: float = 0.0
+    last_t_s: float = math.nan
+    bias_m: float = 0.0             # how far the flight estimate lands from the ground, learnt [m]
+    landing_error_m: float = math.nan   # the last touchdown's reading less the ground it found [m]
+
+    def flight_com_m(self, t_s: float) -> float:
+        """The centre of mass's ballistic height t_s - t_liftoff after the last stance sample [m]."""
+        p = self.params
+        tau = max(0.0, t_s - self.t_liftoff_s)
+        v0 = max(0.0, self.v_liftoff_m_s)
+        t_apex = v0 / p.g_up_m_s2
+        if tau <= t_apex:
+            return self.com_liftoff_m + v0 * tau - 0.5 * p.g_up_m_s2 * tau * tau
+        apex = self.com_liftoff_m + 0.5 * v0 * t_apex
+        return apex - 0.5 * p.g_down_m_s2 * (tau - t_apex) ** 2
+
+    def _liftoff_sample(self) -> tuple[float, float, float]:
+        samples = list(self.recent)
+        while len(samples) > 1:
+            (t0, _, v0), (t1, _, v1) = samples[-2], samples[-1]
+            if v1 - v0 <= self.params.max_liftoff_accel_m_s2 * max(t1 - t0, 0.0):
+                break
+            samples.pop()
+        return samples[-1]
+
+    def update(self, t_s: float, m: LegMeasures, stance: bool) -> TrunkEstimate:
+        """One sample: its time [s], what the joints say (leg_measures), the planner's phase."""
+        values = (t_s, *m)
+        if not all(math.isfinite(float(v)) for v in values):
+            return TrunkEstimate(self.hip_m, self.ground_m, bool(self.stance))
+        in_flight = self.stance is False and math.isfinite(self.t_liftoff_s)
+        if stance:
+            if in_flight:   # touchdown: the toe is where the ground is
+                reading = self.flight_com_m(t_s) + m.com_below_hip_m - m.hip_above_toe_m
+                if abs(reading - self.bias_m - self.ground_m) > self.params.ground_step_m:
+                    self.ground_m = reading - self.bias_m
+                else:
+                    self.bias_m += self.params.bias_weight * (reading - self.ground_m - self.bias_m)
+                self.landing_error_m = reading - self.ground_m
+            self.hip_m = self.ground_m + m.hip_above_toe_m
+            self.recent.append((t_s, self.hip_m - m.com_below_hip_m, m.hip_rate_m_s - m.com_below_hip_rate_m_s))
+        elif self.stance:   # liftoff: ballistic from the last stance sample that the toe stood in
+            self.t_liftoff_s, self.com_liftoff_m, self.v_liftoff_m_s = self._liftoff_sample()
+            self.recent.clear()
+            self.hip_m = self.flight_com_m(t_s) + m.com_below_hip_m
+        elif in_flight:
+            self.hip_m = self.flight_com_m(t_s) + m.com_below_hip_m
+        else:               # no stance seen yet: drawn standing
+            self.hip_m = self.ground_m + m.hip_above_toe_m
+        self.stance = stance
+        self.last_t_s = t_s
+        return TrunkEstimate(self.hip_m, self.ground_m, stance)
+
+
+def hip_above_toe(geometry: LegGeometry, q_rad: FloatArray, qd_rad_s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """-p_z [m] and -p_z_dot [m/s]: the hip above the toe and its rate (any leading shape)."""
+    q = np.asarray(q_rad, dtype=float)
+    p = forward_kinematics(geometry, q)
+    pz_dot = np.einsum("...j,...j->...", cartesian_jacobian(geometry, q)[..., 1, :], np.asarray(qd_rad_s, dtype=float))
+    return -p[..., 1], -pz_dot
+
+
+def track(params: ViewParams, model: RobotModel, t_s: FloatArray, q_rad: FloatArray, qd_rad_s: FloatArray,
+          stance: np.ndarray) -> tuple[FloatArray, FloatArray]:
+    """The tracker over a recording: hip and ground heights [m] per sample (for the animation),
+    each flight's landing mismatch spread over it."""
+    measures = leg_measures(model, q_rad, qd_rad_s)
+    tracker = TrunkTracker(params)
+    hip = np.empty(len(t_s))
+    ground = np.empty(len(t_s))
+    flight_start = None
+    for i in range(len(t_s)):
+        was_flying = tracker.stance is False and math.isfinite(tracker.t_liftoff_s)
+        est = tracker.update(float(t_s[i]), LegMeasures(*(float(v[i]) for v in measures)), bool(stance[i]))
+        hip[i], ground[i] = est.hip_m, est.ground_m
+        if not est.stance and flight_start is None and math.isfinite(tracker.t_liftoff_s):
+            flight_start = i
+        if est.stance and was_flying and flight_start is not None:
+            t0, duration = tracker.t_liftoff_s, float(t_s[i]) - tracker.t_liftoff_s
+            if duration > 0.0 and math.isfinite(tracker.landing_error_m):
+                share = (t_s[flight_start:i] - t0) / duration
+                hip[flight_start:i] -= tracker.landing_error_m * share
+            flight_start = None
+    return hip, ground
