@@ -12,7 +12,7 @@ PACKAGES := src/hop_vmc src/hop_height src/hop_sim src/hop_driver
 # Fast DDS must not multicast out of this machine; a user's own setting wins.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: all venv test test-inner test-loaded robustness demo calibrate bench docs clean
+.PHONY: all venv test test-inner test-loaded robustness demo calibrate bench docs identify clean
 
 all: test
 
@@ -49,6 +49,16 @@ robustness: venv
 	  unshare -n sh -c 'ip link set lo up && exec $(BIN)/python tests/robustness.py'; \
 	else \
 	  $(BIN)/python tests/robustness.py; \
+	fi
+
+# From recorded hops to a better height map on the simulated mismatched plant: record, hop-identify,
+# hop-calibrate, and the first hop after every target change with the per-hop correction off,
+# nominal against identified (launch/identify_loop.py; build/identify/summary.md; ~2 minutes).
+identify: venv
+	@if unshare -n true 2>/dev/null; then \
+	  unshare -n sh -c 'ip link set lo up && exec $(BIN)/python launch/identify_loop.py'; \
+	else \
+	  $(BIN)/python launch/identify_loop.py; \
 	fi
 
 calibrate: venv

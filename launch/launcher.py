@@ -32,6 +32,17 @@ class Proc:
     popen: subprocess.Popen | None = field(default=None, repr=False)
 
 
+def params_files(spec: str) -> list[str]:
+    """`--params-file` for each file of `base.yaml,overlay.yaml,...` (a ROS node takes several; the
+    later wins), so a node of its own process gets what a composed one does."""
+    out: list[str] = []
+    for path in spec.split(","):
+        if not path.strip():
+            raise ValueError(f"empty file name in {spec!r}")
+        out += ["--params-file", path.strip()]
+    return out
+
+
 def executable(package: str, exe: str) -> list[str]:
     """The command that runs one node."""
     if shutil.which("ros2") and os.environ.get("AMENT_PREFIX_PATH"):

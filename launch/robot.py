@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from launcher import REPO, Proc, add_record_arguments, composed, executable, launch_main  # noqa: E402
+from launcher import REPO, Proc, add_record_arguments, composed, executable, launch_main, params_files  # noqa: E402
 
 CONFIG = REPO / "config"
 
@@ -37,7 +37,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--targets", default="", help="target summit heights, value@seconds,... [m]")
     ap.add_argument("--report", default="", help="write the per-hop report as JSON here")
     ap.add_argument("--driver-params", default=str(CONFIG / "driver.yaml"))
-    ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"))
+    ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"),
+                    help="the controller (default config/robot.yaml); base.yaml,overlay.yaml,...: later files win")
     layout = ap.add_mutually_exclusive_group()
     layout.add_argument("--compose", dest="compose", action="store_true", default=True,
                         help="driver, VMC and planner in one process (hop-composed --driver-params; default)")
@@ -61,7 +62,7 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         drives = [Proc("drives", executable("hop_driver", "hop-emulated-drives")
                        + ["--socket", sock, "--params", args.driver_params, "--physics", args.sim_params],
                        stop_last=True)]
-    common = ["--ros-args", "--params-file", args.robot_params]
+    common = ["--ros-args", *params_files(args.robot_params)]
     planner = list(common)
     initial = [v for t, v in targets if t == 0.0]
     if initial:

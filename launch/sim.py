@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from launcher import (  # noqa: E402
-    RECORDER_NODE, REPO, SCENARIO_NODE, Proc, add_record_arguments, composed, executable, launch_main)
+    RECORDER_NODE, REPO, SCENARIO_NODE, Proc, add_record_arguments, composed, executable, launch_main, params_files)
 
 CONFIG = REPO / "config"
 
@@ -33,7 +33,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--grounds", default="", help="ground heights, value@seconds,... [m]")
     ap.add_argument("--report", default="", help="write the per-hop report as JSON here")
     ap.add_argument("--sim-params", default=str(CONFIG / "sim.yaml"), help="the plant (default config/sim.yaml)")
-    ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"), help="the controller (default config/robot.yaml)")
+    ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"),
+                    help="the controller (default config/robot.yaml); base.yaml,overlay.yaml,...: later files win")
     ap.add_argument("--height-map", default="", help="height map file (default config/height_map.yaml)")
     ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for the nodes (default: yours)")
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
@@ -71,7 +72,7 @@ def build(args: argparse.Namespace, recorder: Proc | None = None, scenario: bool
     if recorder is not None and lockstep:   # the recorder joins the lockstep: the bag has every step
         recorder.argv += ["--ros-args", "-p", "record.lockstep:=true"]
         sim_args += ["-p", "sim.lockstep_wait_for_recorder:=true"]
-    common = ["--ros-args", "--params-file", args.robot_params]
+    common = ["--ros-args", *params_files(args.robot_params)]
     if lockstep:
         common += ["-p", "use_sim_time:=true"]
     planner_args = list(common) + ["-p", f"planner.publish_tick:={'true' if lockstep else 'false'}"]

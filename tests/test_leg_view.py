@@ -208,38 +208,30 @@ def test_the_spring_zigzags_between_hip_and_toe():
     assert max(abs(p[0]) for p in pts) == pytest.approx(0.02)
 
 
-def _hop_bag(tmp_path, rigid_model):
-    """A bag of 3 s of the whole controller hopping (closed_loop.py): joint states, the planner's
-    phases when they changed and its hop reports, as hop-record writes them."""
-    from hop_vmc.config import RobotModel, config_path, load_parameters
+def _write_bag(bag, trace, phases=True):
+    """A bag of a closed_loop.py trace as hop-record writes it: joint states (with the effort), the
+    planner's phases when they changed, its hop reports."""
     from hop_height.bag import DurableWriter, typestore
-    from hop_height.contact import ContactParams
-    from hop_height.height_map import load_height_map
-    from hop_height.planner import HOP_REPORT_FIELDS, planner_params_from_parameters
-    from hop_sim.calibrate import ground_from_parameters
-    from hop_sim.closed_loop import run_closed_loop
+    from hop_height.planner import HOP_REPORT_FIELDS
 
-    sim = load_parameters(config_path("sim.yaml"))
-    params = planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())
-    trace = run_closed_loop(RobotModel.from_parameters(sim), rigid_model, params, ground_from_parameters(sim), 3.0,
-                            initial_hip_m=0.75, contact=ContactParams(60.0))
     ts = typestore()
     T = ts.types
     ser = lambda msg, kind: bytes(ts.serialize_cdr(msg, kind))   # noqa: E731
-    bag = tmp_path / "hops"
     with DurableWriter(bag, "mcap") as w:
         js = w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
-        phase = w.add_topic("/hop/phase", "std_msgs/msg/String")
+        phase = w.add_topic("/hop/phase", "std_msgs/msg/String") if phases else None
         report = w.add_topic("/hop/hop_report", "std_msgs/msg/Float64MultiArray")
         last = None
         report_at = dict(zip((round(t / 0.002) for t in trace.report_t_s), trace.reports))
-        for i, (t, q, qd, p) in enumerate(zip(trace.t_s, trace.q_rad, trace.qd_rad_s, trace.phase)):
+        efforts = trace.effort_nm or [np.zeros(2)] * len(trace.t_s)
+        for i, (t, q, qd, e, p) in enumerate(zip(trace.t_s, trace.q_rad, trace.qd_rad_s, efforts, trace.phase)):
             ns = 1_000_000_000 + int(round(t * 1e9))
             stamp = T["builtin_interfaces/msg/Time"](sec=int(t), nanosec=int(round((t % 1) * 1e9)))
             w.write(js, ns, ser(T["sensor_msgs/msg/JointState"](
                 header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=""), name=["joint1", "joint2"],
-                position=np.array(q), velocity=np.array(qd), effort=np.zeros(2)), "sensor_msgs/msg/JointState"))
-            if p != last:
+                position=np.array(q), velocity=np.array(qd), effort=np.array(e, dtype=float)),
+                "sensor_msgs/msg/JointState"))
+            if phase is not None and p != last:
                 w.write(phase, ns + 1000, ser(T["std_msgs/msg/String"](data=p), "std_msgs/msg/String"))
                 last = p
             if i in report_at:
@@ -247,7 +239,23 @@ def _hop_bag(tmp_path, rigid_model):
                 w.write(report, ns + 2000, ser(T["std_msgs/msg/Float64MultiArray"](
                     layout=T["std_msgs/msg/MultiArrayLayout"](dim=dims, data_offset=0),
                     data=np.array(report_at[i], dtype=float)), "std_msgs/msg/Float64MultiArray"))
-    return bag, trace
+    return bag
+
+
+def _hop_bag(tmp_path, rigid_model):
+    """A bag of 3 s of the whole controller hopping (closed_loop.py) on sim.yaml's plant."""
+    from hop_vmc.config import RobotModel, config_path, load_parameters
+    from hop_height.contact import ContactParams
+    from hop_height.height_map import load_height_map
+    from hop_height.planner import planner_params_from_parameters
+    from hop_sim.calibrate import ground_from_parameters
+    from hop_sim.closed_loop import run_closed_loop
+
+    sim = load_parameters(config_path("sim.yaml"))
+    params = planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())
+    trace = run_closed_loop(RobotModel.from_parameters(sim), rigid_model, params, ground_from_parameters(sim), 3.0,
+                            initial_hip_m=0.75, contact=ContactParams(60.0))
+    return _write_bag(tmp_path / "hops", trace), trace
 
 
 def test_hop_analyze_animates_a_window_of_a_bag(tmp_path, rigid_model):

@@ -17,6 +17,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <!-- rosbags (recording, hop-bag, hop-analyze) is on PyPI only: pip install rosbags -->
 
   <test_depend>python3-pytest</test_depend>

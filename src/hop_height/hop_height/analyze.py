@@ -63,6 +63,7 @@ class RunData:
     js_stamp_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     q: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     qd: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    effort: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))   # NaN where a joint state had none
     cmd_recv_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     cmd_stamp_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     current_a: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
@@ -87,7 +88,7 @@ class RunData:
 def read_run(bag: Path, joints: Sequence[str]) -> RunData:
     """Every topic the analysis uses, from a rosbag2 bag."""
     d = RunData()
-    js_t, js_recv, js_stamp, q, qd = [], [], [], [], []
+    js_t, js_recv, js_stamp, q, qd, eff = [], [], [], [], [], []
     cmd_recv, cmd_stamp, cur = [], [], []
     force_stamp, force = [], []
     bad = {"joint_states": 0, "current_cmd": 0, "hop_report": 0, "truth": 0, "contact_force": 0}
@@ -109,6 +110,8 @@ def read_run(bag: Path, joints: Sequence[str]) -> RunData:
                         names = tuple(msg.name)
                     qq = [msg.position[i] for i in index]
                     vv = [msg.velocity[i] for i in index]
+                    ee = ([msg.effort[i] for i in index] if len(msg.effort) == len(msg.position)
+                          else [math.nan] * len(index))
                 except (ValueError, IndexError):
                     bad["joint_states"] += 1
                     continue
@@ -118,6 +121,7 @@ def read_run(bag: Path, joints: Sequence[str]) -> RunData:
                 js_recv.append(recv)
                 q.append(qq)
                 qd.append(vv)
+                eff.append(ee)
             elif topic == "/hop/current_cmd":
                 try:
                     current, stamp = current_cmd_from_msg(msg, 2)
@@ -156,7 +160,7 @@ def read_run(bag: Path, joints: Sequence[str]) -> RunData:
                 d.grounds.append((recv, float(msg.data)))
     if js_t:
         d.js_t, d.js_recv_ns, d.js_stamp_ns = np.array(js_t), np.array(js_recv, dtype=np.int64), np.array(js_stamp)
-        d.q, d.qd = np.array(q, dtype=float), np.array(qd, dtype=float)
+        d.q, d.qd, d.effort = np.array(q, dtype=float), np.array(qd, dtype=float), np.array(eff, dtype=float)
     if cur:
         d.cmd_recv_ns, d.cmd_stamp_ns = np.array(cmd_recv, dtype=np.int64), np.array(cmd_stamp, dtype=np.int64)
         d.current_a = np.array(cur, dtype=float)

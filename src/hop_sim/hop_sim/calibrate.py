@@ -23,7 +23,7 @@ import yaml
 
 from hop_height.height_map import HEIGHT_MAP_SECTION, PAPER_COEFFICIENTS, HeightMap, fit_height_map
 from hop_height.planner import vmc_settings_from_parameters
-from hop_vmc.config import ConfigError, RobotModel, config_path, load_parameters
+from hop_vmc.config import ConfigError, RobotModel, config_path, load_parameters, parameter_files
 from hop_sim.dynamics import GroundParams
 from hop_sim.takeoff import TakeoffResult, TakeoffSetup, simulate_takeoff
 
@@ -108,7 +108,8 @@ def plot(path: Path, k: np.ndarray, h_b: np.ndarray, h: np.ndarray, height_map: 
 
 def _args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="hop-calibrate", description=__doc__.splitlines()[0])
-    parser.add_argument("--robot", type=Path, default=None, help="model parameters (default config/robot.yaml)")
+    parser.add_argument("--robot", "--robot-params", dest="robot", default=None,
+                        help="model parameters (default config/robot.yaml); base.yaml,overlay.yaml: later files win")
     parser.add_argument("--calibration", type=Path, default=None, help="grid (default config/calibration.yaml)")
     parser.add_argument("--output", type=Path, default=None, help="height map (default config/height_map.yaml)")
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the fit (default: none)")
@@ -135,7 +136,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, KeyError, ValueError) as err:
         print(f"hop-calibrate: {err}", file=sys.stderr)
         return 2
-    output = args.output or (robot_path.parent / "height_map.yaml")
+    output = args.output or (parameter_files(robot_path)[0].parent / "height_map.yaml")
     n = k_values.size * h_values.size
     print(f"hop-calibrate: {n} takeoffs, k {k_values[0]:.0f}-{k_values[-1]:.0f} N/m, "
           f"h_B {h_values[0]:.3f}-{h_values[-1]:.3f} m, dt {setup.dt_s * 1e3:.2f} ms")

@@ -37,6 +37,7 @@ class Trace:
     ground_m: list[float] = field(default_factory=list)     # the ground's height (truth)
     q_rad: list[np.ndarray] = field(default_factory=list)   # the joint angles and rates as measured
     qd_rad_s: list[np.ndarray] = field(default_factory=list)
+    effort_nm: list[np.ndarray] = field(default_factory=list)   # the joint state's effort, as the driver reports it
     toe_m: list[float] = field(default_factory=list)        # toe above the ground (truth)
     contact: list[bool] = field(default_factory=list)       # the plant's contact flag (truth)
     phase: list[str] = field(default_factory=list)
@@ -83,8 +84,8 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         applied = pipe[0]
         q, qd = sensing.measure(rng, np.array([x[2], x[3]]), np.array([x[4], x[5]]))
         force = force_raw = math.nan
+        effort = estimated_output_torque_nm(controller.actuator, applied, qd)
         if contact is not None:
-            effort = estimated_output_torque_nm(controller.actuator, applied, qd)
             estimate = estimate_step(controller, contact, estimate, t, q, qd, effort)
             force = estimate.fz_n if estimate.valid else math.nan
             force_raw = estimate.fz_raw_n
@@ -107,6 +108,7 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         trace.ground_m.append(float(ground.height_m))
         trace.q_rad.append(q)
         trace.qd_rad_s.append(qd)
+        trace.effort_nm.append(effort)
         trace.toe_m.append(float(toe_clearance))
         trace.contact.append(bool(x[6]))
         trace.phase.append(planner.machine.phase.value)

@@ -83,9 +83,30 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
+#: Separates a parameter file from the overlays on it: `robot.yaml,overlay.yaml` (later files win,
+#: as several --params-file do for a ROS node).
+OVERLAY_SEPARATOR = ","
+
+
+def parameter_files(spec: Path | str) -> list[Path]:
+    """The files of `base.yaml,overlay.yaml,...`, in order."""
+    parts = [p.strip() for p in str(spec).split(OVERLAY_SEPARATOR)]
+    if not all(parts):
+        raise ConfigError(f"empty file name in the parameter files {spec!r}")
+    return [Path(p) for p in parts]
+
+
 def load_parameters(path: Path | str, node_name: str | None = None) -> dict[str, Any]:
-    """Flat parameters of a ROS 2 parameter file: the `/**` section, overlaid by `node_name`'s."""
-    path = Path(path)
+    """Flat parameters of a ROS 2 parameter file: the `/**` section, overlaid by `node_name`'s.
+    `path` may name overlays after the file, `robot.yaml,overlay.yaml`: each file's values replace
+    the earlier ones (an overlay from hop-identify carries only what it changes)."""
+    files = parameter_files(path)
+    if len(files) > 1:
+        merged: dict[str, Any] = {}
+        for f in files:
+            merged.update(load_parameters(f, node_name))
+        return merged
+    path = files[0]
     try:
         document = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as err:

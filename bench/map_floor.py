@@ -1,0 +1,35 @@
+#!/usr/bin/env python3
+"""The height map's own error (docs/identification.md): the controller's model as the plant, its own
+map, the per-hop correction off; the true rise of every hop against its target.
+
+    .venv/bin/python bench/map_floor.py
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from hop_vmc.config import RobotModel, config_path, load_parameters
+from hop_height.contact import ContactParams
+from hop_height.height_map import load_height_map
+from hop_height.planner import planner_params_from_parameters
+from hop_sim.calibrate import ground_from_parameters
+from hop_sim.closed_loop import run_closed_loop, true_rise_before
+
+SCHEDULE = [(0.0, 0.5), (6.0, 0.3), (12.0, 0.7), (18.0, 0.4), (24.0, 0.6)]
+
+
+def main() -> None:
+    robot = load_parameters(config_path("robot.yaml"))
+    model = RobotModel.from_parameters(robot)
+    ground = ground_from_parameters(load_parameters(config_path("sim.yaml")))
+    params = dataclasses.replace(planner_params_from_parameters(robot, load_height_map()), correction_gain=0.0)
+    trace = run_closed_loop(model, model, params, ground, 30.0, target_schedule=SCHEDULE, contact=ContactParams(60.0))
+    print("target   k [N/m]  h_B [m]  true [m]  error [mm]")
+    for report, t in zip(trace.reports, trace.report_t_s):
+        true = true_rise_before(trace, t)
+        print(f"{report[0]:6.2f}  {report[3]:8.0f}  {report[4]:7.3f}  {true:8.4f}  {1000 * (true - report[0]):+8.1f}")
+
+
+if __name__ == "__main__":
+    main()

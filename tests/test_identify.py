@@ -1,0 +1,208 @@
+"""Plant identification (hop_height/identify.py, hop-identify): known plants recovered from their
+hops, the bag-to-overlay tool, and the overlay in the nodes and the tools."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hop_height.identify import IdentificationError, Recording, identify, model_values
+
+from conftest import CONFIG
+
+
+def _hops(plant_params, robot_params, duration_s, sensing=None, ground=None):
+    from hop_vmc.config import RobotModel
+    from hop_height.contact import ContactParams
+    from hop_height.height_map import load_height_map
+    from hop_height.planner import planner_params_from_parameters
+    from hop_sim.calibrate import ground_from_parameters
+    from hop_sim.closed_loop import Sensing, run_closed_loop
+
+    plant, controller = RobotModel.from_parameters(plant_params), RobotModel.from_parameters(robot_params)
+    params = planner_params_from_parameters(robot_params, load_height_map())
+    trace = run_closed_loop(plant, controller, params, ground or ground_from_parameters(plant_params), duration_s,
+                            target_schedule=[(0.0, 0.4), (duration_s / 2, 0.65)], contact=ContactParams(60.0),
+                            sensing=sensing or Sensing())
+    rec = Recording(np.array(trace.t_s), np.array(trace.q_rad), np.array(trace.qd_rad_s), np.array(trace.effort_nm),
+                    list(trace.phase), [(r[7], r[8]) for r in trace.reports])
+    return plant, controller, rec, trace
+
+
+@pytest.fixture(scope="module")
+def parameters():
+    from hop_vmc.config import config_path, load_parameters
+    return load_parameters(config_path("sim.yaml")), load_parameters(config_path("robot.yaml"))
+
+
+def _errors(result, plant, controller):
+    truth = model_values(plant)
+    truth["torque_scale"] = plant.actuator.torque_constant_nm_per_a / controller.actuator.torque_constant_nm_per_a
+    return {name: result.value(name) / truth[name] - 1.0 for name in truth}
+
+
+def test_the_mismatched_plant_is_recovered_from_its_hops(parameters):
+    """sim.yaml's plant (trunk +10 %, friction +30 %) hopping under the nominal controller, 12 s at
+    two targets: every parameter within 3 % (the loop of make identify asks 5 %)."""
+    sim, robot = parameters
+    plant, controller, rec, _ = _hops(sim, robot, 12.0)
+    result = identify(controller, [rec])
+    errors = _errors(result, plant, controller)
+    print({k: f"{100 * v:+.2f} %" for k, v in errors.items()})
+    assert all(abs(e) < 0.03 for e in errors.values()), errors
+    assert result.alignment == "start"   # closed_loop reports the current it holds over the next interval
+
+
+@pytest.mark.parametrize("noise_rad_s,rail_tolerance", [(0.01, 0.10), (0.05, 0.25)])
+def test_with_sensor_noise_the_motion_parameters_hold(parameters, noise_rad_s, rail_tolerance):
+    """Velocity noise and a 19-bit encoder, on a stiff ground: the torque scale, the joint friction
+    and the trunk mass within 3 %, the rail friction (seen in flight only through the trunk's small
+    coupling to the joints) within 10 % at 0.01 rad/s and 25 % at 0.05, and the standard errors
+    reported. They are
+    statistical: the remaining errors are systematic (smoothing, the model's structure) and larger
+    than them, which the report says."""
+    from hop_sim.calibrate import ground_from_parameters
+    from hop_sim.closed_loop import Sensing
+
+    sim, robot = parameters
+    stiff = dataclasses.replace(ground_from_parameters(sim), stiffness_n_per_m=1e6, damping_ns_per_m=950.0)
+    plant, controller, rec, _ = _hops(sim, robot, 12.0, Sensing(velocity_noise_rad_s=noise_rad_s, counts_per_rev=2 ** 19),
+                                      stiff)
+    result = identify(controller, [rec])
+    errors = _errors(result, plant, controller)
+    print({k: f"{100 * v:+.2f} %" for k, v in errors.items()})
+    for name in ("torque_scale", "viscous_friction_nms_per_rad", "static_friction_nm", "trunk_kg"):
+        assert abs(errors[name]) < 0.03, (name, errors)
+    for name in ("rail_up_n", "rail_down_n"):
+        assert abs(errors[name]) < rail_tolerance, (name, errors)
+    assert all(0.0 < e.std_error < 0.1 * abs(e.value) for e in result.estimates.values())
+    # the check that uses none of the fitted equations: the flight times from the liftoff speed
+    assert len(result.flight_time_s) >= 8
+    assert np.sqrt(np.mean((result.flight_time_predicted_s - result.flight_time_s) ** 2)) < 0.015
+
+
+def test_the_alignment_of_torque_and_interval_is_found_from_the_data(parameters):
+    """A drive that reports the current of the interval that ends at its sample (the effort one
+    sample later than closed_loop's): identify keeps that alignment and the same plant."""
+    from hop_vmc.actuator import friction_torque_nm
+
+    sim, robot = parameters
+    plant, controller, rec, _ = _hops(sim, robot, 8.0)
+    motor = rec.effort_nm + friction_torque_nm(controller.actuator, rec.qd_rad_s)   # N C i of the interval after
+    later = np.vstack((motor[:1], motor[:-1])) - friction_torque_nm(controller.actuator, rec.qd_rad_s)
+    shifted = dataclasses.replace(rec, effort_nm=later, _smooth=None)
+    result = identify(controller, [shifted])
+    assert result.alignment == "end"
+    assert abs(_errors(result, plant, controller)["trunk_kg"]) < 0.03
+
+
+def test_too_little_data_is_refused(parameters):
+    sim, robot = parameters
+    plant, controller, rec, _ = _hops(sim, robot, 1.2)
+    with pytest.raises(IdentificationError):
+        identify(controller, [rec])
+
+
+def test_hop_identify_writes_an_overlay_that_loads_over_robot_yaml(tmp_path, parameters):
+    """The tool on a bag (joint states with effort, phases, hop reports as hop-record writes them):
+    an overlay whose values are the identification's, that load_parameters lays over robot.yaml, a
+    report with the table beside the truth; a bag without phases is refused with exit code 2."""
+    from hop_vmc.config import load_parameters
+    from hop_height.identify import main
+
+    from test_leg_view import _write_bag
+
+    sim, robot = parameters
+    plant, controller, rec, trace = _hops(sim, robot, 12.0)
+    bag = _write_bag(tmp_path / "hops", trace)
+    out = tmp_path / "ident"
+    assert main([str(bag), "--out", str(out), "--truth", str(CONFIG / "sim.yaml")]) == 0
+    merged = load_parameters(f"{CONFIG / 'robot.yaml'},{out / 'overlay.yaml'}")
+    direct = identify(controller, [rec]).overlay_values(controller)
+    for key, value in direct.items():
+        assert merged[key] == pytest.approx(value, rel=1e-3), key
+    assert merged["mass.trunk_kg"] == pytest.approx(4.95, rel=0.03)
+    assert merged["leg.l1_m"] == robot["leg.l1_m"]             # the rest is robot.yaml's
+    report = (out / "report.md").read_text()
+    assert "| trunk_kg |" in report and "true" in report and (out / "residuals.png").exists()
+    bare = _write_bag(tmp_path / "no_phases", trace, phases=False)
+    assert main([str(bare), "--out", str(tmp_path / "x")]) == 2
+
+
+def test_the_overlay_reaches_the_nodes_and_the_tools(tmp_path):
+    """robot.yaml,overlay.yaml: the VMC and planner nodes composed (hop-composed) and in processes
+    of their own (two --params-file, as ros2 run takes them), hop-calibrate and hop-analyze all
+    see the overlay's value."""
+    import sys
+
+    import rclpy
+    from rclpy.context import Context
+
+    from hop_height.node import PlannerNode
+    from hop_vmc.config import load_parameters
+    from hop_vmc.node import VmcNode
+    from hop_vmc.ros_common import composed_overrides
+
+    overlay = tmp_path / "overlay.yaml"
+    overlay.write_text("/**:\n  ros__parameters:\n    mass:\n      trunk_kg: 4.97\n    actuator:\n"
+                       "      static_friction_nm: 1.9\n")
+    spec = f"{CONFIG / 'robot.yaml'},{overlay}"
+    assert load_parameters(spec)["mass.trunk_kg"] == 4.97
+    sys.path.insert(0, str(CONFIG.parent / "launch"))
+    try:
+        from launcher import params_files
+    finally:
+        sys.path.remove(str(CONFIG.parent / "launch"))
+    argv = params_files(spec)
+    assert argv == ["--params-file", str(CONFIG / "robot.yaml"), "--params-file", str(overlay)]
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        for cls, name in ((VmcNode, "vmc"), (PlannerNode, "planner")):
+            composed = cls(context=ctx, parameter_overrides=composed_overrides(spec, [], name))
+            separate = cls(context=ctx, cli_args=["--ros-args", *argv])
+            for node in (composed, separate):
+                assert node.get_parameter("mass.trunk_kg").value == 4.97
+                assert node.get_parameter("actuator.static_friction_nm").value == 1.9
+                node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
+def test_make_identify_closes_the_loop_from_bag_to_map(tmp_path):
+    """launch/identify_loop.py (make identify) end to end through ROS: a recorded bag of the nominal
+    controller on sim.yaml's plant, hop-identify, hop-calibrate, and runs with the per-hop
+    correction off. The identified parameters within 5 % of sim.yaml's; the first hop after each
+    target change at most 3 cm off with the identified map (the goal is 2 cm; what is left is the
+    quadratic map's own error, docs/identification.md) and less than half the nominal map's miss."""
+    import json
+    import subprocess
+    import sys
+
+    from hop_vmc.config import load_parameters
+
+    out = tmp_path / "loop"
+    done = subprocess.run([sys.executable, str(CONFIG.parent / "launch/identify_loop.py"), "--out", str(out)],
+                          capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    print(done.stdout[-1500:])
+    sim = load_parameters(CONFIG / "sim.yaml")
+    found = load_parameters(out / "identification/overlay.yaml")
+    for key in ("mass.trunk_kg", "rail.friction_n", "actuator.viscous_friction_nms_per_rad",
+                "actuator.static_friction_nm", "actuator.torque_constant_nm_per_a"):
+        assert found[key] == pytest.approx(sim[key], rel=0.05), key
+
+    def worst(name):
+        hops = json.loads((out / f"run_{name}.json").read_text())["hops"]
+        errors = []
+        for item in "0.5@0,0.3@6,0.7@12,0.4@18,0.6@24".split(","):
+            value, at = (float(x) for x in item.split("@"))
+            first = next(h for h in hops if h["t_bottom_s"] > at + 1e-9)
+            errors.append(abs(first["true_m"] - value))
+        return max(errors)
+
+    assert worst("identified") < 0.03 and worst("identified") < 0.5 * worst("nominal")
