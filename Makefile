@@ -12,7 +12,7 @@ PACKAGES := src/hop_vmc src/hop_height src/hop_sim src/hop_driver
 # Fast DDS must not multicast out of this machine; a user's own setting wins.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: all venv test test-inner test-loaded robustness demo calibrate bench docs identify clean
+.PHONY: all venv test test-inner test-loaded robustness adaptation demo calibrate bench docs identify clean
 
 all: test
 
@@ -49,6 +49,15 @@ robustness: venv
 	  unshare -n sh -c 'ip link set lo up && exec $(BIN)/python tests/robustness.py'; \
 	else \
 	  $(BIN)/python tests/robustness.py; \
+	fi
+
+# The two height-map adaptations (planner.adaptation relative, rls) on the robustness plants:
+# hops to settle after a target change and the worst error from the 2nd hop (docs/adaptation.md).
+adaptation: venv
+	@if unshare -n true 2>/dev/null; then \
+	  unshare -n sh -c 'ip link set lo up && exec $(BIN)/python tests/robustness.py --adaptation relative,rls --out ""'; \
+	else \
+	  $(BIN)/python tests/robustness.py --adaptation relative,rls --out ""; \
 	fi
 
 # From recorded hops to a better height map on the simulated mismatched plant: record, hop-identify,

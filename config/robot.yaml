@@ -93,8 +93,13 @@
       min_target_m: 0.25               # narrowed further to what the height map reaches
       max_target_m: 1.0
       estimator: "asymmetric"          # summit estimator: "asymmetric" (g_up, g_down from the rail model) or "eq13"
+      adaptation: "relative"           # what each hop teaches: "relative" (h_d (1 + r), gain below) or "rls" (a f + b, hop_height/adaptation.py)
       correction_gain: 0.8             # online relative correction of the map per hop (0 = the paper's open loop)
       max_correction_ratio: 0.5        # |r| at most: the map is asked for h_d (1 + r)
       outlier_m: 0.15                  # a hop this far from its target is not learned from (ground moved)
+      rls_forgetting: 0.95             # "rls": forgetting factor per hop
+      rls_scale_std: 0.1               # "rls": prior standard deviation of the scale a
+      rls_offset_std_m: 0.05           # "rls": prior standard deviation of the offset b [m]
+      rls_noise_m: 0.01                # "rls": how much a hop's measured height scatters [m]
       height_map_file: ""              # empty: height_map.yaml next to this file (config/)
       publish_tick: false              # the launcher turns it on for a lockstep simulator

@@ -2,6 +2,7 @@
 """make robustness: the unchanged controller (robot.yaml, height_map.yaml) on plants it does not know.
 
     python tests/robustness.py [--jobs 2] [--duration 33] [--out docs/robustness.md] [--only NAME,...]
+                               [--adaptation relative,rls --compare-out docs/adaptation.md]
 
 One tracking scenario per plant, through launch/sim.py in lockstep (the same nodes, topics and
 timing as `make demo`): 0.5 m on a 0.48 m stool, the stool removed at 4 s, then targets 0.3, 0.65,
@@ -13,6 +14,11 @@ there the estimate cannot know). "In the air": the toe more than 2 mm above the 
 planner declares touchdown (hop_sim.dynamics.IN_AIR_CLEARANCE_M). Each run gets a ROS_DOMAIN_ID of its own and the loopback-only discovery.
 Exit code 0 only if every row meets the goal (no touchdown in the air, no fall, <= 2 cm from the
 3rd hop, estimate within 1 cm).
+
+--adaptation relative,rls runs every plant once per planner.adaptation (an overlay on robot.yaml)
+and writes --compare-out: per plant and adaptation, the hops to settle after a target change (the
+most over the changes) and the worst true error from the 2nd hop after one (goal: 2 cm). With
+several adaptations the exit code says only whether every run completed.
 """
 
 from __future__ import annotations
@@ -133,6 +139,15 @@ def row_from_report(report: dict, grounds: list[tuple[float, float]]) -> dict:
             "worst_estimate_error_m": max(est) if est else math.nan}
 
 
+def adaptation_metrics(report: dict) -> dict:
+    """Over the target changes: the most hops to settle, the worst true error from the 2nd hop."""
+    segs = [s for s in report["segments"] if s["label"].startswith("target") and s["hops"] >= 2]
+    settle = [s["settled_at_hop"] for s in segs]
+    return {"changes": len(segs),
+            "settle_hops": max((x for x in settle if x is not None), default=math.nan) if None not in settle else None,
+            "worst_from_hop2_m": max((s["max_true_error_from_hop2_m"] for s in segs), default=math.nan)}
+
+
 def meets_goal(row: dict) -> bool:
     return (row["touchdowns_in_air"] == 0 and row["falls"] == 0 and row["segments"] >= 5
             and row["worst_true_error_m"] <= TOL_M and row["worst_estimate_error_m"] <= EST_TOL_M)
@@ -145,7 +160,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(REPO / "docs" / "robustness.md"))
     ap.add_argument("--only", default="", help="comma-separated plant names (default: all)")
     ap.add_argument("--domain-base", type=int, default=int(os.environ.get("HOP_ROBUSTNESS_DOMAIN", "140")))
+    ap.add_argument("--adaptation", default="relative", help="planner.adaptation values, comma-separated")
+    ap.add_argument("--compare-out", default=str(REPO / "docs" / "adaptation.md"),
+                    help="with several --adaptation: the comparison table")
     args = ap.parse_args(argv)
+    adaptations = [a.strip() for a in args.adaptation.split(",") if a.strip()]
+    from hop_height.adaptation import ADAPTATIONS
+    if not adaptations or any(a not in ADAPTATIONS for a in adaptations):
+        ap.error(f"--adaptation: choose from {ADAPTATIONS}")
     names = [n.strip() for n in args.only.split(",") if n.strip()] or list(PLANTS)
     unknown = [n for n in names if n not in PLANTS]
     if unknown:
@@ -154,33 +176,39 @@ def main(argv: list[str] | None = None) -> int:
     grounds = parse_schedule(GROUNDS)
     env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")}
     t0 = time.monotonic()
-    rows: dict[str, dict] = {}
+    rows: dict[tuple[str, str], dict] = {}
     with tempfile.TemporaryDirectory(prefix="hop-robustness-") as tmp:
         work = Path(tmp)
-        pending = list(enumerate(names))
-        running: list[tuple[str, subprocess.Popen, Path, Path]] = []
+        overlays = {}
+        for a in adaptations:
+            overlays[a] = work / f"adaptation_{a}.yaml"
+            overlays[a].write_text(yaml.safe_dump({"/**": {"ros__parameters": {"planner": {"adaptation": a}}}}))
+        pending = list(enumerate((name, a) for a in adaptations for name in names))
+        running: list[tuple[tuple[str, str], subprocess.Popen, Path, Path]] = []
         try:
             while pending or running:
                 while pending and len(running) < max(1, args.jobs):
-                    i, name = pending.pop(0)
+                    i, key = pending.pop(0)
+                    name, adaptation = key
                     report, log = work / f"report{i}.json", work / f"log{i}.txt"
                     cmd = [sys.executable, str(REPO / "launch" / "sim.py"), "--lockstep", "--duration", str(args.duration),
                            "--targets", TARGETS, "--grounds", GROUNDS, "--report", str(report),
-                           "--sim-params", str(plant_file(name, work)), "--domain-id", str(args.domain_base + i),
-                           "--timeout", "900"]
+                           "--sim-params", str(plant_file(name, work)), "--domain-id", str(args.domain_base + i % 60),
+                           "--robot-params", f"{CONFIG / 'robot.yaml'},{overlays[adaptation]}", "--timeout", "900"]
                     with log.open("w") as out:
-                        running.append((name, subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env),
+                        running.append((key, subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env),
                                         report, log))
                 for entry in list(running):
-                    name, proc, report, log = entry
+                    key, proc, report, log = entry
                     if proc.poll() is None:
                         continue
                     running.remove(entry)
                     if proc.returncode == 0 and report.is_file():
-                        rows[name] = row_from_report(json.loads(report.read_text()), grounds)
+                        data = json.loads(report.read_text())
+                        rows[key] = {**row_from_report(data, grounds), **adaptation_metrics(data)}
                     else:
-                        rows[name] = {"error": f"exit {proc.returncode}: " + log.read_text()[-600:]}
-                    print(f"robustness: {name}: {rows[name]}", flush=True)
+                        rows[key] = {"error": f"exit {proc.returncode}: " + log.read_text()[-600:]}
+                    print(f"robustness: {key}: {rows[key]}", flush=True)
                 time.sleep(0.2)
         finally:
             for _, proc, _, _ in running:   # only what this script started, by PID
@@ -200,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
              "|---|---|---|---|---|---|---|---|"]
     ok = True
     for name in names:
-        row = rows.get(name, {"error": "not run"})
+        row = rows.get((name, adaptations[0]), {"error": "not run"})
         if "error" in row:
             ok = False
             lines.append(f"| {name} | {PLANTS[name][0]} | run failed | | | | | no |")
@@ -215,6 +243,31 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         Path(args.out).write_text("# Robustness sweep\n\n" + table)
         print(f"robustness: wrote {args.out}")
+    if len(adaptations) > 1:
+        compare = [f"Measured by `make adaptation` ({len(names)} plants x {len(adaptations)} adaptations, "
+                   f"{args.duration:.0f} s each, {wall:.0f} s wall; targets {TARGETS}, ground {GROUNDS}). Per plant "
+                   "and planner.adaptation: the most hops to settle after a target change (every later hop within "
+                   f"{TOL_M * 100:.0f} cm, measured and true) and the worst true error from the 2nd hop after a change "
+                   f"(goal: {TOL_M * 100:.0f} cm).", "",
+                   "| plant | " + " | ".join(f"{a}: hops to settle | {a}: worst from hop 2 [mm]" for a in adaptations)
+                   + " |", "|---|" + "---:|---:|" * len(adaptations)]
+        for name in names:
+            cells = []
+            for a in adaptations:
+                row = rows.get((name, a), {"error": "not run"})
+                if "error" in row:
+                    cells += ["failed", ""]
+                else:
+                    settle = "never" if row["settle_hops"] is None else f"{row['settle_hops']:.0f}"
+                    cells += [settle, f"{row['worst_from_hop2_m'] * 1000:.1f}"]
+            compare.append(f"| {name} | " + " | ".join(cells) + " |")
+        text = "\n".join(compare) + "\n"
+        print(text)
+        if args.compare_out:
+            Path(args.compare_out).write_text("# Height-map adaptation on the robustness plants\n\n" + text)
+            print(f"robustness: wrote {args.compare_out}")
+        # a comparison is a measurement: it fails only when a run did not complete
+        return 0 if all("error" not in rows.get((n, a), {"error": 1}) for n in names for a in adaptations) else 1
     return 0 if ok else 1
 
 

@@ -45,21 +45,55 @@ def probe():
     p.close()
 
 
-def publish_counter(probe: Probe, count: int) -> None:
-    """Int32 0..count-1 on TOPIC, reliable and keep-all, once the recorder is matched."""
+CHUNK = 250                       # well inside the recorder's queue depth (record.queue_depth, 1000)
+
+
+class RecorderStatus:
+    """What the recorder reports on /diagnostics (status hop_record, 1 Hz): how many TOPIC messages
+    it has taken, and how many reports came."""
+
+    def __init__(self, probe: Probe) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from hop_vmc.ros_common import DIAGNOSTICS_QOS
+        self.probe, self.taken, self.reports = probe, 0, 0
+        probe.node.create_subscription(DiagnosticArray, "/diagnostics", self._on, DIAGNOSTICS_QOS)
+
+    def _on(self, msg) -> None:
+        for status in msg.status:
+            if status.name.endswith("hop_record"):
+                self.reports += 1
+                for kv in status.values:
+                    if kv.key == f"{TOPIC} count":
+                        self.taken = int(kv.value)
+
+    def wait(self, cond, what: str, timeout_s: float = 120.0) -> None:
+        deadline = time.monotonic() + timeout_s   # a generous bound on a starved machine, not a timing
+        while not cond():
+            assert time.monotonic() < deadline, f"the recorder never {what}"
+            self.probe.spin_for(0.05)
+
+
+def publish_counter(probe: Probe, count: int) -> RecorderStatus:
+    """Int32 0..count-1 on TOPIC, reliable and keep-all, once the recorder is matched: in chunks of
+    CHUNK at about 2 kHz (four times the control rate), each once the recorder has reported taking
+    the one before, so that how fast this machine schedules the recorder cannot overflow its queue
+    (a busy machine starved it for longer than a whole burst takes)."""
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Int32
+    status = RecorderStatus(probe)
     qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE)
     pub = probe.node.create_publisher(Int32, TOPIC, qos)
-    deadline = time.monotonic() + 30.0
-    while pub.get_subscription_count() < 1:
-        assert time.monotonic() < deadline, "the recorder never subscribed to a new /hop/ topic"
-        probe.spin_for(0.05)
+    status.wait(lambda: pub.get_subscription_count() >= 1, "subscribed to a new /hop/ topic")
     probe.spin_for(0.3)
-    for i in range(count):
-        pub.publish(Int32(data=i))
-        if i % 50 == 0:
-            probe.spin_for(0.02)   # about 2 kHz: four times the control rate
+    for start in range(0, count, CHUNK):
+        for i in range(start, min(start + CHUNK, count)):
+            pub.publish(Int32(data=i))
+            if i % 50 == 0:
+                probe.spin_for(0.02)
+        sent = min(start + CHUNK, count)
+        status.wait(lambda: status.taken >= sent, f"took {sent} messages")
+    return status
 
 
 def bag_counter(bag: Path) -> list[int]:
@@ -81,8 +115,9 @@ def mcap_counter(bag: Path) -> list[int]:
 def test_stop_closes_the_bag_with_every_message(tmp_path, venv_bin, probe, storage, stop):
     bag = tmp_path / "bag"
     with recorder(venv_bin, bag, storage, tmp_path / "record.log") as proc:
-        publish_counter(probe, COUNT)
-        probe.spin_for(1.5)              # at least one /diagnostics of the recorder
+        status = publish_counter(probe, COUNT)
+        reports = status.reports
+        status.wait(lambda: status.reports > reports, "reported again")   # a /diagnostics with every message
         proc.send_signal(stop)
         assert proc.wait(timeout=30) == 0
     log = (tmp_path / "record.log").read_text()
@@ -102,8 +137,11 @@ def test_stop_closes_the_bag_with_every_message(tmp_path, venv_bin, probe, stora
 def test_sigkill_then_repair_keeps_what_was_flushed(tmp_path, venv_bin, probe, storage):
     bag = tmp_path / "bag"
     with recorder(venv_bin, bag, storage, tmp_path / "record.log") as proc:
-        publish_counter(probe, COUNT)
-        probe.spin_for(1.5)              # several flush periods (0.2 s) after the last message
+        status = publish_counter(probe, COUNT)
+        # two more reports (1 s apart on the recorder's own timer): its 0.2 s flush timer, in the same
+        # executor, has run since it took the last message
+        reports = status.reports
+        status.wait(lambda: status.reports >= reports + 2, "reported twice more")
         proc.kill()
         assert proc.wait(timeout=30) == -signal.SIGKILL
     assert not (bag / "metadata.yaml").exists()

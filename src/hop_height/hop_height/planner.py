@@ -37,6 +37,7 @@ import numpy as np
 
 from hop_vmc.kinematics import LegGeometry, cartesian_jacobian, forward_kinematics
 from hop_height.height_map import HeightMap, solve_stiffness
+from hop_height.adaptation import ADAPTATIONS, RlsParams, RlsState, rls_goal_m, rls_update
 from hop_height.state_machine import Inputs, MachineState, Phase, StateMachineParams, step
 from hop_height.summit import summit_asymmetric, summit_from_flight_time
 
@@ -90,8 +91,12 @@ class PlannerParams:
     correction_gain: float = 0.8
     max_correction_ratio: float = 0.5
     outlier_m: float = 0.15
+    adaptation: str = "relative"           # or "rls" (hop_height/adaptation.py)
+    rls: RlsParams = field(default_factory=RlsParams)
 
     def __post_init__(self) -> None:
+        if self.adaptation not in ADAPTATIONS:
+            raise ValueError(f"PlannerParams.adaptation must be one of {ADAPTATIONS}, got {self.adaptation!r}")
         if self.estimator not in ("asymmetric", "eq13"):
             raise ValueError(f"PlannerParams.estimator must be 'asymmetric' or 'eq13', got {self.estimator!r}")
         if not 0.0 <= self.correction_gain <= 1.0:
@@ -147,6 +152,8 @@ class PlannerState:
     last_target_m: float = math.nan   # the target of the last reported hop
     raw_forces: tuple[tuple[float, float], ...] = ()   # (interval middle [s], unfiltered F_z [N]), newest last
     gains: Gains | None = None
+    rls: RlsState = field(default_factory=RlsState)    # planner.adaptation "rls": the map's correction
+    goal_m: float = math.nan                           # what the map was asked for at the last bottom
 
 
 class PlannerOutput(NamedTuple):
@@ -295,13 +302,16 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
             if outlier and outliers == 1:
                 notes.append(f"hop {s.hops + 1}: measured {measured:.3f} m for a target of {s.takeoff_target_m:.3f} m: "
                              "outlier (ground moved?), not used for the correction")
-            elif math.isfinite(error):
+            elif math.isfinite(error) and params.adaptation == "relative":
                 ratio = min(max(ratio + params.correction_gain * error / s.takeoff_target_m,
                                 -params.max_correction_ratio), params.max_correction_ratio)
+            rls = s.rls
+            if params.adaptation == "rls" and not outlier:
+                rls = rls_update(params.rls, rls, s.predicted_m, measured)
             report = (s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
-                      s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.takeoff_target_m * s.correction_ratio)
+                      s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.goal_m - s.takeoff_target_m)
             s = replace(s, correction_ratio=ratio, hops=s.hops + 1, outliers_in_row=outliers,
-                        last_target_m=s.takeoff_target_m)
+                        last_target_m=s.takeoff_target_m, rls=rls)
         else:
             notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")
     return replace(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,
@@ -310,7 +320,10 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
 
 def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[str]) -> tuple[PlannerState, Gains]:
     h_b = s.h_b_m if math.isfinite(s.h_b_m) else x.hip_height_m
-    goal = s.target_m * (1.0 + s.correction_ratio)
+    if params.adaptation == "rls":
+        goal = rls_goal_m(params.rls, s.rls, s.target_m)
+    else:
+        goal = s.target_m * (1.0 + s.correction_ratio)
     lo, hi = params.height_map.h_b_range_m
     if not lo <= h_b <= hi:
         notes.append(f"bottom height {h_b:.3f} m outside the map's domain [{lo:.3f}, {hi:.3f}] m")
@@ -318,7 +331,7 @@ def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[st
     if not sol.reachable:
         notes.append(f"{goal:.3f} m not reachable from h_B = {h_b:.3f} m: k clamped to {sol.k_n_per_m:.0f} N/m")
     s = replace(s, t_bottom_s=x.t_s, h_b_m=h_b, k_n_per_m=sol.k_n_per_m, takeoff_target_m=s.target_m,
-                predicted_m=sol.predicted_height_m)
+                predicted_m=sol.predicted_height_m, goal_m=goal)
     return s, params.takeoff_gains(sol.k_n_per_m)
 
 
@@ -370,7 +383,12 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
             max_target_m=min(float(flat["planner.max_target_m"]), hi),
             correction_gain=float(flat["planner.correction_gain"]),
             max_correction_ratio=float(flat["planner.max_correction_ratio"]),
-            outlier_m=float(flat["planner.outlier_m"]))
+            outlier_m=float(flat["planner.outlier_m"]),
+            adaptation=str(flat.get("planner.adaptation", "relative")),
+            rls=RlsParams(forgetting=float(flat.get("planner.rls_forgetting", 0.95)),
+                          scale_std=float(flat.get("planner.rls_scale_std", 0.1)),
+                          offset_std_m=float(flat.get("planner.rls_offset_std_m", 0.05)),
+                          noise_m=float(flat.get("planner.rls_noise_m", 0.01))))
     except KeyError as err:
         raise ConfigError(f"missing parameter {err}") from err
     except ValueError as err:

@@ -130,7 +130,8 @@ class ScenarioNode(Node):
             "duration_s": self._now(), "hops": [asdict(r) for r in rows],
             "segments": [{"start_s": s.start_s, "label": s.label, "hops": len(s.rows),
                           "settled_at_hop": s.hops_to_settle(), "max_error_from_hop3_m": s.worst_after()[0],
-                          "max_true_error_from_hop3_m": s.worst_after()[1]} for s in segs],
+                          "max_true_error_from_hop3_m": s.worst_after()[1],
+                          "max_true_error_from_hop2_m": s.worst_after(2)[1]} for s in segs],
             "current_commands": self._cmds, "max_current_cmd_a": self._max_cmd_a, "nan_current_cmds": self._nan_cmds,
             "phases_seen": sorted(set(self._phases)), "sim_diagnostics": self._sim_diag,
         }

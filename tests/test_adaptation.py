@@ -1,0 +1,78 @@
+"""Online adaptation of the height map (hop_height/adaptation.py) and its place in the planner."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from hop_height.adaptation import RlsParams, RlsState, rls_goal_m, rls_update
+
+
+def test_rls_converges_on_a_plant_with_a_known_scale_and_offset():
+    """Hops whose height is 1.08 f + 0.03 (with 5 mm of noise) at two alternating predictions:
+    RLS finds a and b, and asking the map for rls_goal_m hits the target."""
+    params = RlsParams(forgetting=0.95)
+    rng = np.random.default_rng(4)
+    s = RlsState()
+    for i in range(60):
+        f = 0.35 if (i // 5) % 2 else 0.6
+        s = rls_update(params, s, f, 1.08 * f + 0.03 + rng.normal(0.0, 0.005))
+    assert s.a == pytest.approx(1.08, abs=0.03) and s.b == pytest.approx(0.03, abs=0.015)
+    goal = rls_goal_m(params, s, 0.5)
+    assert 1.08 * goal + 0.03 == pytest.approx(0.5, abs=0.01)
+
+
+def test_rls_holds_its_gain_within_the_prior_at_one_target():
+    """Many hops at one prediction (one direction unexcited) with forgetting: P does not wind up
+    beyond its prior, so a later change of target meets a bounded gain."""
+    params = RlsParams(forgetting=0.8)
+    s = RlsState()
+    for _ in range(200):
+        s = rls_update(params, s, 0.5, 0.52)
+    p0_aa, _, p0_bb = params.prior()
+    assert s.p_aa <= p0_aa and s.p_bb <= p0_bb and abs(s.p_ab) <= math.sqrt(s.p_aa * s.p_bb)
+    assert s.predict(0.5) == pytest.approx(0.52, abs=1e-3)
+
+
+def test_rls_ignores_what_is_not_a_number_and_refuses_bad_parameters():
+    s = rls_update(RlsParams(), RlsState(), math.nan, 0.5)
+    assert (s.a, s.b) == (1.0, 0.0)
+    for bad in ({"forgetting": 0.0}, {"forgetting": 1.5}, {"noise_m": 0.0}, {"min_scale": 1.2}):
+        with pytest.raises(ValueError):
+            RlsParams(**bad)
+
+
+def test_in_the_closed_loop_rls_learns_the_mismatched_plant():
+    """sim.yaml's plant (the map misses by ~80 mm) under planner.adaptation rls: from the 2nd hop at
+    0.5 m the hops are within 2 cm, and the planner's state carries a scale above 1."""
+    from hop_vmc.config import RobotModel, config_path, load_parameters
+    from hop_height.contact import ContactParams
+    from hop_height.height_map import load_height_map
+    from hop_height.planner import planner_params_from_parameters
+    from hop_sim.calibrate import ground_from_parameters
+    from hop_sim.closed_loop import run_closed_loop, true_rise_before
+
+    robot = load_parameters(config_path("robot.yaml"))
+    sim = load_parameters(config_path("sim.yaml"))
+    params = planner_params_from_parameters({**robot, "planner.adaptation": "rls"}, load_height_map())
+    assert params.adaptation == "rls"
+    trace = run_closed_loop(RobotModel.from_parameters(sim), RobotModel.from_parameters(robot), params,
+                            ground_from_parameters(sim), 8.0, target_schedule=[(0.0, 0.5)], contact=ContactParams(60.0))
+    errors = [true_rise_before(trace, t) - 0.5 for t in trace.report_t_s]
+    print("rls at 0.5 m:", [f"{1000 * e:+.0f} mm" for e in errors])
+    assert abs(errors[0]) > 0.05                      # the map alone misses
+    assert all(abs(e) < 0.02 for e in errors[1:])
+    assert trace.reports[-1][10] > 0.05               # correction_m: the map was asked for more
+
+
+def test_an_unknown_adaptation_is_refused():
+    from hop_vmc.config import ConfigError, config_path, load_parameters
+    from hop_height.height_map import load_height_map
+    from hop_height.planner import planner_params_from_parameters
+
+    with pytest.raises(ConfigError, match="adaptation"):
+        planner_params_from_parameters({**load_parameters(config_path("robot.yaml")), "planner.adaptation": "magic"},
+                                       load_height_map())
