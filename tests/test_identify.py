@@ -4,8 +4,6 @@ hops, the bag-to-overlay tool, and the overlay in the nodes and the tools."""
 from __future__ import annotations
 
 import dataclasses
-import math
-from pathlib import Path
 
 import numpy as np
 import pytest
