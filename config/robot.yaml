@@ -68,7 +68,7 @@
       estimate: true                   # true: touchdown and liftoff from the estimated ground force; false: from the leg length (the paper's rule)
       filter_hz: 60.0                  # first-order low-pass of the estimate
     markers:                           # /hop/leg_markers, the leg to look at (hop_height/leg_view.py), built only while subscribed
-      rate_hz: 30.0
+      rate_hz: 20.0
       ground_step_m: 0.05              # the trunk's height is estimated (stance: kinematics; flight: ballistic); a larger step at touchdown is a new ground
       bias_weight: 0.5                 # a smaller one is the flight estimate's error, learnt
     state_machine:
