@@ -19,9 +19,9 @@ import numpy as np
 from builtin_interfaces.msg import Time
 
 from hop_vmc.config import RobotModel, config_path, load_parameters
-from hop_height.analyze import phase_at, read_run, view_params
+from hop_height.analyze import phase_at, read_run
 from hop_height.leg_markers import leg_shapes
-from hop_height.leg_view import STANCE_PHASES, TrunkTracker, leg_measures_at, track
+from hop_height.leg_view import STANCE_PHASES, TrunkTracker, leg_measures_at, track, view_params
 from hop_height.node import markers_to_msg
 
 REPO = Path(__file__).resolve().parents[1]

@@ -71,6 +71,7 @@
       rate_hz: 20.0
       ground_step_m: 0.05              # the trunk's height is estimated (stance: kinematics; flight: ballistic); a larger step at touchdown is a new ground
       bias_weight: 0.5                 # a smaller one is the flight estimate's error, learnt
+      max_liftoff_accel_m_s2: 200.0    # a faster change of speed at liftoff is the leg in the air, not the trunk
     state_machine:
       touchdown_force_n: 40.0          # touchdown when the estimated vertical ground force exceeds this (weight ~51 N)
       liftoff_force_n: 20.0            # liftoff (in takeoff) when the unfiltered estimate falls below this (joint friction the model lacks leaves +-12 N in flight)

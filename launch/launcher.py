@@ -35,12 +35,9 @@ class Proc:
 def params_files(spec: str) -> list[str]:
     """`--params-file` for each file of `base.yaml,overlay.yaml,...` (a ROS node takes several; the
     later wins), so a node of its own process gets what a composed one does."""
-    out: list[str] = []
-    for path in spec.split(","):
-        if not path.strip():
-            raise ValueError(f"empty file name in {spec!r}")
-        out += ["--params-file", path.strip()]
-    return out
+    from hop_vmc.config import parameter_files   # the one parser of base.yaml,overlay.yaml (a ValueError)
+
+    return [arg for path in parameter_files(spec) for arg in ("--params-file", str(path))]
 
 
 def executable(package: str, exe: str) -> list[str]:

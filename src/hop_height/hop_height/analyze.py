@@ -38,7 +38,7 @@ from hop_vmc.kinematics import cartesian_jacobian, leg_polar
 from hop_height.bag import BagError, open_reader
 from hop_height.contact import CONTACT_FORCE_FIELDS
 from hop_height.leg_markers import Shape, leg_shapes
-from hop_height.leg_view import STANCE_PHASES, TrunkEstimate, ViewParams, track
+from hop_height.leg_view import STANCE_PHASES, TrunkEstimate, ViewParams, track, view_params
 from hop_height.planner import HOP_REPORT_FIELDS
 from hop_height.report import (
     SETTLE_HOP, TOLERANCE_M, TRUTH_FIELDS, HopRow, Segment, format_summary, format_table, hop_rows,
@@ -50,6 +50,7 @@ WINDOW_HOPS = 3          # the leg figure shows this many hops by default
 ANIMATION_FPS = 25       # frames per second of --animate (real time)
 MAX_FRAMES = 1500        # --animate refuses longer windows (a minute at 25 fps)
 SUMMIT_LEAD_S = 0.15     # a hop's target line shows from this long before its liftoff
+LINE_POINTS_PER_M = 300.0   # a marker's line width [m] drawn in the animation's points (72 dpi, ~4 in wide)
 CSV_FIELDS = ("hop", "t_landing_s", "t_bottom_s", "target_m", "predicted_m", "measured_m", "true_m", "error_m",
               "true_error_m", "estimate_error_m", "k_n_per_m", "h_b_m", "peak_current_a", "segment")
 
@@ -355,7 +356,7 @@ def draw_shapes(ax: Any, shapes: Sequence[Shape]) -> None:
             ax.add_patch(patches.Circle((x, z), s.scale[0] / 2, color=s.rgba[:3], alpha=s.rgba[3]))
         elif s.kind in ("line_list", "line_strip"):
             pts = np.array([(p[0], p[2]) for p in s.points])
-            width_pt = max(1.0, s.scale[0] * 300.0)
+            width_pt = max(1.0, s.scale[0] * LINE_POINTS_PER_M)
             if s.kind == "line_list":
                 for a, b in zip(pts[::2], pts[1::2]):
                     ax.plot([a[0], b[0]], [a[1], b[1]], color=s.rgba[:3], lw=width_pt, solid_capstyle="round")
@@ -486,12 +487,6 @@ def analyze(bag: Path | str, out: Path | str | None = None, robot_params: Path |
     result = Analysis(out, rows, segs, tm, figures, notes, summary)
     (out / "report.md").write_text(markdown(bag, result, d))
     return result
-
-
-def view_params(params: dict[str, Any], model: RobotModel) -> ViewParams:
-    """The trunk estimate's parameters, as the planner node has them (the rail model's g_up, g_down)."""
-    return ViewParams(model.g_up_m_s2, model.g_down_m_s2, float(params["markers.ground_step_m"]),
-                      float(params["markers.bias_weight"]))
 
 
 def markdown(bag: Path, a: Analysis, d: RunData) -> str:

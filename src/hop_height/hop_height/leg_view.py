@@ -34,14 +34,14 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import NamedTuple, Sequence
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
 from hop_vmc.config import RobotModel
 from hop_vmc.kinematics import FloatArray, LegGeometry, cartesian_jacobian, forward_kinematics, link_direction
 
-#: The liftoff is the slowest of this many last stance samples (see the module docstring).
+#: How many of the last stance samples the liftoff may go back over (see the module docstring).
 LIFTOFF_SAMPLES = 3
 #: The phases in which the toe stands on the ground (state_machine.Phase values).
 STANCE_PHASES = ("touchdown", "bottom", "takeoff")
@@ -135,7 +135,6 @@ class TrunkTracker:
     t_liftoff_s: float = math.nan
     com_liftoff_m: float = math.nan
     v_liftoff_m_s: float = 0.0
-    last_t_s: float = math.nan
     bias_m: float = 0.0             # how far the flight estimate lands from the ground, learnt [m]
     landing_error_m: float = math.nan   # the last touchdown's reading less the ground it found [m]
 
@@ -184,8 +183,14 @@ class TrunkTracker:
         else:               # no stance seen yet: drawn standing
             self.hip_m = self.ground_m + m.hip_above_toe_m
         self.stance = stance
-        self.last_t_s = t_s
         return TrunkEstimate(self.hip_m, self.ground_m, stance)
+
+
+def view_params(values: Mapping[str, Any], model: RobotModel) -> ViewParams:
+    """ViewParams from the planner's parameters (markers.*) and the rail model's g_up, g_down: what
+    the planner node and hop-analyze --animate both use."""
+    return ViewParams(model.g_up_m_s2, model.g_down_m_s2, float(values["markers.ground_step_m"]),
+                      float(values["markers.bias_weight"]), float(values["markers.max_liftoff_accel_m_s2"]))
 
 
 def hip_above_toe(geometry: LegGeometry, q_rad: FloatArray, qd_rad_s: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -36,7 +36,7 @@ from hop_vmc.vmc import VMC_TARGET_FIELDS
 from hop_height.contact import CONTACT_FORCE_FIELDS, ContactParams, ForceEstimate, estimate_step
 from hop_height.height_map import HeightMap, load_height_map
 from hop_height.leg_markers import FRAME_ID, Shape, leg_shapes
-from hop_height.leg_view import STANCE_PHASES, TrunkTracker, ViewParams, leg_measures_at
+from hop_height.leg_view import STANCE_PHASES, TrunkTracker, leg_measures_at, view_params
 from hop_height.planner import (
     HOP_REPORT_FIELDS, PlannerParams, PlannerState, TargetRejected, check_target, planner_params_from_parameters,
     planner_step, sample_from_joints)
@@ -129,8 +129,7 @@ class PlannerNode(Node):
         self._geometry = self._model.geometry
         self._contact = ContactParams(float(values["contact.filter_hz"]))
         self._use_force = bool(values["contact.estimate"])
-        self._view = ViewParams(self._model.g_up_m_s2, self._model.g_down_m_s2, float(values["markers.ground_step_m"]),
-                                float(values["markers.bias_weight"]))
+        self._view = view_params(values, self._model)
         self._marker_period_s = 1.0 / float(values["markers.rate_hz"])
         self._tracker = None
 

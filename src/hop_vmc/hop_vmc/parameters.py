@@ -72,6 +72,7 @@ SPECS: dict[str, ParamSpec] = {
     "contact.estimate": ParamSpec("estimate the toe's ground force from joints and currents for touchdown and liftoff"),
     "markers.rate_hz": ParamSpec("rate of /hop/leg_markers while someone subscribes [Hz]", 1.0, 500.0),
     "markers.ground_step_m": ParamSpec("in the leg's picture, a ground found this much away from the last at touchdown is a new ground (a stool); less is the estimate's error [m]", 0.001, 1.0),
+    "markers.max_liftoff_accel_m_s2": ParamSpec("in the leg's picture, a stance sample whose speed jumped faster than this is taken for the leg already in the air [m/s^2]", 1.0, 1e4),
     "markers.bias_weight": ParamSpec("how much of each touchdown's error the picture's flight estimate learns (0-1)", 0.0, 1.0),
     "contact.filter_hz": ParamSpec("low-pass of the ground force estimate [Hz]", 1.0, 1000.0),
     "state_machine.touchdown_force_n": ParamSpec("touchdown when the estimated vertical ground force exceeds this [N]", 0.0, 10000.0),
