@@ -7,7 +7,7 @@
 hop_calibrate:
   ros__parameters:
     grid:
-      k_min_n_per_m: 1000.0
+      k_min_n_per_m: 800.0         # the planner's takeoff_vmc.min_k_n_per_m: the grid form then needs no extrapolation in k
       k_max_n_per_m: 2500.0
       k_count: 100
       h_b_min_m: 0.25

@@ -75,3 +75,56 @@ def test_an_unknown_adaptation_is_refused():
     with pytest.raises(ConfigError, match="adaptation"):
         planner_params_from_parameters({**load_parameters(config_path("robot.yaml")), "planner.adaptation": "magic"},
                                        load_height_map())
+
+
+def _touchdown_after(params, rise_by_flight_m: float, rise_by_speed_m: float, adaptation: str = "relative"):
+    """One flight that ends in a touchdown: its time says rise_by_flight_m, the liftoff speed
+    rise_by_speed_m (the foot lands as high as it took off). The planner's state afterwards."""
+    from dataclasses import replace
+
+    from hop_height.planner import PlannerState, Sample, planner_step
+    from hop_height.state_machine import MachineState, Phase
+
+    params = replace(params, adaptation=adaptation)
+    g_up, g_down = params.g_up_m_s2, params.g_down_m_s2
+    flight_s = math.sqrt(2 * rise_by_flight_m / g_up) + math.sqrt(2 * rise_by_flight_m / g_down)
+    t0, hip = 10.0, 0.6
+    state = PlannerState(machine=MachineState(Phase.FLIGHT, t0), target_m=0.5, t_liftoff_s=t0, hip_liftoff_m=hip,
+                         liftoff_speed_m_s=math.sqrt(2 * g_up * rise_by_speed_m), takeoff_target_m=0.5,
+                         last_target_m=0.5, predicted_m=0.5, gains=params.flight_gains)
+    t1 = t0 + flight_s
+    before = Sample(t1 - 0.002, hip, hip, 0.0, 0.0, 0.0, 0.0, 0.0)
+    state = replace(state, prev=before)
+    # the impact: force well over the touchdown threshold, the leg no longer moving
+    state, out = planner_step(params, state, Sample(t1, hip, hip, 0.0, 0.0, 0.0, 500.0, 500.0))
+    assert out.report is not None
+    return state, out
+
+
+def test_a_flight_that_does_not_fit_its_liftoff_speed_is_not_learned_from(robot_model):
+    """Off a stool or onto one the flight time lies about the summit; the liftoff speed does not.
+    A hop 50 mm short that both agree on is learned from; the same flight after a liftoff far too
+    fast for it (the ground went away) is reported but not learned from, with a note."""
+    from hop_vmc.config import config_path, load_parameters
+    from hop_height.height_map import load_height_map
+    from hop_height.planner import planner_params_from_parameters
+
+    params = planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())
+    assert params.flight_check_ratio == pytest.approx(0.3)
+    consistent, out = _touchdown_after(params, 0.45, 0.47)
+    assert out.report[2] == pytest.approx(0.45, abs=0.003)
+    assert consistent.correction_ratio == pytest.approx(params.correction_gain * 0.05 / 0.5, abs=0.01)
+    assert not any("ground moved" in n for n in out.notes)
+    for speed_rise in (0.9, 0.2):   # the ground fell away / came up under the foot
+        moved, out = _touchdown_after(params, 0.45, speed_rise)
+        assert moved.correction_ratio == 0.0 and moved.hops == 1
+        assert any("ground moved" in n for n in out.notes), out.notes
+        rls, _ = _touchdown_after(params, 0.45, speed_rise, adaptation="rls")
+        assert rls.rls == type(rls.rls)()     # RLS untouched too
+    learned_rls, _ = _touchdown_after(params, 0.45, 0.47, adaptation="rls")
+    assert learned_rls.rls != type(learned_rls.rls)()
+    from dataclasses import replace
+    off, out = _touchdown_after(replace(params, flight_check_ratio=0.0), 0.45, 0.9)
+    assert off.correction_ratio != 0.0 and not any("ground moved" in n for n in out.notes)
+    with pytest.raises(ValueError, match="flight_check_ratio"):
+        replace(params, flight_check_ratio=-1.0)

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -57,8 +58,12 @@ def test_g_prime_of_the_default_model_is_the_papers(robot_model):
 
 def test_committed_height_map_is_a_good_fit_in_the_papers_range():
     hm = load_height_map(CONFIG / "height_map.yaml")
-    assert hm.r_squared >= 0.998   # eq. 17 on h_B 0.25-0.36 m (docs/model.md, "Height map"); the paper: 0.9997
-    assert hm.samples >= 5000
+    assert hm.form == "grid" and len(hm.heights_m) * len(hm.k_grid_n_per_m) == hm.samples >= 5000
+    assert hm.grid_check_max_m < 0.005      # the grid between its nodes
+    assert hm.r_squared >= 0.996   # eq. 17 on k 800-2500, h_B 0.25-0.36 m (docs/model.md, "Height map"); the paper: 0.9997
+    # the grid covers the planner's lowest stiffness: no extrapolation in k
+    robot = load_parameters(CONFIG / "robot.yaml")
+    assert hm.k_grid_n_per_m[0] <= float(robot["takeoff_vmc.min_k_n_per_m"])
     doc = yaml.safe_load((CONFIG / "height_map.yaml").read_text())
     assert doc["provenance"]["simulations"] >= 5000
     lo, hi = doc["provenance"]["paper_domain"]["ours_m"]
@@ -75,6 +80,8 @@ def test_calibration_tool_end_to_end_on_a_small_grid(tmp_path, venv_bin):
     assert "R^2" in proc.stdout and "p5" in proc.stdout
     hm = load_height_map(out)
     assert hm.samples == 48 and hm.r_squared > 0.99
+    assert hm.form == "grid" and np.asarray(hm.heights_m).shape == (6, 8)
+    assert "grid: interpolation error" in proc.stdout
     assert png.stat().st_size > 10_000
     # the file says where it came from
     doc = yaml.safe_load(out.read_text())

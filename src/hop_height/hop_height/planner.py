@@ -91,6 +91,7 @@ class PlannerParams:
     correction_gain: float = 0.8
     max_correction_ratio: float = 0.5
     outlier_m: float = 0.15
+    flight_check_ratio: float = 0.3        # summit from the flight time vs from the liftoff speed; 0: off
     adaptation: str = "relative"           # or "rls" (hop_height/adaptation.py)
     rls: RlsParams = field(default_factory=RlsParams)
 
@@ -106,6 +107,8 @@ class PlannerParams:
                              f"{self.min_target_m}, {self.max_target_m}")
         if not 0.0 < self.k_min_n_per_m < self.k_max_n_per_m:
             raise ValueError("PlannerParams needs 0 < k_min_n_per_m < k_max_n_per_m")
+        if not (math.isfinite(self.flight_check_ratio) and self.flight_check_ratio >= 0.0):
+            raise ValueError(f"PlannerParams.flight_check_ratio must be finite and >= 0, got {self.flight_check_ratio}")
 
     @property
     def flight_gains(self) -> Gains:
@@ -143,6 +146,7 @@ class PlannerState:
     t_bottom_s: float = math.nan
     t_liftoff_s: float = math.nan
     hip_liftoff_m: float = math.nan
+    liftoff_speed_m_s: float = math.nan   # the hip's rate relative to the toe at the liftoff sample
     k_n_per_m: float = math.nan
     takeoff_target_m: float = math.nan
     predicted_m: float = math.nan
@@ -227,7 +231,8 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
             s, gains = _on_bottom(params, s, x, notes)
         elif phase is Phase.LIFTOFF:
             t_lo = _liftoff_time(window, x)
-            s = replace(s, t_liftoff_s=t_lo, hip_liftoff_m=x.hip_height_m + x.trunk_rate_m_s * (t_lo - x.t_s))
+            s = replace(s, t_liftoff_s=t_lo, hip_liftoff_m=x.hip_height_m + x.trunk_rate_m_s * (t_lo - x.t_s),
+                        liftoff_speed_m_s=x.trunk_rate_m_s)
             gains = params.flight_gains
     if machine.phase is Phase.TOUCHDOWN:
         s = replace(s, h_b_m=min(s.h_b_m, x.hip_height_m))
@@ -299,14 +304,22 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
             # learned from; a miss that large at an unchanged target is an outlier
             outlier = abs(error) > params.outlier_m and s.takeoff_target_m == s.last_target_m
             outliers = s.outliers_in_row + 1 if outlier else 0
-            if outlier and outliers == 1:
+            # the flight time gives the summit only if the foot landed where it took off: the liftoff
+            # speed says how high the trunk went whatever the ground did
+            by_speed = s.liftoff_speed_m_s ** 2 / (2.0 * params.g_up_m_s2) if s.liftoff_speed_m_s > 0.0 else math.nan
+            moved = (params.flight_check_ratio > 0.0 and math.isfinite(by_speed) and by_speed > 0.0
+                     and abs(measured / by_speed - 1.0) > params.flight_check_ratio)
+            if moved:
+                notes.append(f"hop {s.hops + 1}: the flight time gives {measured:.3f} m, the liftoff speed "
+                             f"{s.liftoff_speed_m_s:.2f} m/s {by_speed:.3f} m: the ground moved, not learned from")
+            elif outlier and outliers == 1:
                 notes.append(f"hop {s.hops + 1}: measured {measured:.3f} m for a target of {s.takeoff_target_m:.3f} m: "
                              "outlier (ground moved?), not used for the correction")
             elif math.isfinite(error) and params.adaptation == "relative":
                 ratio = min(max(ratio + params.correction_gain * error / s.takeoff_target_m,
                                 -params.max_correction_ratio), params.max_correction_ratio)
             rls = s.rls
-            if params.adaptation == "rls" and not outlier:
+            if params.adaptation == "rls" and not outlier and not moved:
                 rls = rls_update(params.rls, rls, s.predicted_m, measured)
             report = (s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
                       s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.goal_m - s.takeoff_target_m)
@@ -315,7 +328,7 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
         else:
             notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")
     return replace(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,
-                   t_liftoff_s=math.nan, peak_current_a=0.0), summit, report
+                   t_liftoff_s=math.nan, liftoff_speed_m_s=math.nan, peak_current_a=0.0), summit, report
 
 
 def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[str]) -> tuple[PlannerState, Gains]:
@@ -370,6 +383,7 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
             **{name: float(flat[f"state_machine.{name}"]) for name in StateMachineParams.__dataclass_fields__
                if f"state_machine.{name}" in flat})
         k_min, k_max = float(flat["takeoff_vmc.min_k_n_per_m"]), float(flat["takeoff_vmc.max_k_n_per_m"])
+        height_map = height_map.with_form(str(flat.get("planner.height_map_form", height_map.form)))
         lo, hi = reachable_range_m(height_map, k_min, k_max)
         return PlannerParams(
             machine=machine, height_map=height_map,
@@ -384,6 +398,7 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
             correction_gain=float(flat["planner.correction_gain"]),
             max_correction_ratio=float(flat["planner.max_correction_ratio"]),
             outlier_m=float(flat["planner.outlier_m"]),
+            flight_check_ratio=float(flat.get("planner.flight_check_ratio", 0.3)),
             adaptation=str(flat.get("planner.adaptation", "relative")),
             rls=RlsParams(forgetting=float(flat.get("planner.rls_forgetting", 0.95)),
                           scale_std=float(flat.get("planner.rls_scale_std", 0.1)),

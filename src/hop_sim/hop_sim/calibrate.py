@@ -21,7 +21,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
-from hop_height.height_map import HEIGHT_MAP_SECTION, PAPER_COEFFICIENTS, HeightMap, fit_height_map
+from hop_height.height_map import HEIGHT_MAP_SECTION, PAPER_COEFFICIENTS, HeightMap, fit_height_map, grid_height_map
 from hop_height.planner import vmc_settings_from_parameters
 from hop_vmc.config import ConfigError, RobotModel, config_path, load_parameters, parameter_files
 from hop_sim.dynamics import GroundParams
@@ -72,8 +72,11 @@ def write_height_map(path: Path, height_map: HeightMap, provenance: Mapping[str,
     document = {HEIGHT_MAP_SECTION: {"ros__parameters": {"height_map": height_map.to_dict()}},
                 "provenance": dict(provenance)}
     header = ("# Written by hop-calibrate; do not edit by hand, run `make calibrate`.\n"
-              "# h = p0 + p1 k + p2 h_B + p3 k^2 + p4 k h_B + p5 h_B^2  (paper eq. 17), k [N/m], h_B, h [m]\n")
-    path.write_text(header + yaml.safe_dump(document, sort_keys=False))
+              "# form quadratic: h = p0 + p1 k + p2 h_B + p3 k^2 + p4 k h_B + p5 h_B^2  (paper eq. 17), k [N/m], h_B, h [m]\n"
+              "# form grid: heights_m row by row (one row per h_b_grid_m node, one column per k_grid_n_per_m node),\n"
+              "# bilinear between nodes; planner.height_map_form chooses (hop_height/height_map.py)\n")
+    # Lists of numbers in flow style: the grid is 5000 heights.
+    path.write_text(header + yaml.safe_dump(document, sort_keys=False, default_flow_style=None, width=110))
 
 
 def plot(path: Path, k: np.ndarray, h_b: np.ndarray, h: np.ndarray, height_map: HeightMap) -> None:
@@ -156,10 +159,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                   "leg": asdict(model.geometry), "links": asdict(model.links), "actuator": asdict(model.actuator)},
         "takeoff": asdict(setup), "ground": asdict(ground),
     }
-    height_map = fit_height_map(k, h_b, result.rise_m, provenance)
+    try:
+        height_map = grid_height_map(k_values, h_values, result.rise_m.reshape(h_values.size, k_values.size),
+                                     provenance)
+    except ValueError as err:
+        print(f"hop-calibrate: {err}", file=sys.stderr)
+        return 1
     print(f"  {n - failed} takeoffs lifted off ({failed} did not) in {wall:.1f} s")
-    print(f"  fit: R^2 = {height_map.r_squared:.5f}, RMS residual {height_map.rms_residual_m * 1000:.1f} mm, "
+    print(f"  quadratic (eq. 17): R^2 = {height_map.r_squared:.5f}, RMS residual {height_map.rms_residual_m * 1000:.1f} mm, "
           f"max {height_map.max_residual_m * 1000:.1f} mm")
+    print(f"  grid: interpolation error on left-out nodes of a half-density grid: RMS "
+          f"{height_map.grid_check_rms_m * 1000:.2f} mm, max {height_map.grid_check_max_m * 1000:.2f} mm")
     names = ("p0", "p1", "p2", "p3", "p4", "p5")
     print("  coefficient      ours          paper")
     for name, ours, paper in zip(names, height_map.coefficients, PAPER_COEFFICIENTS):
@@ -181,7 +191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     write_height_map(output, height_map, provenance)
     print(f"  wrote {output}")
     if args.plot:
-        plot(args.plot, k, h_b, result.rise_m, height_map)
+        plot(args.plot, k, h_b, result.rise_m, height_map.with_form("quadratic"))
         print(f"  wrote {args.plot}")
     return 0
 

@@ -1,6 +1,9 @@
 """Simulated takeoffs, from the bottom at rest to the apex, vectorised (paper section 5.1, Fig. 7).
 
-Each sample starts standing at hip height h_B with the leg vertical and at rest, switches to the
+Each sample starts at the bottom of a landing: the leg vertical and at rest, h_B long (what the
+planner measures, from the joint angles), the foot pressed into the ground by what the flight VMC
+still pushes there (bottom_penetration_m; with the unloaded contact instead, the summits of a 1e5 N/m
+floor came out 7-11 mm below the closed loop's, bench/map_floor.py). It then switches to the
 takeoff VMC (stiffness k, damping c_takeoff, rest length l0_takeoff) and is simulated with the
 full dynamics of dynamics.py until the apex of the flight that follows. The controller runs as it
 does on the robot: it samples the joints every control period, and its current is applied one
@@ -64,13 +67,21 @@ class TakeoffResult(NamedTuple):
     lifted: NDArray[np.bool_]
 
 
+def bottom_penetration_m(model: RobotModel, ground: GroundParams, setup: TakeoffSetup,
+                         h_b_m: FloatArray) -> FloatArray:
+    """How far the foot sits in the ground at the bottom: the flight VMC's radial force at rest
+    (k_flight (l_flight - h_B), the leg vertical) plus the foot's weight, on the ground's spring."""
+    push_n = np.maximum(setup.flight_k_n_per_m * (setup.flight_length_m - np.asarray(h_b_m, float)), 0.0)
+    return (push_n + model.foot_mass_kg * model.gravity_m_s2) / ground.stiffness_n_per_m
+
+
 def simulate_takeoff(model: RobotModel, ground: GroundParams, setup: TakeoffSetup,
                      k_n_per_m: FloatArray, h_b_m: FloatArray) -> TakeoffResult:
     """Simulate len(k) takeoffs at once (k and h_B broadcast to one flat batch)."""
     k_arr, hb_arr = np.broadcast_arrays(np.asarray(k_n_per_m, float), np.asarray(h_b_m, float))
     k_arr, hb_arr = k_arr.ravel(), hb_arr.ravel()
     n = k_arr.size
-    state = rest_state_on_ground(model, ground, hb_arr)
+    state = rest_state_on_ground(model, ground, hb_arr, penetration_m=bottom_penetration_m(model, ground, setup, hb_arr))
     takeoff_gains = np.stack((np.full(n, setup.takeoff_length_m), np.zeros(n), k_arr,
                               np.full(n, setup.takeoff_damping_ns_per_m),
                               np.full(n, setup.angle_k_nm_per_rad), np.full(n, setup.angle_c_nms_per_rad)), -1)

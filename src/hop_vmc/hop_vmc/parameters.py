@@ -97,6 +97,8 @@ SPECS: dict[str, ParamSpec] = {
     "planner.correction_gain": ParamSpec("gain of the per-hop relative correction of the map (0: open loop)", 0.0, 1.0, True),
     "planner.max_correction_ratio": ParamSpec("largest |relative correction| of the map", 0.0, 2.0, True),
     "planner.outlier_m": ParamSpec("a hop this far from its target is not learned from [m]", 0.0, 5.0, True),
+    "planner.flight_check_ratio": ParamSpec("a hop whose summit from the flight time and from the liftoff speed (v^2 / 2 g_up) differ by more than this fraction landed elsewhere than it took off (the ground moved): not learned from; 0: no check", 0.0, 10.0, True),
+    "planner.height_map_form": ParamSpec("which form of the height map file solves for k: 'grid' (the simulated heights, bilinear) or 'quadratic' (the paper's eq. 17)"),
     "planner.height_map_file": ParamSpec("height map file; empty: height_map.yaml in config/"),
     "planner.publish_tick": ParamSpec("publish /hop/planner/tick after each sample (for a lockstep simulator)"),
     # the simulator (sim.yaml)
