@@ -30,7 +30,8 @@ def main() -> None:
         robot["planner.height_map_form"] = args.form
     model = RobotModel.from_parameters(robot)
     ground = ground_from_parameters(load_parameters(config_path("sim.yaml")))
-    params = dataclasses.replace(planner_params_from_parameters(robot, load_height_map()), correction_gain=0.0)
+    params = dataclasses.replace(planner_params_from_parameters(robot, load_height_map()), correction_gain=0.0,
+                                 adaptation="relative")
     trace = run_closed_loop(model, model, params, ground, 30.0, target_schedule=SCHEDULE, contact=ContactParams(60.0))
     print(f"form {params.height_map.form}")
     print("target   k [N/m]  h_B [m]  true [m]  error [mm]")

@@ -94,7 +94,7 @@
       min_target_m: 0.25               # narrowed further to what the height map reaches
       max_target_m: 1.0
       estimator: "asymmetric"          # summit estimator: "asymmetric" (g_up, g_down from the rail model) or "eq13"
-      adaptation: "relative"           # what each hop teaches: "relative" (h_d (1 + r), gain below) or "rls" (a f + b, hop_height/adaptation.py)
+      adaptation: "rls"                # what each hop teaches: "rls" (a f + b, hop_height/adaptation.py) or "relative" (h_d (1 + r), gain below; gain 0: the paper's open loop)
       correction_gain: 0.8             # online relative correction of the map per hop (0 = the paper's open loop)
       max_correction_ratio: 0.5        # |r| at most: the map is asked for h_d (1 + r)
       outlier_m: 0.15                  # a hop this far from its target is not learned from (ground moved)

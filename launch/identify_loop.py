@@ -97,9 +97,10 @@ def main() -> int:
     print(run(executable("hop_sim", "hop-calibrate") + ["--robot", f"{robot},{overlay}", "--calibration",
                                                          str(out / "calibration.yaml"), "--output", str(height_map),
                                                          "--no-paper-domain"], out / "calibrate.log")[-600:])
-    open_loop = {"/**": {"ros__parameters": {"planner": {"correction_gain": 0.0}}}}
+    open_loop = {"/**": {"ros__parameters": {"planner": {"adaptation": "relative", "correction_gain": 0.0}}}}
     (out / "open_loop.yaml").write_text(yaml.safe_dump(open_loop))
-    with_map = {"/**": {"ros__parameters": {"planner": {"correction_gain": 0.0, "height_map_file": str(height_map)}}}}
+    with_map = {"/**": {"ros__parameters": {"planner": {"adaptation": "relative", "correction_gain": 0.0,
+                                                         "height_map_file": str(height_map)}}}}
     (out / "identified_map.yaml").write_text(yaml.safe_dump(with_map))
     duration = float(args.targets.split(",")[-1].split("@")[1]) + 6.0
     runs = {"nominal model and map": sim(out, "nominal", f"{robot},{out / 'open_loop.yaml'}", duration, args.targets,

@@ -160,7 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(REPO / "docs" / "robustness.md"))
     ap.add_argument("--only", default="", help="comma-separated plant names (default: all)")
     ap.add_argument("--domain-base", type=int, default=int(os.environ.get("HOP_ROBUSTNESS_DOMAIN", "140")))
-    ap.add_argument("--adaptation", default="relative", help="planner.adaptation values, comma-separated")
+    ap.add_argument("--adaptation", default=str(yaml.safe_load((CONFIG / "robot.yaml").read_text())["/**"]["ros__parameters"]
+                                                ["planner"]["adaptation"]),
+                    help="planner.adaptation values, comma-separated (default: robot.yaml's)")
     ap.add_argument("--compare-out", default=str(REPO / "docs" / "adaptation.md"),
                     help="with several --adaptation: the comparison table")
     args = ap.parse_args(argv)

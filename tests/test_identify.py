@@ -110,7 +110,7 @@ def test_hop_identify_writes_an_overlay_that_loads_over_robot_yaml(tmp_path, par
     an overlay whose values are the identification's, that load_parameters lays over robot.yaml, a
     report with the table beside the truth; a bag without phases is refused with exit code 2."""
     from hop_vmc.config import load_parameters
-    from hop_height.identify import main
+    from hop_height.identify import main, recording_from_bag
 
     from test_leg_view import _write_bag
 
@@ -120,9 +120,16 @@ def test_hop_identify_writes_an_overlay_that_loads_over_robot_yaml(tmp_path, par
     out = tmp_path / "ident"
     assert main([str(bag), "--out", str(out), "--truth", str(CONFIG / "sim.yaml")]) == 0
     merged = load_parameters(f"{CONFIG / 'robot.yaml'},{out / 'overlay.yaml'}")
-    direct = identify(controller, [rec]).overlay_values(controller)
+    # the overlay is the identification of what the bag holds (its phases are placed by their
+    # receive time, so not exactly the in-memory recording's)
+    from_bag = recording_from_bag(bag, tuple(str(j) for j in robot["joints"]))
+    direct = identify(controller, [from_bag]).overlay_values(controller)
     for key, value in direct.items():
-        assert merged[key] == pytest.approx(value, rel=1e-3), key
+        assert merged[key] == pytest.approx(value, rel=1e-5), key   # the overlay keeps 6 digits
+    in_memory = identify(controller, [rec]).overlay_values(controller)
+    for key in ("mass.trunk_kg", "actuator.static_friction_nm", "actuator.viscous_friction_nms_per_rad"):
+        assert merged[key] == pytest.approx(in_memory[key], rel=0.01), key
+    assert merged["rail.friction_n"] == pytest.approx(in_memory["rail.friction_n"], rel=0.05)
     assert merged["mass.trunk_kg"] == pytest.approx(4.95, rel=0.03)
     assert merged["leg.l1_m"] == robot["leg.l1_m"]             # the rest is robot.yaml's
     report = (out / "report.md").read_text()

@@ -40,7 +40,8 @@ def test_an_offline_takeoff_gives_the_closed_loops_hop():
     from hop_vmc.config import RobotModel
     model = RobotModel.from_parameters(robot)
     ground = ground_from_parameters(cal)
-    params = dataclasses.replace(planner_params_from_parameters(robot, load_height_map()), correction_gain=0.0)
+    params = dataclasses.replace(planner_params_from_parameters(robot, load_height_map()), correction_gain=0.0,
+                                 adaptation="relative")
     trace = run_closed_loop(model, model, params, ground, 6.0, target_schedule=[(0.0, 0.5), (3.0, 0.7)],
                             contact=ContactParams(60.0))
     setup = takeoff_setup_from_parameters(robot, float(cal["integration.dt_s"]), float(cal["integration.max_time_s"]))
