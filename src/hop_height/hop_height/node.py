@@ -115,7 +115,8 @@ class PlannerNode(Node):
         self.create_subscription(JointState, "/joint_states", self._on_joint_state, CONTROL_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.get_logger().info(
-            f"height map R^2 = {self._height_map.r_squared:.5f} from {map_file}; targets "
+            f"height map {self._params.height_map.form} from {map_file} (eq. 17 fits it to R^2 = "
+            f"{self._height_map.r_squared:.5f}); targets "
             f"{self._params.min_target_m:.3f}-{self._params.max_target_m:.3f} m; initial {self._state.target_m:.3f} m")
 
     def _rebuild(self, values: dict[str, Any]) -> None:
