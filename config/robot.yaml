@@ -97,12 +97,14 @@
       adaptation: "rls"                # what each hop teaches: "rls" (a f + b, hop_height/adaptation.py) or "relative" (h_d (1 + r), gain below; gain 0: the paper's open loop)
       correction_gain: 0.8             # online relative correction of the map per hop (0 = the paper's open loop)
       max_correction_ratio: 0.5        # |r| at most: the map is asked for h_d (1 + r)
-      outlier_m: 0.15                  # a hop this far from its target is not learned from (ground moved)
+      outlier_m: 0.1                   # a hop this far from its target (unchanged) is not learned from, the first one in a row (ground moved)
       flight_check_ratio: 0.3          # summits from the flight time and from the liftoff speed differ by more: the ground moved, not learned from (the speed's reads 4-11 % high)
       rls_forgetting: 0.95             # "rls": forgetting factor per hop
       rls_scale_std: 0.1               # "rls": prior standard deviation of the scale a
       rls_offset_std_m: 0.05           # "rls": prior standard deviation of the offset b [m]
       rls_noise_m: 0.01                # "rls": how much a hop's measured height scatters [m]
+      rls_h_b_slope_std: 0.5           # "rls": prior standard deviation of the slope c in h = a f + b + c (h_B - h_ref) [m/m]
+      rls_h_b_ref_m: 0.31              # "rls": h_ref, where the bottom usually is [m]
       height_map_form: "grid"          # "grid" (the calibration's simulated heights, bilinear) or "quadratic" (eq. 17)
       height_map_file: ""              # empty: height_map.yaml next to this file (config/)
       publish_tick: false              # the launcher turns it on for a lockstep simulator

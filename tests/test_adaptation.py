@@ -24,6 +24,38 @@ def test_rls_converges_on_a_plant_with_a_known_scale_and_offset():
     assert 1.08 * goal + 0.03 == pytest.approx(0.5, abs=0.01)
 
 
+def test_rls_learns_a_slope_in_the_bottom_height():
+    """A soft ground: the map's error grows with the leg's compression, h = 0.92 f + 0.03 - 0.5
+    (h_B - 0.31). Hops at two targets, the bottom set by the landing before (from a high hop it is
+    lower), so the first hop after each change has the other target's bottom: RLS finds the slope,
+    and the goal it asks for hits the target at a bottom height it has not seen; without the slope
+    (its prior 0) the same hops leave that target several times further off."""
+    rng = np.random.default_rng(7)
+
+    def plant(f, h_b):
+        return 0.92 * f + 0.03 - 0.5 * (h_b - 0.31)
+
+    def learn(params):
+        s, last_h = RlsState(), 0.5
+        for i in range(40):
+            f = 0.35 if (i // 4) % 2 else 0.65
+            h_b = 0.31 - 0.17 * (last_h - 0.5) + rng.normal(0.0, 0.003)
+            last_h = plant(f, h_b) + rng.normal(0.0, 0.002)
+            s = rls_update(params, s, f, last_h, h_b)
+        return s
+
+    with_slope = learn(RlsParams(h_b_slope_std=0.5))
+    assert with_slope.c == pytest.approx(-0.5, abs=0.15)
+    h_b = 0.30                      # a bottom between the two seen
+    miss = abs(plant(rls_goal_m(RlsParams(), with_slope, 0.5, h_b), h_b) - 0.5)
+    without = learn(RlsParams(h_b_slope_std=0.0))
+    assert without.c == 0.0 and without.p[8] == 0.0
+    miss_without = abs(plant(rls_goal_m(RlsParams(h_b_slope_std=0.0), without, 0.5, h_b), h_b) - 0.5)
+    assert miss < 0.003 and miss_without > 2 * miss
+    # and h_B not known: the reference, not a skipped hop
+    assert rls_update(RlsParams(), RlsState(), 0.5, 0.55, math.inf).b != 0.0
+
+
 def test_rls_holds_its_gain_within_the_prior_at_one_target():
     """Many hops at one prediction (one direction unexcited) with forgetting: P does not wind up
     beyond its prior, so a later change of target meets a bounded gain."""
@@ -32,7 +64,11 @@ def test_rls_holds_its_gain_within_the_prior_at_one_target():
     for _ in range(200):
         s = rls_update(params, s, 0.5, 0.52)
     p0_aa, _, p0_bb = params.prior()
-    assert s.p_aa <= p0_aa and s.p_bb <= p0_bb and abs(s.p_ab) <= math.sqrt(s.p_aa * s.p_bb)
+    eps = 1e-9 * p0_bb
+    assert s.p_aa <= p0_aa + eps and s.p_bb <= p0_bb + eps and abs(s.p_ab) <= math.sqrt(s.p_aa * s.p_bb) + eps
+    # the whole of P within the prior: P0 - P positive semi-definite
+    p0 = np.diag(params.prior_diagonal())
+    assert np.linalg.eigvalsh(p0 - np.asarray(s.p).reshape(3, 3)).min() >= -1e-6 * p0_bb
     assert s.predict(0.5) == pytest.approx(0.52, abs=1e-3)
 
 
@@ -91,7 +127,7 @@ def _touchdown_after(params, rise_by_flight_m: float, rise_by_speed_m: float, ad
     t0, hip = 10.0, 0.6
     state = PlannerState(machine=MachineState(Phase.FLIGHT, t0), target_m=0.5, t_liftoff_s=t0, hip_liftoff_m=hip,
                          liftoff_speed_m_s=math.sqrt(2 * g_up * rise_by_speed_m), takeoff_target_m=0.5,
-                         last_target_m=0.5, predicted_m=0.5, gains=params.flight_gains)
+                         last_target_m=0.5, predicted_m=0.5, gains=params.flight_gains, h_b_m=0.3)
     t1 = t0 + flight_s
     before = Sample(t1 - 0.002, hip, hip, 0.0, 0.0, 0.0, 0.0, 0.0)
     state = replace(state, prev=before)

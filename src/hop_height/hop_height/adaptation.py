@@ -1,26 +1,34 @@
 """Online adaptation of the height map: recursive least squares with forgetting on a correction of
-few parameters (issue 13; the paper's proposed future work). Pure Python.
+few parameters (issue 13; the paper's proposed future work). Pure numpy.
 
 The map f(k, h_B) was fitted for the model; the robot's hops come out as
 
-    h_measured = a f(k, h_B) + b
+    h_measured = a f(k, h_B) + b + c (h_B - h_ref)
 
-with a scale a and an offset b that RLS learns from each hop's (f(k, h_B) as the planner predicted
-it, h_measured), with forgetting factor lambda (older hops count lambda^n). The planner then asks
-the map for (h_d - b) / a. Against the per-hop relative correction (planner.adaptation
-"relative": the map is asked for h_d (1 + r), r += gain (h_d - h) / h_d), the offset b carries over
-a change of target where a scale alone would not, and the scale where an offset would not.
+with a scale a, an offset b and a slope c in the bottom height that RLS learns from each hop's
+(f(k, h_B) as the planner predicted it, its h_B, h_measured), with forgetting factor lambda (older
+hops count lambda^n). The planner then asks the map for (h_d - b - c (h_B - h_ref)) / a. The slope
+is what a ground of another stiffness than the calibration's does: the foot sinks in more or less
+at the bottom, and the map's error grows with the leg's compression (on a 1e4 N/m floor against the
+map's 1e5, a f + b leaves 12 mm RMS and 24 mm at worst over the grid, a f + b + c (h_B - h_ref)
+2.4 mm and 8.3 mm; docs/identification.md). Against the per-hop relative correction
+(planner.adaptation "relative": the map is asked for h_d (1 + r), r += gain (h_d - h) / h_d), the
+offset b carries over a change of target where a scale alone would not, and the scale where an
+offset would not.
 
-Anti-windup: with forgetting, the direction that a run of hops at one target does not excite grows
-in P by 1/lambda per hop; P is held within its initial size (P0) so that a change of target does
-not meet an exploded gain. A hop that misses by more than outlier_m at an unchanged target (the
-ground moved in its flight) is not learned from, as with the relative correction.
+Anti-windup: with forgetting, the directions that a run of hops at one target does not excite grow
+in P by 1/lambda per hop; P is held within its prior P0 (in P0's own coordinates no eigenvalue
+above 1, so P <= P0) so that a change of target does not meet an exploded gain. A hop that misses
+by more than outlier_m at an unchanged target, or whose flight time does not fit its liftoff speed
+(the ground moved), is not learned from (planner.py).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+import numpy as np
 
 #: planner.adaptation: what the planner does with each hop's measured height.
 ADAPTATIONS = ("relative", "rls")
@@ -29,9 +37,11 @@ ADAPTATIONS = ("relative", "rls")
 @dataclass(frozen=True)
 class RlsParams:
     forgetting: float = 0.95
-    scale_std: float = 0.1          # the prior's standard deviation of a (P0 = diag(scale_std^2, offset_std^2))
-    offset_std_m: float = 0.05      # ... and of b [m]
-    noise_m: float = 0.01           # a hop's measured height scatters this much around a f + b [m]
+    scale_std: float = 0.1          # the prior's standard deviation of a (P0 = diag(scale_std, offset_std, slope_std)^2)
+    offset_std_m: float = 0.05      # ... of b [m]
+    h_b_slope_std: float = 0.5      # ... of c [m/m]; 0: no slope (a f + b)
+    h_b_ref_m: float = 0.31         # h_ref [m]: a bottom height where the robot usually is
+    noise_m: float = 0.01           # a hop's measured height scatters this much around the correction [m]
     min_scale: float = 0.5          # a is kept within [min_scale, max_scale] when the map is asked
     max_scale: float = 1.5
 
@@ -39,60 +49,99 @@ class RlsParams:
         if not 0.0 < self.forgetting <= 1.0:
             raise ValueError(f"RlsParams.forgetting must be in (0, 1], got {self.forgetting}")
         if not (self.scale_std > 0.0 and self.offset_std_m > 0.0 and self.noise_m > 0.0):
-            raise ValueError("RlsParams: the prior's standard deviations must be positive")
+            raise ValueError("RlsParams: the prior's standard deviations of scale and offset and the noise must be positive")
+        if not (math.isfinite(self.h_b_slope_std) and self.h_b_slope_std >= 0.0 and math.isfinite(self.h_b_ref_m)):
+            raise ValueError("RlsParams: h_b_slope_std must be finite and >= 0, h_b_ref_m finite")
         if not 0.0 < self.min_scale < 1.0 < self.max_scale:
             raise ValueError("RlsParams needs 0 < min_scale < 1 < max_scale")
 
+    def prior_diagonal(self) -> np.ndarray:
+        """diag(P0) = (scale_std, offset_std, slope_std)^2 / noise^2."""
+        return (np.array([self.scale_std, self.offset_std_m, self.h_b_slope_std]) / self.noise_m) ** 2
+
     def prior(self) -> tuple[float, float, float]:
-        """P0 = diag(scale_std^2, offset_std^2) / noise^2, as (p_aa, p_ab, p_bb)."""
-        return (self.scale_std / self.noise_m) ** 2, 0.0, (self.offset_std_m / self.noise_m) ** 2
+        """P0's (p_aa, p_ab, p_bb), the scale and offset block."""
+        d = self.prior_diagonal()
+        return float(d[0]), 0.0, float(d[1])
+
+
+def _covariance(values: tuple[float, ...]) -> np.ndarray:
+    return np.asarray(values, dtype=float).reshape(3, 3)
 
 
 @dataclass(frozen=True)
 class RlsState:
-    """theta = (a, b) and P (symmetric 2x2: p_aa, p_ab, p_bb), the covariance of theta over the
-    hop's noise variance (the form in which RLS's gain is P phi / (lambda + phi^T P phi))."""
+    """theta = (a, b, c) and P (symmetric 3x3, row by row), the covariance of theta over the hop's
+    noise variance (the form in which RLS's gain is P phi / (lambda + phi^T P phi)); an empty P:
+    not started (the prior)."""
 
     a: float = 1.0
     b: float = 0.0
-    p_aa: float = math.nan
-    p_ab: float = 0.0
-    p_bb: float = math.nan
+    c: float = 0.0
+    p: tuple[float, ...] = field(default=())
 
     @classmethod
     def initial(cls, params: RlsParams) -> "RlsState":
-        return cls(1.0, 0.0, *params.prior())
+        return cls(1.0, 0.0, 0.0, tuple(np.diag(params.prior_diagonal()).ravel().tolist()))
 
-    def predict(self, predicted_by_map_m: float) -> float:
-        return self.a * predicted_by_map_m + self.b
+    def _p(self, i: int, j: int) -> float:
+        return self.p[3 * i + j] if self.p else math.nan
+
+    @property
+    def p_aa(self) -> float:
+        return self._p(0, 0)
+
+    @property
+    def p_ab(self) -> float:
+        return self._p(0, 1)
+
+    @property
+    def p_bb(self) -> float:
+        return self._p(1, 1)
+
+    def predict(self, predicted_by_map_m: float, h_b_m: float | None = None, h_b_ref_m: float = 0.31) -> float:
+        dh = 0.0 if h_b_m is None else h_b_m - h_b_ref_m
+        return self.a * predicted_by_map_m + self.b + self.c * dh
 
 
-def rls_update(params: RlsParams, s: RlsState, predicted_by_map_m: float, measured_m: float) -> RlsState:
-    """One hop: regressor phi = (f, 1), observation the measured height."""
+def _held_within(p: np.ndarray, p0_diagonal: np.ndarray) -> np.ndarray:
+    """P with no direction above the prior: in P0's coordinates (P0^-1/2 P P0^-1/2) eigenvalues
+    clipped to [0, 1]; directions the prior fixes (zero variance) stay zero."""
+    scale = np.sqrt(p0_diagonal)
+    live = scale > 0.0
+    out = np.zeros_like(p)
+    if not np.any(live):
+        return out
+    s = scale[live]
+    q = p[np.ix_(live, live)] / np.outer(s, s)
+    w, v = np.linalg.eigh(0.5 * (q + q.T))
+    q = (v * np.clip(w, 0.0, 1.0)) @ v.T
+    out[np.ix_(live, live)] = q * np.outer(s, s)
+    return out
+
+
+def rls_update(params: RlsParams, s: RlsState, predicted_by_map_m: float, measured_m: float,
+               h_b_m: float | None = None) -> RlsState:
+    """One hop: regressor phi = (f, 1, h_B - h_ref) (h_B None or not finite: h_ref), observation
+    the measured height."""
+    dh = 0.0 if h_b_m is None or not math.isfinite(h_b_m) else h_b_m - params.h_b_ref_m
     if not (math.isfinite(predicted_by_map_m) and math.isfinite(measured_m)):
         return s
-    if not math.isfinite(s.p_aa):
+    if not s.p:
         s = RlsState.initial(params)
     lam = params.forgetting
-    f = predicted_by_map_m
-    p_phi_a = s.p_aa * f + s.p_ab       # P phi
-    p_phi_b = s.p_ab * f + s.p_bb
-    denom = lam + f * p_phi_a + p_phi_b
-    k_a, k_b = p_phi_a / denom, p_phi_b / denom
-    error = measured_m - (s.a * f + s.b)
-    a, b = s.a + k_a * error, s.b + k_b * error
-    # P = (P - K phi^T P) / lambda
-    p_aa = (s.p_aa - k_a * p_phi_a) / lam
-    p_ab = (s.p_ab - k_a * p_phi_b) / lam
-    p_bb = (s.p_bb - k_b * p_phi_b) / lam
-    # anti-windup: no variance above the prior's
-    p0_aa, _, p0_bb = params.prior()
-    p_aa, p_bb = min(p_aa, p0_aa), min(p_bb, p0_bb)
-    p_ab = max(min(p_ab, math.sqrt(p_aa * p_bb)), -math.sqrt(p_aa * p_bb))
-    return RlsState(a, b, p_aa, p_ab, p_bb)
+    p = _covariance(s.p)
+    phi = np.array([predicted_by_map_m, 1.0, dh])
+    p_phi = p @ phi
+    gain = p_phi / (lam + phi @ p_phi)
+    theta = np.array([s.a, s.b, s.c]) + gain * (measured_m - phi @ np.array([s.a, s.b, s.c]))
+    p = (p - np.outer(gain, p_phi)) / lam
+    p = _held_within(0.5 * (p + p.T), params.prior_diagonal())
+    return RlsState(float(theta[0]), float(theta[1]), float(theta[2]), tuple(p.ravel().tolist()))
 
 
-def rls_goal_m(params: RlsParams, s: RlsState, target_m: float) -> float:
-    """What to ask the map for so that a f + b = target."""
+def rls_goal_m(params: RlsParams, s: RlsState, target_m: float, h_b_m: float | None = None) -> float:
+    """What to ask the map for so that a f + b + c (h_B - h_ref) = target."""
     a = min(max(s.a, params.min_scale), params.max_scale)
-    return (target_m - s.b) / a
+    dh = 0.0 if h_b_m is None or not math.isfinite(h_b_m) else h_b_m - params.h_b_ref_m
+    return (target_m - s.b - s.c * dh) / a

@@ -231,7 +231,8 @@ class PlannerNode(Node):
         level = WARN if self._counts["rejected_targets"] or self._counts["bad_joint_states"] else OK
         values = {"phase": self._state.machine.phase.value, "target_m": f"{self._state.target_m:.3f}",
                   "correction_ratio": f"{self._state.correction_ratio:+.4f}",
-                  "rls_scale": f"{self._state.rls.a:.4f}", "rls_offset_m": f"{self._state.rls.b:+.4f}", **self._counts,
+                  "rls_scale": f"{self._state.rls.a:.4f}", "rls_offset_m": f"{self._state.rls.b:+.4f}",
+                  "rls_h_b_slope": f"{self._state.rls.c:+.4f}", **self._counts,
                   **{k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in self._last.items()}}
         self._diag_pub.publish(status(self, level, self._state.machine.phase.value, values))
 

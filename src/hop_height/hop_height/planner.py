@@ -320,7 +320,7 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
                                 -params.max_correction_ratio), params.max_correction_ratio)
             rls = s.rls
             if params.adaptation == "rls" and not outlier and not moved:
-                rls = rls_update(params.rls, rls, s.predicted_m, measured)
+                rls = rls_update(params.rls, rls, s.predicted_m, measured, s.h_b_m)
             report = (s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
                       s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.goal_m - s.takeoff_target_m)
             s = replace(s, correction_ratio=ratio, hops=s.hops + 1, outliers_in_row=outliers,
@@ -334,7 +334,7 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
 def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[str]) -> tuple[PlannerState, Gains]:
     h_b = s.h_b_m if math.isfinite(s.h_b_m) else x.hip_height_m
     if params.adaptation == "rls":
-        goal = rls_goal_m(params.rls, s.rls, s.target_m)
+        goal = rls_goal_m(params.rls, s.rls, s.target_m, h_b)
     else:
         goal = s.target_m * (1.0 + s.correction_ratio)
     lo, hi = params.height_map.h_b_range_m
@@ -403,6 +403,8 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
             rls=RlsParams(forgetting=float(flat.get("planner.rls_forgetting", 0.95)),
                           scale_std=float(flat.get("planner.rls_scale_std", 0.1)),
                           offset_std_m=float(flat.get("planner.rls_offset_std_m", 0.05)),
+                          h_b_slope_std=float(flat.get("planner.rls_h_b_slope_std", 0.5)),
+                          h_b_ref_m=float(flat.get("planner.rls_h_b_ref_m", 0.31)),
                           noise_m=float(flat.get("planner.rls_noise_m", 0.01))))
     except KeyError as err:
         raise ConfigError(f"missing parameter {err}") from err

@@ -92,6 +92,8 @@ SPECS: dict[str, ParamSpec] = {
     "planner.rls_forgetting": ParamSpec("'rls': forgetting factor per hop (1: no forgetting)", 0.5, 1.0),
     "planner.rls_scale_std": ParamSpec("'rls': prior standard deviation of the map's scale a", 1e-4, 1.0),
     "planner.rls_noise_m": ParamSpec("'rls': how much a hop's measured height scatters around the corrected map [m]", 1e-4, 1.0),
+    "planner.rls_h_b_slope_std": ParamSpec("'rls': prior standard deviation of the slope c of the correction in the bottom height [m/m]; 0: h = a f + b", 0.0, 10.0),
+    "planner.rls_h_b_ref_m": ParamSpec("'rls': the bottom height h_ref the slope is counted from [m]", 0.0, 1.0),
     "planner.rls_offset_std_m": ParamSpec("'rls': prior standard deviation of the map's offset b [m]", 1e-4, 1.0),
     "planner.estimator": ParamSpec("summit estimator: 'asymmetric' (rail friction up and down) or 'eq13'"),
     "planner.correction_gain": ParamSpec("gain of the per-hop relative correction of the map (0: open loop)", 0.0, 1.0, True),
