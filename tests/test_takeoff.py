@@ -3,9 +3,8 @@
 import dataclasses
 
 import numpy as np
-import pytest
 
-from hop_vmc.config import config_path, load_parameters
+from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_height.contact import ContactParams
 from hop_height.height_map import load_height_map
 from hop_height.planner import planner_params_from_parameters
@@ -37,7 +36,6 @@ def test_an_offline_takeoff_gives_the_closed_loops_hop():
     takeoff from the same (k, h_B) that the planner measured: the map is made of the latter."""
     robot = load_parameters(config_path("robot.yaml"))
     cal = load_parameters(config_path("calibration.yaml"), "hop_calibrate")
-    from hop_vmc.config import RobotModel
     model = RobotModel.from_parameters(robot)
     ground = ground_from_parameters(cal)
     params = dataclasses.replace(planner_params_from_parameters(robot, load_height_map()), correction_gain=0.0,

@@ -65,8 +65,9 @@ class RlsParams:
         return float(d[0]), 0.0, float(d[1])
 
 
-def _covariance(values: tuple[float, ...]) -> np.ndarray:
-    return np.asarray(values, dtype=float).reshape(3, 3)
+def _dh_b_m(params: RlsParams, h_b_m: float | None) -> float:
+    """h_B - h_ref, the slope's regressor; 0 (h_B at h_ref) when h_B is not known."""
+    return 0.0 if h_b_m is None or not math.isfinite(h_b_m) else h_b_m - params.h_b_ref_m
 
 
 @dataclass(frozen=True)
@@ -99,9 +100,9 @@ class RlsState:
     def p_bb(self) -> float:
         return self._p(1, 1)
 
-    def predict(self, predicted_by_map_m: float, h_b_m: float | None = None, h_b_ref_m: float = 0.31) -> float:
-        dh = 0.0 if h_b_m is None else h_b_m - h_b_ref_m
-        return self.a * predicted_by_map_m + self.b + self.c * dh
+    def predict(self, predicted_by_map_m: float, dh_b_m: float = 0.0) -> float:
+        """a f + b + c (h_B - h_ref), with dh_b_m = h_B - h_ref."""
+        return self.a * predicted_by_map_m + self.b + self.c * dh_b_m
 
 
 def _held_within(p: np.ndarray, p0_diagonal: np.ndarray) -> np.ndarray:
@@ -124,14 +125,13 @@ def rls_update(params: RlsParams, s: RlsState, predicted_by_map_m: float, measur
                h_b_m: float | None = None) -> RlsState:
     """One hop: regressor phi = (f, 1, h_B - h_ref) (h_B None or not finite: h_ref), observation
     the measured height."""
-    dh = 0.0 if h_b_m is None or not math.isfinite(h_b_m) else h_b_m - params.h_b_ref_m
     if not (math.isfinite(predicted_by_map_m) and math.isfinite(measured_m)):
         return s
     if not s.p:
         s = RlsState.initial(params)
     lam = params.forgetting
-    p = _covariance(s.p)
-    phi = np.array([predicted_by_map_m, 1.0, dh])
+    p = np.asarray(s.p, dtype=float).reshape(3, 3)
+    phi = np.array([predicted_by_map_m, 1.0, _dh_b_m(params, h_b_m)])
     p_phi = p @ phi
     gain = p_phi / (lam + phi @ p_phi)
     theta = np.array([s.a, s.b, s.c]) + gain * (measured_m - phi @ np.array([s.a, s.b, s.c]))
@@ -143,5 +143,4 @@ def rls_update(params: RlsParams, s: RlsState, predicted_by_map_m: float, measur
 def rls_goal_m(params: RlsParams, s: RlsState, target_m: float, h_b_m: float | None = None) -> float:
     """What to ask the map for so that a f + b + c (h_B - h_ref) = target."""
     a = min(max(s.a, params.min_scale), params.max_scale)
-    dh = 0.0 if h_b_m is None or not math.isfinite(h_b_m) else h_b_m - params.h_b_ref_m
-    return (target_m - s.b - s.c * dh) / a
+    return (target_m - s.b - s.c * _dh_b_m(params, h_b_m)) / a

@@ -117,12 +117,6 @@ class HeightMap:
         return ((1 - v) * ((1 - u) * heights[i, j] + u * heights[i, j + 1])
                 + v * ((1 - u) * heights[i + 1, j] + u * heights[i + 1, j + 1]))
 
-    def profile(self, h_b_m: float) -> tuple[FloatArray, FloatArray]:
-        """The grid form at one bottom height: its k nodes and heights there (piecewise linear in k)."""
-        k_nodes, h_nodes, heights = self._grid  # type: ignore[attr-defined]
-        i, v = _cell(h_nodes, np.asarray([h_b_m], float))
-        return k_nodes, (1 - v[0]) * heights[i[0]] + v[0] * heights[i[0] + 1]
-
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
             "form": self.form,
@@ -284,8 +278,9 @@ def solve_stiffness(height_map: HeightMap, target_height_m: float, h_b_m: float,
 
 def _grid_root(height_map: HeightMap, target_m: float, h_b_m: float, k_min: float, k_max: float) -> float:
     """The smallest k in [k_min, k_max] where the piecewise-linear profile at h_B rises through the
-    target (the caller has checked f(k_min) < target < f(k_max), so one exists)."""
-    k_nodes, _ = height_map.profile(h_b_m)
+    target (the caller has checked f(k_min) < target < f(k_max), so one exists). Between the k
+    nodes the map is linear in k, so the root is exact on its segment."""
+    k_nodes = np.asarray(height_map.k_grid_n_per_m, dtype=float)
     inner = k_nodes[(k_nodes > k_min) & (k_nodes < k_max)]
     ks = np.concatenate(([k_min], inner, [k_max]))
     hs = height_map.predict(ks, np.full_like(ks, h_b_m))

@@ -17,14 +17,15 @@ publish. Per hop:
   there extrapolated with its rate.
 - LIFTOFF: back to the flight VMC.
 
-The correction is relative: the map is asked for h_d (1 + r), and after every hop
-r += gain (h_d - h_measured) / h_d, clamped, skipping a hop whose error is an outlier (the ground
-moved, as in the paper's stool experiment, where the measured height is meaningless); a second
-outlier in a row is learned from (a plant far from the model misses every hop by that much, a
-moved ground only one), and so is the first hop at a new target. A plant that
-differs from the model (mass, friction) misses every target by about the same fraction, so r
-carries over from one target to the next, where an offset would not. This is the online
-rectification the paper proposes in its discussion; with gain 0 the planner is the paper's open loop.
+Each hop corrects the map (planner.adaptation): "rls", recursive least squares on
+h = a f + b + c (h_B - h_ref) (adaptation.py), or "relative": the map is asked for h_d (1 + r), and
+after every hop r += gain (h_d - h_measured) / h_d, clamped. Either skips a hop whose error is an
+outlier (the ground moved, as in the paper's stool experiment, where the measured height is
+meaningless) or whose flight time does not fit its liftoff speed (the foot landed elsewhere than
+it took off); a second outlier in a row is learned from (a plant far from the model misses every
+hop by that much, a moved ground only one), and so is the first hop at a new target. This is the
+online rectification the paper proposes in its discussion; "relative" with gain 0 is the paper's
+open loop.
 """
 
 from __future__ import annotations
@@ -307,7 +308,7 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
             # the flight time gives the summit only if the foot landed where it took off: the liftoff
             # speed says how high the trunk went whatever the ground did
             by_speed = s.liftoff_speed_m_s ** 2 / (2.0 * params.g_up_m_s2) if s.liftoff_speed_m_s > 0.0 else math.nan
-            moved = (params.flight_check_ratio > 0.0 and math.isfinite(by_speed) and by_speed > 0.0
+            moved = (params.flight_check_ratio > 0.0 and math.isfinite(by_speed)
                      and abs(measured / by_speed - 1.0) > params.flight_check_ratio)
             if moved:
                 notes.append(f"hop {s.hops + 1}: the flight time gives {measured:.3f} m, the liftoff speed "
@@ -398,14 +399,11 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
             correction_gain=float(flat["planner.correction_gain"]),
             max_correction_ratio=float(flat["planner.max_correction_ratio"]),
             outlier_m=float(flat["planner.outlier_m"]),
-            flight_check_ratio=float(flat.get("planner.flight_check_ratio", 0.3)),
-            adaptation=str(flat.get("planner.adaptation", "relative")),
-            rls=RlsParams(forgetting=float(flat.get("planner.rls_forgetting", 0.95)),
-                          scale_std=float(flat.get("planner.rls_scale_std", 0.1)),
-                          offset_std_m=float(flat.get("planner.rls_offset_std_m", 0.05)),
-                          h_b_slope_std=float(flat.get("planner.rls_h_b_slope_std", 0.5)),
-                          h_b_ref_m=float(flat.get("planner.rls_h_b_ref_m", 0.31)),
-                          noise_m=float(flat.get("planner.rls_noise_m", 0.01))))
+            flight_check_ratio=float(flat.get("planner.flight_check_ratio", PlannerParams.flight_check_ratio)),
+            adaptation=str(flat.get("planner.adaptation", PlannerParams.adaptation)),
+            # planner.rls_<field> in robot.yaml; a missing one keeps RlsParams' default
+            rls=RlsParams(**{name: float(flat[f"planner.rls_{name}"]) for name in RlsParams.__dataclass_fields__
+                             if f"planner.rls_{name}" in flat}))
     except KeyError as err:
         raise ConfigError(f"missing parameter {err}") from err
     except ValueError as err:
