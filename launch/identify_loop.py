@@ -85,7 +85,7 @@ def main() -> int:
     robot = str(CONFIG / "robot.yaml")
     recorded = sim(out, "record", robot, args.record_s, RECORD_TARGETS, record=True)
     ident = out / "identification"
-    print(run(executable("hop_height", "hop-identify") + [recorded["bag"], "--out", str(ident), "--truth",
+    print(run(executable("hop_sim", "hop-identify") + [recorded["bag"], "--out", str(ident), "--truth",
                                                            str(CONFIG / "sim.yaml")], out / "identify.log"))
     overlay = ident / "overlay.yaml"
     base = yaml.safe_load((CONFIG / "calibration.yaml").read_text())

@@ -20,14 +20,14 @@ def _hops(plant_params, robot_params, duration_s, sensing=None, ground=None):
     from hop_height.planner import planner_params_from_parameters
     from hop_sim.calibrate import ground_from_parameters
     from hop_sim.closed_loop import Sensing, run_closed_loop
+    from hop_sim.identify_sim import recording_from_trace
 
     plant, controller = RobotModel.from_parameters(plant_params), RobotModel.from_parameters(robot_params)
     params = planner_params_from_parameters(robot_params, load_height_map())
     trace = run_closed_loop(plant, controller, params, ground or ground_from_parameters(plant_params), duration_s,
                             target_schedule=[(0.0, 0.4), (duration_s / 2, 0.65)], contact=ContactParams(60.0),
                             sensing=sensing or Sensing())
-    rec = Recording(np.array(trace.t_s), np.array(trace.q_rad), np.array(trace.qd_rad_s), np.array(trace.effort_nm),
-                    list(trace.phase), [(r[7], r[8]) for r in trace.reports])
+    rec = recording_from_trace(trace)
     return plant, controller, rec, trace
 
 
@@ -83,6 +83,60 @@ def test_with_sensor_noise_the_motion_parameters_hold(parameters, noise_rad_s, r
     assert np.sqrt(np.mean((result.flight_time_predicted_s - result.flight_time_s) ** 2)) < 0.015
 
 
+@pytest.mark.parametrize("noise_rad_s,stiffness_n_per_m", [(0.0, None), (0.01, None), (0.05, 1e6)])
+def test_the_corrected_estimates_hold_within_their_standard_errors(parameters, noise_rad_s, stiffness_n_per_m):
+    """Synthetic runs of sim.yaml's plant (19-bit encoder; velocity noise 0, 0.01 and 0.05 rad/s; the
+    last on a ground ten times stiffer than the model's): the simulation-corrected estimates within
+    3 of their standard errors of the truth, every one, and the standard errors small enough to say
+    something (torque scale, joint friction under 1 %; rail and trunk, whose bias depends on the
+    ground's unknown stiffness, under 15 %). The raw fit's statistical standard errors do not hold:
+    some parameter is more than 3 of them off, which is why the correction exists."""
+    from hop_vmc.config import config_path, load_parameters
+    from hop_height.identify import corrected_identify
+    from hop_sim.calibrate import ground_from_parameters
+    from hop_sim.closed_loop import Sensing
+    from hop_sim.identify_sim import ClosedLoopSimulator, correction_settings
+
+    sim, robot = parameters
+    ground = (dataclasses.replace(ground_from_parameters(sim), stiffness_n_per_m=stiffness_n_per_m,
+                                  damping_ns_per_m=950.0) if stiffness_n_per_m else None)
+    plant, controller, rec, _ = _hops(sim, robot, 12.0, Sensing(velocity_noise_rad_s=noise_rad_s,
+                                                                counts_per_rev=2 ** 19, seed=7), ground)
+    simulate = ClosedLoopSimulator(robot, load_parameters(config_path("calibration.yaml"), "hop_calibrate"))
+    result = corrected_identify(controller, [rec], simulate, correction_settings())
+    raw = identify(controller, [rec])
+    truth = model_values(plant)
+    truth["torque_scale"] = plant.actuator.torque_constant_nm_per_a / controller.actuator.torque_constant_nm_per_a
+    z = {k: (e.value - truth[k]) / e.std_error for k, e in result.estimates.items()}
+    z_raw = {k: (e.value - truth[k]) / e.std_error for k, e in raw.estimates.items()}
+    relative = {k: e.std_error / truth[k] for k, e in result.estimates.items()}
+    print({k: f"{100 * (result.value(k) / truth[k] - 1):+.2f} % z {z[k]:+.1f} se {100 * relative[k]:.2f} %" for k in z})
+    assert simulate.runs == 10                       # 2 iterations x 4 runs, and the ground at both ends
+    assert all(abs(v) <= 3.0 for v in z.values()), z
+    for name in ("torque_scale", "viscous_friction_nms_per_rad", "static_friction_nm"):
+        assert relative[name] < 0.01, (name, relative)
+    assert all(0.0 < v < 0.15 for v in relative.values()), relative
+    assert max(abs(v) for v in z_raw.values()) > 3.0, z_raw
+    assert result.uncertainty["viscous_friction_nms_per_rad"].bias < 0.0   # smoothing biases B low (docs)
+
+
+def test_the_sensor_noise_is_found_from_the_recording(parameters):
+    """What the correction simulates: the velocity noise and the encoder's step, from the recording."""
+    from hop_height.identify import sensor_noise
+    from hop_sim.closed_loop import Sensing
+
+    sim, robot = parameters
+    for noise in (0.01, 0.05):
+        _, _, rec, _ = _hops(sim, robot, 4.0, Sensing(velocity_noise_rad_s=noise, counts_per_rev=2 ** 19))
+        angle, velocity, counts = sensor_noise(rec)
+        assert velocity == pytest.approx(noise, rel=0.15)
+        assert counts == pytest.approx(2 ** 19, rel=1e-6)
+        assert angle < 2e-5
+    _, _, rec, _ = _hops(sim, robot, 4.0, Sensing(angle_noise_rad=1e-4))
+    angle, _, counts = sensor_noise(rec)
+    assert counts == 0.0 and angle == pytest.approx(1e-4, rel=0.25)
+
+
 def test_the_alignment_of_torque_and_interval_is_found_from_the_data(parameters):
     """A drive that reports the current of the interval that ends at its sample (the effort one
     sample later than closed_loop's): identify keeps that alignment and the same plant."""
@@ -106,11 +160,14 @@ def test_too_little_data_is_refused(parameters):
 
 
 def test_hop_identify_writes_an_overlay_that_loads_over_robot_yaml(tmp_path, parameters):
-    """The tool on a bag (joint states with effort, phases, hop reports as hop-record writes them):
-    an overlay whose values are the identification's, that load_parameters lays over robot.yaml, a
-    report with the table beside the truth; a bag without phases is refused with exit code 2."""
+    """The tool (hop-identify, with its correction) on a bag (joint states with effort, phases, hop
+    reports as hop-record writes them): an overlay whose values are the corrected identification
+    of what the bag holds, that load_parameters lays over robot.yaml, within 3 % of sim.yaml's
+    plant; a report with the table beside the truth and the standard error's parts;
+    --no-correction writes the raw fit; a bag without phases is refused with exit code 2."""
     from hop_vmc.config import load_parameters
-    from hop_height.identify import main, recording_from_bag
+    from hop_height.identify import corrected_identify, recording_from_bag
+    from hop_sim.identify_sim import ClosedLoopSimulator, correction_settings, main
 
     from test_leg_view import _write_bag
 
@@ -123,17 +180,22 @@ def test_hop_identify_writes_an_overlay_that_loads_over_robot_yaml(tmp_path, par
     # the overlay is the identification of what the bag holds (its phases are placed by their
     # receive time, so not exactly the in-memory recording's)
     from_bag = recording_from_bag(bag, tuple(str(j) for j in robot["joints"]))
-    direct = identify(controller, [from_bag]).overlay_values(controller)
+    assert [t for _, t in from_bag.targets] == [r[0] for r in trace.reports]
+    simulate = ClosedLoopSimulator(robot, load_parameters(CONFIG / "calibration.yaml", "hop_calibrate"))
+    direct = corrected_identify(controller, [from_bag], simulate, correction_settings()).overlay_values(controller)
     for key, value in direct.items():
         assert merged[key] == pytest.approx(value, rel=1e-5), key   # the overlay keeps 6 digits
-    in_memory = identify(controller, [rec]).overlay_values(controller)
-    for key in ("mass.trunk_kg", "actuator.static_friction_nm", "actuator.viscous_friction_nms_per_rad"):
-        assert merged[key] == pytest.approx(in_memory[key], rel=0.01), key
-    assert merged["rail.friction_n"] == pytest.approx(in_memory["rail.friction_n"], rel=0.05)
-    assert merged["mass.trunk_kg"] == pytest.approx(4.95, rel=0.03)
+    for key in ("mass.trunk_kg", "rail.friction_n", "actuator.static_friction_nm",
+                "actuator.viscous_friction_nms_per_rad"):
+        assert merged[key] == pytest.approx(sim[key], rel=0.03), key
     assert merged["leg.l1_m"] == robot["leg.l1_m"]             # the rest is robot.yaml's
     report = (out / "report.md").read_text()
-    assert "| trunk_kg |" in report and "true" in report and (out / "residuals.png").exists()
+    assert "| trunk_kg |" in report and "true" in report and "last iteration" in report
+    assert (out / "residuals.png").exists()
+    assert main([str(bag), "--out", str(tmp_path / "raw"), "--no-correction"]) == 0
+    raw = load_parameters(tmp_path / "raw" / "overlay.yaml")
+    for key, value in identify(controller, [from_bag]).overlay_values(controller).items():
+        assert raw[key] == pytest.approx(value, rel=1e-5), key
     bare = _write_bag(tmp_path / "no_phases", trace, phases=False)
     assert main([str(bare), "--out", str(tmp_path / "x")]) == 2
 
@@ -181,9 +243,9 @@ def test_the_overlay_reaches_the_nodes_and_the_tools(tmp_path):
 def test_make_identify_closes_the_loop_from_bag_to_map(tmp_path):
     """launch/identify_loop.py (make identify) end to end through ROS: a recorded bag of the nominal
     controller on sim.yaml's plant, hop-identify, hop-calibrate, and runs with the per-hop
-    correction off. The identified parameters within 5 % of sim.yaml's; the first hop after each
-    target change at most 3 cm off with the identified map (the goal is 2 cm; what is left is the
-    quadratic map's own error, docs/identification.md) and less than half the nominal map's miss."""
+    correction off. The issue's goals: the identified parameters within 5 % of sim.yaml's, the first
+    hop after each target change within 2 cm with the identified map (measured 3.6-4.2 mm,
+    docs/identification.md), and less than half the nominal map's miss."""
     import json
     import subprocess
     import sys
@@ -210,4 +272,4 @@ def test_make_identify_closes_the_loop_from_bag_to_map(tmp_path):
             errors.append(abs(first["true_m"] - value))
         return max(errors)
 
-    assert worst("identified") < 0.03 and worst("identified") < 0.5 * worst("nominal")
+    assert worst("identified") <= 0.02 and worst("identified") < 0.5 * worst("nominal")

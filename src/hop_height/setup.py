@@ -32,7 +32,6 @@ setup(
             "hop-record = hop_height.record:main",
             "hop-bag = hop_height.bagtool:main",
             "hop-analyze = hop_height.analyze:main",
-            "hop-identify = hop_height.identify:main",
         ],
     },
 )

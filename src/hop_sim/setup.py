@@ -31,6 +31,7 @@ setup(
             "hop-calibrate = hop_sim.calibrate:main",
             "hop-scenario = hop_sim.scenario:main",
             "hop-composed = hop_sim.composed:main",
+            "hop-identify = hop_sim.identify_sim:main",
         ],
     },
 )

@@ -28,16 +28,26 @@ there). A check that uses none of the fitted equations: each hop's flight time, 
 liftoff speed of the centre of mass (from the joint angles and rates) with the identified
 decelerations g_up = g + f_up / M and g_down = g - f_down / M, against the measured one.
 
+The raw fit is biased (the smoothing, the friction's tanh under noise, the kinematic stance on a
+compliant ground: B 2 % low, the rail friction up to 22 % under 0.05 rad/s of velocity noise), and
+sigma^2 (A^T A)^-1 is far smaller than that bias. corrected_identify() removes the bias by
+simulation (theta = theta_raw - bias(theta): what the method does to simulated runs like the
+recorded ones, of a plant with theta) and gives standard errors that hold: the regression's or the
+simulated runs' spread, what the last iteration still moved, and the bias's change over the
+ground's uncertain stiffness. hop_sim/identify_sim.py provides the simulated runs (the closed-loop
+core) and the hop-identify command.
+
 The result goes into a robot.yaml overlay (trunk mass, rail friction = the mean of f_up and f_down,
 joint friction, torque constant x kappa) with its provenance.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -78,6 +88,7 @@ class Recording:
     effort_nm: np.ndarray                # (n, 2): the driver's estimated output torque
     phase: list[str]                     # the planner's phase at each sample
     hops: list[tuple[float, float]] = field(default_factory=list)   # (t_liftoff_s, t_landing_s) per hop
+    targets: list[tuple[float, float]] = field(default_factory=list)  # (t_touchdown_s, target_m) per hop
     _smooth: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
     def smoothed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -140,6 +151,8 @@ class Identification:
     flight_time_s: np.ndarray            # per hop: measured, and predicted from the identified plant
     flight_time_predicted_s: np.ndarray
     v_liftoff_m_s: np.ndarray
+    uncertainty: dict[str, "Uncertainty"] = field(default_factory=dict)   # corrected_identify's, per parameter
+    correction: "CorrectionSettings | None" = None                       # None: the raw fit
 
     def value(self, name: str) -> float:
         return self.estimates[name].value
@@ -158,12 +171,17 @@ class Identification:
 
     def overlay_values(self, model: RobotModel) -> dict[str, float]:
         """The robot.yaml keys this identification replaces."""
-        return {"mass.trunk_kg": self.value("trunk_kg"),
-                "rail.friction_n": 0.5 * (self.value("rail_up_n") + self.value("rail_down_n")),
-                "actuator.viscous_friction_nms_per_rad": self.value("viscous_friction_nms_per_rad"),
-                "actuator.static_friction_nm": self.value("static_friction_nm"),
-                "actuator.torque_constant_nm_per_a":
-                    model.actuator.torque_constant_nm_per_a * self.value("torque_scale")}
+        return overlay_values({name: self.value(name) for name in PARAMETERS}, model)
+
+
+def overlay_values(values: Mapping[str, float], model: RobotModel) -> dict[str, float]:
+    """The robot.yaml keys that PARAMETERS values replace in `model`'s file (the rail friction: the
+    mean of rising and falling)."""
+    return {"mass.trunk_kg": float(values["trunk_kg"]),
+            "rail.friction_n": 0.5 * (float(values["rail_up_n"]) + float(values["rail_down_n"])),
+            "actuator.viscous_friction_nms_per_rad": float(values["viscous_friction_nms_per_rad"]),
+            "actuator.static_friction_nm": float(values["static_friction_nm"]),
+            "actuator.torque_constant_nm_per_a": model.actuator.torque_constant_nm_per_a * float(values["torque_scale"])}
 
 
 def _least_squares(a: np.ndarray, b: np.ndarray, theta0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -381,6 +399,139 @@ def identify(model: RobotModel, recordings: Sequence[Recording]) -> Identificati
     return out
 
 
+# ---------------------------------------------------------------------------------------------
+# The simulation-based correction: the bias of the method and standard errors that hold
+
+#: simulate(values, like, seed, ground_scale) -> Recording: a run like `like` (its length, its
+#: targets, its sensors' noise) of the plant with these PARAMETERS values, on the model's ground
+#: with its stiffness times ground_scale. hop_sim.identify_sim provides it (the closed-loop core).
+Simulator = Callable[[Mapping[str, float], Recording, int, float], Recording]
+
+
+@dataclass(frozen=True)
+class CorrectionSettings:
+    """config/identification.yaml (hop_identify.correction)."""
+
+    replicates: int = 4                    # simulated runs per iteration
+    iterations: int = 2                    # of theta = theta_raw - bias(theta)
+    ground_stiffness_factor: float = 10.0  # the ground's stiffness is known within this factor either way
+    seed: int = 1000
+
+    def __post_init__(self) -> None:
+        if self.replicates < 2 or self.iterations < 1 or not self.ground_stiffness_factor >= 1.0:
+            raise ValueError(f"correction needs replicates >= 2, iterations >= 1, ground_stiffness_factor >= 1; "
+                             f"got {self}")
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """One parameter's correction and the parts of its standard error (all in its unit)."""
+
+    raw: float           # the least-squares estimate from the recordings
+    bias: float          # what the method does to a simulated plant with the corrected values (subtracted)
+    regression: float    # sigma^2 (A^T A)^-1 of the raw fit: statistical, assumes white residuals
+    replicates: float    # the spread of the simulated runs' estimates (noise, smoothing, data), x sqrt(1 + 1/n)
+    iteration: float     # how much the last iteration still moved the corrected value
+    ground: float        # the bias's change over the ground's stiffness range, as a uniform spread
+
+    @property
+    def total(self) -> float:
+        return math.sqrt(max(self.regression, self.replicates) ** 2 + self.iteration ** 2 + self.ground ** 2)
+
+
+def simulated_values(values: Mapping[str, float]) -> dict[str, float]:
+    """The PARAMETERS a simulated plant with these values has: its rail has one friction, the
+    mean of rising and falling, and nothing negative."""
+    out = {name: max(float(values[name]), 0.0) for name in PARAMETERS}
+    out["rail_up_n"] = out["rail_down_n"] = 0.5 * (out["rail_up_n"] + out["rail_down_n"])
+    return out
+
+
+def sensor_noise(rec: Recording) -> tuple[float, float, float]:
+    """What the recording's sensors do: (angle noise [rad], velocity noise [rad/s], encoder counts
+    per revolution, 0 if the angles lie on no lattice), from the recording alone. The velocity noise
+    is the robust spread of the measured rates about the Savitzky-Golay rates of the angles; the
+    encoder's step the smallest angle change, if every change is a whole number of it; the angle
+    noise what the Savitzky-Golay residual has beyond that step's."""
+    _, qd_s, _ = rec.smoothed()
+    ok = np.isfinite(qd_s).all(axis=1)
+    velocity = _spread((np.asarray(rec.qd_rad_s)[ok] - qd_s[ok]).ravel())
+    step = np.abs(np.diff(np.asarray(rec.q_rad, dtype=float), axis=0)).ravel()
+    step = step[step > 1e-12]
+    counts, quantum = 0.0, 0.0
+    if len(step) > 100:
+        q0 = float(np.min(step))
+        if np.quantile(np.abs(step / q0 - np.round(step / q0)), 0.99) < 0.01:
+            counts, quantum = 2.0 * math.pi / q0, q0
+    q_s, _, _ = rec.smoothed()
+    resid = (np.asarray(rec.q_rad) - q_s)[ok].ravel()
+    # the residual of a Savitzky-Golay fit keeps 1 - c0 of white noise's variance (c0: its centre weight)
+    from scipy.signal import savgol_coeffs
+
+    kept = 1.0 - float(savgol_coeffs(SMOOTH_WINDOW, 3)[SMOOTH_WINDOW // 2])
+    white = _spread(resid) ** 2 / kept - quantum ** 2 / 12.0
+    return math.sqrt(max(white, 0.0)), velocity, counts
+
+
+def _vector(result: Identification) -> np.ndarray:
+    return np.array([result.value(name) for name in PARAMETERS])
+
+
+def corrected_identify(model: RobotModel, recordings: Sequence[Recording], simulate: Simulator,
+                       settings: CorrectionSettings = CorrectionSettings()) -> Identification:
+    """identify(), its bias removed and its standard errors made to hold, by simulation: the
+    estimate is theta = theta_raw - bias(theta), where bias(theta) is what identify() does to
+    simulated runs like the recorded ones (same length, targets, sensor noise) of a plant with
+    theta (indirect inference, iterated `iterations` times from theta_raw). The standard error of
+    each value (Uncertainty.total) combines the regression's or, if larger, the spread over the
+    simulated runs' noise; how much the last iteration still moved it; and how much the bias
+    changes if the ground is ground_stiffness_factor stiffer or softer than the model's. What it
+    cannot hold: a plant whose structure differs from the rigid-body model's (links, rotors)."""
+    raw = identify(model, recordings)
+    theta_raw = _vector(raw)
+    theta = theta_raw.copy()
+    history = [theta]
+    n = settings.replicates
+
+    def estimate(values: np.ndarray, seed: int, ground_scale: float) -> np.ndarray:
+        sims = [simulate(dict(zip(PARAMETERS, values)), rec, seed + 97 * j, ground_scale)
+                for j, rec in enumerate(recordings)]
+        try:
+            return _vector(identify(model, sims))
+        except IdentificationError as err:
+            raise IdentificationError(f"the simulated runs of the correction could not be identified ({err}); "
+                                      "use --no-correction") from err
+
+    reps = np.zeros((n, len(PARAMETERS)))
+    plant = theta
+    for it in range(settings.iterations):
+        plant = theta
+        truth = np.array([simulated_values(dict(zip(PARAMETERS, plant)))[name] for name in PARAMETERS])
+        reps = np.array([estimate(plant, settings.seed + 1000 * it + i, 1.0) for i in range(n)])
+        theta = theta_raw - (reps.mean(axis=0) - truth)
+        history.append(theta)
+    f = settings.ground_stiffness_factor
+    ground = np.zeros(len(PARAMETERS))
+    if f > 1.0:
+        seed0 = settings.seed + 1000 * (settings.iterations - 1)
+        for scale in (1.0 / f, f):
+            ground = np.maximum(ground, np.abs(estimate(plant, seed0, scale) - reps[0]))
+    ground /= math.sqrt(3.0)
+    spread = reps.std(axis=0, ddof=1) * math.sqrt(1.0 + 1.0 / n)
+    moved = np.abs(history[-1] - history[-2])
+    uncertainty = {name: Uncertainty(raw=float(theta_raw[i]), bias=float(theta_raw[i] - theta[i]),
+                                     regression=raw.estimates[name].std_error, replicates=float(spread[i]),
+                                     iteration=float(moved[i]), ground=float(ground[i]))
+                   for i, name in enumerate(PARAMETERS)}
+    out = dataclasses.replace(raw, estimates={name: Estimate(name, float(theta[i]), uncertainty[name].total)
+                                              for i, name in enumerate(PARAMETERS)},
+                              uncertainty=uncertainty, correction=settings)
+    v = out.v_liftoff_m_s
+    delta = np.concatenate([flights(model, r)[1] for r in recordings])
+    out.flight_time_predicted_s = flight_time_s(v, delta, out.g_up_m_s2, out.g_down_m_s2)
+    return out
+
+
 def _spread(r: np.ndarray) -> float:
     """A robust standard deviation (1.4826 MAD)."""
     return float(1.4826 * np.median(np.abs(r - np.median(r)))) if len(r) else math.nan
@@ -402,7 +553,8 @@ def recording_from_bag(bag: Path, joints: Sequence[str]) -> Recording:
     if not d.phases:
         raise IdentificationError(f"{bag}: no /hop/phase (the planner's phases are needed)")
     hops = [(r["t_liftoff_s"], r["t_landing_s"]) for r in d.reports]
-    return Recording(d.js_t, d.q, d.qd, d.effort, phase_at(d, d.js_t), hops)
+    targets = [(r["t_touchdown_s"], r["target_m"]) for r in d.reports]
+    return Recording(d.js_t, d.q, d.qd, d.effort, phase_at(d, d.js_t), hops, targets)
 
 
 def overlay_text(result: Identification, model: RobotModel, sources: Sequence[str], base: str) -> str:
@@ -427,8 +579,11 @@ def overlay_text(result: Identification, model: RobotModel, sources: Sequence[st
              f"# fit: {result.rows_flight} flight rows (spread {result.spread_flight_nm:.4f} N m), "
              f"{result.rows_stance} stance rows (spread {result.spread_stance_n:.4f} N); flight-time check over "
              f"{len(result.flight_time_s)} hops: rms {1000 * _rms(result.flight_time_s - result.flight_time_predicted_s):.1f} ms",
-             "# estimates (statistical standard errors):"]
-    lines += [f"#   {e.name}: {e.value:.5g} +- {e.std_error:.2g}" for e in result.estimates.values()]
+             ("# estimates (corrected by simulation; standard errors: noise, correction, ground; raw fit beside):"
+              if result.uncertainty else "# estimates (raw fit; statistical standard errors):")]
+    lines += [f"#   {e.name}: {e.value:.5g} +- {e.std_error:.2g}"
+              + (f" (raw {result.uncertainty[e.name].raw:.5g})" if result.uncertainty else "")
+              for e in result.estimates.values()]
     return "\n".join(lines) + "\n" + yaml.safe_dump({"/**": {"ros__parameters": tree}}, sort_keys=False)
 
 
@@ -450,25 +605,44 @@ def report_markdown(result: Identification, model: RobotModel, truth: RobotModel
     true = model_values(truth) if truth is not None else None
     if truth is not None:
         true["torque_scale"] = truth.actuator.torque_constant_nm_per_a / model.actuator.torque_constant_nm_per_a
+    u = result.uncertainty
     lines = ["# Plant identification (hop-identify)", "", f"From: {', '.join(f'`{s}`' for s in sources)}.", "",
              f"Rows: {result.rows_flight} flight, {result.rows_stance} stance; robust residual spread "
              f"{result.spread_flight_nm:.4f} N m (flight), {result.spread_stance_n:.4f} N (stance). "
              f"Interval torque: the effort of the sample that {result.alignment}s it. Overlay: `{overlay}`.", "",
-             "| parameter | estimate | std. error | model (base) |" + (" true | error |" if true else ""),
-             "|---|---:|---:|---:|" + ("---:|---:|" if true else "")]
+             "| parameter | estimate | std. error |" + (" raw fit | bias |" if u else "") + " model (base) |"
+             + (" true | error | error / std. error |" if true else ""),
+             "|---|---:|---:|" + ("---:|---:|" if u else "") + "---:|" + ("---:|---:|---:|" if true else "")]
     for name, e in result.estimates.items():
-        row = f"| {name} | {e.value:.4f} | {e.std_error:.2g} | {base[name]:.4f} |"
+        row = f"| {name} | {e.value:.4f} | {e.std_error:.2g} |"
+        if u:
+            row += f" {u[name].raw:.4f} | {u[name].bias:+.2g} |"
+        row += f" {base[name]:.4f} |"
         if true:
-            row += f" {true[name]:.4f} | {100 * (e.value / true[name] - 1):+.1f} % |"
+            z = (e.value - true[name]) / e.std_error if e.std_error > 0 else math.inf
+            row += f" {true[name]:.4f} | {100 * (e.value / true[name] - 1):+.1f} % | {z:+.1f} |"
         lines.append(row)
+    if u:
+        c = result.correction
+        lines += ["", f"Corrected by simulation ({c.iterations} iterations of {c.replicates} simulated runs like the "
+                  "recorded ones, of a plant with the corrected values: estimate = raw fit - bias). The standard "
+                  "error combines, per parameter [in its unit]:", "",
+                  "| parameter | regression | simulated runs | last iteration | ground x/" f"{c.ground_stiffness_factor:g} |",
+                  "|---|---:|---:|---:|---:|"]
+        lines += [f"| {name} | {x.regression:.2g} | {x.replicates:.2g} | {x.iteration:.2g} | {x.ground:.2g} |"
+                  for name, x in u.items()]
+        lines += ["", "(the larger of the first two, then in quadrature). They hold for a plant of the model's "
+                  "structure (links, rotors as in the model); a real leg's other differences are not in them."]
+    else:
+        lines += ["", "The standard errors are statistical (the raw fit, no correction): they assume the model's "
+                  "structure and white residuals, so systematic errors are not in them."]
     lines += ["", f"g_up = {result.g_up_m_s2:.3f} m/s^2, g_down = {result.g_down_m_s2:.3f} m/s^2 (total mass "
               f"{result.total_mass_kg:.3f} kg).", "",
               f"Check (no fitted equation in it): {len(result.flight_time_s)} flight times predicted from the "
               f"liftoff speed with g_up, g_down: error mean "
               f"{1000 * float(np.mean(result.flight_time_predicted_s - result.flight_time_s)) if len(result.flight_time_s) else math.nan:+.1f} ms, "
-              f"rms {1000 * _rms(result.flight_time_predicted_s - result.flight_time_s):.1f} ms. The standard errors "
-              "are statistical: they assume the model's structure (links, rotors and ground as in the model), "
-              "so systematic errors are not in them.", "", f"![residuals]({figure})", ""]
+              f"rms {1000 * _rms(result.flight_time_predicted_s - result.flight_time_s):.1f} ms.", "",
+              f"![residuals]({figure})", ""]
     return "\n".join(lines)
 
 
@@ -494,9 +668,15 @@ def figure_residuals(path: Path, result: Identification) -> None:
     plt.close(fig)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+#: corrector(params, settings_file) -> (simulator, settings): what hop-identify's correction runs on
+#: (hop_sim.identify_sim.main passes the closed-loop core's; without one the raw fit is reported).
+Corrector = Callable[[Mapping[str, Any], str], tuple[Simulator, CorrectionSettings]]
+
+
+def main(argv: Sequence[str] | None = None, corrector: Corrector | None = None) -> int:
     import argparse
     import sys
+    import time
 
     from hop_vmc.config import config_path, load_parameters
     from hop_height.bag import BagError
@@ -508,14 +688,25 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="the model the fit starts from (base.yaml,overlay.yaml allowed)")
     ap.add_argument("--out", default="identification", help="folder for overlay.yaml, report.md, residuals.png")
     ap.add_argument("--truth", default="", help="a simulated plant's parameter file (sim.yaml): reported beside")
+    ap.add_argument("--identification-params", default="",
+                    help="the correction's settings (default config/identification.yaml)")
+    ap.add_argument("--no-correction", action="store_true",
+                    help="the raw least-squares fit, without the simulated runs (statistical standard errors only)")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     try:
         params = load_parameters(args.robot_params)
         model = RobotModel.from_parameters(params)
         joints = tuple(str(j) for j in params["joints"])
         recordings = [recording_from_bag(Path(b), joints) for b in args.bags]
-        result = identify(model, recordings)
         truth = RobotModel.from_parameters(load_parameters(args.truth)) if args.truth else None
+        if args.no_correction or corrector is None:
+            result = identify(model, recordings)
+        else:
+            simulate, settings = corrector(params, args.identification_params)
+            started = time.monotonic()
+            result = corrected_identify(model, recordings, simulate, settings)
+            print(f"hop-identify: correction from {settings.iterations * settings.replicates + 2} simulated runs "
+                  f"per recording in {time.monotonic() - started:.1f} s", file=sys.stderr)
     except (IdentificationError, BagError, ValueError, KeyError) as err:
         print(f"hop-identify: {err}", file=sys.stderr)
         return 2
