@@ -403,18 +403,22 @@ def test_the_shutdown_disables_with_syncs_one_cycle_apart(rig):
 
 
 def test_soft_start_ramps_the_current(rig):
-    r = rig(Parameter("safety.soft_start_s", value=1.0))
+    # the ramp reaches 40 A after 8 s, so 5 A after 1 s: a second of cycles in which the command is
+    # ramped, so that a loaded machine, whose first commands may come late and be zeroed by the
+    # command timeout, still shows the ramp (with 1 s to 40 A the 5 A came after 125 ms, and once
+    # no command got through before that)
+    r = rig(Parameter("safety.soft_start_s", value=8.0))
     r.command = [5.0, 5.0]   # small enough to stay inside the joint limits while it ramps
     r.start()
     # until the command got through once (not "the last cycle": on a loaded machine a late
     # command is zeroed by the command timeout now and then, while the joints keep moving)
-    assert r.spin_until(lambda: any(c == [5.0, 5.0] for _, c, _ in r.log), 5.0)
+    assert r.spin_until(lambda: any(c == [5.0, 5.0] for _, c, _ in r.log), 10.0)
     activated = r.node._safety.activated_t_s
     assert r.node._safety.fault is None, r.node._safety.fault
     ramping = [c[0] for t, c, _ in r.log if 0.0 < c[0] < 5.0]
     assert ramping   # it ramped, then reached the command
     for t, current, _ in r.log:
-        assert abs(current[0]) <= min(5.0, 40.0 * max(t - activated, 0.0) / 1.0) + 1e-6
+        assert abs(current[0]) <= min(5.0, 40.0 * max(t - activated, 0.0) / 8.0) + 1e-6
 
 
 def test_lifecycle_invalid_transition_is_refused_and_deactivate_disables(rig):
