@@ -158,12 +158,20 @@ def bench_loop(seconds: float, env: dict[str, str]) -> dict[str, Any]:
 
 def bench_driver(seconds: float, env: dict[str, str]) -> dict[str, Any]:
     results = {}
-    for label, tag in (("a process per node", "separate"), ("driver, VMC, planner composed", "compose")):
+    for label, tag, layout in (("a process per node", "separate", ["--layout", "separate"]),
+                               ("driver, VMC, planner composed, through DDS", "compose_topics",
+                                ["--layout", "composed", "--handoff", "topics"]),
+                               ("driver, VMC, planner composed, direct hand-off", "compose",
+                                ["--layout", "composed", "--handoff", "direct"]),
+                               ("driver and VMC composed, direct hand-off; planner apart (default)", "loop",
+                                ["--layout", "loop", "--handoff", "direct"]),
+                               ("the same at SCHED_FIFO 50 (--rt-priority 50)", "loop_rt",
+                                ["--layout", "loop", "--handoff", "direct", "--rt-priority", "50"])):
         timing = OUT / f"loop_driver_{tag}.npz"
         timing.unlink(missing_ok=True)
         drv = params_file(REPO / "config" / "driver.yaml", OUT / f"driver_{tag}.yaml", {"bench.timing_file": str(timing)})
         print(f"bench: driver with emulated drives, {label}, {seconds:.0f} s ...", flush=True)
-        results[label] = measured_loop("robot.py", ["--emulate", f"--{tag}", "--targets", "0.5@0", "--driver-params",
+        results[label] = measured_loop("robot.py", ["--emulate", *layout, "--targets", "0.5@0", "--driver-params",
                                                     str(drv)], env, timing, seconds, f"loop_driver_{tag}")
     return results
 

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """The robot: CAN driver, VMC and planner nodes, in real time.
 
-    launch/robot.py [--emulate [--sim-params FILE]] [--compose | --separate] [--duration S] [--targets 0.5@0,...] [--driver-params FILE]
+    launch/robot.py [--emulate [--sim-params FILE]] [--layout loop|composed|separate] [--handoff direct|topics]
+                    [--rt-priority N] [--duration S] [--targets 0.5@0,...] [--driver-params FILE]
                     [--robot-params FILE] [--report FILE] [--record DIR [--analyze [--animate]]]
 
 --emulate runs the driver against two emulated drives in a process of their own
@@ -27,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from launcher import REPO, Proc, add_record_arguments, composed, executable, launch_main, params_files  # noqa: E402
 
 CONFIG = REPO / "config"
+LAYOUTS = ("loop", "composed", "separate")
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
@@ -40,9 +42,19 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"),
                     help="the controller (default config/robot.yaml); base.yaml,overlay.yaml,...: later files win")
     layout = ap.add_mutually_exclusive_group()
-    layout.add_argument("--compose", dest="compose", action="store_true", default=True,
-                        help="driver, VMC and planner in one process (hop-composed --driver-params; default)")
-    layout.add_argument("--separate", dest="compose", action="store_false", help="each node in its own process")
+    layout.add_argument("--layout", choices=LAYOUTS, default="loop",
+                        help="loop (default): driver and VMC in one process (hop-composed --no-planner), the "
+                             "planner in its own; composed: all three in one; separate: a process each")
+    layout.add_argument("--compose", dest="layout", action="store_const", const="composed",
+                        help="the same as --layout composed")
+    layout.add_argument("--separate", dest="layout", action="store_const", const="separate",
+                        help="the same as --layout separate")
+    ap.add_argument("--handoff", choices=("direct", "topics"), default="direct",
+                    help="loop and composed: the joint state to the VMC and its command back to the driver by a "
+                         "function call (direct, default) or through DDS (topics)")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                    help="loop and composed: the loop's process at SCHED_FIFO priority N (needs the right to; "
+                         "0: normal scheduling, the default)")
     ap.add_argument("--domain-id", type=int, default=None)
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
     add_record_arguments(ap)
@@ -71,9 +83,15 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
     if args.report:
         scenario += ["--out", args.report]
     scenario_proc = Proc("scenario", executable("hop_sim", "hop-scenario") + scenario, main=True)
-    if args.compose:
+    if args.layout in ("loop", "composed"):
         command = executable("hop_sim", "hop-composed") + ["--driver-params", args.driver_params,
-                                                         "--robot-params", args.robot_params]
+                                                         "--robot-params", args.robot_params,
+                                                         "--handoff", args.handoff]
+        if args.rt_priority:
+            command += ["--rt-priority", str(args.rt_priority)]
+        if args.layout == "loop":   # the planner out of the loop's process: it is not in the 2 ms path
+            return drives + [composed(command + ["--no-planner"], [("driver", driver), ("vmc", common)]),
+                             Proc("planner", executable("hop_height", "planner_node") + planner), scenario_proc]
         return drives + [composed(command, [("driver", driver), ("vmc", common), ("planner", planner)]), scenario_proc]
     return drives + [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),

@@ -549,3 +549,57 @@ def test_a_lost_tpdo1_is_detected(rig):
     assert "drive 2 silent" in r.node._safety.fault
     r.spin_for(0.05)
     assert r.log[-1][1] == [0.0, 0.0]
+
+
+def test_composed_with_the_vmc_the_command_comes_by_direct_hand_off(rig):
+    """hop-composed's direct hand-off (DriverNode.use_local_controller with VmcNode.answer): each
+    sample goes to the VMC on the bus's thread and its answer goes out at the next cycles, through
+    the same safety layer; /hop/current_cmd from anyone else (here 7 A) is not read; the VMC still
+    publishes its commands, stamped with the sample's stamp; a controller that raises sends no
+    command: the current goes to zero (command timeout) and the disable watchdog latches its fault,
+    and the bus thread lives on."""
+    from hop_vmc.config import config_path, load_parameters
+    from hop_vmc.node import VmcNode
+
+    r = rig(NO_SOFT_START)
+    robot = load_parameters(config_path("robot.yaml"))
+    vmc = VmcNode(context=r.ctx, joint_states_topic=False,
+                  parameter_overrides=[Parameter(k, value=v) for k, v in robot.items()
+                                       if k.startswith(("leg.", "actuator.", "flight_vmc.", "vmc."))])
+    r.executor.add_node(vmc)
+    answers: dict[int, list[float]] = {}
+    r.client.create_subscription(Float64MultiArray, "/hop/current_cmd",
+                                 lambda m: answers.setdefault(len(answers), list(m.data)), CONTROL_QOS)
+    r.command = [7.0, 7.0]                   # a foreign publisher on /hop/current_cmd
+    handed: list[tuple[float, ...]] = []
+
+    def answer(msg):
+        command, publish = vmc.answer(msg)
+        handed.append(tuple(round(v, 9) for v in command.data))
+        return command, publish
+
+    try:
+        r.node.use_local_controller(answer)
+        r.start()
+        assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()), 10.0)
+        assert r.spin_until(lambda: sum(1 for _, c, _ in r.log if any(c)) > 100, 20.0)
+        sent = [tuple(round(v, 9) for v in c) for _, c, _ in r.log if any(c)]
+        assert all(max(abs(v) for v in c) < 7.0 for c in sent)          # the topic's 7 A never went out
+        assert all(c in set(handed) for c in sent), (sent[:5], handed[:5])
+        assert r.spin_until(lambda: any(c != [7.0, 7.0] for c in answers.values()), 5.0)   # the VMC publishes
+        assert r.node._counts["controller_errors"] == 0
+
+        def broken(msg):
+            raise RuntimeError("controller bug")
+
+        r.node.use_local_controller(broken)
+        assert r.spin_until(lambda: r.node._counts["controller_errors"] > 50, 10.0)
+        assert r.spin_until(lambda: r.log[-1][1] == [0.0, 0.0], 5.0)    # the command timeout zeroes it
+        assert r.spin_until(lambda: r.node._safety.fault is not None, 10.0), r.node._counts
+        assert "command" in r.node._safety.fault
+        n = len(r.states)
+        assert r.spin_until(lambda: len(r.states) > n + 20, 5.0)          # the bus thread still publishes
+    finally:
+        r.node._close()                      # the bus thread first: it calls into the VMC
+        r.executor.remove_node(vmc)
+        vmc.destroy_node()

@@ -160,10 +160,10 @@ def test_too_little_data_is_refused(parameters):
 
 
 def test_hop_identify_writes_an_overlay_that_loads_over_robot_yaml(tmp_path, parameters):
-    """The tool (hop-identify, with its correction) on a bag (joint states with effort, phases, hop
-    reports as hop-record writes them): an overlay whose values are the corrected identification
-    of what the bag holds, that load_parameters lays over robot.yaml, within 3 % of sim.yaml's
-    plant; a report with the table beside the truth and the standard error's parts;
+    """The tool (hop-identify, with its correction) on a synthetic bag (0.01 rad/s of velocity noise;
+    joint states with effort, phases, hop reports as hop-record writes them): an overlay whose
+    values are the corrected identification of what the bag holds, each within 3 of its standard
+    errors of sim.yaml's plant and within 3 %, that load_parameters lays over robot.yaml; a report with the table beside the truth and the standard error's parts;
     --no-correction writes the raw fit; a bag without phases is refused with exit code 2."""
     from hop_vmc.config import load_parameters
     from hop_height.identify import corrected_identify, recording_from_bag
@@ -171,8 +171,11 @@ def test_hop_identify_writes_an_overlay_that_loads_over_robot_yaml(tmp_path, par
 
     from test_leg_view import _write_bag
 
+    from hop_sim.closed_loop import Sensing
+
     sim, robot = parameters
-    plant, controller, rec, trace = _hops(sim, robot, 12.0)
+    plant, controller, rec, trace = _hops(sim, robot, 12.0, Sensing(velocity_noise_rad_s=0.01, counts_per_rev=2 ** 19,
+                                                                    seed=3))
     bag = _write_bag(tmp_path / "hops", trace)
     out = tmp_path / "ident"
     assert main([str(bag), "--out", str(out), "--truth", str(CONFIG / "sim.yaml")]) == 0
@@ -182,7 +185,12 @@ def test_hop_identify_writes_an_overlay_that_loads_over_robot_yaml(tmp_path, par
     from_bag = recording_from_bag(bag, tuple(str(j) for j in robot["joints"]))
     assert [t for _, t in from_bag.targets] == [r[0] for r in trace.reports]
     simulate = ClosedLoopSimulator(robot, load_parameters(CONFIG / "calibration.yaml", "hop_calibrate"))
-    direct = corrected_identify(controller, [from_bag], simulate, correction_settings()).overlay_values(controller)
+    result = corrected_identify(controller, [from_bag], simulate, correction_settings())
+    truth = model_values(plant)
+    truth["torque_scale"] = plant.actuator.torque_constant_nm_per_a / controller.actuator.torque_constant_nm_per_a
+    z = {k: (e.value - truth[k]) / e.std_error for k, e in result.estimates.items()}
+    assert all(abs(v) <= 3.0 for v in z.values()), z
+    direct = result.overlay_values(controller)
     for key, value in direct.items():
         assert merged[key] == pytest.approx(value, rel=1e-5), key   # the overlay keeps 6 digits
     for key in ("mass.trunk_kg", "rail.friction_n", "actuator.static_friction_nm",

@@ -17,7 +17,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -90,7 +90,12 @@ class DriverNode(LifecycleNode):
         self._timer: Any = None
         self._fault_code: dict[str, str] = {}
         self._counts = {"cycles": 0, "rejected_commands": 0, "faults": 0, "emcy_warnings": 0,
-                        "drive_limit_cycles": 0, "stale_readings": 0}
+                        "drive_limit_cycles": 0, "stale_readings": 0, "controller_errors": 0}
+        # composed with the VMC (use_local_controller): its answer to each sample, (number, currents,
+        # monotonic time), written by the bus's receive thread only, taken by the cycle
+        self._local_controller: Callable[[JointState], tuple[Float64MultiArray, Callable[[], None]]] | None = None
+        self._mail: tuple[int, Any, float] | None = None
+        self._mail_taken = 0
         self._cycle_sync = 0       # the bus's number of the SYNC of the newest sample the last cycle saw
         self._last_current = np.zeros(2)
         self._last_states: tuple[State, ...] = ()
@@ -104,7 +109,8 @@ class DriverNode(LifecycleNode):
         self._timing = LoopTiming() if self._timing_file else None
         self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command, CONTROL_QOS)
+        self._cmd_sub: Any = self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command,
+                                                       CONTROL_QOS)
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
         self.create_service(Trigger, "~/estop", self._on_estop)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
@@ -126,7 +132,7 @@ class DriverNode(LifecycleNode):
             return
         self.destroy_timer(self._autostart_timer)
         self._autostart_timer = None
-        self.get_logger().info("autostart: the controller's commands arrive on /hop/current_cmd, activating")
+        self.get_logger().info("autostart: the controller's commands arrive, activating")
         try:
             self.trigger_activate()
         except RuntimeError as err:   # not inactive (a failed configure, a transition by hand meanwhile)
@@ -228,12 +234,27 @@ class DriverNode(LifecycleNode):
             self._master = None
             self.get_logger().info("drives disabled, bus closed")
 
+    def use_local_controller(self, answer: Callable[[JointState], tuple[Float64MultiArray, Callable[[], None]]]) -> None:
+        """Composed with the VMC in one process (hop-composed): each complete sample goes to
+        `answer` (VmcNode.answer) on the bus's receive thread, and the command it returns is taken
+        by the next cycle, without the round trip through DDS and the executor; then the joint
+        state and the VMC's topics are published. /hop/current_cmd, which the VMC still publishes
+        (bags, the planner), is no longer read: the command has one source. It passes the same
+        safety layer and watchdogs as a command from the topic."""
+        self._local_controller = answer
+        if self._cmd_sub is not None:
+            self.destroy_subscription(self._cmd_sub)
+            self._cmd_sub = None
+
     # --- inputs
     def _on_command(self, msg: Float64MultiArray) -> None:
         if self._timing is not None:
             self._timing.answered(command_stamp_ns(msg))
+        self._take_command(msg.data, time.monotonic())
+
+    def _take_command(self, data: Any, received_s: float) -> None:
         before = self._safety.rejected
-        self._safety = accept_command(self._safety, msg.data, 2, time.monotonic())
+        self._safety = accept_command(self._safety, data, 2, received_s)
         if self._safety.rejected > before:
             self._counts["rejected_commands"] += 1
             self.get_logger().warning("current command rejected (wrong length, NaN or inf)",
@@ -312,6 +333,10 @@ class DriverNode(LifecycleNode):
         if p is None or master is None:
             return
         cpu0 = time.process_time()
+        mail = self._mail   # one read: the receive thread replaces it, never changes it
+        if mail is not None and mail[0] != self._mail_taken:
+            self._mail_taken = mail[0]
+            self._take_command(mail[1], mail[2])
         now = time.monotonic()
         self.cycle_time_s = now  # the time this cycle's safety decision used
         reading = master.reading()
@@ -371,7 +396,24 @@ class DriverNode(LifecycleNode):
         msg = joint_state_to_msg(stamp, p.config.joints, reading.q_rad, reading.qd_rad_s, effort)
         if self._timing is not None:   # before: the answer may come on the executor's thread at once
             self._timing.published(stamp_ns(stamp))
+        if self._local_controller is None:
+            self._js_pub.publish(msg)
+            return
+        # composed: the command first, then what others read (joint state, the VMC's topics)
+        try:
+            command, publish = self._local_controller(msg)
+        except Exception as err:   # noqa: BLE001 - a controller's bug must not end the bus thread
+            # no command: the command timeout zeroes the current, the disable timeout disables
+            self._counts["controller_errors"] += 1
+            self.get_logger().error(f"the composed VMC failed on a sample: {err!r}", throttle_duration_sec=LOG_THROTTLE_S)
+            self._js_pub.publish(msg)
+            return
+        number = self._mail[0] + 1 if self._mail is not None else 1
+        self._mail = (number, list(command.data), time.monotonic())
+        if self._timing is not None:
+            self._timing.answered(command_stamp_ns(command))
         self._js_pub.publish(msg)
+        publish()
 
     def _publish_diagnostics(self) -> None:
         s = self._safety

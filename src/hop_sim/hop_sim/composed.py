@@ -1,17 +1,26 @@
 """hop-composed: the loop's nodes (sim or CAN driver, VMC, planner) in one process and one executor.
 
-    hop-composed (--sim-params FILE | --driver-params FILE) --robot-params FILE [-p node:name:=value ...]
+    hop-composed (--sim-params FILE | --driver-params FILE [--handoff direct|topics]) --robot-params FILE
+                 [--no-planner] [--rt-priority N] [-p node:name:=value ...]
 
 Same nodes, topics and parameters as when each runs in its own process; only the transport
 changes (one DDS participant, no process switches), which is what lets lockstep run faster than
 real time on this 2-core machine, and what takes two process switches out of the robot's loop
 (joint state -> VMC -> command back at the driver). launch/sim.py --compose and launch/robot.py
 --compose use it.
+
+With the driver, `--handoff direct` (the default) hands each joint state from the driver to the
+VMC by a function call on the bus's receive thread and the command straight back
+(DriverNode.use_local_controller, VmcNode.answer), as C++ nodes composed with intra-process
+communication would: the VMC still publishes /hop/current_cmd (bags, the planner), and the driver
+still publishes /joint_states; only the driver's and the VMC's subscriptions of each other's topic
+go. `--handoff topics` keeps the round trip through DDS (make bench compares both).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Any, Sequence
 
@@ -20,28 +29,61 @@ from hop_vmc.ros_common import composed_overrides, run
 NODES = ("sim", "driver", "vmc", "planner")
 
 
+def real_time(priority: int) -> bool:
+    """SCHED_FIFO at `priority` for this thread and the threads it makes from now on; a warning and
+    normal scheduling where the system does not allow it."""
+    if not 1 <= priority <= 99:
+        raise SystemExit(f"hop-composed: --rt-priority must be 1-99, got {priority}")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as err:
+        print(f"hop-composed: cannot run at real-time priority {priority} ({err}); normal scheduling",
+              file=sys.stderr, flush=True)
+        return False
+    print(f"hop-composed: SCHED_FIFO priority {priority}", file=sys.stderr, flush=True)
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="hop-composed", description=__doc__.splitlines()[0])
     plant = ap.add_mutually_exclusive_group(required=True)
     plant.add_argument("--sim-params", help="the simulator's sim.yaml: compose the sim node")
     plant.add_argument("--driver-params", help="the driver's driver.yaml: compose the CAN driver node")
     ap.add_argument("--robot-params", required=True)
+    ap.add_argument("--handoff", choices=("direct", "topics"), default="direct",
+                    help="with the driver: joint state to VMC and command back by a function call (direct) or "
+                         "through DDS (topics)")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                    help="run the process at SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE / an rtprio "
+                         "limit; 0: normal scheduling). Threads made later (the CAN bus's, DDS's) inherit it")
+    ap.add_argument("--no-planner", action="store_true",
+                    help="compose without the planner (it runs in a process of its own, out of the loop's way)")
     ap.add_argument("-p", dest="params", action="append", default=[],
                     help="node:name:=value, node one of sim, driver, vmc, planner")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.rt_priority:
+        real_time(args.rt_priority)
 
     def make() -> list[Any]:
         from hop_height.node import PlannerNode
         from hop_vmc.node import VmcNode
 
         common = {"use_global_arguments": False}
-        nodes = [VmcNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "vmc"), **common),
-                 PlannerNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "planner"), **common)]
+        direct = bool(args.driver_params) and args.handoff == "direct"
+        vmc = VmcNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "vmc"),
+                      joint_states_topic=not direct, **common)
+        nodes = [vmc]
+        if not args.no_planner:
+            nodes.append(PlannerNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "planner"),
+                                     **common))
         if args.driver_params:
             from hop_driver.node import DriverNode
 
-            return nodes + [DriverNode(parameter_overrides=composed_overrides(args.driver_params, args.params, "driver"),
-                                       **common)]
+            driver = DriverNode(parameter_overrides=composed_overrides(args.driver_params, args.params, "driver"),
+                                **common)
+            if direct:
+                driver.use_local_controller(vmc.answer)
+            return nodes + [driver]
         from hop_sim.node import SimNode
 
         return nodes + [SimNode(parameter_overrides=composed_overrides(args.sim_params, args.params, "sim"), **common)]

@@ -10,7 +10,7 @@ current. On shutdown it publishes zero currents.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -63,7 +63,10 @@ def vmc_defaults() -> dict[str, Any]:
 
 
 class VmcNode(Node):
-    def __init__(self, **kwargs: Any) -> None:
+    """joint_states_topic=False: no /joint_states subscription; the driver composed with it calls
+    answer() with each joint state instead (hop-composed's direct hand-off)."""
+
+    def __init__(self, joint_states_topic: bool = True, **kwargs: Any) -> None:
         self._params: VmcNodeParams | None = None
         self._gains = np.zeros(6)
         self._index: tuple[int, ...] | None = None
@@ -80,7 +83,8 @@ class VmcNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         # created first: when a target and a joint state are both waiting, the target is taken first
         self.create_subscription(Float64MultiArray, "/hop/vmc_target", self._on_target, LATCHED_QOS)
-        self.create_subscription(JointState, "/joint_states", self._on_joint_state, CONTROL_QOS)
+        if joint_states_topic:
+            self.create_subscription(JointState, "/joint_states", self._on_joint_state, CONTROL_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.get_logger().info(f"VMC for joints {list(self._params.joints)}, current limit "
                                f"{self._params.actuator.current_limit_a:.1f} A")
@@ -101,6 +105,14 @@ class VmcNode(Node):
         self._gains = np.array(target.as_tuple())
 
     def _on_joint_state(self, msg: JointState) -> None:
+        _, publish = self.answer(msg)
+        publish()
+
+    def answer(self, msg: JointState) -> tuple[Float64MultiArray, Callable[[], None]]:
+        """The command for one joint state, and a function that publishes it (/hop/current_cmd) and
+        the leg's state: the driver composed with the VMC takes the command first and has it
+        published after. Safe to call from another thread than the executor's (the driver's bus
+        thread): it reads the target as one reference and changes nothing but counters."""
         params = self._params
         assert params is not None
         self._counts["joint_states"] += 1
@@ -111,19 +123,26 @@ class VmcNode(Node):
             q, qd = joints_from_msg(msg, self._index)
         except MessageError as err:
             self._counts["bad_joint_states"] += 1
-            self._cmd_pub.publish(current_cmd_to_msg([0.0, 0.0], msg.header.stamp))
-            self.get_logger().warning(f"bad joint state, commanding zero current: {err}",
-                                      throttle_duration_sec=LOG_THROTTLE_S)
-            return
+            zero = current_cmd_to_msg([0.0, 0.0], msg.header.stamp)
+            why = str(err)   # `err` is gone after the except block
+
+            def publish_zero() -> None:
+                self._cmd_pub.publish(zero)
+                self.get_logger().warning(f"bad joint state, commanding zero current: {why}",
+                                          throttle_duration_sec=LOG_THROTTLE_S)
+            return zero, publish_zero
         out = vmc_step(params.geometry, params.actuator, q, qd, self._gains)
-        current = out.current_a
         if out.saturated.any():
             self._counts["saturated"] += 1
-        self._cmd_pub.publish(current_cmd_to_msg(current, msg.header.stamp))
-        if self._leg_pub.get_subscription_count():   # an observation topic: no work when nobody listens
-            self._leg_pub.publish(joint_state_to_msg(
-                msg.header.stamp, ("leg_length", "leg_angle"), (out.leg.length_m, out.leg.angle_rad),
-                (out.leg.length_rate_m_s, out.leg.angle_rate_rad_s), (out.force_length_n, out.torque_angle_nm)))
+        command = current_cmd_to_msg(out.current_a, msg.header.stamp)
+
+        def publish() -> None:
+            self._cmd_pub.publish(command)
+            if self._leg_pub.get_subscription_count():   # an observation topic: no work when nobody listens
+                self._leg_pub.publish(joint_state_to_msg(
+                    msg.header.stamp, ("leg_length", "leg_angle"), (out.leg.length_m, out.leg.angle_rad),
+                    (out.leg.length_rate_m_s, out.leg.angle_rate_rad_s), (out.force_length_n, out.torque_angle_nm)))
+        return command, publish
 
     def _publish_diagnostics(self) -> None:
         c = self._counts

@@ -138,7 +138,7 @@ SPECS: dict[str, ParamSpec] = {
     "record.lockstep": ParamSpec("join a lockstep simulator: ack each step on /hop/record/ack once its messages are taken"),
     "record.lockstep_topics": ParamSpec("lockstep: the per-step topics whose every message must be taken before the ack"),
     # the driver (driver.yaml)
-    "autostart": ParamSpec("configure the driver at start and activate it once the controller's commands arrive on /hop/current_cmd (otherwise through its lifecycle services)"),
+    "autostart": ParamSpec("configure the driver at start and activate it once the controller's commands arrive (on /hop/current_cmd, or from the VMC composed with it; otherwise through its lifecycle services)"),
     "emulate": ParamSpec("run two emulated drives on a virtual bus in the driver's process"),
     "can.interface": ParamSpec("python-can interface (socketcan, pcan, kvaser, virtual, ...)"),
     "can.channel": ParamSpec("CAN channel (can0 on the robot)"),
