@@ -32,6 +32,8 @@ LAYOUTS = ("loop", "composed", "separate")
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
+    from hop_sim.composed import add_loop_arguments
+
     ap = argparse.ArgumentParser(prog="launch/robot.py", description=__doc__.splitlines()[0])
     ap.add_argument("--emulate", action="store_true", help="emulated drives and the leg in their own process (hop_unix bus)")
     ap.add_argument("--sim-params", default=str(CONFIG / "sim.yaml"), help="the emulated leg's plant (with --emulate)")
@@ -49,12 +51,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
                         help="the same as --layout composed")
     layout.add_argument("--separate", dest="layout", action="store_const", const="separate",
                         help="the same as --layout separate")
-    ap.add_argument("--handoff", choices=("direct", "topics"), default="direct",
-                    help="loop and composed: the joint state to the VMC and its command back to the driver by a "
-                         "function call (direct, default) or through DDS (topics)")
-    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
-                    help="loop and composed: the loop's process at SCHED_FIFO priority N (needs the right to; "
-                         "0: normal scheduling, the default)")
+    add_loop_arguments(ap)   # --handoff, --rt-priority: for the loop and composed layouts
     ap.add_argument("--domain-id", type=int, default=None)
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
     add_record_arguments(ap)

@@ -29,6 +29,17 @@ from hop_vmc.ros_common import composed_overrides, run
 NODES = ("sim", "driver", "vmc", "planner")
 
 
+def add_loop_arguments(ap: argparse.ArgumentParser) -> None:
+    """--handoff and --rt-priority, here and in launch/robot.py, which passes them on."""
+    ap.add_argument("--handoff", choices=("direct", "topics"), default="direct",
+                    help="with the driver: the joint state to the VMC and its command back by a function call "
+                         "(direct, the default) or through DDS (topics)")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                    help="the loop's process at SCHED_FIFO priority N (1-99; needs root, CAP_SYS_NICE or an rtprio "
+                         "limit; 0: normal scheduling, the default). Threads made later (the CAN bus's, DDS's) "
+                         "inherit it")
+
+
 def real_time(priority: int) -> bool:
     """SCHED_FIFO at `priority` for this thread and the threads it makes from now on; a warning and
     normal scheduling where the system does not allow it."""
@@ -50,12 +61,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     plant.add_argument("--sim-params", help="the simulator's sim.yaml: compose the sim node")
     plant.add_argument("--driver-params", help="the driver's driver.yaml: compose the CAN driver node")
     ap.add_argument("--robot-params", required=True)
-    ap.add_argument("--handoff", choices=("direct", "topics"), default="direct",
-                    help="with the driver: joint state to VMC and command back by a function call (direct) or "
-                         "through DDS (topics)")
-    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
-                    help="run the process at SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE / an rtprio "
-                         "limit; 0: normal scheduling). Threads made later (the CAN bus's, DDS's) inherit it")
+    add_loop_arguments(ap)
     ap.add_argument("--no-planner", action="store_true",
                     help="compose without the planner (it runs in a process of its own, out of the loop's way)")
     ap.add_argument("-p", dest="params", action="append", default=[],
