@@ -6,7 +6,7 @@ the hop-identify command, which lives here because it needs them.
 A run "like" a recording has its length, its targets (each hop report's target from its
 touchdown), the noise and encoder step that hop_height.identify.sensor_noise finds in it, and the
 model's ground (config/calibration.yaml's, the one the height map assumes) with its stiffness
-scaled. It starts as closed_loop does (a drop onto the ground), not as the recording did.
+scaled (and its damping by the square root, the same damping ratio). It starts as closed_loop does (a drop onto the ground), not as the recording did.
 """
 
 from __future__ import annotations
