@@ -561,7 +561,9 @@ def test_composed_with_the_vmc_the_command_comes_by_direct_hand_off(rig):
     from hop_vmc.config import config_path, load_parameters
     from hop_vmc.node import VmcNode
 
-    r = rig(NO_SOFT_START)
+    # the receive-lag watch at 2 s (not 0.1 s): the fault this test waits for is the command
+    # watchdog's, and a test machine's stall of 0.1 s (seen once in CI) would latch the other first
+    r = rig(NO_SOFT_START, Parameter("drives.receive_lag_timeout_s", value=2.0))
     robot = load_parameters(config_path("robot.yaml"))
     vmc = VmcNode(context=r.ctx, joint_states_topic=False,
                   parameter_overrides=[Parameter(k, value=v) for k, v in robot.items()
