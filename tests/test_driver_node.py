@@ -569,9 +569,9 @@ def test_composed_with_the_vmc_the_command_comes_by_direct_hand_off(rig):
                   parameter_overrides=[Parameter(k, value=v) for k, v in robot.items()
                                        if k.startswith(("leg.", "actuator.", "flight_vmc.", "vmc."))])
     r.executor.add_node(vmc)
-    answers: dict[int, list[float]] = {}
-    r.client.create_subscription(Float64MultiArray, "/hop/current_cmd",
-                                 lambda m: answers.setdefault(len(answers), list(m.data)), CONTROL_QOS)
+    published: list[list[float]] = []
+    r.client.create_subscription(Float64MultiArray, "/hop/current_cmd", lambda m: published.append(list(m.data)),
+                                 CONTROL_QOS)
     r.command = [7.0, 7.0]                   # a foreign publisher on /hop/current_cmd
     handed: list[tuple[float, ...]] = []
 
@@ -588,7 +588,7 @@ def test_composed_with_the_vmc_the_command_comes_by_direct_hand_off(rig):
         sent = [tuple(round(v, 9) for v in c) for _, c, _ in r.log if any(c)]
         assert all(max(abs(v) for v in c) < 7.0 for c in sent)          # the topic's 7 A never went out
         assert all(c in set(handed) for c in sent), (sent[:5], handed[:5])
-        assert r.spin_until(lambda: any(c != [7.0, 7.0] for c in answers.values()), 5.0)   # the VMC publishes
+        assert r.spin_until(lambda: any(c != [7.0, 7.0] for c in published), 5.0)   # the VMC publishes
         assert r.node._counts["controller_errors"] == 0
 
         def broken(msg):

@@ -111,7 +111,7 @@ def test_the_corrected_estimates_hold_within_their_standard_errors(parameters, n
     z_raw = {k: (e.value - truth[k]) / e.std_error for k, e in raw.estimates.items()}
     relative = {k: e.std_error / truth[k] for k, e in result.estimates.items()}
     print({k: f"{100 * (result.value(k) / truth[k] - 1):+.2f} % z {z[k]:+.1f} se {100 * relative[k]:.2f} %" for k in z})
-    assert simulate.runs == 10                       # 2 iterations x 4 runs, and the ground at both ends
+    assert simulate.runs == correction_settings().runs == 10   # 2 iterations x 4 runs, the ground at both ends
     assert all(abs(v) <= 3.0 for v in z.values()), z
     for name in ("torque_scale", "viscous_friction_nms_per_rad", "static_friction_nm"):
         assert relative[name] < 0.01, (name, relative)

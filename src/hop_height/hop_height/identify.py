@@ -422,6 +422,11 @@ class CorrectionSettings:
             raise ValueError(f"correction needs replicates >= 2, iterations >= 1, ground_stiffness_factor >= 1; "
                              f"got {self}")
 
+    @property
+    def runs(self) -> int:
+        """Simulated runs per recording: every iteration's, and one at each end of the ground's range."""
+        return self.iterations * self.replicates + (2 if self.ground_stiffness_factor > 1.0 else 0)
+
 
 @dataclass(frozen=True)
 class Uncertainty:
@@ -453,7 +458,7 @@ def sensor_noise(rec: Recording) -> tuple[float, float, float]:
     is the robust spread of the measured rates about the Savitzky-Golay rates of the angles; the
     encoder's step the smallest angle change, if every change is a whole number of it; the angle
     noise what the Savitzky-Golay residual has beyond that step's."""
-    _, qd_s, _ = rec.smoothed()
+    q_s, qd_s, _ = rec.smoothed()
     ok = np.isfinite(qd_s).all(axis=1)
     velocity = _spread((np.asarray(rec.qd_rad_s)[ok] - qd_s[ok]).ravel())
     step = np.abs(np.diff(np.asarray(rec.q_rad, dtype=float), axis=0)).ravel()
@@ -463,7 +468,6 @@ def sensor_noise(rec: Recording) -> tuple[float, float, float]:
         q0 = float(np.min(step))
         if np.quantile(np.abs(step / q0 - np.round(step / q0)), 0.99) < 0.01:
             counts, quantum = 2.0 * math.pi / q0, q0
-    q_s, _, _ = rec.smoothed()
     resid = (np.asarray(rec.q_rad) - q_s)[ok].ravel()
     # the residual of a Savitzky-Golay fit keeps 1 - c0 of white noise's variance (c0: its centre weight)
     from scipy.signal import savgol_coeffs
@@ -502,9 +506,7 @@ def corrected_identify(model: RobotModel, recordings: Sequence[Recording], simul
             raise IdentificationError(f"the simulated runs of the correction could not be identified ({err}); "
                                       "use --no-correction") from err
 
-    reps = np.zeros((n, len(PARAMETERS)))
-    plant = theta
-    for it in range(settings.iterations):
+    for it in range(settings.iterations):   # at least one (CorrectionSettings): plant and reps are set
         plant = theta
         truth = np.array([simulated_values(dict(zip(PARAMETERS, plant)))[name] for name in PARAMETERS])
         reps = np.array([estimate(plant, settings.seed + 1000 * it + i, 1.0) for i in range(n)])
@@ -705,8 +707,8 @@ def main(argv: Sequence[str] | None = None, corrector: Corrector | None = None) 
             simulate, settings = corrector(params, args.identification_params)
             started = time.monotonic()
             result = corrected_identify(model, recordings, simulate, settings)
-            print(f"hop-identify: correction from {settings.iterations * settings.replicates + 2} simulated runs "
-                  f"per recording in {time.monotonic() - started:.1f} s", file=sys.stderr)
+            print(f"hop-identify: correction from {settings.runs} simulated runs per recording in "
+                  f"{time.monotonic() - started:.1f} s", file=sys.stderr)
     except (IdentificationError, BagError, ValueError, KeyError) as err:
         print(f"hop-identify: {err}", file=sys.stderr)
         return 2

@@ -7,7 +7,7 @@ Same nodes, topics and parameters as when each runs in its own process; only the
 changes (one DDS participant, no process switches), which is what lets lockstep run faster than
 real time on this 2-core machine, and what takes two process switches out of the robot's loop
 (joint state -> VMC -> command back at the driver). launch/sim.py --compose and launch/robot.py
---compose use it.
+(its default layout, loop: driver and VMC, --no-planner; and --layout composed) use it.
 
 With the driver, `--handoff direct` (the default) hands each joint state from the driver to the
 VMC by a function call on the bus's receive thread and the command straight back

@@ -17,7 +17,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from hop_height.identify import CorrectionSettings, Recording, overlay_values, sensor_noise
+from hop_height.identify import CorrectionSettings, Recording, overlay_values, sensor_noise, simulated_values
 from hop_vmc.config import RobotModel, config_path, load_parameters
 
 
@@ -49,16 +49,18 @@ class ClosedLoopSimulator:
 
         self._params = dict(params)
         self._controller = RobotModel.from_parameters(self._params)
-        map_file = str(self._params.get("planner.height_map_file", "")) or str(config_path("height_map.yaml"))
-        self._planner = planner_params_from_parameters(self._params, load_height_map(map_file))
+        self._planner = planner_params_from_parameters(
+            self._params, load_height_map(str(self._params.get("planner.height_map_file", "")) or None))
         self._contact = (ContactParams(float(self._params["contact.filter_hz"]))
                          if bool(self._params.get("contact.estimate", True)) else None)
         self._ground = ground_from_parameters(ground_params)
         self.runs = 0
 
     def plant(self, values: Mapping[str, float]) -> RobotModel:
+        """The plant simulated for these values: simulated_values' (one rail friction, none negative),
+        the rest the parameter file's."""
         flat = dict(self._params)
-        flat.update(overlay_values(values, self._controller))
+        flat.update(overlay_values(simulated_values(values), self._controller))
         return RobotModel.from_parameters(flat)
 
     def __call__(self, values: Mapping[str, float], like: Recording, seed: int, ground_scale: float) -> Recording:

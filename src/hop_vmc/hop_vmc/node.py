@@ -112,7 +112,8 @@ class VmcNode(Node):
         """The command for one joint state, and a function that publishes it (/hop/current_cmd) and
         the leg's state: the driver composed with the VMC takes the command first and has it
         published after. Safe to call from another thread than the executor's (the driver's bus
-        thread): it reads the target as one reference and changes nothing but counters."""
+        thread): it reads the target as one reference and changes nothing but counters and its
+        cache of the joints' indices."""
         params = self._params
         assert params is not None
         self._counts["joint_states"] += 1
