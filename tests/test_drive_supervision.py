@@ -134,3 +134,116 @@ def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_kille
         for proc in (driver, drives):
             stop_process(proc, signal.SIGTERM, 10)
 
+
+
+class DrivesOnAHub:
+    """The two emulated drives on their own clock behind a hop_unix hub in this process, as
+    hop-emulated-drives runs them; `events` collects what they report."""
+
+    def __init__(self, path: str, config) -> None:
+        from hop_driver.emulator import drive_motors, emulated_drives
+        from hop_driver.unixbus import Hub
+
+        self.hub = Hub(path)
+        self.drives = emulated_drives(config.node_ids, drive_motors(config), send=self.hub.send)
+        self.events: list[str] = []
+        self.hub.listeners = [d.on_message_received for d in self.drives]
+        self.hub.idle_s, self.hub.on_idle = 0.001, self._tick
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        for d in self.drives:
+            d.tick(now)
+            while d.events:
+                self.events.append(d.events.pop(0))
+
+    def close(self) -> None:
+        self.hub.close()
+
+
+def _hub_master(tmp_path, consumer_heartbeat_ms: int):
+    from dataclasses import replace
+
+    from hop_driver.master import DriverConfig, ElmoMaster
+    from hop_vmc.config import load_parameters
+
+    config = DriverConfig.from_parameters(load_parameters(str(CONFIG / "driver.yaml"), "hop_driver"))
+    config = replace(config, interface="hop_unix", channel=str(tmp_path / "bus.sock"), emulate=False,
+                     consumer_heartbeat_ms=consumer_heartbeat_ms)
+    return config, ElmoMaster(config)
+
+
+def _cycle_for(master, duration_s: float) -> None:
+    from hop_driver.master import disable_controlwords
+
+    end = time.monotonic() + duration_s
+    while time.monotonic() < end:
+        master.cycle([0.0, 0.0], disable_controlwords(2))
+        time.sleep(master.config.cycle_period_s)
+
+
+def test_the_time_between_configure_and_the_first_cycle_is_no_heartbeat_event(tmp_path):
+    """Composed in one process, the driver configures the drives in its constructor and cycles
+    only once the executor spins, after the other nodes are built: seconds on a loaded machine.
+    The drives' heartbeat consumer (0x1016) starts at the master's first heartbeat (CiA 301), so
+    the master must send none before it cycles; from then on it is supervised."""
+    consumer_ms = 300   # > any stall of this test's own 2 ms loop on a loaded machine
+    config, master = _hub_master(tmp_path, consumer_ms)
+    drives = DrivesOnAHub(config.channel, config)
+    try:
+        master.open()
+        master.configure()
+        time.sleep(3 * consumer_ms / 1000.0)   # the other nodes of the process being built
+        _cycle_for(master, 1.0)
+        assert not any("0x8130" in e for e in drives.events), drives.events
+        assert all(d.state.value != "fault" for d in drives.drives), [d.state.value for d in drives.drives]
+        assert not master.pop_emcy()
+        # and now the master stops: the drives fault by themselves
+        deadline = time.monotonic() + 30.0
+        while sum("0x8130" in e for e in drives.events) < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert sum("0x8130" in e and "now fault" in e for e in drives.events) == 2, drives.events
+    finally:
+        master.close()
+        drives.close()
+
+
+def test_a_driver_that_stops_in_order_leaves_the_drives_unfaulted_one_that_dies_does_not(tmp_path):
+    """close() takes our heartbeat off the drives' watch (0x1016 = 0) before it goes, so the next
+    start finds them ready; a master that vanishes leaves them in Fault 0x8130, and the next
+    configure says so (0x603F) instead of a bare fault at activation."""
+    config, master = _hub_master(tmp_path, 100)
+    drives = DrivesOnAHub(config.channel, config)
+    masters = [master]
+    try:
+        master.open()
+        master.configure()
+        assert not master.notes
+        _cycle_for(master, 0.3)
+        master.close()
+        time.sleep(0.5)   # five consumer times
+        assert not any("0x8130" in e for e in drives.events), drives.events
+        assert all(d.state.value == "switch on disabled" for d in drives.drives)
+        _, master = _hub_master(tmp_path, 100)
+        masters.append(master)
+        master.open()
+        master.configure()
+        assert not master.notes
+        _cycle_for(master, 0.3)
+        assert all(s.value == "switch on disabled" for s in master.reading().states)
+        assert not master.pop_emcy()
+        # now it vanishes (kill -9: no close); the drives fault, and the next start says why
+        deadline = time.monotonic() + 30.0
+        while sum("0x8130" in e for e in drives.events) < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert all(d.state.value == "fault" for d in drives.drives)
+        _, master = _hub_master(tmp_path, 100)
+        masters.append(master)
+        master.open()
+        master.configure()
+        assert len(master.notes) == 2 and all("0x603F = 0x8130" in n and "reset_fault" in n for n in master.notes), \
+            master.notes
+    finally:
+        for m in masters:
+            m.close()
+        drives.close()

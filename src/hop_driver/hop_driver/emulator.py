@@ -583,6 +583,8 @@ class EmulatedDrive:
         elif index == Obj.CONTROLWORD:
             self.controlword = value
             self._apply_controlword(edge=False)
+        elif index == Obj.CONSUMER_HEARTBEAT:   # a new consumer entry watches from the next heartbeat on
+            self._master_heartbeat_s = None
         pdo = _pdo_of(index)
         if pdo is not None:
             self._check_pdo_write(*pdo, index, subindex, value)

@@ -28,7 +28,7 @@ import canopen
 import numpy as np
 
 from hop_driver.protocol import (
-    ENABLE_PATH, FAULT_STATES, INTERPOLATION_PERIOD_EXPONENT, PDO_DISABLED, RPDO1_MAP, TORQUE_SLOPE_STEP, TPDO1_MAP,
+    EMCY_HEARTBEAT, ENABLE_PATH, FAULT_STATES, INTERPOLATION_PERIOD_EXPONENT, PDO_DISABLED, RPDO1_MAP, TORQUE_SLOPE_STEP, TPDO1_MAP,
     TPDO2_MAP, TRANSMISSION_SYNC, UNUSED_PDOS, Cob, Control, Mode, Nmt, NmtState, Obj, Rpdo1, State, decode_emcy,
     decode_tpdo1, decode_tpdo2, encode_rpdo1, pdo_mapping_entry, state_from_statusword)
 
@@ -210,6 +210,7 @@ class ElmoMaster:
         self.rated_torque_nm = [config.torque_constant_nm_per_a * config.rated_current_a] * len(config.node_ids)
         self.drive_max_current_a = [config.max_current_a] * len(config.node_ids)   # from 0x6072 and 0x6073
         self.notes: list[str] = []   # what configure found worth a warning
+        self._supervised: list[canopen.RemoteNode] = []   # drives whose 0x1016 watches our heartbeat
         # when each SYNC went on the bus (time.time()), by its number there. On the SYNC grid
         # (the first SYNC's time + one period per SYNC) where the SYNCs are periodic by the bus:
         # socketcan's kernel-timed SYNC (configure decides), and the emulated buses, whose drives
@@ -337,6 +338,12 @@ class ElmoMaster:
             # configure it: disable it and zero its set point first
             self._sdo_write(node, Obj.CONTROLWORD, 0, "<H", int(Control.DISABLE_VOLTAGE))
             self._sdo_write(node, Obj.TARGET_TORQUE, 0, "<h", 0)
+            statusword = self._sdo_read(node, Obj.STATUSWORD, 0, "<H")
+            if state_from_statusword(statusword) in FAULT_STATES:   # from before us: say why
+                code = self._sdo_read(node, Obj.ERROR_CODE, 0, "<H")
+                self.notes.append(f"drive {node.id} is in Fault from before this start (0x603F = 0x{code:04X}"
+                                  f"{', its master heartbeat was lost: the last driver died' if code == EMCY_HEARTBEAT else ''}"
+                                  f"): ~/reset_fault clears it once its cause is gone")
             supported = self._sdo_read(node, Obj.SUPPORTED_MODES, 0, "<I")
             mode = Mode.CYCLIC_SYNC_TORQUE if supported & (1 << (Mode.CYCLIC_SYNC_TORQUE - 1)) else Mode.PROFILE_TORQUE
             if not supported & (1 << (mode - 1)):
@@ -354,6 +361,8 @@ class ElmoMaster:
             # stops (this process hung or died), whatever happens on this computer
             self._sdo_write(node, Obj.CONSUMER_HEARTBEAT, 1, "<I",
                             (c.master_node_id << 16) | c.consumer_heartbeat_ms if c.consumer_heartbeat_ms else 0)
+            if c.consumer_heartbeat_ms:
+                self._supervised.append(node)
             self._sdo_write(node, Obj.ABORT_CONNECTION, 0, "<h", c.abort_connection_option)
             self.rated_current_a[i] = self._sdo_read(node, Obj.MOTOR_RATED_CURRENT, 0, "<I") / 1000.0 or c.rated_current_a
             rated_torque = self._sdo_read(node, Obj.MOTOR_RATED_TORQUE, 0, "<I") / 1000.0
@@ -379,7 +388,10 @@ class ElmoMaster:
                 self._sdo_write(node, comm, 2, "<B", TRANSMISSION_SYNC)
                 self._sdo_write(node, comm, 1, "<I", cob + node.id)
         self.mode = modes[0]
-        self._send_heartbeat()
+        # no heartbeat of ours yet: a consumer starts watching at the first one it gets (CiA 301),
+        # and ours come with the cycle (cycle 0 sends one). Sent here, the drives would count the
+        # time until the first cycle: in a composed process the executor spins only once the
+        # other nodes are built, seconds on a loaded machine, and the drives faulted (0x8130)
         self.network.send_message(Cob.NMT, bytes([Nmt.START, 0]))
         if c.interface == "socketcan":  # kernel-timed SYNC
             self._sync_task = self.bus.send_periodic(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False),
@@ -391,6 +403,15 @@ class ElmoMaster:
             self._sync_task.stop()
             self._sync_task = None
         if self.network is not None:
+            # leaving in order is no lost master: the drives stop watching our heartbeat first,
+            # or they would fault 0x8130 a consumer time after we close and the next start would
+            # find them in Fault. One attempt each: a drive that does not answer faults as it should
+            for node in self._supervised:
+                try:
+                    node.sdo.download(Obj.CONSUMER_HEARTBEAT, 1, struct.pack("<I", 0))
+                except (canopen.SdoAbortedError, canopen.SdoCommunicationError, can.CanError, OSError):
+                    pass
+            self._supervised = []
             try:
                 self.network.send_message(Cob.NMT, bytes([Nmt.PRE_OPERATIONAL, 0]))
             except (can.CanError, DriveError):
