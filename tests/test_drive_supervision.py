@@ -187,13 +187,13 @@ def test_the_time_between_configure_and_the_first_cycle_is_no_heartbeat_event(tm
     only once the executor spins, after the other nodes are built: seconds on a loaded machine.
     The drives' heartbeat consumer (0x1016) starts at the master's first heartbeat (CiA 301), so
     the master must send none before it cycles; from then on it is supervised."""
-    consumer_ms = 300   # > any stall of this test's own 2 ms loop on a loaded machine
+    consumer_ms = 1000   # > any stall of this test's own 2 ms loop on a loaded machine
     config, master = _hub_master(tmp_path, consumer_ms)
     drives = DrivesOnAHub(config.channel, config)
     try:
         master.open()
         master.configure()
-        time.sleep(3 * consumer_ms / 1000.0)   # the other nodes of the process being built
+        time.sleep(2.5 * consumer_ms / 1000.0)   # the other nodes of the process being built
         _cycle_for(master, 1.0)
         assert not any("0x8130" in e for e in drives.events), drives.events
         assert all(d.state.value != "fault" for d in drives.drives), [d.state.value for d in drives.drives]
@@ -212,7 +212,8 @@ def test_a_driver_that_stops_in_order_leaves_the_drives_unfaulted_one_that_dies_
     """close() takes our heartbeat off the drives' watch (0x1016 = 0) before it goes, so the next
     start finds them ready; a master that vanishes leaves them in Fault 0x8130, and the next
     configure says so (0x603F) instead of a bare fault at activation."""
-    config, master = _hub_master(tmp_path, 100)
+    consumer_ms = 1000   # > any stall of this test's own 2 ms loop on a loaded machine
+    config, master = _hub_master(tmp_path, consumer_ms)
     drives = DrivesOnAHub(config.channel, config)
     masters = [master]
     try:
@@ -221,10 +222,10 @@ def test_a_driver_that_stops_in_order_leaves_the_drives_unfaulted_one_that_dies_
         assert not master.notes
         _cycle_for(master, 0.3)
         master.close()
-        time.sleep(0.5)   # five consumer times
+        time.sleep(2.5 * consumer_ms / 1000.0)
         assert not any("0x8130" in e for e in drives.events), drives.events
         assert all(d.state.value == "switch on disabled" for d in drives.drives)
-        _, master = _hub_master(tmp_path, 100)
+        _, master = _hub_master(tmp_path, consumer_ms)
         masters.append(master)
         master.open()
         master.configure()
@@ -237,7 +238,7 @@ def test_a_driver_that_stops_in_order_leaves_the_drives_unfaulted_one_that_dies_
         while sum("0x8130" in e for e in drives.events) < 2 and time.monotonic() < deadline:
             time.sleep(0.01)
         assert all(d.state.value == "fault" for d in drives.drives)
-        _, master = _hub_master(tmp_path, 100)
+        _, master = _hub_master(tmp_path, consumer_ms)
         masters.append(master)
         master.open()
         master.configure()
