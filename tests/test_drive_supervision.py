@@ -79,21 +79,32 @@ class Lines:
         return "".join(self.lines)
 
 
+def _file_says(path: Path, text: str, timeout_s: float, spin) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text():
+            return True
+        spin()
+    return False
+
+
 def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_killed(tmp_path):
     """The driver configures the drives to consume its heartbeat (0x1016, 100 ms) and to fault
     when it stops (0x6007 = 1). After kill -9 of the driver's process nothing is sent any more;
-    the drives, on their own clock, must raise EMCY 0x8130 and fault."""
+    the drives, on their own clock, must raise EMCY 0x8130 and fault. A driver started again
+    finds them in Fault, says why (0x603F), and its ~/reset_fault brings them back."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
 
     from hop_vmc.ros_common import CONTROL_QOS
 
     sock = str(tmp_path / "bus.sock")
     drives = subprocess.Popen([str(BIN / "hop-emulated-drives"), "--socket", sock], stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True, bufsize=1)
-    driver = None
+    driver = driver2 = None
     ctx = Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node("supervision_probe", context=ctx)
@@ -102,12 +113,10 @@ def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_kille
     out = Lines(drives.stdout)
     try:
         assert out.wait_for("on hop_unix", 1, 60), out.text()
-        driver_log = (tmp_path / "driver.txt").open("w")
-        driver = subprocess.Popen(
-            [str(BIN / "driver_node"), "--ros-args", "--params-file", str(CONFIG / "driver.yaml"),
-             "-p", "emulate:=false", "-p", "can.interface:=hop_unix", "-p", f"can.channel:={sock}",
-             "-p", "autostart:=true", "-p", "safety.soft_start_s:=0.0"],
-            stdout=driver_log, stderr=subprocess.STDOUT)
+        command = [str(BIN / "driver_node"), "--ros-args", "--params-file", str(CONFIG / "driver.yaml"),
+                   "-p", "emulate:=false", "-p", "can.interface:=hop_unix", "-p", f"can.channel:={sock}",
+                   "-p", "autostart:=true", "-p", "safety.soft_start_s:=0.0"]
+        driver = subprocess.Popen(command, stdout=(tmp_path / "driver.txt").open("w"), stderr=subprocess.STDOUT)
         pub = node.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
         node.create_timer(0.002, lambda: pub.publish(Float64MultiArray(data=[0.5, 0.5])))
         spin = lambda: executor.spin_once(timeout_sec=0.01)   # noqa: E731
@@ -127,11 +136,28 @@ def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_kille
         # the consumer fires once the heartbeat is older than 100 ms; the log rounds to 0.1 ms, so
         # a timeout 100.04 ms after the last heartbeat reads 100.0
         assert all(100.0 <= ms < 1000.0 for ms in silent_ms), silent_ms
+        # started again: the drives are in Fault from the dead driver, and the new one says so
+        log2 = tmp_path / "driver2.txt"
+        # (its own supervision at 2 s: a stall of this loaded machine must not fault them again)
+        driver2 = subprocess.Popen(command + ["-p", "drives.consumer_heartbeat_ms:=2000"], stdout=log2.open("w"),
+                                   stderr=subprocess.STDOUT)
+        assert _file_says(log2, "0x603F = 0x8130", 90, spin), log2.read_text()[-3000:]
+        assert _file_says(log2, "fault latched", 90, spin), log2.read_text()[-3000:]
+        assert out.count("operation enabled") == 2, out.text()   # nothing enabled with the fault
+        client = node.create_client(Trigger, "/hop_driver/reset_fault")
+        deadline = time.monotonic() + 60.0
+        while not client.service_is_ready() and time.monotonic() < deadline:
+            spin()
+        future = client.call_async(Trigger.Request())
+        while not future.done() and time.monotonic() < deadline:
+            spin()
+        assert future.done() and future.result().success, (future.result(), log2.read_text()[-3000:])
+        assert out.wait_for("operation enabled", 4, 90, spin), out.text() + log2.read_text()[-3000:]
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
-        for proc in (driver, drives):
+        for proc in (driver2, driver, drives):
             stop_process(proc, signal.SIGTERM, 10)
 
 
