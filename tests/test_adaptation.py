@@ -113,7 +113,8 @@ def test_an_unknown_adaptation_is_refused():
                                        load_height_map())
 
 
-def _touchdown_after(params, rise_by_flight_m: float, rise_by_speed_m: float, adaptation: str = "relative"):
+def _touchdown_after(params, rise_by_flight_m: float, rise_by_speed_m: float, adaptation: str = "relative",
+                     outliers_in_row: int = 0):
     """One flight that ends in a touchdown: its time says rise_by_flight_m, the liftoff speed
     rise_by_speed_m (the foot lands as high as it took off). The planner's state afterwards."""
     from dataclasses import replace
@@ -127,7 +128,8 @@ def _touchdown_after(params, rise_by_flight_m: float, rise_by_speed_m: float, ad
     t0, hip = 10.0, 0.6
     state = PlannerState(machine=MachineState(Phase.FLIGHT, t0), target_m=0.5, t_liftoff_s=t0, hip_liftoff_m=hip,
                          liftoff_speed_m_s=math.sqrt(2 * g_up * rise_by_speed_m), takeoff_target_m=0.5,
-                         last_target_m=0.5, predicted_m=0.5, gains=params.flight_gains, h_b_m=0.3)
+                         last_target_m=0.5, predicted_m=0.5, gains=params.flight_gains, h_b_m=0.3,
+                         outliers_in_row=outliers_in_row)
     t1 = t0 + flight_s
     before = Sample(t1 - 0.002, hip, hip, 0.0, 0.0, 0.0, 0.0, 0.0)
     state = replace(state, prev=before)
@@ -164,3 +166,26 @@ def test_a_flight_that_does_not_fit_its_liftoff_speed_is_not_learned_from(robot_
     assert off.correction_ratio != 0.0 and not any("ground moved" in n for n in out.notes)
     with pytest.raises(ValueError, match="flight_check_ratio"):
         replace(params, flight_check_ratio=-1.0)
+
+
+@pytest.mark.parametrize("adaptation", ["relative", "rls"])
+def test_only_the_first_outlier_in_a_row_is_not_learned_from(robot_model, adaptation):
+    """A hop 0.2 m short at an unchanged target (outlier_m 0.1): the first such hop is taken for
+    a ground that moved and not learned from; the next one in a row is the plant, and is. (Before,
+    rls skipped every outlier: after one bad hop had taught it wrong, a leg hopping 0.15 m short
+    stayed there, seen on the emulated robot path.)"""
+    from hop_vmc.config import config_path, load_parameters
+    from hop_height.height_map import load_height_map
+    from hop_height.planner import planner_params_from_parameters
+
+    params = planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())
+    assert params.outlier_m == pytest.approx(0.1)
+    first, out = _touchdown_after(params, 0.3, 0.3, adaptation)
+    assert first.outliers_in_row == 1 and any("outlier" in n for n in out.notes), out.notes
+    assert first.correction_ratio == 0.0 and first.rls == type(first.rls)()
+    second, out = _touchdown_after(params, 0.3, 0.3, adaptation, outliers_in_row=1)
+    assert second.outliers_in_row == 2 and not any("outlier" in n for n in out.notes), out.notes
+    if adaptation == "rls":
+        assert second.rls != type(second.rls)()
+    else:
+        assert second.correction_ratio == pytest.approx(params.correction_gain * 0.2 / 0.5, abs=0.01)

@@ -320,7 +320,8 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
                 ratio = min(max(ratio + params.correction_gain * error / s.takeoff_target_m,
                                 -params.max_correction_ratio), params.max_correction_ratio)
             rls = s.rls
-            if params.adaptation == "rls" and not outlier and not moved:
+            skipped = moved or (outlier and outliers == 1)   # the first outlier in a row only
+            if params.adaptation == "rls" and not skipped:
                 rls = rls_update(params.rls, rls, s.predicted_m, measured, s.h_b_m)
             report = (s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
                       s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.goal_m - s.takeoff_target_m)
