@@ -13,7 +13,9 @@ currents and read through their encoders: the robot stack hops through the real 
 PDOs, VMC, planner) without the robot; the drives' process prints each hop's true rise. Without it
 the driver uses config/driver.yaml as it is (socketcan can0 on the robot: set `emulate: false`,
 `can.interface: socketcan`, `can.channel: can0`). The driver configures and activates itself at
-start (autostart); Ctrl-C stops everything and leaves the drives disabled.
+start (autostart); Ctrl-C stops everything and leaves the drives disabled. --rt-priority N runs
+the loop's process at SCHED_FIFO N, and with --emulate the emulated drives' too (they stand for
+hardware with its own real time).
 """
 
 from __future__ import annotations
@@ -68,8 +70,10 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         sock = str(Path(tempfile.gettempdir()) / f"hop-can-{os.getpid()}.sock")
         driver += ["-p", "emulate:=false", "-p", "can.interface:=hop_unix", "-p", f"can.channel:={sock}"]
         # stopped after the driver, so that its last frames (zero, disable) reach them
+        # the emulated drives stand for hardware with its own real time: with --rt-priority they get it too
+        rt = ["--rt-priority", str(args.rt_priority)] if args.rt_priority else []
         drives = [Proc("drives", executable("hop_driver", "hop-emulated-drives")
-                       + ["--socket", sock, "--params", args.driver_params, "--physics", args.sim_params],
+                       + ["--socket", sock, "--params", args.driver_params, "--physics", args.sim_params] + rt,
                        stop_last=True)]
     common = ["--ros-args", *params_files(args.robot_params)]
     planner = list(common)

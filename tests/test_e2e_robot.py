@@ -39,7 +39,10 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
     doc["/**"]["ros__parameters"]["drives"]["receive_lag_timeout_s"] = 2.0
     params = tmp_path / "driver.yaml"
     params.write_text(yaml.safe_dump(doc))
-    with launched("robot.py", ["--emulate", "--targets", f"{TARGET_M}@0", "--duration", "300",
+    # --rt-priority 50, as the README runs the robot: the loop's process and the emulated drives'
+    # (which stand for hardware with its own real time) at SCHED_FIFO, so that a busy machine does
+    # not starve them; where the system does not allow it they run at normal priority (a warning)
+    with launched("robot.py", ["--emulate", "--targets", f"{TARGET_M}@0", "--duration", "300", "--rt-priority", "50",
                                "--driver-params", str(params)], tmp_path / "log.txt") as graph:
         probe = Probe("hops")
         driver: dict[str, str] = {}

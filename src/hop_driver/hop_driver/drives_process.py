@@ -1,6 +1,7 @@
 """hop-emulated-drives: the two emulated drives in a process of their own, on a `hop_unix` bus.
 
     hop-emulated-drives --socket /tmp/hop-can.sock [--params config/driver.yaml] [--physics config/sim.yaml]
+                        [--rt-priority N]
 
 As real drives are: the driver's process (can.interface hop_unix, can.channel the socket, emulate
 false) does only the master's work, and the drives keep their own clock. They produce their
@@ -13,6 +14,10 @@ dynamics with the plant of that sim.yaml), turned by both drives' currents and r
 encoders; each hop's true rise is printed ("hop N: true rise ... m"). The trunk hangs at
 sim.initial_hip_height_m until the drives have been enabled for safety.soft_start_s + 0.5 s. Without it each drive turns
 a joint of its own (emulator.* of driver.yaml).
+
+--rt-priority N: this process at SCHED_FIFO priority N, as real drives have their own real time
+(a busy test machine then does not starve them; normal scheduling with a warning where the system
+does not allow it).
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from typing import Sequence
 
 from hop_driver.emulator import drive_motors, emulated_drives
 from hop_driver.master import DriverConfig
+from hop_driver.realtime import real_time
 from hop_driver.unixbus import Hub
 from hop_vmc.config import config_path, load_parameters
 
@@ -39,7 +45,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--socket", required=True, help="path of the hop_unix bus socket (created here)")
     ap.add_argument("--params", default=str(config_path("driver.yaml")), help="driver.yaml (node IDs, motor model)")
     ap.add_argument("--physics", default="", help="sim.yaml: the leg's dynamics behind the drives")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                    help="SCHED_FIFO priority N (1-99) for this process; 0: normal scheduling, the default")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.rt_priority:
+        real_time(args.rt_priority, "hop-emulated-drives")
     config = DriverConfig.from_parameters(load_parameters(args.params, "hop_driver"))
     motors = drive_motors(config)
     leg = None

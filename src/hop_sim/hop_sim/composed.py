@@ -24,6 +24,7 @@ import os
 import sys
 from typing import Any, Sequence
 
+from hop_driver.realtime import real_time
 from hop_vmc.ros_common import composed_overrides, run
 
 NODES = ("sim", "driver", "vmc", "planner")
@@ -40,21 +41,6 @@ def add_loop_arguments(ap: argparse.ArgumentParser) -> None:
                          "inherit it")
 
 
-def real_time(priority: int) -> bool:
-    """SCHED_FIFO at `priority` for this thread and the threads it makes from now on; a warning and
-    normal scheduling where the system does not allow it."""
-    if not 1 <= priority <= 99:
-        raise SystemExit(f"hop-composed: --rt-priority must be 1-99, got {priority}")
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError) as err:
-        print(f"hop-composed: cannot run at real-time priority {priority} ({err}); normal scheduling",
-              file=sys.stderr, flush=True)
-        return False
-    print(f"hop-composed: SCHED_FIFO priority {priority}", file=sys.stderr, flush=True)
-    return True
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="hop-composed", description=__doc__.splitlines()[0])
     plant = ap.add_mutually_exclusive_group(required=True)
@@ -68,7 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="node:name:=value, node one of sim, driver, vmc, planner")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     if args.rt_priority:
-        real_time(args.rt_priority)
+        real_time(args.rt_priority, "hop-composed")
 
     def make() -> list[Any]:
         from hop_height.node import PlannerNode
