@@ -145,13 +145,25 @@ def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_kille
         assert _file_says(log2, "fault latched", 90, spin), log2.read_text()[-3000:]
         assert out.count("operation enabled") == 2, out.text()   # nothing enabled with the fault
         client = node.create_client(Trigger, "/hop_driver/reset_fault")
-        deadline = time.monotonic() + 60.0
-        while not client.service_is_ready() and time.monotonic() < deadline:
-            spin()
-        future = client.call_async(Trigger.Request())
-        while not future.done() and time.monotonic() < deadline:
-            spin()
-        assert future.done() and future.result().success, (future.result(), log2.read_text()[-3000:])
+        deadline = time.monotonic() + 90.0
+        answer, attempts = None, 0
+        while answer is None and time.monotonic() < deadline:
+            # a request sent while DDS is still matching the service's endpoints can be lost (seen
+            # beside 3 CPU hogs: no answer in 60 s, and the driver never got it): ask again
+            if not client.service_is_ready():
+                spin()
+                continue
+            future = client.call_async(Trigger.Request())
+            attempts += 1
+            retry = time.monotonic() + 5.0
+            while not future.done() and time.monotonic() < min(retry, deadline):
+                spin()
+            answer = future.result() if future.done() else None
+        print(f"supervision: ~/reset_fault answered after {attempts} request(s): {answer}")
+        # a second request after a lost answer finds the fault already cleared
+        assert answer is not None and (answer.success or answer.message == "no fault latched"), \
+            (answer, log2.read_text()[-3000:])
+        assert "fault reset (" in log2.read_text() or _file_says(log2, "fault reset (", 30, spin)
         assert out.wait_for("operation enabled", 4, 90, spin), out.text() + log2.read_text()[-3000:]
     finally:
         executor.shutdown()

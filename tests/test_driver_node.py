@@ -118,11 +118,16 @@ class Rig:
         return cond()
 
     def call(self, name: str) -> Trigger.Response:
+        """One Trigger call. A request sent while DDS still matches the service's endpoints can be
+        lost without a trace (tests/test_drive_supervision.py saw it beside CPU hogs); it is sent
+        again, up to three times."""
         cli = self.client.create_client(Trigger, f"/hop_driver/{name}")
-        assert cli.wait_for_service(timeout_sec=5)
-        future = cli.call_async(Trigger.Request())
-        assert self.spin_until(future.done, 5)
-        return future.result()
+        assert self.spin_until(cli.service_is_ready, 30)
+        for _ in range(3):
+            future = cli.call_async(Trigger.Request())
+            if self.spin_until(future.done, 5):
+                return future.result()
+        raise AssertionError(f"/hop_driver/{name}: no answer to three requests")
 
     def emulated_states(self) -> list[State]:
         return [d.state for d in self.node._master.emulated]
