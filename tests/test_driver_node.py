@@ -53,7 +53,12 @@ def test_configuration_frames_byte_by_byte():
     assert (0x602, bytes([0x23, 0x00, 0x1A, 0x01, 0x20, 0x00, 0x64, 0x60])) in sent  # TPDO1 map 1: 0x6064, 32 bit
     assert (0x602, bytes([0x2F, 0x01, 0x18, 0x02, 0x01, 0, 0, 0])) in sent          # TPDO2 sent at every SYNC
     assert (0x581, bytes([0x60, 0x60, 0x60, 0x00, 0, 0, 0, 0])) in sent            # the drive's download response
-    assert frames[-1] == (0x000, bytes([0x01, 0x00]))                             # NMT: start all, last
+    # the master's own frames (NMT, SDO requests, its heartbeat): the drives' heartbeats go on by
+    # their clock, before and after
+    ours = [f for f in frames if f[0] == 0x000 or 0x600 < f[0] < 0x680 or f[0] == 0x700 + master.config.master_node_id]
+    assert ours[-1] == (0x000, bytes([0x01, 0x00]))                               # NMT: start all, last
+    # no heartbeat of ours yet: the drives' consumers (0x1016) start at the first, which the cycle sends
+    assert not any(f[0] == 0x700 + master.config.master_node_id for f in frames)
     assert master.mode == 10
 
 
@@ -320,8 +325,10 @@ def test_emcy_by_class_a_warning_is_shown_an_error_reset_is_logged_an_error_stop
     drive._send(Cob.EMCY + drive.node_id, encode_emcy(Emcy(0x8120, 0x11, b"")))   # CAN error passive
     drive._send(Cob.EMCY + drive.node_id, encode_emcy(Emcy(0x0000, 0x00, b"")))   # error reset
     assert r.spin_until(lambda: r.node._counts["emcy_warnings"] == 1)
-    r.spin_for(0.05)
-    assert r.node._safety.fault is None and r.log[-1][1] == [1.0, 1.0]
+    # the commands still go through (waited for: a cycle more than command_timeout_s after the last
+    # command it got, on a loaded machine, rightly sends zero)
+    assert r.spin_until(lambda: r.log[-1][1] == [1.0, 1.0])
+    assert r.node._safety.fault is None
     assert "error passive" in r.node._last_warning
     drive._send(Cob.EMCY + drive.node_id, encode_emcy(Emcy(0x4310, 0x09, b"")))   # drive temperature
     assert r.spin_until(lambda: r.node._safety.fault is not None)
@@ -526,7 +533,10 @@ def test_a_stalled_receive_thread_is_not_a_silent_drive(rig):
     assert lagged >= r.node._p.config.tpdo_timeout_cycles + 10, lagged
     assert r.node._safety.fault is None, r.node._safety.fault
     assert all(s is State.OPERATION_ENABLED for s in r.emulated_states())
-    assert r.log[-1][1] == [1.0, 1.0]
+    # the commands go through again (waited for: a cycle more than command_timeout_s after the last
+    # command it got, on a loaded machine, rightly sends zero; seen in CI)
+    assert r.spin_until(lambda: r.log[-1][1] == [1.0, 1.0])
+    assert r.node._safety.fault is None
 
 
 def test_a_receive_thread_stalled_too_long_latches(rig):
