@@ -12,7 +12,7 @@ import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Callable, Iterator
 
 REPO = Path(__file__).resolve().parents[1]
 PID_LINE = re.compile(r"launcher: started (\S+) \(pid (\d+)\)")
@@ -126,3 +126,24 @@ class Probe:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.shutdown(context=self.ctx)
+
+
+def call_until_answered(client: Any, request: Any, spin: Callable[[], None], timeout_s: float,
+                        retry_s: float = 5.0) -> tuple[Any, int]:
+    """(response or None, requests sent): a service call that is sent again when no answer comes
+    within retry_s. A request sent while DDS still matches the service's endpoints can be lost
+    without a trace (beside 3 CPU hogs the driver never got the first ~/reset_fault in 3 of 8 runs)."""
+    deadline = time.monotonic() + timeout_s
+    attempts = 0
+    while time.monotonic() < deadline:
+        if not client.service_is_ready():
+            spin()
+            continue
+        future = client.call_async(request)
+        attempts += 1
+        retry = min(time.monotonic() + retry_s, deadline)
+        while not future.done() and time.monotonic() < retry:
+            spin()
+        if future.done():
+            return future.result(), attempts
+    return None, attempts

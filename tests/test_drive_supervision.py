@@ -14,7 +14,7 @@ from pathlib import Path
 import can
 
 from conftest import CONFIG
-from graph import stop_process
+from graph import call_until_answered, stop_process
 
 BIN = Path(sys.executable).parent
 
@@ -145,25 +145,12 @@ def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_kille
         assert _file_says(log2, "fault latched", 90, spin), log2.read_text()[-3000:]
         assert out.count("operation enabled") == 2, out.text()   # nothing enabled with the fault
         client = node.create_client(Trigger, "/hop_driver/reset_fault")
-        deadline = time.monotonic() + 90.0
-        answer, attempts = None, 0
-        while answer is None and time.monotonic() < deadline:
-            # a request sent while DDS is still matching the service's endpoints can be lost (seen
-            # beside 3 CPU hogs: no answer in 60 s, and the driver never got it): ask again
-            if not client.service_is_ready():
-                spin()
-                continue
-            future = client.call_async(Trigger.Request())
-            attempts += 1
-            retry = time.monotonic() + 5.0
-            while not future.done() and time.monotonic() < min(retry, deadline):
-                spin()
-            answer = future.result() if future.done() else None
+        answer, attempts = call_until_answered(client, Trigger.Request(), spin, 90.0)
         print(f"supervision: ~/reset_fault answered after {attempts} request(s): {answer}")
         # a second request after a lost answer finds the fault already cleared
         assert answer is not None and (answer.success or answer.message == "no fault latched"), \
             (answer, log2.read_text()[-3000:])
-        assert "fault reset (" in log2.read_text() or _file_says(log2, "fault reset (", 30, spin)
+        assert _file_says(log2, "fault reset (", 30, spin)
         assert out.wait_for("operation enabled", 4, 90, spin), out.text() + log2.read_text()[-3000:]
     finally:
         executor.shutdown()
@@ -171,7 +158,6 @@ def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_kille
         rclpy.shutdown(context=ctx)
         for proc in (driver2, driver, drives):
             stop_process(proc, signal.SIGTERM, 10)
-
 
 
 class DrivesOnAHub:
@@ -194,6 +180,13 @@ class DrivesOnAHub:
             d.tick(now)
             while d.events:
                 self.events.append(d.events.pop(0))
+
+    def wait_for(self, text: str, n: int, timeout_s: float) -> bool:
+        """Whether `n` events containing `text` came within timeout_s (the drives' own clock reports them)."""
+        deadline = time.monotonic() + timeout_s
+        while sum(text in e for e in self.events) < n and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return sum(text in e for e in self.events) >= n
 
     def close(self) -> None:
         self.hub.close()
@@ -237,9 +230,7 @@ def test_the_time_between_configure_and_the_first_cycle_is_no_heartbeat_event(tm
         assert all(d.state.value != "fault" for d in drives.drives), [d.state.value for d in drives.drives]
         assert not master.pop_emcy()
         # and now the master stops: the drives fault by themselves
-        deadline = time.monotonic() + 30.0
-        while sum("0x8130" in e for e in drives.events) < 2 and time.monotonic() < deadline:
-            time.sleep(0.01)
+        drives.wait_for("0x8130", 2, 30.0)
         assert sum("0x8130" in e and "now fault" in e for e in drives.events) == 2, drives.events
     finally:
         master.close()
@@ -272,9 +263,7 @@ def test_a_driver_that_stops_in_order_leaves_the_drives_unfaulted_one_that_dies_
         assert all(s.value == "switch on disabled" for s in master.reading().states)
         assert not master.pop_emcy()
         # now it vanishes (kill -9: no close); the drives fault, and the next start says why
-        deadline = time.monotonic() + 30.0
-        while sum("0x8130" in e for e in drives.events) < 2 and time.monotonic() < deadline:
-            time.sleep(0.01)
+        drives.wait_for("0x8130", 2, 30.0)
         assert all(d.state.value == "fault" for d in drives.drives)
         _, master = _hub_master(tmp_path, consumer_ms)
         masters.append(master)

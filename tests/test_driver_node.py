@@ -25,6 +25,8 @@ from hop_driver.master import DriverConfig, ElmoMaster
 from hop_driver.protocol import State
 from hop_vmc.ros_common import CONTROL_QOS
 
+from graph import call_until_answered
+
 CHANNELS = itertools.count()
 
 
@@ -123,16 +125,12 @@ class Rig:
         return cond()
 
     def call(self, name: str) -> Trigger.Response:
-        """One Trigger call. A request sent while DDS still matches the service's endpoints can be
-        lost without a trace (tests/test_drive_supervision.py saw it beside CPU hogs); it is sent
-        again, up to three times."""
+        """One Trigger call, sent again every 5 s without an answer (graph.call_until_answered)."""
         cli = self.client.create_client(Trigger, f"/hop_driver/{name}")
-        assert self.spin_until(cli.service_is_ready, 30)
-        for _ in range(3):
-            future = cli.call_async(Trigger.Request())
-            if self.spin_until(future.done, 5):
-                return future.result()
-        raise AssertionError(f"/hop_driver/{name}: no answer to three requests")
+        answer, attempts = call_until_answered(cli, Trigger.Request(), lambda: self.executor.spin_once(timeout_sec=0.002),
+                                               45.0)
+        assert answer is not None, f"/hop_driver/{name}: no answer to {attempts} requests"
+        return answer
 
     def emulated_states(self) -> list[State]:
         return [d.state for d in self.node._master.emulated]

@@ -303,8 +303,10 @@ class ElmoMaster:
         self.bus.send(can.Message(arbitration_id=Cob.HEARTBEAT + self.config.master_node_id,
                                   data=bytes([NmtState.OPERATIONAL]), is_extended_id=False))
 
-    def _sdo_write(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str, value: int) -> None:
-        self._sdo(node, f"write 0x{index:04X}:{sub}", lambda: node.sdo.download(index, sub, struct.pack(fmt, value)))
+    def _sdo_write(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str, value: int,
+                   attempts: int = SDO_ATTEMPTS) -> None:
+        self._sdo(node, f"write 0x{index:04X}:{sub}", lambda: node.sdo.download(index, sub, struct.pack(fmt, value)),
+                  attempts)
 
     def _sdo_read(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str) -> int:
         raw = self._sdo(node, f"read 0x{index:04X}:{sub}", lambda: node.sdo.upload(index, sub))
@@ -313,17 +315,17 @@ class ElmoMaster:
         except struct.error as err:
             raise DriveTimeoutError(f"drive {node.id}: SDO read 0x{index:04X}:{sub}: {len(raw)} bytes: {err}") from err
 
-    def _sdo(self, node: canopen.RemoteNode, what: str, call: Any) -> Any:
+    def _sdo(self, node: canopen.RemoteNode, what: str, call: Any, attempts: int = SDO_ATTEMPTS) -> Any:
         """One SDO transfer; a time-out (a drive still booting, a lost frame) is retried up to
-        SDO_ATTEMPTS times, an abort (the drive refused) is not."""
-        for attempt in range(1, SDO_ATTEMPTS + 1):
+        `attempts` times, an abort (the drive refused) is not."""
+        for attempt in range(1, attempts + 1):
             try:
                 return call()
             except canopen.SdoAbortedError as err:
                 raise DriveTimeoutError(f"drive {node.id}: SDO {what} refused: {err}") from err
             except canopen.SdoCommunicationError as err:
-                if attempt == SDO_ATTEMPTS:
-                    raise DriveTimeoutError(f"drive {node.id}: SDO {what} failed {SDO_ATTEMPTS} times: {err}") from err
+                if attempt == attempts:
+                    raise DriveTimeoutError(f"drive {node.id}: SDO {what} failed {attempts} times: {err}") from err
         raise AssertionError("unreachable")
 
     def configure(self) -> None:
@@ -408,8 +410,8 @@ class ElmoMaster:
             # find them in Fault. One attempt each: a drive that does not answer faults as it should
             for node in self._supervised:
                 try:
-                    node.sdo.download(Obj.CONSUMER_HEARTBEAT, 1, struct.pack("<I", 0))
-                except (canopen.SdoAbortedError, canopen.SdoCommunicationError, can.CanError, OSError):
+                    self._sdo_write(node, Obj.CONSUMER_HEARTBEAT, 1, "<I", 0, attempts=1)
+                except (DriveError, can.CanError, OSError):
                     pass
             self._supervised = []
             try:

@@ -20,7 +20,6 @@ go. `--handoff topics` keeps the round trip through DDS (make bench compares bot
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from typing import Any, Sequence
 
