@@ -99,6 +99,9 @@
       max_correction_ratio: 0.5        # |r| at most: the map is asked for h_d (1 + r)
       outlier_m: 0.1                   # a hop this far from its target (unchanged) is not learned from, the first one in a row (ground moved)
       flight_check_ratio: 0.3          # summits from the flight time and from the liftoff speed differ by more: the ground moved, not learned from (the speed's reads 4-11 % high)
+      liftoff_rate_drop_m_s: 0.2       # the foot is off when the hip's rate relative to the toe falls this far below the ballistic (the flight VMC's pull: ~0.5 m/s per 2 ms; stance noise < 0.13)
+      liftoff_search_s: 0.012          # that drop is looked for this long after the liftoff decision
+      liftoff_fit_samples: 5           # unfiltered force values in the line that says when the force ran out (before the flight current arrived)
       rls_forgetting: 0.95             # "rls": forgetting factor per hop
       rls_scale_std: 0.1               # "rls": prior standard deviation of the scale a
       rls_offset_std_m: 0.05           # "rls": prior standard deviation of the offset b [m]

@@ -100,6 +100,31 @@ def test_in_the_closed_loop_contact_is_declared_where_it_happens(loop_setup):
         assert measured == pytest.approx(true_rise_before(trace, t_report), abs=0.01)
 
 
+@pytest.mark.parametrize("case", ["velocity noise", "command delay"])
+def test_in_the_closed_loop_the_liftoff_holds_through_noise_and_delay(loop_setup, case):
+    """The same hopping with 0.05 rad/s of velocity noise and 0.0005 rad of angle noise (the
+    differentiated rate scatters the force estimate by ~6 N per sample), or with one more period
+    before the flight current reaches the motors (the stance then ends later than the decision, or
+    the force runs out first): each liftoff within 3 ms of the physical one and each summit
+    estimate within 1 cm of the true rise."""
+    from hop_sim.closed_loop import Sensing, run_closed_loop, true_rise_before
+
+    plant, controller, params, ground = loop_setup
+    extra = ({"sensing": Sensing(angle_noise_rad=0.0005, velocity_noise_rad_s=0.05, seed=3)}
+             if case == "velocity noise" else {"extra_delay_periods": 1})
+    trace = run_closed_loop(plant, controller, params, ground, 7.0, target_schedule=[(0.0, 0.6)],
+                            contact=ContactParams(60.0), **extra)
+    assert trace.touchdowns_in_air == 0
+    assert len(trace.reports) >= 5
+    liftoffs = np.array(trace.liftoffs_s)
+    lags = [float(np.min(np.abs(liftoffs - report[7]))) for report in trace.reports]
+    errors = [report[2] - true_rise_before(trace, t) for report, t in zip(trace.reports, trace.report_t_s)]
+    print(f"{case}: liftoff off by [ms]", np.round(np.array(lags) * 1e3, 2), "estimate - true [mm]",
+          np.round(np.array(errors) * 1e3, 1))
+    assert max(lags) < 3e-3
+    assert max(abs(e) for e in errors) < 0.01
+
+
 def test_the_leg_length_rule_declares_touchdown_in_the_air_on_the_same_plant(loop_setup):
     """What the force estimate replaces: the paper's kinematic rule (contact.estimate false) on the
     leg with link inertia fires while the foot is still in the air."""

@@ -12,10 +12,16 @@ publish. Per hop:
 - BOTTOM: h_B is the lowest hip height seen in stance; the stiffness for the next takeoff is
   k = S(h_d + c, h_B) from the height map, where c is a per-hop correction (below).
 - TAKEOFF: takeoff VMC (k, c = 0, l0 = 0.6 m) until the unfiltered force estimate falls below
-  liftoff_force_n (or the leg reaches the liftoff length); the liftoff is back-dated to where a
-  line through the last three force values reaches zero (_liftoff_time), and the hip's height
-  there extrapolated with its rate.
-- LIFTOFF: back to the flight VMC.
+  liftoff_force_n (or the leg reaches the liftoff length).
+- LIFTOFF: back to the flight VMC. That switch itself ends the stance: the flight VMC pulls the
+  foot up (k (l - l0) + c l_dot, ~150 N), so the foot leaves the ground when the flight current
+  reaches the motors, one period or more after the decision, while the force estimate still reads
+  10-20 N. When the liftoff happened is settled over the next samples (_LiftoffSearch): the
+  hip's rate relative to the toe, which follows the trunk while the toe stands, drops away from the
+  ballistic continuation (by ~0.5 m/s per 2 ms once the foot is pulled up) -- the kinematic
+  liftoff, extrapolated back to where that drop began; unless the force ran out before (the
+  force ramp, a line through the last liftoff_fit_samples unfiltered values, reached zero
+  first). The hip's height there is the last stance sample's, extrapolated with its rate.
 
 Each hop corrects the map (planner.adaptation): "rls", recursive least squares on
 h = a f + b + c (h_B - h_ref) (adaptation.py), or "relative": the map is asked for h_d (1 + r), and
@@ -95,6 +101,9 @@ class PlannerParams:
     flight_check_ratio: float = 0.3        # summit from the flight time vs from the liftoff speed; 0: off
     adaptation: str = "relative"           # or "rls" (hop_height/adaptation.py)
     rls: RlsParams = field(default_factory=RlsParams)
+    liftoff_rate_drop_m_s: float = 0.2     # the hip's rate below the ballistic by this: the foot is off
+    liftoff_search_s: float = 0.012        # how long after the liftoff decision the drop is looked for
+    liftoff_fit_samples: int = 5           # unfiltered force values in the line that says when the force ran out
 
     def __post_init__(self) -> None:
         if self.adaptation not in ADAPTATIONS:
@@ -110,6 +119,12 @@ class PlannerParams:
             raise ValueError("PlannerParams needs 0 < k_min_n_per_m < k_max_n_per_m")
         if not (math.isfinite(self.flight_check_ratio) and self.flight_check_ratio >= 0.0):
             raise ValueError(f"PlannerParams.flight_check_ratio must be finite and >= 0, got {self.flight_check_ratio}")
+        if not (math.isfinite(self.liftoff_rate_drop_m_s) and self.liftoff_rate_drop_m_s > 0.0):
+            raise ValueError(f"PlannerParams.liftoff_rate_drop_m_s must be finite and > 0, got {self.liftoff_rate_drop_m_s}")
+        if not (math.isfinite(self.liftoff_search_s) and self.liftoff_search_s >= 0.0):
+            raise ValueError(f"PlannerParams.liftoff_search_s must be finite and >= 0, got {self.liftoff_search_s}")
+        if self.liftoff_fit_samples < 2:
+            raise ValueError(f"PlannerParams.liftoff_fit_samples must be >= 2, got {self.liftoff_fit_samples}")
 
     @property
     def flight_gains(self) -> Gains:
@@ -156,6 +171,7 @@ class PlannerState:
     outliers_in_row: int = 0
     last_target_m: float = math.nan   # the target of the last reported hop
     raw_forces: tuple[tuple[float, float], ...] = ()   # (interval middle [s], unfiltered F_z [N]), newest last
+    liftoff_search: "_LiftoffSearch | None" = None      # set from the liftoff decision until its time is settled
     gains: Gains | None = None
     rls: RlsState = field(default_factory=RlsState)    # planner.adaptation "rls": the map's correction
     goal_m: float = math.nan                           # what the map was asked for at the last bottom
@@ -218,12 +234,16 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     machine = step(state.machine, Inputs(x.t_s, x.leg_length_m, x.trunk_rate_m_s, x.contact_force_n,
                                          x.contact_force_raw_n), params.machine)
     peak = max(state.peak_current_a, x.current_abs_max_a if math.isfinite(x.current_abs_max_a) else 0.0)
-    window = _force_window(state, x)
+    window = _force_window(params, state, x)
     s = replace(state, machine=machine, prev=x, peak_current_a=peak, raw_forces=window)
+    if s.liftoff_search is not None:
+        s = _settle_liftoff(s, _advance_liftoff_search(params, s.liftoff_search, x))
     phase, gains, summit, report = None, first_gains, None, None
     if machine.phase is not state.machine.phase:
         phase = machine.phase
         if phase is Phase.TOUCHDOWN and state.machine.phase is Phase.FLIGHT:
+            if s.liftoff_search is not None:   # a flight shorter than the search: what the force said
+                s = _settle_liftoff(s, _liftoff_without_drop(s.liftoff_search))
             s, summit, report = _on_touchdown(params, s, state.prev, x, notes)
         elif phase is Phase.TOUCHDOWN:  # takeoff abandoned
             notes.append("no liftoff within the takeoff timeout: thrust abandoned")
@@ -231,9 +251,9 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
         elif phase is Phase.BOTTOM:
             s, gains = _on_bottom(params, s, x, notes)
         elif phase is Phase.LIFTOFF:
-            t_lo = _liftoff_time(window, x)
-            s = replace(s, t_liftoff_s=t_lo, hip_liftoff_m=x.hip_height_m + x.trunk_rate_m_s * (t_lo - x.t_s),
-                        liftoff_speed_m_s=x.trunk_rate_m_s)
+            search = _LiftoffSearch(x.t_s, _force_ran_out_s(window, state.prev, x),
+                                    tuple(p for p in (state.prev, x) if p is not None))
+            s = replace(s, liftoff_search=search, t_liftoff_s=math.nan)
             gains = params.flight_gains
     if machine.phase is Phase.TOUCHDOWN:
         s = replace(s, h_b_m=min(s.h_b_m, x.hip_height_m))
@@ -242,33 +262,100 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     return s, PlannerOutput(phase, gains, summit, report, tuple(notes))
 
 
-#: The liftoff is extrapolated through this many of the last unfiltered force values (least squares).
-LIFTOFF_FIT_SAMPLES = 3
+class _LiftoffSearch(NamedTuple):
+    """From the liftoff decision until the liftoff's time is settled: the decision's time, when the
+    force ramp reached zero (inf: it did not fall), the samples known to be stance (the decision's
+    and the one before it, then each that stayed on the ballistic), and the first sample whose
+    rate dropped away from it (None: not yet)."""
+
+    t_decided_s: float
+    t_force_zero_s: float
+    stance: tuple[Sample, ...]
+    dropped: Sample | None = None
 
 
-def _force_window(state: PlannerState, x: Sample) -> tuple[tuple[float, float], ...]:
-    """The last LIFTOFF_FIT_SAMPLES (time, unfiltered force) pairs with x's. Each value is the mean
+class _Liftoff(NamedTuple):
+    t_s: float
+    hip_m: float
+    speed_m_s: float
+
+
+def _force_window(params: PlannerParams, state: PlannerState, x: Sample) -> tuple[tuple[float, float], ...]:
+    """The last liftoff_fit_samples (time, unfiltered force) pairs with x's. Each value is the mean
     over the interval before its sample, so it belongs to the interval's middle."""
     if not (math.isfinite(x.contact_force_raw_n) and state.prev is not None and x.t_s > state.prev.t_s):
         return ()
     mid = x.t_s - 0.5 * (x.t_s - state.prev.t_s)
-    return (state.raw_forces + ((mid, x.contact_force_raw_n),))[-LIFTOFF_FIT_SAMPLES:]
+    return (state.raw_forces + ((mid, x.contact_force_raw_n),))[-params.liftoff_fit_samples:]
 
 
-def _liftoff_time(window: tuple[tuple[float, float], ...], x: Sample) -> float:
-    """When the toe left the ground: where the unfiltered force estimate, a straight line fitted
-    through its last values (three: the velocity noise differentiated in the estimate averages
-    down), reaches zero; the sample's own time without a falling force estimate."""
+def _force_ran_out_s(window: tuple[tuple[float, float], ...], prev: Sample | None, x: Sample) -> float:
+    """Where a straight line through the last unfiltered force values reaches zero (least squares;
+    the velocity noise differentiated in the estimate averages down over the samples), not before
+    the interval that ended at the decision began; inf when the force was not falling."""
     if len(window) < 2:
-        return x.t_s
+        return math.inf
     t = np.array([w[0] for w in window])
     f = np.array([w[1] for w in window])
     slope, offset = np.polyfit(t - t[-1], f, 1)
     if not slope < 0.0:
-        return x.t_s
+        return math.inf
     t_zero = float(t[-1] - offset / slope)
-    span = t[-1] - t[0]
-    return min(max(t_zero, float(t[0]) - span), x.t_s + span)
+    return max(t_zero, prev.t_s if prev is not None else x.t_s)
+
+
+def _rate_drop_m_s(params: PlannerParams, ref: Sample, x: Sample) -> float:
+    """How far the hip's rate relative to the toe fell below the ballistic continuation of the
+    stance sample ref: ~0 while the toe stands (the last stance force slows the trunk by less than
+    g'), growing with the foot's acceleration once the flight VMC has pulled it off."""
+    return ref.trunk_rate_m_s - params.g_up_m_s2 * (x.t_s - ref.t_s) - x.trunk_rate_m_s
+
+
+def _liftoff_at(search: _LiftoffSearch, t_lo: float) -> _Liftoff:
+    """The hip's height and rate at t_lo: the last stance sample at or before it, extrapolated with
+    its rate (the earliest one backwards)."""
+    before = [p for p in search.stance if p.t_s <= t_lo + 1e-12]
+    p = before[-1] if before else search.stance[0]
+    return _Liftoff(t_lo, p.hip_height_m + p.trunk_rate_m_s * (t_lo - p.t_s), p.trunk_rate_m_s)
+
+
+def _liftoff_without_drop(search: _LiftoffSearch) -> _Liftoff:
+    """No drop of the rate found: where the force ran out, at most one period after the decision
+    (the earliest the flight current reaches the motors)."""
+    first, decided = search.stance[0], search.stance[min(1, len(search.stance) - 1)]
+    period = decided.t_s - first.t_s
+    return _liftoff_at(search._replace(stance=(first, decided)), min(search.t_force_zero_s, decided.t_s + period))
+
+
+def _advance_liftoff_search(params: PlannerParams, search: _LiftoffSearch, x: Sample) -> _LiftoffSearch | _Liftoff:
+    """One more sample after the decision: the search goes on, or the liftoff is settled."""
+    if not (math.isfinite(x.trunk_rate_m_s) and x.t_s > search.stance[-1].t_s):
+        return search
+    ref = search.stance[-1]
+    if search.dropped is not None:
+        # the drop grows linearly from the liftoff: back along the line through the two samples,
+        # measured from the stance sample before ref when ref itself had begun to drop (the pull
+        # began inside ref's interval, too little to cross the threshold by ref)
+        base = search.stance[-2] if len(search.stance) >= 2 else ref
+        if _rate_drop_m_s(params, base, ref) < 0.25 * params.liftoff_rate_drop_m_s:
+            base = ref
+        d1, d2 = _rate_drop_m_s(params, base, search.dropped), _rate_drop_m_s(params, base, x)
+        growth = (d2 - d1) / (x.t_s - search.dropped.t_s)
+        t_kin = search.dropped.t_s - d1 / growth if growth > 0.0 else base.t_s
+        t_kin = min(max(t_kin, base.t_s), search.dropped.t_s)
+        return _liftoff_at(search, min(t_kin, search.t_force_zero_s))
+    if _rate_drop_m_s(params, ref, x) > params.liftoff_rate_drop_m_s:
+        return search._replace(dropped=x)
+    if x.t_s - search.t_decided_s > params.liftoff_search_s:
+        return _liftoff_without_drop(search)
+    return search._replace(stance=search.stance + (x,))
+
+
+def _settle_liftoff(s: PlannerState, result: _LiftoffSearch | _Liftoff) -> PlannerState:
+    if isinstance(result, _LiftoffSearch):
+        return replace(s, liftoff_search=result)
+    return replace(s, liftoff_search=None, t_liftoff_s=result.t_s, hip_liftoff_m=result.hip_m,
+                   liftoff_speed_m_s=result.speed_m_s)
 
 
 def _touchdown_time(prev: Sample | None, x: Sample) -> tuple[float, float]:
@@ -402,6 +489,9 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
             outlier_m=float(flat["planner.outlier_m"]),
             flight_check_ratio=float(flat.get("planner.flight_check_ratio", PlannerParams.flight_check_ratio)),
             adaptation=str(flat.get("planner.adaptation", PlannerParams.adaptation)),
+            liftoff_rate_drop_m_s=float(flat.get("planner.liftoff_rate_drop_m_s", PlannerParams.liftoff_rate_drop_m_s)),
+            liftoff_search_s=float(flat.get("planner.liftoff_search_s", PlannerParams.liftoff_search_s)),
+            liftoff_fit_samples=int(flat.get("planner.liftoff_fit_samples", PlannerParams.liftoff_fit_samples)),
             # planner.rls_<field> in robot.yaml; a missing one keeps RlsParams' default
             rls=RlsParams(**{name: float(flat[f"planner.rls_{name}"]) for name in RlsParams.__dataclass_fields__
                              if f"planner.rls_{name}" in flat}))
