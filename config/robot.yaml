@@ -67,6 +67,12 @@
     contact:                           # the toe's ground force from joints and currents (hop_height/contact.py)
       estimate: true                   # true: touchdown and liftoff from the estimated ground force; false: from the leg length (the paper's rule)
       filter_hz: 60.0                  # first-order low-pass of the estimate
+      identify_link_scale: true        # learn how heavy the links really are from the flights (the estimate must read zero there); false: robot.yaml's links as they are
+      link_scale_prior_weight_n2: 10000.0   # the prior (scale 1) weighs like this much sum of squared links' force; one flight gives ~1e5-1e6
+      link_scale_forgetting: 0.9       # per flight
+      link_scale_max: 3.0              # the scale is kept in [0, this]
+      link_scale_guard_s: 0.02         # flight samples this close before the touchdown decision are left out (the impact comes first)
+      link_scale_min_links_force_n: 10.0   # flight samples whose links' part is smaller are left out (velocity noise in both parts biases the scale low)
     markers:                           # /hop/leg_markers, the leg to look at (hop_height/leg_view.py), built only while subscribed
       rate_hz: 20.0
       ground_step_m: 0.05              # the trunk's height is estimated (stance: kinematics; flight: ballistic); a larger step at touchdown is a new ground

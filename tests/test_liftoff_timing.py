@@ -119,3 +119,21 @@ def test_the_liftoff_search_parameters_are_checked(params):
                 {"liftoff_rate_drop_m_s": math.nan}):
         with pytest.raises(ValueError, match="liftoff_"):
             replace(params, **bad)
+
+
+def test_a_landing_that_taught_the_link_scale_dates_its_liftoff_again_with_it():
+    """The force values up to the decision read 10 N low at the link scale they were estimated at
+    (their links' part is -10 N, links that are not there): the force seems to run out 2 ms before
+    the flight current cut the stance. With the scale the flight then taught (0), the ramp runs
+    out after the cut, and the liftoff is the cut."""
+    from hop_height.planner import _date_liftoff, _LiftoffSearch
+
+    mids = [0.991, 0.993, 0.995, 0.997, 0.999]
+    ramp = [RAMP_N_PER_S * (1.003 - t) for t in mids]            # true force: zero at 1.003
+    window = tuple((t, f - 10.0, -10.0) for t, f in zip(mids, ramp))
+    stance = tuple(Sample(t, 0.55, 0.55 + 3.4 * (t - 1.0), 3.4, 0.0) for t in (0.998, 1.000, 1.002))
+    search = _LiftoffSearch(1.000, window, 1.0, stance)
+    t_cut = 1.0015
+    assert _date_liftoff(search, t_cut, 1.0).t_s == pytest.approx(1.001, abs=1e-9)   # 10 N low: 2 ms early
+    again = _date_liftoff(search, t_cut, 0.0)
+    assert again.t_s == pytest.approx(t_cut) and again.hip_m == pytest.approx(0.55 + 3.4 * 0.0015)

@@ -75,7 +75,7 @@ class RunData:
     targets: list[tuple[int, float]] = field(default_factory=list)
     grounds: list[tuple[int, float]] = field(default_factory=list)
     force_stamp_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    force_n: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # /hop/contact_force fx, fz, fz raw
+    force_n: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))   # /hop/contact_force fx, fz, fz raw, link scale
     notes: list[str] = field(default_factory=list)
 
     def sim_time(self, recv_ns: Sequence[int] | np.ndarray) -> np.ndarray:
@@ -145,7 +145,10 @@ def read_run(bag: Path, joints: Sequence[str]) -> RunData:
                     bad["truth"] += 1
             elif topic == "/hop/contact_force":
                 try:
-                    row = labelled_from_msg(msg, CONTACT_FORCE_FIELDS)
+                    try:
+                        row = labelled_from_msg(msg, CONTACT_FORCE_FIELDS)
+                    except MessageError:   # a bag from before the link scale was published
+                        row = {**labelled_from_msg(msg, CONTACT_FORCE_FIELDS[:3]), "link_scale": math.nan}
                     stamp = command_stamp_ns(msg)
                     if stamp is None:
                         raise MessageError("contact force without its joint-state stamp")

@@ -19,6 +19,12 @@ model: the rail friction (a few N on F_z) and friction the actuator model does n
 
 tau is the torque over the sample interval that ended at this sample: the previous joint state's
 effort (the simulator and the drive report the current of the set point they apply next).
+
+The links' masses and inertias come from CAD estimates, and the estimate is only as right as they
+are. It is therefore the blend F = F_0 + s (F_1 - F_0) of the residual with massless links (F_0)
+and with robot.yaml's links (F_1), at a link scale s (1: robot.yaml's links). In flight F must be
+zero, so each flight tells s (the planner identifies it: planner.link_scale_*); F_1 - F_0, the
+links' part of the estimate, is reported with it.
 """
 
 from __future__ import annotations
@@ -33,8 +39,9 @@ from hop_vmc.config import RobotModel
 from hop_vmc.leg_dynamics import bias_terms, mass_entries
 
 
-#: Labels of /hop/contact_force (with a joint_state_stamp dimension after them).
-CONTACT_FORCE_FIELDS: tuple[str, ...] = ("fx_n", "fz_n", "fz_raw_n")
+#: Labels of /hop/contact_force (with a joint_state_stamp dimension after them): F_x and F_z
+#: low-passed, F_z of the last sample interval unfiltered, and the link scale it was estimated with.
+CONTACT_FORCE_FIELDS: tuple[str, ...] = ("fx_n", "fz_n", "fz_raw_n", "link_scale")
 
 
 @dataclass(frozen=True)
@@ -60,6 +67,7 @@ class ForceEstimate(NamedTuple):
     fz_n: float = 0.0
     valid: bool = False
     fz_raw_n: float = math.nan
+    fz_links_raw_n: float = math.nan   # the links' part of fz_raw_n at link scale 1 (F_1 - F_0)
 
 
 def toe_force_residual_n(model: RobotModel, q_rad: np.ndarray, qd_rad_s: np.ndarray, qdd_rad_s2: np.ndarray,
@@ -88,17 +96,21 @@ def toe_force_residual_n(model: RobotModel, q_rad: np.ndarray, qd_rad_s: np.ndar
 
 
 def estimate_step(model: RobotModel, params: ContactParams, est: ForceEstimate, t_s: float, q_rad: np.ndarray,
-                  qd_rad_s: np.ndarray, tau_nm: np.ndarray) -> ForceEstimate:
-    """The estimate after one joint state (q, q_d, and the torque `tau_nm` it reports)."""
+                  qd_rad_s: np.ndarray, tau_nm: np.ndarray, link_scale: float = 1.0) -> ForceEstimate:
+    """The estimate after one joint state (q, q_d, and the torque `tau_nm` it reports), with the
+    links' masses and inertias scaled by link_scale (module docstring)."""
     qd = (float(qd_rad_s[0]), float(qd_rad_s[1]))
     tau = (float(tau_nm[0]), float(tau_nm[1]))
     dt = t_s - est.t_s
     if not (math.isfinite(dt) and dt > 0.0 and all(map(math.isfinite, est.tau_nm))
-            and all(map(math.isfinite, qd)) and all(map(math.isfinite, tau))):
+            and all(map(math.isfinite, qd)) and all(map(math.isfinite, tau)) and math.isfinite(link_scale)):
         return ForceEstimate(t_s, qd, tau, est.fx_n, est.fz_n, est.valid and dt > 0.0, math.nan)
     qdd = np.array([(qd[0] - est.qd_rad_s[0]) / dt, (qd[1] - est.qd_rad_s[1]) / dt])
-    _, fx, fz = toe_force_residual_n(model, q_rad, np.asarray(qd), qdd, np.asarray(est.tau_nm))
+    _, fx1, fz1 = toe_force_residual_n(model, q_rad, np.asarray(qd), qdd, np.asarray(est.tau_nm))
+    _, fx0, fz0 = toe_force_residual_n(model.without_links, q_rad, np.asarray(qd), qdd, np.asarray(est.tau_nm))
+    fx, fz = fx0 + link_scale * (fx1 - fx0), fz0 + link_scale * (fz1 - fz0)
     if not (math.isfinite(fx) and math.isfinite(fz)):
         return ForceEstimate(t_s, qd, tau, est.fx_n, est.fz_n, False, math.nan)
     alpha = dt / (dt + 1.0 / (2.0 * math.pi * params.filter_hz)) if est.valid else 1.0
-    return ForceEstimate(t_s, qd, tau, est.fx_n + alpha * (fx - est.fx_n), est.fz_n + alpha * (fz - est.fz_n), True, fz)
+    return ForceEstimate(t_s, qd, tau, est.fx_n + alpha * (fx - est.fx_n), est.fz_n + alpha * (fz - est.fz_n), True, fz,
+                         fz1 - fz0)

@@ -83,7 +83,7 @@ class PlannerNode(Node):
         self._counts = {"joint_states": 0, "hops": 0, "rejected_targets": 0, "bad_joint_states": 0, "notes": 0,
                         "stale_joint_states": 0}
         self._last_t_s = -math.inf   # the stamp of the last joint state used [s]
-        self._last_force = (math.nan, math.nan, math.nan)   # its contact force estimate (fx, fz, fz raw) [N]
+        self._last_force = (math.nan, math.nan, math.nan, 1.0)   # its contact force estimate (fx, fz, fz raw [N], link scale)
         self._last = {"summit_m": math.nan, "error_m": math.nan, "k_n_per_m": math.nan, "note": ""}
         self._height_map: HeightMap | None = None
         self._model: RobotModel | None = None
@@ -175,15 +175,16 @@ class PlannerNode(Node):
             self._tick(msg)
             return
         self._last_t_s = t_s
-        force_n = force_raw_n = math.nan
+        force_n = force_raw_n = links_raw_n = math.nan
+        scale = self._state.link_scale
         if self._use_force and len(msg.effort) == len(msg.position):
             tau = np.array([msg.effort[i] for i in self._index])
-            self._force = estimate_step(self._model, self._contact, self._force, t_s, q, qd, tau)
+            self._force = estimate_step(self._model, self._contact, self._force, t_s, q, qd, tau, scale)
             force_n = self._force.fz_n if self._force.valid else math.nan
-            force_raw_n = self._force.fz_raw_n
-        self._last_force = (self._force.fx_n if self._use_force else math.nan, force_n, force_raw_n)
+            force_raw_n, links_raw_n = self._force.fz_raw_n, self._force.fz_links_raw_n
+        self._last_force = (self._force.fx_n if self._use_force else math.nan, force_n, force_raw_n, scale)
         self._publish_force(self._last_force, msg)
-        sample = sample_from_joints(geometry, q, qd, t_s, self._peak_a, force_n, force_raw_n)
+        sample = sample_from_joints(geometry, q, qd, t_s, self._peak_a, force_n, force_raw_n, links_raw_n)
         self._peak_a = 0.0
         self._state, out = planner_step(params, self._state, sample)
         if out.gains is not None:
@@ -205,7 +206,7 @@ class PlannerNode(Node):
             self.get_logger().warning(note, throttle_duration_sec=LOG_THROTTLE_S)
         self._tick(msg)
 
-    def _publish_force(self, values: tuple[float, float, float], msg: JointState) -> None:
+    def _publish_force(self, values: tuple[float, float, float, float], msg: JointState) -> None:
         if self._force_pub.get_subscription_count():   # an observation topic: built only when listened to
             self._force_pub.publish(labelled_to_msg(CONTACT_FORCE_FIELDS, values, msg.header.stamp))
 

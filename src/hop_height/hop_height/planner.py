@@ -104,6 +104,12 @@ class PlannerParams:
     liftoff_rate_drop_m_s: float = 0.2     # the hip's rate below the ballistic by this: the foot is off
     liftoff_search_s: float = 0.012        # how long after the liftoff decision the drop is looked for
     liftoff_fit_samples: int = 5           # unfiltered force values in the line that says when the force ran out
+    link_scale_identify: bool = False      # learn the force estimate's link scale from the flights
+    link_scale_prior_weight_n2: float = 1.0e4   # how much the scale's prior (1: robot.yaml's links) weighs [N^2]
+    link_scale_forgetting: float = 0.9     # per flight
+    link_scale_max: float = 3.0            # the scale is kept in [0, this]
+    link_scale_guard_s: float = 0.02       # flight samples this close before the touchdown decision are not used
+    link_scale_min_links_force_n: float = 10.0   # flight samples whose links' part is smaller are not used
 
     def __post_init__(self) -> None:
         if self.adaptation not in ADAPTATIONS:
@@ -125,6 +131,11 @@ class PlannerParams:
             raise ValueError(f"PlannerParams.liftoff_search_s must be finite and >= 0, got {self.liftoff_search_s}")
         if self.liftoff_fit_samples < 2:
             raise ValueError(f"PlannerParams.liftoff_fit_samples must be >= 2, got {self.liftoff_fit_samples}")
+        for name in ("link_scale_prior_weight_n2", "link_scale_max", "link_scale_guard_s", "link_scale_min_links_force_n"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0):
+                raise ValueError(f"PlannerParams.{name} must be finite and > 0, got {getattr(self, name)}")
+        if not 0.0 < self.link_scale_forgetting <= 1.0:
+            raise ValueError(f"PlannerParams.link_scale_forgetting must be in (0, 1], got {self.link_scale_forgetting}")
 
     @property
     def flight_gains(self) -> Gains:
@@ -148,6 +159,7 @@ class Sample:
     current_abs_max_a: float = 0.0
     contact_force_n: float = math.nan   # the toe's vertical ground force, estimated (contact.py), low-passed [N]
     contact_force_raw_n: float = math.nan   # the same unfiltered: the mean over the interval before t_s [N]
+    contact_force_links_raw_n: float = math.nan   # the links' part of it at link scale 1 (contact.py) [N]
 
 
 @dataclass(frozen=True)
@@ -170,8 +182,13 @@ class PlannerState:
     hops: int = 0
     outliers_in_row: int = 0
     last_target_m: float = math.nan   # the target of the last reported hop
-    raw_forces: tuple[tuple[float, float], ...] = ()   # (interval middle [s], unfiltered F_z [N]), newest last
+    raw_forces: tuple[tuple[float, float, float], ...] = ()   # (interval middle [s], unfiltered F_z, its links' part [N]), newest last
     liftoff_search: "_LiftoffSearch | None" = None      # set from the liftoff decision until its time is settled
+    liftoff: "_Liftoff | None" = None                   # the settled liftoff of this flight
+    link_scale: float = 1.0                            # the force estimate's link scale (contact.py)
+    link_scale_sums: tuple[float, float] = (0.0, 0.0)  # over the flights, forgotten per flight: (sum D^2, sum F_0 D) [N^2]
+    flight_sums: tuple[float, float] = (0.0, 0.0)      # the same for this flight so far
+    flight_recent: tuple[tuple[float, float, float], ...] = ()   # (t, D^2, F_0 D) of the guard time, not yet summed
     gains: Gains | None = None
     rls: RlsState = field(default_factory=RlsState)    # planner.adaptation "rls": the map's correction
     goal_m: float = math.nan                           # what the map was asked for at the last bottom
@@ -187,14 +204,14 @@ class PlannerOutput(NamedTuple):
 
 def sample_from_joints(geometry: LegGeometry, q_rad: np.ndarray, qd_rad_s: np.ndarray, t_s: float,
                        current_abs_max_a: float = 0.0, contact_force_n: float = math.nan,
-                       contact_force_raw_n: float = math.nan) -> Sample:
+                       contact_force_raw_n: float = math.nan, contact_force_links_raw_n: float = math.nan) -> Sample:
     """The planner's view of one joint sample: leg length, the hip's height above the toe (-p_z)
     and its rate, from the encoders only."""
     p = forward_kinematics(geometry, q_rad)
     pd = cartesian_jacobian(geometry, q_rad) @ qd_rad_s
     length = math.hypot(float(p[0]), float(p[1]))
     return Sample(t_s, length, float(-p[1]), float(-pd[1]), float(p @ pd) / length, current_abs_max_a,
-                  contact_force_n, contact_force_raw_n)
+                  contact_force_n, contact_force_raw_n, contact_force_links_raw_n)
 
 
 def check_target(params: PlannerParams, target_m: float) -> float:
@@ -238,12 +255,20 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     s = replace(state, machine=machine, prev=x, peak_current_a=peak, raw_forces=window)
     if s.liftoff_search is not None:
         s = _settle_liftoff(s, _advance_liftoff_search(params, s.liftoff_search, x))
+    elif (params.link_scale_identify and machine.phase is Phase.FLIGHT and math.isfinite(s.t_liftoff_s)
+          and math.isfinite(x.contact_force_raw_n) and math.isfinite(x.contact_force_links_raw_n)):
+        s = _flight_sample(params, s, x)
     phase, gains, summit, report = None, first_gains, None, None
     if machine.phase is not state.machine.phase:
         phase = machine.phase
         if phase is Phase.TOUCHDOWN and state.machine.phase is Phase.FLIGHT:
             if s.liftoff_search is not None:   # a flight shorter than the search: what the force said
-                s = _settle_liftoff(s, _liftoff_without_drop(s.liftoff_search))
+                s = _settle_liftoff(s, _date_liftoff(s.liftoff_search, math.inf, s.liftoff_search.scale))
+            if params.link_scale_identify:
+                s = _learn_link_scale(params, s)
+                if s.liftoff is not None and s.liftoff.search.scale != s.link_scale:
+                    # this flight has just taught the scale: when the force ran out, with it
+                    s = _settle_liftoff(s, _date_liftoff(s.liftoff.search, s.liftoff.t_kin_s, s.link_scale))
             s, summit, report = _on_touchdown(params, s, state.prev, x, notes)
         elif phase is Phase.TOUCHDOWN:  # takeoff abandoned
             notes.append("no liftoff within the takeoff timeout: thrust abandoned")
@@ -251,9 +276,8 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
         elif phase is Phase.BOTTOM:
             s, gains = _on_bottom(params, s, x, notes)
         elif phase is Phase.LIFTOFF:
-            search = _LiftoffSearch(x.t_s, _force_ran_out_s(window, state.prev, x),
-                                    tuple(p for p in (state.prev, x) if p is not None))
-            s = replace(s, liftoff_search=search, t_liftoff_s=math.nan)
+            search = _LiftoffSearch(x.t_s, window, s.link_scale, tuple(p for p in (state.prev, x) if p is not None))
+            s = replace(s, liftoff_search=search, liftoff=None, t_liftoff_s=math.nan)
             gains = params.flight_gains
     if machine.phase is Phase.TOUCHDOWN:
         s = replace(s, h_b_m=min(s.h_b_m, x.hip_height_m))
@@ -263,45 +287,54 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
 
 
 class _LiftoffSearch(NamedTuple):
-    """From the liftoff decision until the liftoff's time is settled: the decision's time, when the
-    force ramp reached zero (inf: it did not fall), the samples known to be stance (the decision's
-    and the one before it, then each that stayed on the ballistic), and the first sample whose
-    rate dropped away from it (None: not yet)."""
+    """From the liftoff decision until the liftoff's time is settled: the decision's time, the
+    last unfiltered force values up to it ((interval middle, F_z, links' part), estimated at link
+    scale `scale`), the samples known to be stance (the decision's and the one before it, then each
+    that stayed on the ballistic), and the first sample whose rate dropped away from it (None: not
+    yet)."""
 
     t_decided_s: float
-    t_force_zero_s: float
+    window: tuple[tuple[float, float, float], ...]
+    scale: float
     stance: tuple[Sample, ...]
     dropped: Sample | None = None
 
 
 class _Liftoff(NamedTuple):
+    """A settled liftoff, and what it was settled from (the flight's landing dates it again if the
+    link scale the forces were estimated at has changed since)."""
+
     t_s: float
     hip_m: float
     speed_m_s: float
+    search: _LiftoffSearch
+    t_kin_s: float            # where the rate's drop began; inf: no drop found
 
 
-def _force_window(params: PlannerParams, state: PlannerState, x: Sample) -> tuple[tuple[float, float], ...]:
-    """The last liftoff_fit_samples (time, unfiltered force) pairs with x's. Each value is the mean
-    over the interval before its sample, so it belongs to the interval's middle."""
+def _force_window(params: PlannerParams, state: PlannerState, x: Sample) -> tuple[tuple[float, float, float], ...]:
+    """The last liftoff_fit_samples (time, unfiltered force, its links' part) with x's. Each value
+    is the mean over the interval before its sample, so it belongs to the interval's middle."""
     if not (math.isfinite(x.contact_force_raw_n) and state.prev is not None and x.t_s > state.prev.t_s):
         return ()
     mid = x.t_s - 0.5 * (x.t_s - state.prev.t_s)
-    return (state.raw_forces + ((mid, x.contact_force_raw_n),))[-params.liftoff_fit_samples:]
+    links = x.contact_force_links_raw_n if math.isfinite(x.contact_force_links_raw_n) else 0.0
+    return (state.raw_forces + ((mid, x.contact_force_raw_n, links),))[-params.liftoff_fit_samples:]
 
 
-def _force_ran_out_s(window: tuple[tuple[float, float], ...], prev: Sample | None, x: Sample) -> float:
-    """Where a straight line through the last unfiltered force values reaches zero (least squares;
-    the velocity noise differentiated in the estimate averages down over the samples), not before
-    the interval that ended at the decision began; inf when the force was not falling."""
+def _force_ran_out_s(search: _LiftoffSearch, scale: float) -> float:
+    """Where a straight line through the unfiltered force values up to the decision (at link scale
+    `scale`) reaches zero (least squares; the velocity noise differentiated in the estimate averages
+    down over the samples), not before the interval that ended at the decision began; inf when the
+    force was not falling."""
+    window = search.window
     if len(window) < 2:
         return math.inf
     t = np.array([w[0] for w in window])
-    f = np.array([w[1] for w in window])
+    f = np.array([w[1] + (scale - search.scale) * w[2] for w in window])
     slope, offset = np.polyfit(t - t[-1], f, 1)
     if not slope < 0.0:
         return math.inf
-    t_zero = float(t[-1] - offset / slope)
-    return max(t_zero, prev.t_s if prev is not None else x.t_s)
+    return max(float(t[-1] - offset / slope), search.stance[0].t_s)
 
 
 def _rate_drop_m_s(params: PlannerParams, ref: Sample, x: Sample) -> float:
@@ -311,20 +344,23 @@ def _rate_drop_m_s(params: PlannerParams, ref: Sample, x: Sample) -> float:
     return ref.trunk_rate_m_s - params.g_up_m_s2 * (x.t_s - ref.t_s) - x.trunk_rate_m_s
 
 
-def _liftoff_at(search: _LiftoffSearch, t_lo: float) -> _Liftoff:
-    """The hip's height and rate at t_lo: the last stance sample at or before it, extrapolated with
-    its rate (the earliest one backwards)."""
-    before = [p for p in search.stance if p.t_s <= t_lo + 1e-12]
-    p = before[-1] if before else search.stance[0]
-    return _Liftoff(t_lo, p.hip_height_m + p.trunk_rate_m_s * (t_lo - p.t_s), p.trunk_rate_m_s)
-
-
-def _liftoff_without_drop(search: _LiftoffSearch) -> _Liftoff:
-    """No drop of the rate found: where the force ran out, at most one period after the decision
-    (the earliest the flight current reaches the motors)."""
-    first, decided = search.stance[0], search.stance[min(1, len(search.stance) - 1)]
-    period = decided.t_s - first.t_s
-    return _liftoff_at(search._replace(stance=(first, decided)), min(search.t_force_zero_s, decided.t_s + period))
+def _date_liftoff(search: _LiftoffSearch, t_kin: float, scale: float) -> _Liftoff:
+    """The liftoff from the rate's drop (t_kin) unless the force, at link scale `scale`, ran out
+    first; without a drop (t_kin inf), where the force ran out, at most one period after the
+    decision (the earliest the flight current reaches the motors). The hip's height and rate
+    there: the last stance sample at or before it, extrapolated with its rate (the earliest one
+    backwards)."""
+    t_force = _force_ran_out_s(search, scale)
+    stance = search.stance
+    if math.isfinite(t_kin):
+        t_lo = min(t_kin, t_force)
+    else:
+        first, decided = stance[0], stance[min(1, len(stance) - 1)]
+        stance = (first, decided)
+        t_lo = min(t_force, decided.t_s + (decided.t_s - first.t_s))
+    before = [p for p in stance if p.t_s <= t_lo + 1e-12]
+    p = before[-1] if before else stance[0]
+    return _Liftoff(t_lo, p.hip_height_m + p.trunk_rate_m_s * (t_lo - p.t_s), p.trunk_rate_m_s, search, t_kin)
 
 
 def _advance_liftoff_search(params: PlannerParams, search: _LiftoffSearch, x: Sample) -> _LiftoffSearch | _Liftoff:
@@ -343,19 +379,48 @@ def _advance_liftoff_search(params: PlannerParams, search: _LiftoffSearch, x: Sa
         growth = (d2 - d1) / (x.t_s - search.dropped.t_s)
         t_kin = search.dropped.t_s - d1 / growth if growth > 0.0 else base.t_s
         t_kin = min(max(t_kin, base.t_s), search.dropped.t_s)
-        return _liftoff_at(search, min(t_kin, search.t_force_zero_s))
+        return _date_liftoff(search, t_kin, search.scale)
     if _rate_drop_m_s(params, ref, x) > params.liftoff_rate_drop_m_s:
         return search._replace(dropped=x)
     if x.t_s - search.t_decided_s > params.liftoff_search_s:
-        return _liftoff_without_drop(search)
+        return _date_liftoff(search, math.inf, search.scale)
     return search._replace(stance=search.stance + (x,))
 
 
 def _settle_liftoff(s: PlannerState, result: _LiftoffSearch | _Liftoff) -> PlannerState:
     if isinstance(result, _LiftoffSearch):
         return replace(s, liftoff_search=result)
-    return replace(s, liftoff_search=None, t_liftoff_s=result.t_s, hip_liftoff_m=result.hip_m,
+    return replace(s, liftoff_search=None, liftoff=result, t_liftoff_s=result.t_s, hip_liftoff_m=result.hip_m,
                    liftoff_speed_m_s=result.speed_m_s)
+
+
+def _flight_sample(params: PlannerParams, s: PlannerState, x: Sample) -> PlannerState:
+    """One flight sample for the link scale: the ground force is zero, so F_0 + scale D should be.
+    A sample waits link_scale_guard_s before it counts (the landing's impact comes before the
+    touchdown decision). A sample whose links' part D is small teaches nothing but noise: the
+    velocity noise, differentiated, enters F_0 and D alike, and their correlation biases the
+    scale low (0.91 instead of 1.0 under 0.05 rad/s without this floor)."""
+    d = x.contact_force_links_raw_n
+    f0 = x.contact_force_raw_n - s.link_scale * d
+    recent = s.flight_recent + (((x.t_s, d * d, f0 * d),) if abs(d) >= params.link_scale_min_links_force_n
+                                else ((x.t_s, 0.0, 0.0),))
+    dd, fd = s.flight_sums
+    while recent and recent[0][0] < x.t_s - params.link_scale_guard_s:
+        dd, fd = dd + recent[0][1], fd + recent[0][2]
+        recent = recent[1:]
+    return replace(s, flight_sums=(dd, fd), flight_recent=recent)
+
+
+def _learn_link_scale(params: PlannerParams, s: PlannerState) -> PlannerState:
+    """At touchdown: the scale that makes the flights' force estimate zero in the least-squares
+    sense, min W (scale - 1)^2 + sum (F_0 + scale D)^2 over the flights (older ones forgotten),
+    i.e. scale = (W - sum F_0 D) / (W + sum D^2)."""
+    lam = params.link_scale_forgetting
+    dd = lam * s.link_scale_sums[0] + s.flight_sums[0]
+    fd = lam * s.link_scale_sums[1] + s.flight_sums[1]
+    w = params.link_scale_prior_weight_n2
+    scale = min(max((w - fd) / (w + dd), 0.0), params.link_scale_max)
+    return replace(s, link_scale=scale, link_scale_sums=(dd, fd), flight_sums=(0.0, 0.0), flight_recent=())
 
 
 def _touchdown_time(prev: Sample | None, x: Sample) -> tuple[float, float]:
@@ -417,7 +482,7 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
         else:
             notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")
     return replace(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,
-                   t_liftoff_s=math.nan, liftoff_speed_m_s=math.nan, peak_current_a=0.0), summit, report
+                   t_liftoff_s=math.nan, liftoff_speed_m_s=math.nan, liftoff=None, peak_current_a=0.0), summit, report
 
 
 def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[str]) -> tuple[PlannerState, Gains]:
@@ -489,6 +554,14 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
             outlier_m=float(flat["planner.outlier_m"]),
             flight_check_ratio=float(flat.get("planner.flight_check_ratio", PlannerParams.flight_check_ratio)),
             adaptation=str(flat.get("planner.adaptation", PlannerParams.adaptation)),
+            link_scale_identify=bool(flat.get("contact.identify_link_scale", PlannerParams.link_scale_identify)),
+            link_scale_prior_weight_n2=float(flat.get("contact.link_scale_prior_weight_n2",
+                                                      PlannerParams.link_scale_prior_weight_n2)),
+            link_scale_forgetting=float(flat.get("contact.link_scale_forgetting", PlannerParams.link_scale_forgetting)),
+            link_scale_max=float(flat.get("contact.link_scale_max", PlannerParams.link_scale_max)),
+            link_scale_guard_s=float(flat.get("contact.link_scale_guard_s", PlannerParams.link_scale_guard_s)),
+            link_scale_min_links_force_n=float(flat.get("contact.link_scale_min_links_force_n",
+                                                        PlannerParams.link_scale_min_links_force_n)),
             liftoff_rate_drop_m_s=float(flat.get("planner.liftoff_rate_drop_m_s", PlannerParams.liftoff_rate_drop_m_s)),
             liftoff_search_s=float(flat.get("planner.liftoff_search_s", PlannerParams.liftoff_search_s)),
             liftoff_fit_samples=int(flat.get("planner.liftoff_fit_samples", PlannerParams.liftoff_fit_samples)),

@@ -48,6 +48,7 @@ class Trace:
     report_t_s: list[float] = field(default_factory=list)
     apexes: list[tuple[float, float]] = field(default_factory=list)    # (t touchdown, true rise above the liftoff)
     liftoffs_s: list[float] = field(default_factory=list)              # true liftoff times
+    link_scales: list[float] = field(default_factory=list)            # the planner's link scale after each hop
     touchdowns_in_air: int = 0      # the planner entered touchdown with the toe > IN_AIR_CLEARANCE_M up
     max_current_a: float = 0.0
 
@@ -83,13 +84,14 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
             dyn = ScalarDynamics(plant, ground)
         applied = pipe[0]
         q, qd = sensing.measure(rng, np.array([x[2], x[3]]), np.array([x[4], x[5]]))
-        force = force_raw = math.nan
+        force = force_raw = links_raw = math.nan
         effort = estimated_output_torque_nm(controller.actuator, applied, qd)
         if contact is not None:
-            estimate = estimate_step(controller, contact, estimate, t, q, qd, effort)
+            estimate = estimate_step(controller, contact, estimate, t, q, qd, effort, planner.link_scale)
             force = estimate.fz_n if estimate.valid else math.nan
-            force_raw = estimate.fz_raw_n
-        sample = sample_from_joints(controller.geometry, q, qd, t, float(np.max(np.abs(applied))), force, force_raw)
+            force_raw, links_raw = estimate.fz_raw_n, estimate.fz_links_raw_n
+        sample = sample_from_joints(controller.geometry, q, qd, t, float(np.max(np.abs(applied))), force, force_raw,
+                                    links_raw)
         before = planner.machine.phase
         planner, out = planner_step(params, planner, sample)
         toe_clearance = x[0] - l1 * math.cos(x[2]) - l2 * math.cos(x[3]) - ground.height_m
@@ -100,6 +102,7 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         if out.report is not None:
             trace.reports.append(out.report)
             trace.report_t_s.append(t)
+            trace.link_scales.append(planner.link_scale)
         gains = np.array(planner.gains.as_tuple())
         command = vmc_step(controller.geometry, controller.actuator, q, qd, gains).current_a
         trace.t_s.append(t)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import functools
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, NamedTuple
 
@@ -172,6 +172,11 @@ class LinkParams:
     def mass_kg(self) -> float:
         return self.thigh_kg + self.shank_kg + self.crank_kg + self.coupler_kg
 
+    def scaled(self, factor: float) -> "LinkParams":
+        """The same links with every mass and inertia times factor (the centres of mass kept)."""
+        return replace(self, **{name: getattr(self, name) * factor for name in self.__dataclass_fields__
+                                if name.endswith("_kg") or name.endswith("_kgm2")})
+
 
 class MassTerms(NamedTuple):
     """The constants of the leg's mass matrix (dynamics.py). Every body's COM is at
@@ -233,6 +238,12 @@ class RobotModel:
             b11=sum(m * a1 * a1 for m, a1, _ in bodies) + k.thigh_inertia_kgm2 + k.coupler_inertia_kgm2 + rotor,
             b22=sum(m * a2 * a2 for m, _, a2 in bodies) + k.crank_inertia_kgm2 + k.shank_inertia_kgm2 + rotor,
             b12=sum(m * a1 * a2 for m, a1, a2 in bodies))
+
+    @functools.cached_property
+    def without_links(self) -> "RobotModel":
+        """This robot with massless links (trunk, foot and rotors kept): the force estimate's
+        other end of its link scale (hop_height.contact)."""
+        return replace(self, links=self.links.scaled(0.0))
 
     @property
     def g_up_m_s2(self) -> float:
