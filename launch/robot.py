@@ -77,6 +77,9 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
                        stop_last=True)]
     common = ["--ros-args", *params_files(args.robot_params)]
     planner = list(common)
+    # its phase changes switch the VMC's gains: below the loop's priority, but not starved behind
+    # the loop and the drives (with normal scheduling it switched the flight gains up to 30 ms late)
+    planner_rt = ["--rt-priority", str(max(1, args.rt_priority - 1))] if args.rt_priority else []
     initial = [v for t, v in targets if t == 0.0]
     if initial:
         planner += ["-p", f"planner.initial_target_m:={initial[-1]}"]
@@ -92,7 +95,8 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
             command += ["--rt-priority", str(args.rt_priority)]
         if args.layout == "loop":   # the planner out of the loop's process: it is not in the 2 ms path
             return drives + [composed(command + ["--no-planner"], [("driver", driver), ("vmc", common)]),
-                             Proc("planner", executable("hop_height", "planner_node") + planner), scenario_proc]
+                             Proc("planner", executable("hop_height", "planner_node") + planner_rt + planner),
+                             scenario_proc]
         return drives + [composed(command, [("driver", driver), ("vmc", common), ("planner", planner)]), scenario_proc]
     return drives + [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),

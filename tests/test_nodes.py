@@ -271,3 +271,21 @@ def test_sim_node_lifts_the_robot_onto_a_stool_raised_into_its_foot(ros):
     toe = sim._state.z_m - p.plant.geometry.l1_m * math.cos(sim._state.q1_rad) \
         - p.plant.geometry.l2_m * math.cos(sim._state.q2_rad)
     assert toe == pytest.approx(0.48, abs=1e-9) and sim._counts["ground_lifts"] == 1
+
+
+def test_a_node_takes_rt_priority_before_its_ros_arguments(monkeypatch):
+    """planner_node --rt-priority N --ros-args ...: the option is taken off and SCHED_FIFO asked
+    for (here recorded, not applied: the test process must not become real-time); after
+    --ros-args, or without a number, it is not ours."""
+    import hop_vmc.realtime as rt
+
+    asked = []
+    monkeypatch.setattr(rt, "real_time", lambda priority, who: asked.append((priority, who)) or True)
+    assert rt.take_rt_priority(["planner_node", "--rt-priority", "49", "--ros-args", "-p", "a:=1"], "planner_node") \
+        == ["planner_node", "--ros-args", "-p", "a:=1"]
+    assert asked == [(49, "planner_node")]
+    assert rt.take_rt_priority(["planner_node", "--ros-args", "--rt-priority", "3"], "x") \
+        == ["planner_node", "--ros-args", "--rt-priority", "3"]
+    assert rt.take_rt_priority(["planner_node"], "x") == ["planner_node"] and len(asked) == 1
+    with pytest.raises(SystemExit, match="integer"):
+        rt.take_rt_priority(["planner_node", "--rt-priority", "high"], "x")

@@ -32,7 +32,7 @@ from typing import Sequence
 
 from hop_driver.emulator import drive_motors, emulated_drives
 from hop_driver.master import DriverConfig
-from hop_driver.realtime import real_time
+from hop_vmc.realtime import real_time
 from hop_driver.unixbus import Hub
 from hop_vmc.config import config_path, load_parameters
 

@@ -30,8 +30,8 @@ from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, la
 from hop_vmc.kinematics import LegGeometry
 from hop_vmc.config import RobotModel
 from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, REPORT_QOS, SETPOINT_QOS, WARN, declare_all,
-    live_update_callback, run, status)
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, REPORT_QOS, SAMPLE_QUEUE_QOS, SETPOINT_QOS, WARN,
+    declare_all, live_update_callback, run, status)
 from hop_vmc.vmc import VMC_TARGET_FIELDS
 from hop_height.contact import CONTACT_FORCE_FIELDS, ContactParams, ForceEstimate, estimate_step
 from hop_height.height_map import HeightMap, load_height_map
@@ -112,7 +112,10 @@ class PlannerNode(Node):
                           if self._values["planner.publish_tick"] else None)
         self.create_subscription(Float64, "/hop/target_height", self._on_target, SETPOINT_QOS)
         self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_current, CONTROL_QOS)
-        self.create_subscription(JointState, "/joint_states", self._on_joint_state, CONTROL_QOS)
+        # a queue, not the latest sample only: the planner works in the samples' own time, so a
+        # backlog after a stall is caught up on, while an overwritten sample is a hole in the force
+        # estimate and the liftoff's dating
+        self.create_subscription(JointState, "/joint_states", self._on_joint_state, SAMPLE_QUEUE_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.get_logger().info(
             f"height map {self._params.height_map.form} from {map_file} (eq. 17 fits it to R^2 = "
@@ -239,7 +242,15 @@ class PlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run(PlannerNode, args)
+    """planner_node [--rt-priority N] [--ros-args ...]: with --rt-priority, at SCHED_FIFO N (below
+    the loop's: its phase changes switch the VMC's gains, and a planner starved behind the loop
+    and the drives switches them late)."""
+    import sys
+
+    from hop_vmc.realtime import take_rt_priority
+
+    argv = take_rt_priority(list(sys.argv if args is None else args), "planner_node")
+    return run(PlannerNode, argv)
 
 
 if __name__ == "__main__":

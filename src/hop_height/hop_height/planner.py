@@ -8,7 +8,9 @@ publish. Per hop:
   contact is back-dated within the last sample interval from the leg's rate before and after the
   impact (_touchdown_time), which removes most of the up-to-2 ms sampling error from the flight
   time. The flight that just ended gives the summit height (eq. 13, or the asymmetric estimator)
-  and one hop report.
+  and one hop report. Before that, with contact.identify_link_scale, the flight teaches the
+  force estimate's link scale (_learn_link_scale: in flight the estimate must read zero), and the
+  liftoff is dated again if the scale changed.
 - BOTTOM: h_B is the lowest hip height seen in stance; the stiffness for the next takeoff is
   k = S(h_d + c, h_B) from the height map, where c is a per-hop correction (below).
 - TAKEOFF: takeoff VMC (k, c = 0, l0 = 0.6 m) until the unfiltered force estimate falls below
@@ -255,7 +257,8 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     s = replace(state, machine=machine, prev=x, peak_current_a=peak, raw_forces=window)
     if s.liftoff_search is not None:
         s = _settle_liftoff(s, _advance_liftoff_search(params, s.liftoff_search, x))
-    elif (params.link_scale_identify and machine.phase is Phase.FLIGHT and math.isfinite(s.t_liftoff_s)
+    elif (params.link_scale_identify and machine.phase is Phase.FLIGHT and s.liftoff is not None
+          and math.isfinite(s.liftoff.t_kin_s)   # the foot seen leaving, not only the force
           and math.isfinite(x.contact_force_raw_n) and math.isfinite(x.contact_force_links_raw_n)):
         s = _flight_sample(params, s, x)
     phase, gains, summit, report = None, first_gains, None, None

@@ -23,7 +23,7 @@ import argparse
 import sys
 from typing import Any, Sequence
 
-from hop_driver.realtime import real_time
+from hop_vmc.realtime import real_time
 from hop_vmc.ros_common import composed_overrides, run
 
 NODES = ("sim", "driver", "vmc", "planner")

@@ -30,6 +30,9 @@ from hop_vmc.parameters import SPECS
 #: retransmission never queues behind a newer sample (docs/topics.md, "QoS").
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+#: The planner's joint states: reliable and 100 ms deep (it catches up on a backlog; see its node).
+SAMPLE_QUEUE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.VOLATILE)
 #: Targets, reports, summit heights: reliable, a few deep.
 SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
