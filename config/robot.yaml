@@ -68,7 +68,7 @@
       estimate: true                   # true: touchdown and liftoff from the estimated ground force; false: from the leg length (the paper's rule)
       filter_hz: 60.0                  # first-order low-pass of the estimate
       identify_link_scale: true        # learn how heavy the links really are from the flights (the estimate must read zero there); false: robot.yaml's links as they are
-      link_scale_prior_weight_n2: 10000.0   # the prior (scale 1) weighs like this much sum of squared links' force; one flight gives ~1e5-1e6
+      link_scale_prior_weight_n2: 10000.0   # the prior (scale 1) weighs like this much sum of squared links' force; one flight gives 3e4-2e5 (closed-loop core)
       link_scale_forgetting: 0.9       # per flight
       link_scale_max: 3.0              # the scale is kept in [0, this]
       link_scale_guard_s: 0.02         # flight samples this close before the touchdown decision are left out (the impact comes first)

@@ -14,8 +14,9 @@ PDOs, VMC, planner) without the robot; the drives' process prints each hop's tru
 the driver uses config/driver.yaml as it is (socketcan can0 on the robot: set `emulate: false`,
 `can.interface: socketcan`, `can.channel: can0`). The driver configures and activates itself at
 start (autostart); Ctrl-C stops everything and leaves the drives disabled. --rt-priority N runs
-the loop's process at SCHED_FIFO N, and with --emulate the emulated drives' too (they stand for
-hardware with its own real time).
+the loop's process at SCHED_FIFO N, the planner's at N - 1 (its phase changes switch the VMC's
+gains), and with --emulate the emulated drives' at N (they stand for hardware with its own real
+time).
 """
 
 from __future__ import annotations

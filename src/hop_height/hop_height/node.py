@@ -13,6 +13,7 @@ and the previous target is kept.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -29,6 +30,7 @@ from hop_vmc.config import config_path, load_parameters
 from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, labelled_to_msg, stamp_ns
 from hop_vmc.kinematics import LegGeometry
 from hop_vmc.config import RobotModel
+from hop_vmc.realtime import take_rt_priority
 from hop_vmc.ros_common import (
     CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, REPORT_QOS, SAMPLE_QUEUE_QOS, SETPOINT_QOS, WARN,
     declare_all, live_update_callback, run, status)
@@ -245,10 +247,6 @@ def main(args: list[str] | None = None) -> int:
     """planner_node [--rt-priority N] [--ros-args ...]: with --rt-priority, at SCHED_FIFO N (below
     the loop's: its phase changes switch the VMC's gains, and a planner starved behind the loop
     and the drives switches them late)."""
-    import sys
-
-    from hop_vmc.realtime import take_rt_priority
-
     argv = take_rt_priority(list(sys.argv if args is None else args), "planner_node")
     return run(PlannerNode, argv)
 

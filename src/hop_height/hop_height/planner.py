@@ -289,6 +289,12 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     return s, PlannerOutput(phase, gains, summit, report, tuple(notes))
 
 
+#: ref counts as having begun to drop (the pull began inside its interval) when its own drop from
+#: the sample before is this fraction of liftoff_rate_drop_m_s (0.05 m/s at 0.2: above the stance's
+#: few hundredths, below a quarter interval of the pull's ~0.5 m/s per 2 ms)
+BEGUN_DROP_FRACTION = 0.25
+
+
 class _LiftoffSearch(NamedTuple):
     """From the liftoff decision until the liftoff's time is settled: the decision's time, the
     last unfiltered force values up to it ((interval middle, F_z, links' part), estimated at link
@@ -376,7 +382,7 @@ def _advance_liftoff_search(params: PlannerParams, search: _LiftoffSearch, x: Sa
         # measured from the stance sample before ref when ref itself had begun to drop (the pull
         # began inside ref's interval, too little to cross the threshold by ref)
         base = search.stance[-2] if len(search.stance) >= 2 else ref
-        if _rate_drop_m_s(params, base, ref) < 0.25 * params.liftoff_rate_drop_m_s:
+        if _rate_drop_m_s(params, base, ref) < BEGUN_DROP_FRACTION * params.liftoff_rate_drop_m_s:
             base = ref
         d1, d2 = _rate_drop_m_s(params, base, search.dropped), _rate_drop_m_s(params, base, x)
         growth = (d2 - d1) / (x.t_s - search.dropped.t_s)
@@ -405,8 +411,9 @@ def _flight_sample(params: PlannerParams, s: PlannerState, x: Sample) -> Planner
     scale low (0.91 instead of 1.0 under 0.05 rad/s without this floor)."""
     d = x.contact_force_links_raw_n
     f0 = x.contact_force_raw_n - s.link_scale * d
-    recent = s.flight_recent + (((x.t_s, d * d, f0 * d),) if abs(d) >= params.link_scale_min_links_force_n
-                                else ((x.t_s, 0.0, 0.0),))
+    recent = s.flight_recent
+    if abs(d) >= params.link_scale_min_links_force_n:
+        recent += ((x.t_s, d * d, f0 * d),)
     dd, fd = s.flight_sums
     while recent and recent[0][0] < x.t_s - params.link_scale_guard_s:
         dd, fd = dd + recent[0][1], fd + recent[0][2]
