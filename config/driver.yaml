@@ -19,6 +19,7 @@
       heartbeat_timeout_s: 0.1         # no heartbeat this long: fault
       master_node_id: 100.0            # our own heartbeat (COB-ID 0x764), every heartbeat_ms, which the drives consume
       consumer_heartbeat_ms: 100.0     # 0x1016 on the drives: our heartbeat missing 100 ms (this process hung or died): they stop by themselves
+      rpdo_timeout_ms: 20.0            # 0x1400:5 on the drives: no set point this long (our cycle late or dead): they hold zero current until the next
       abort_connection_option: 1.0     # 0x6007: their reaction, 1 = fault (motor off); 2 disable voltage, 3 quick stop
       tpdo_timeout_cycles: 10.0        # no TPDO1 or TPDO2 for this many SYNCs on the bus (20 ms): fault
       receive_lag_timeout_s: 0.1       # our own SYNCs not seen back on the bus for this long (receive thread stalled): fault

@@ -88,6 +88,9 @@ class Launcher:
                         continue
                     if p.main:
                         code = rc
+                        if rc:
+                            print(f"launcher: {p.name} exited with {rc}: the run ended before its time (see above "
+                                  f"and its report)", file=sys.stderr, flush=True)
                     else:
                         print(f"launcher: {p.name} exited with {rc}; stopping the others", file=sys.stderr, flush=True)
                         code = rc or 1

@@ -10,7 +10,9 @@
 their own clock and stop by themselves when the driver's heartbeat stops. Behind them is the leg
 (the simulator's rigid-body dynamics with the plant of --sim-params), turned by the drives'
 currents and read through their encoders: the robot stack hops through the real CAN path (driver,
-PDOs, VMC, planner) without the robot; the drives' process prints each hop's true rise. Without it
+PDOs, VMC, planner) without the robot; the drives' process prints each hop's true rise. The leg
+moves on the wall clock (the drives sample at their SYNC's time on the bus; a late master is late
+for the leg too); --sync-paced counts one period per SYNC instead. Without it
 the driver uses config/driver.yaml as it is (socketcan can0 on the robot: set `emulate: false`,
 `can.interface: socketcan`, `can.channel: can0`). The driver configures and activates itself at
 start (autostart); Ctrl-C stops everything and leaves the drives disabled. --rt-priority N runs
@@ -40,6 +42,9 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="launch/robot.py", description=__doc__.splitlines()[0])
     ap.add_argument("--emulate", action="store_true", help="emulated drives and the leg in their own process (hop_unix bus)")
     ap.add_argument("--sim-params", default=str(CONFIG / "sim.yaml"), help="the emulated leg's plant (with --emulate)")
+    ap.add_argument("--sync-paced", action="store_true",
+                    help="with --emulate: the leg's time is one period per SYNC (it waits for the master); default: "
+                         "the wall clock, as a real leg")
     ap.add_argument("--duration", type=float, default=0.0, help="seconds to run; 0: until Ctrl-C")
     ap.add_argument("--targets", default="", help="target summit heights, value@seconds,... [m]")
     ap.add_argument("--report", default="", help="write the per-hop report as JSON here")
@@ -73,6 +78,7 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         # stopped after the driver, so that its last frames (zero, disable) reach them
         # the emulated drives stand for hardware with its own real time: with --rt-priority they get it too
         rt = ["--rt-priority", str(args.rt_priority)] if args.rt_priority else []
+        rt += ["--sync-paced"] if args.sync_paced else []
         drives = [Proc("drives", executable("hop_driver", "hop-emulated-drives")
                        + ["--socket", sock, "--params", args.driver_params, "--physics", args.sim_params] + rt,
                        stop_last=True)]

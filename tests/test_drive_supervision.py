@@ -8,10 +8,12 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import can
+import pytest
 
 from conftest import CONFIG
 from graph import call_until_answered, stop_process
@@ -86,6 +88,51 @@ def _file_says(path: Path, text: str, timeout_s: float, spin) -> bool:
             return True
         spin()
     return False
+
+
+def test_a_client_that_does_not_read_blocks_no_sender_and_loses_what_its_queue_cannot_hold(tmp_path, monkeypatch):
+    """A CAN bus never waits for a slow reader: the hub queues frames for a client whose socket is
+    full (up to PENDING_FRAMES) and loses the rest, counted; every other client gets every frame."""
+    from hop_driver import unixbus
+
+    monkeypatch.setattr(unixbus, "PENDING_FRAMES", 100)
+    hub = unixbus.Hub(str(tmp_path / "bus.sock"))
+    sender = can.Bus(interface="hop_unix", channel=hub.path)
+    reader = can.Bus(interface="hop_unix", channel=hub.path)
+    asleep = can.Bus(interface="hop_unix", channel=hub.path)   # never reads
+    count = 3000
+    try:
+        time.sleep(0.1)   # all three accepted by the hub
+        got: list = []
+
+        def read() -> None:   # the reader keeps up, as a driver's receive thread does
+            while len(got) < count and (msg := reader.recv(5.0)) is not None:
+                got.append(msg)
+
+        thread = threading.Thread(target=read)
+        thread.start()
+        for i in range(count):
+            sender.send(can.Message(arbitration_id=0x200 + i % 0x100, data=bytes([i % 256]), is_extended_id=False))
+            if i % 50 == 49:   # the reader within 50 frames of the sender, however the machine schedules it
+                deadline = time.monotonic() + 30.0
+                while len(got) <= i - 50 and time.monotonic() < deadline:
+                    time.sleep(0.001)
+        thread.join(timeout=60)
+        assert len(got) == count, len(got)
+        assert [m.data[0] for m in got] == [i % 256 for i in range(count)]   # all, in order
+        deadline = time.monotonic() + 5.0
+        while hub.dropped < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        # the sleeper's socket held some, its queue 100: the rest is lost, as on an overrun
+        assert 0 < hub.dropped < count - 100, hub.dropped
+        waiting = 0
+        while asleep.recv(0.2) is not None:
+            waiting += 1
+        assert waiting + hub.dropped == count, (waiting, hub.dropped)   # what it gets is what was not lost
+    finally:
+        for bus in (sender, reader, asleep):
+            bus.shutdown()
+        hub.close()
 
 
 def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_killed(tmp_path):
@@ -164,20 +211,25 @@ class DrivesOnAHub:
     """The two emulated drives on their own clock behind a hop_unix hub in this process, as
     hop-emulated-drives runs them; `events` collects what they report."""
 
-    def __init__(self, path: str, config) -> None:
+    def __init__(self, path: str, config, clock: str = "sync") -> None:
         from hop_driver.emulator import drive_motors, emulated_drives
         from hop_driver.unixbus import Hub
 
         self.hub = Hub(path)
-        self.drives = emulated_drives(config.node_ids, drive_motors(config), send=self.hub.send)
+        self.clock = clock
+        self.drives = emulated_drives(config.node_ids, drive_motors(config), send=self.hub.send, clock=clock)
         self.events: list[str] = []
         self.hub.listeners = [d.on_message_received for d in self.drives]
         self.hub.idle_s, self.hub.on_idle = 0.001, self._tick
 
     def _tick(self) -> None:
-        now = time.monotonic()
+        now, bus_now = time.monotonic(), time.time()
+        if self.clock == "bus":   # a set point's deadline is the drive's hardware timer: at its time
+            while (due := min(d.rpdo_deadline_s() for d in self.drives)) <= bus_now:
+                for d in self.drives:
+                    d.tick(now, due)
         for d in self.drives:
-            d.tick(now)
+            d.tick(now, bus_now if self.clock == "bus" else float("nan"))
             while d.events:
                 self.events.append(d.events.pop(0))
 
@@ -274,4 +326,41 @@ def test_a_driver_that_stops_in_order_leaves_the_drives_unfaulted_one_that_dies_
     finally:
         for m in masters:
             m.close()
+        drives.close()
+
+
+def test_a_master_that_dies_with_current_on_leaves_zero_current_within_25_ms(tmp_path):
+    """The set point's deadline (0x1400:5, drives.rpdo_timeout_ms: 20 written at configure): the
+    master sends 5 A to enabled drives and then dies (kill -9: nothing more on the bus). Each drive
+    holds its set point until its deadline and then, by its own clock, zero current with EMCY 0x8250,
+    within 25 ms of the last set point, long before the heartbeat consumer (0x1016) faults it."""
+    from hop_driver.master import enable_controlwords
+    from hop_driver.protocol import State
+
+    consumer_ms = 1000   # > any stall of this test's own 2 ms loop on a loaded machine
+    config, master = _hub_master(tmp_path, consumer_ms)
+    assert config.rpdo_timeout_ms == 20   # the shipped value
+    drives = DrivesOnAHub(config.channel, config, clock="bus")
+    try:
+        master.open()
+        master.configure()
+        assert not master.notes, master.notes
+        deadline = time.monotonic() + 30.0
+        while not all(d.state is State.OPERATION_ENABLED for d in drives.drives) and time.monotonic() < deadline:
+            master.cycle([5.0, 5.0], enable_controlwords(master.reading().states))
+            time.sleep(config.cycle_period_s)
+        end = time.monotonic() + 0.2
+        while time.monotonic() < end:
+            master.cycle([5.0, 5.0], enable_controlwords(master.reading().states))
+            time.sleep(config.cycle_period_s)
+        assert all(abs(d.current_a) == pytest.approx(5.0, abs=0.05) for d in drives.drives)
+        died_s = time.time()   # the master's last frames are out: from here on it is dead
+        assert drives.wait_for("EMCY 0x8250", 2, 30.0), drives.events
+        for d in drives.drives:
+            assert d.current_a == 0.0 and d.rpdo_expired
+            assert d.expired_at_s >= died_s - 0.025   # this stop, not an earlier stall of the loop
+            assert d.expired_at_s - d.last_rpdo_s <= 0.025
+        assert not any("0x8130" in e for e in drives.events)   # the heartbeat consumer comes later
+    finally:
+        master.close()
         drives.close()

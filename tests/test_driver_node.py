@@ -178,19 +178,47 @@ def test_commands_in_joint_states_out(rig):
     assert last.effort[0] > 5.0 and last.effort[1] < -5.0
 
 
-def test_joint_states_are_the_drives_samples_each_once_stamped_at_its_sync(rig):
+def test_joint_states_are_the_drives_samples_each_once_stamped_with_their_syncs_bus_time(rig):
     """A joint state is published once per complete sample (both drives' TPDOs of one SYNC), and
-    stamped at that SYNC on the SYNC grid (the emulated drives count their time in SYNCs, as
-    socketcan's kernel-timed SYNC is periodic on the robot), not when it was published: the
-    planner differentiates over these stamps, and a late cycle must not look like a longer interval."""
+    stamped with the time that SYNC was on the bus (its receive time stamp, as every node on the
+    bus saw it), not with a count of periods and not when it was published: the planner works in
+    these times, and a SYNC that went out late must show as a longer interval."""
     r = rig(NO_SOFT_START)
-    r.start()
-    assert r.spin_until(lambda: len(r.states) > 300, 20.0)
-    period = r.node._p.config.cycle_period_s
+    sniffer = can.Bus(interface="virtual", channel=r.node._p.config.channel)
+    try:
+        r.start()
+        assert r.spin_until(lambda: len(r.states) > 300, 20.0)
+        syncs = []
+        while (msg := sniffer.recv(0.0)) is not None:
+            if msg.arbitration_id == 0x080:
+                syncs.append(int(round(msg.timestamp * 1e9)))
+    finally:
+        sniffer.shutdown()
     stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in r.states]
-    steps = [(b - a) * 1e-9 / period for a, b in zip(stamps, stamps[1:])]
-    assert all(s >= 0.999 for s in steps), "a sample published twice or out of order"
-    assert all(abs(s - round(s)) < 1e-3 for s in steps), "a stamp off the SYNC grid"
+    assert all(b > a for a, b in zip(stamps, stamps[1:])), "a sample published twice or out of order"
+    sync_times = np.array(syncs)
+    nearest = np.abs(sync_times[None, :] - np.array(stamps)[:, None]).min(axis=1)
+    assert nearest.max() < 2_000, "a stamp that is no SYNC's time on the bus"   # ns: the stamp's rounding
+
+
+@pytest.mark.parametrize("polarity", [(1, -1), (-1, 1)])
+def test_the_driver_starts_with_a_robots_zero_offsets_in_either_polarity(rig, polarity):
+    """Real encoders read their zero offset at the joint's zero: with offsets [0.3, -0.45] a drive
+    that has not sampled yet reads 0 counts, q = -offset, beyond joint 2's limit of 0.3 rad. No
+    limit is judged before every drive has sampled, and then the joints read where they are."""
+    offsets = [0.3, -0.45]
+    r = rig(NO_SOFT_START, Parameter("drives.zero_offsets_rad", value=offsets),
+            Parameter("drives.polarity", value=list(polarity)))
+    r.start()
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()), 10.0)
+    assert r.spin_until(lambda: len(r.states) > 50, 10.0)
+    assert r.node._safety.fault is None, r.node._safety.fault
+    start = r.node._p.config.emulator_initial_rad
+    assert list(r.states[-1].position) == pytest.approx(list(start), abs=0.01)
+    # the emulated encoders carry the offset and the polarity: what a drive sends is not the joint angle
+    emu = r.node._master.emulated
+    assert emu[1]._position_counts() * polarity[1] / r.node._master.config.counts_per_rad == pytest.approx(
+        start[1] + offsets[1], abs=1e-4)
 
 
 def test_watchdog_zero_current_after_command_timeout_then_disable(rig):

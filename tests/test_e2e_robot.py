@@ -13,6 +13,16 @@ from graph import Probe, alive, launched
 
 TARGET_M = 0.45
 HOPS = 12
+OFFSETS_RAD = [0.3, -0.45]   # a robot's zero offsets: every real encoder has some
+
+
+def driver_params(tmp_path, **drives) -> str:
+    """driver.yaml with the robot's zero offsets and the given drives.* values."""
+    doc = yaml.safe_load((CONFIG / "driver.yaml").read_text())
+    doc["/**"]["ros__parameters"]["drives"].update({"zero_offsets_rad": OFFSETS_RAD, **drives})
+    params = tmp_path / "driver.yaml"
+    params.write_text(yaml.safe_dump(doc))
+    return str(params)
 
 
 def rises_m(log: str) -> list[float]:
@@ -21,9 +31,12 @@ def rises_m(log: str) -> list[float]:
 
 
 def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_path):
-    """launch/robot.py --emulate: driver, VMC and planner as on the robot, the drives and the leg
-    (the simulator's rigid-body dynamics) in a process of their own behind the hop_unix CAN bus, in
-    real time. The leg must hop at the commanded height, seen from the leg's own physics."""
+    """launch/robot.py --emulate --sync-paced: driver, VMC and planner as on the robot, the drives
+    and the leg (the simulator's rigid-body dynamics) in a process of their own behind the hop_unix
+    CAN bus, in real time, the robot's zero offsets on the encoders. The leg must hop at the
+    commanded height, seen from the leg's own physics. SYNC-paced: the leg's time is one period per
+    SYNC, so this checks the control through the CAN path, not what a late master does to a leg on
+    the wall clock (on the wall clock the hops scatter by 10-15 cm today: issue 26, docs/driver.md)."""
     from diagnostic_msgs.msg import DiagnosticArray
 
     from hop_vmc.ros_common import DIAGNOSTICS_QOS
@@ -34,16 +47,14 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
     # the drives' supervision of our heartbeat (the driver's process stalls; then the drives rightly
     # stop, tests/test_drive_supervision.py), and the driver's receive-lag watch (here the bus, which
     # echoes our SYNCs, lives in the emulated drives' process; a real CAN controller echoes at once)
-    doc = yaml.safe_load((CONFIG / "driver.yaml").read_text())
-    doc["/**"]["ros__parameters"]["drives"]["consumer_heartbeat_ms"] = 2000.0
-    doc["/**"]["ros__parameters"]["drives"]["receive_lag_timeout_s"] = 2.0
-    params = tmp_path / "driver.yaml"
-    params.write_text(yaml.safe_dump(doc))
+    # (the RPDO deadline likewise: a stalled loop then holds zero current, a disturbance this
+    # precision test is not about; the wall-clock test below keeps every shipped timeout)
+    params = driver_params(tmp_path, consumer_heartbeat_ms=2000.0, receive_lag_timeout_s=2.0, rpdo_timeout_ms=0.0)
     # --rt-priority 50, as the README runs the robot: the loop's process and the emulated drives'
     # (which stand for hardware with its own real time) at SCHED_FIFO, so that a busy machine does
     # not starve them; where the system does not allow it they run at normal priority (a warning)
-    with launched("robot.py", ["--emulate", "--targets", f"{TARGET_M}@0", "--duration", "300", "--rt-priority", "50",
-                               "--driver-params", str(params)], tmp_path / "log.txt") as graph:
+    with launched("robot.py", ["--emulate", "--sync-paced", "--targets", f"{TARGET_M}@0", "--duration", "300",
+                               "--rt-priority", "50", "--driver-params", params], tmp_path / "log.txt") as graph:
         probe = Probe("hops")
         driver: dict[str, str] = {}
         probe.node.create_subscription(
@@ -73,3 +84,4 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
     assert "drives disabled, bus closed" in log
     assert not any(alive(pid) for pid in pids.values())
     assert "drives" in pids and len(pids) >= 3   # the drives in a process of their own
+

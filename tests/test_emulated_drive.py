@@ -255,3 +255,41 @@ def test_the_driver_configures_the_strict_drive_without_an_abort():
             assert d.nmt == NmtState.OPERATIONAL
     finally:
         master.close()
+
+
+def test_the_set_point_deadline_zeroes_the_current_by_itself_and_the_next_set_point_brings_it_back(rig):
+    """RPDO1's event timer (0x1400:5) is the set point's deadline: no RPDO for that long and the
+    drive, by its own clock, holds zero current (EMCY 0x8250), whatever the master does; set points
+    that come again are applied again (EMCY 0x0000). This is what stops the motors within 25 ms
+    when the master dies in a takeoff, long before the heartbeat consumer (100 ms)."""
+    rig.map_pdo(Obj.RPDO1_COMM, Obj.RPDO1_MAP, [(Obj.CONTROLWORD, 0, 16), (Obj.TARGET_TORQUE, 0, 16)], 0x201, 1)
+    rig.write(Obj.RPDO1_COMM, 5, "<H", 20)
+    rig.nmt(Nmt.START)
+    for cw in (0x0006, 0x0007, 0x000F):
+        rig.send(0x201, struct.pack("<Hh", cw, 0))
+        rig.sync()
+    while rig.drive.state is not State.OPERATION_ENABLED:
+        rig.send(0x201, struct.pack("<Hh", 0x000F, 500))
+        rig.sync()
+    rig.send(0x201, struct.pack("<Hh", 0x000F, 500))
+    rig.sync()
+    assert rig.drive.current_a == pytest.approx(7.5)        # 500 per mille of 15 A
+    rig.frames()
+    last = rig.drive.last_rpdo_s
+    assert rig.drive.rpdo_deadline_s() == pytest.approx(last + 0.020)
+    rig.drive.tick(0.0, last + 0.0199)
+    assert rig.drive.current_a == pytest.approx(7.5)        # within the deadline: the set point holds (CST)
+    rig.drive.tick(0.0, last + 0.020)
+    assert rig.drive.current_a == 0.0 and rig.drive.state is State.OPERATION_ENABLED
+    emcy = [struct.unpack_from("<H", d)[0] for cob, d in rig.frames() if cob == Cob.EMCY + NODE]
+    assert emcy == [0x8250]
+    rig.sync()
+    assert rig.drive.current_a == 0.0                       # a SYNC alone brings nothing back
+    rig.send(0x201, struct.pack("<Hh", 0x000F, 200))
+    rig.sync()
+    assert rig.drive.current_a == pytest.approx(3.0)
+    emcy = [struct.unpack_from("<H", d)[0] for cob, d in rig.frames() if cob == Cob.EMCY + NODE]
+    assert emcy == [0x0000]
+    rig.write(Obj.RPDO1_COMM, 5, "<H", 0)                   # 0: no deadline
+    rig.drive.tick(0.0, rig.drive.last_rpdo_s + 10.0)
+    assert rig.drive.current_a == pytest.approx(3.0)

@@ -1,7 +1,7 @@
 """hop-emulated-drives: the two emulated drives in a process of their own, on a `hop_unix` bus.
 
     hop-emulated-drives --socket /tmp/hop-can.sock [--params config/driver.yaml] [--physics config/sim.yaml]
-                        [--rt-priority N]
+                        [--rt-priority N] [--sync-paced]
 
 As real drives are: the driver's process (can.interface hop_unix, can.channel the socket, emulate
 false) does only the master's work, and the drives keep their own clock. They produce their
@@ -14,6 +14,11 @@ dynamics with the plant of that sim.yaml), turned by both drives' currents and r
 encoders; each hop's true rise is printed ("hop N: true rise ... m"). The trunk hangs at
 sim.initial_hip_height_m until the drives have been enabled for safety.soft_start_s + 0.5 s. Without it each drive turns
 a joint of its own (emulator.* of driver.yaml).
+
+The leg runs on the wall clock: each drive samples at its SYNC's time on the bus and holds its set
+point until the next, and when no SYNC comes (the master stalled or died) the leg goes on moving
+by the clock all the same. --sync-paced instead counts one period per SYNC: the leg waits for the
+master, which hides what a late master does to a real leg.
 
 --rt-priority N: this process at SCHED_FIFO priority N, as real drives have their own real time
 (a busy test machine then does not starve them; normal scheduling with a warning where the system
@@ -38,6 +43,8 @@ from hop_vmc.config import config_path, load_parameters
 
 TICK_S = 0.001   # the drives' clock
 RELEASE_MARGIN_S = 0.5   # the leg is let go this long after the driver's soft start is over
+#: No SYNC for this many periods: the leg moves on by the wall clock (the set points held)
+LEG_HOLD_PERIODS = 2.0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -45,6 +52,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--socket", required=True, help="path of the hop_unix bus socket (created here)")
     ap.add_argument("--params", default=str(config_path("driver.yaml")), help="driver.yaml (node IDs, motor model)")
     ap.add_argument("--physics", default="", help="sim.yaml: the leg's dynamics behind the drives")
+    ap.add_argument("--sync-paced", action="store_true",
+                    help="the drives' time is one period per SYNC (the leg waits for the master); default: the wall clock")
     ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
                     help="SCHED_FIFO priority N (1-99) for this process; 0: normal scheduling, the default")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
@@ -62,14 +71,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         leg = LegLoad(args.physics, config.polarity, float(values["safety.soft_start_s"]) + RELEASE_MARGIN_S)
         motors = [replace(m, initial_position_rad=q) for m, q in zip(motors, leg.initial_q_rad)]
     hub = Hub(args.socket)
-    drives = emulated_drives(config.node_ids, motors, send=hub.send, load=leg)
+    clock = "sync" if args.sync_paced else "bus"
+    drives = emulated_drives(config.node_ids, motors, send=hub.send, load=leg, clock=clock)
+    hold_s = LEG_HOLD_PERIODS * config.cycle_period_s
     states = [d.state for d in drives]
     reported = [0, 0]   # hops and falls printed
 
     def tick() -> None:   # on the hub's thread, after every frame that had arrived was handed on
-        now = time.monotonic()
+        now, bus_now = time.monotonic(), time.time()
+        if leg is not None and clock == "bus" and bus_now - max(d.drive_time_s for d in drives) > hold_s:
+            # no SYNC: the leg does not wait for one. A set point's deadline (a timer in the drive's
+            # hardware) that ran out meanwhile zeroes the current at its time, not when we got here
+            while (due := min(d.rpdo_deadline_s() for d in drives)) <= bus_now:
+                leg.advance_to(due)
+                for d in drives:
+                    d.tick(now, due)
+            leg.advance_to(bus_now)
         for i, d in enumerate(drives):
-            d.tick(now)
+            d.tick(now, bus_now if clock == "bus" else float("nan"))
             while d.events:
                 print(f"hop-emulated-drives: {d.events.pop(0)}", flush=True)
             if d.state is not states[i]:

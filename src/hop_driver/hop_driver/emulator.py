@@ -70,7 +70,7 @@ from canopen.objectdictionary import datatypes as dt
 from canopen.sdo import SdoAbortedError
 
 from hop_driver.protocol import (
-    EMCY_HEARTBEAT, STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, Cob, Emcy, Mode, Nmt, NmtState, Obj, State,
+    EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT, STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, Cob, Emcy, Mode, Nmt, NmtState, Obj, State,
     drive_next_state, encode_emcy)
 
 # SDO abort codes (CiA 301 table 22)
@@ -104,6 +104,12 @@ TRANSMISSION_ACYCLIC = 0
 TRANSMISSION_EVENT = (254, 255)
 INTERPOLATION_EXPONENT_RANGE = (-6, 0)
 MODEL_SUBSTEPS = 10
+MODEL_STEP_S = 2.0e-4
+BUS_TIME_EPS_S = 1.0e-6   # bus times are time.time() (~1.8e9 s): a double resolves 0.24 us there
+MODEL_MAX_GAP_S = 1.0
+#: The drive's time base: "sync", one interpolation period per SYNC (the leg waits for the
+#: master); "bus", the SYNC frame's time on the bus (the leg moves on the wall clock).
+CLOCKS = ("sync", "bus")
 
 
 @dataclass(frozen=True)
@@ -158,8 +164,12 @@ class MotorLoad:
     def sample(self, joint: int, t_s: float) -> tuple[float, float]:
         m = self.motor
         if self._t_s is not None and t_s > self._t_s:
-            dt_s = (t_s - self._t_s) / MODEL_SUBSTEPS
-            for _ in range(MODEL_SUBSTEPS):
+            # on the bus's clock the gap since the last SYNC can be seconds (no master): explicit
+            # Euler in steps of at most MODEL_STEP_S, over at most MODEL_MAX_GAP_S (settled by then)
+            duration = min(t_s - self._t_s, MODEL_MAX_GAP_S)
+            steps = max(MODEL_SUBSTEPS, math.ceil(duration / MODEL_STEP_S))
+            dt_s = duration / steps
+            for _ in range(steps):
                 torque = (m.polarity * m.gear_ratio * m.torque_constant_nm_per_a * self.current_a
                           - m.viscous_nms_per_rad * self.qd
                           - m.static_nm * math.tanh(self.qd / m.friction_velocity_eps_rad_s)
@@ -248,11 +258,13 @@ def build_object_dictionary(node_id: int, motor: MotorModel) -> ObjectDictionary
         for comm, mapping, cob, defaults, subs in (
                 (Obj.RPDO1_COMM + n, Obj.RPDO1_MAP + n, 0x200 + 0x100 * n, rpdo_defaults, 2),
                 (Obj.TPDO1_COMM + n, Obj.TPDO1_MAP + n, 0x180 + 0x100 * n, tpdo_defaults, 5)):
-            members = [_var("Highest sub-index supported", comm, 0, u8, "ro", subs),
+            members = [_var("Highest sub-index supported", comm, 0, u8, "ro", 5),
                        _var("COB-ID", comm, 1, u32, "rw", cob + node_id),
                        _var("Transmission type", comm, 2, u8, "rw", 255)]
             if subs == 5:   # TPDO: inhibit time, (3), event timer (5); sub 4 is reserved
                 members += [_var("Inhibit time", comm, 3, u16, "rw", 0), _var("Event timer", comm, 5, u16, "rw", 0)]
+            else:           # RPDO: the event timer (5) is a deadline (CiA 301 v4.2): no RPDO this long
+                members += [_var("Event timer", comm, 5, u16, "rw", 0)]
             od.add_object(_group(ODRecord, f"PDO communication parameter 0x{comm:04X}", comm, members))
             entries = defaults.get(n, [])
             od.add_object(_group(ODRecord, f"PDO mapping parameter 0x{mapping:04X}", mapping, [
@@ -313,7 +325,10 @@ class EmulatedDrive:
     is what the drive turns, `joint` its index there."""
 
     def __init__(self, node_id: int, channel: str, motor: MotorModel, interface: str = "virtual",
-                 send: Any = None, load: JointLoad | None = None, joint: int = 0) -> None:
+                 send: Any = None, load: JointLoad | None = None, joint: int = 0, clock: str = "sync") -> None:
+        if clock not in CLOCKS:
+            raise ValueError(f"EmulatedDrive clock must be one of {CLOCKS}, got {clock!r}")
+        self.clock = clock
         self.node_id = node_id
         self.motor = motor
         self.load: JointLoad = load if load is not None else MotorLoad(motor)
@@ -336,6 +351,10 @@ class EmulatedDrive:
         self.current_a = 0.0
         self.sync_count = 0
         self.drive_time_s = 0.0       # the drive's time at its last SYNC (see _on_sync) [s]
+        self.last_rpdo_s = math.nan   # the bus time of the last RPDO received in operational [s]
+        self.rpdo_expired = False     # the RPDO deadline (0x1400:5) ran out: set point held at zero
+        self._expired_rpdo_s = math.nan   # the last RPDO's time when it ran out
+        self.expired_at_s = math.nan      # the bus time at which it last ran out (the current went to zero)
         self.faults: dict[str, int] = {}
         self.emcy_sent: list[int] = []    # every EMCY code this drive sent, oldest first
         self._pending: list[tuple[int, bytes]] = []
@@ -404,12 +423,15 @@ class EmulatedDrive:
         self._pending = []
         self._pdos = None
 
-    def tick(self, now_s: float) -> None:
-        """The drive's own clock (timed drives only): heartbeat producer, heartbeat consumer, and
-        the fault reaction finishing when no SYNC comes any more."""
+    def tick(self, now_s: float, bus_now_s: float = math.nan) -> None:
+        """The drive's own clock (timed drives only): heartbeat producer, heartbeat consumer, the
+        RPDO deadline at `bus_now_s` (the bus's clock, time.time()), and the fault reaction
+        finishing when no SYNC comes any more."""
         with self._lock:
             if "silent" in self.faults:
                 return
+            if math.isfinite(bus_now_s) and self.nmt == NmtState.OPERATIONAL:
+                self._check_rpdo_deadline(bus_now_s)
             if self.state is State.FAULT_REACTION_ACTIVE and self._fault_at_s is not None \
                     and now_s - self.last_sync_read_s > self.motor.fault_reaction_s:
                 self._finish_fault_reaction()
@@ -507,10 +529,11 @@ class EmulatedDrive:
             if cob == Cob.SDO_RX + self.node_id:
                 self._on_sdo(bytes(msg.data))
             elif cob == Cob.SYNC:
-                self._on_sync()
+                self._on_sync(msg.timestamp)
             elif self.nmt == NmtState.OPERATIONAL:
                 for n, cob_id, kind, entries in self._pdo_config()[0]:
                     if cob == cob_id:
+                        self.last_rpdo_s = msg.timestamp
                         self._on_rpdo(n, kind, entries, bytes(msg.data))
 
     def _on_nmt(self, data: bytes) -> None:
@@ -519,6 +542,7 @@ class EmulatedDrive:
         command = data[0]
         if command == Nmt.START:
             self.nmt = NmtState.OPERATIONAL
+            self.last_rpdo_s, self.rpdo_expired = math.nan, False   # the deadline runs from the first RPDO
             self.state_at_start, self.target_at_start = self.state, self._get(Obj.TARGET_TORQUE)
         elif command == Nmt.STOP:
             self.nmt = NmtState.STOPPED
@@ -710,7 +734,7 @@ class EmulatedDrive:
         self._enable_at_s = None
         self.state = nxt
 
-    def _on_sync(self) -> None:
+    def _on_sync(self, bus_time_s: float = math.nan) -> None:
         self.sync_count += 1
         period = self._period_s()
         heartbeat_ms = self._get(Obj.HEARTBEAT_PRODUCER)
@@ -722,9 +746,12 @@ class EmulatedDrive:
             self._send(Cob.HEARTBEAT + self.node_id, bytes([self.nmt]))
         if self.nmt != NmtState.OPERATIONAL:
             return
-        # the drive's time: one interpolation period per SYNC (the SYNC is the time base of the
-        # cyclic synchronous modes; the master stamps its samples on the same grid)
-        self.drive_time_s += period
+        # the drive's time: clock "bus", the SYNC's time on the bus (a drive samples when the SYNC
+        # arrives, whenever that is); clock "sync", one interpolation period per SYNC
+        if self.clock == "bus" and math.isfinite(bus_time_s):
+            self.drive_time_s = bus_time_s
+        else:
+            self.drive_time_s += period
         if self._rpdo_buffer:
             entries = {n: e for n, _, _, e in self._pdo_config()[0]}
             for n, data in sorted(self._rpdo_buffer.items()):
@@ -734,6 +761,8 @@ class EmulatedDrive:
         if self.state is State.FAULT_REACTION_ACTIVE and self._fault_at_s is not None \
                 and self.drive_time_s + 1e-12 >= self._fault_at_s:
             self._finish_fault_reaction()
+        if math.isfinite(bus_time_s):
+            self._check_rpdo_deadline(bus_time_s)
         self._apply_controlword(edge=True)
         self._last_controlword = self.controlword
         # sample the encoder at the SYNC, then apply the new set point until the next one
@@ -756,13 +785,40 @@ class EmulatedDrive:
         for cob, data in frames:
             self._send(cob, data)
 
+    def rpdo_deadline_s(self) -> float:
+        """The bus time at which the set point's deadline runs out (inf: none pending)."""
+        timer_ms = self._get(Obj.RPDO1_COMM, 5)
+        if not timer_ms or self.rpdo_expired or self.state is not State.OPERATION_ENABLED \
+                or not math.isfinite(self.last_rpdo_s):
+            return math.inf
+        return self.last_rpdo_s + timer_ms / 1000.0
+
+    def _check_rpdo_deadline(self, bus_now_s: float) -> None:
+        """RPDO1's event timer (0x1400:5, ms) as a deadline: no set point within it and the drive
+        holds zero current (EMCY 0x8250) until the next RPDO comes (EMCY 0x0000)."""
+        timer_ms = self._get(Obj.RPDO1_COMM, 5)
+        late = bool(timer_ms) and math.isfinite(self.last_rpdo_s) and bus_now_s - self.last_rpdo_s >= timer_ms / 1000.0 - BUS_TIME_EPS_S
+        if self.rpdo_expired:
+            if self.last_rpdo_s != self._expired_rpdo_s:   # a set point came since: applied again
+                self.rpdo_expired = False
+                self._emcy(0x0000, 0x00)
+            return
+        if late and self.state is State.OPERATION_ENABLED:   # a disabled motor has no current to stop
+            self.rpdo_expired, self._expired_rpdo_s, self.expired_at_s = True, self.last_rpdo_s, bus_now_s
+            self._emcy(EMCY_RPDO_TIMEOUT, ERROR_REGISTER_COMMUNICATION | ERROR_REGISTER_GENERIC)
+            was_a, self.current_a = self.current_a, 0.0
+            self.load.apply(self.joint, 0.0, True)
+            self.events.append(f"drive {self.node_id}: no set point for {(bus_now_s - self.last_rpdo_s) * 1000:.1f} ms: "
+                               f"EMCY 0x8250, zero current (was {was_a:.1f} A)")
+
     def _apply_set_point(self) -> None:
         """The set point is per mille of the rated torque 0x6076; the drive clamps it to
         0x6072/0x6073 and shows that in statusword bit 11."""
         m = self.motor
         enabled = self.state is State.OPERATION_ENABLED
         rated_torque = self._get(Obj.MOTOR_RATED_TORQUE) / 1000.0
-        current = rated_torque * self._get(Obj.TARGET_TORQUE) / 1000.0 / m.torque_constant_nm_per_a if enabled else 0.0
+        live = enabled and not self.rpdo_expired
+        current = rated_torque * self._get(Obj.TARGET_TORQUE) / 1000.0 / m.torque_constant_nm_per_a if live else 0.0
         max_torque_a = self._get(Obj.MAX_TORQUE) / 1000.0 * rated_torque / m.torque_constant_nm_per_a
         max_current_a = self._get(Obj.MAX_CURRENT) / 1000.0 * self._get(Obj.MOTOR_RATED_CURRENT) / 1000.0
         limit = min(m.max_current_a, max_torque_a, max_current_a)
@@ -790,9 +846,9 @@ class EmulatedDrive:
 
 
 def emulated_drives(node_ids: Sequence[int], motors: Sequence[MotorModel], channel: str = "",
-                    send: Any = None, load: JointLoad | None = None) -> list[EmulatedDrive]:
+                    send: Any = None, load: JointLoad | None = None, clock: str = "sync") -> list[EmulatedDrive]:
     """The leg's drives: each with a joint of its own, or all on one `load` (joint i = drive i)."""
-    return [EmulatedDrive(node_id, channel, motor, send=send, load=load, joint=i)
+    return [EmulatedDrive(node_id, channel, motor, send=send, load=load, joint=i, clock=clock)
             for i, (node_id, motor) in enumerate(zip(node_ids, motors))]
 
 

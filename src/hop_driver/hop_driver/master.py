@@ -5,6 +5,10 @@ packed by hand with protocol.py (measured here: ~0.2 ms per cycle against ~0.4 m
 API). Every 2 ms `cycle()` sends one RPDO per drive and a SYNC (on socketcan the SYNC is sent
 by the kernel with `send_periodic`), and returns what the drives' TPDOs said after the last SYNC.
 
+Each sample is stamped with the time its SYNC was on the bus: the receive time stamp of the
+SYNC's echo (socketcan: the kernel's; hop_unix and virtual: the sender's clock when it went out),
+never a count of periods, so a SYNC that comes late is measured (`late_syncs`), not assumed.
+
 Watchdogs count in bus order, not in our threads' time: the bus echoes every frame we send
 (receive_own_messages), and the receive thread counts the echoes of our SYNCs. A drive's TPDO
 age is the number of SYNCs seen on the bus since its last TPDO1 and TPDO2; its heartbeat age
@@ -36,8 +40,6 @@ from hop_driver.protocol import (
 SDO_ATTEMPTS = 3
 #: SYNC times kept (by the SYNC's number on the bus), for the sample time of a reading.
 SYNC_TIMES = 64
-#: Buses of emulated drives, whose time is the SYNC: one interpolation period per SYNC.
-EMULATED_BUSES = ("virtual", "hop_unix")
 
 
 class DriveError(Exception):
@@ -71,6 +73,7 @@ class DriverConfig:
     heartbeat_timeout_s: float = 0.1
     master_node_id: int = 100            # our heartbeat's node ID (COB 0x700 + it), every heartbeat_ms
     consumer_heartbeat_ms: int = 100     # 0x1016 on the drives: our heartbeat missing this long is a heartbeat event; 0: off
+    rpdo_timeout_ms: int = 20            # 0x1400:5 on the drives: no set point this long, zero current; 0: off
     abort_connection_option: int = 1     # 0x6007 on the drives: the reaction to it (1 fault, 2 disable voltage, 3 quick stop)
     tpdo_timeout_cycles: int = 10
     receive_lag_timeout_s: float = 0.1
@@ -87,6 +90,8 @@ class DriverConfig:
             raise ValueError(f"DriverConfig.node_ids must be two different IDs in 1..127, got {self.node_ids}")
         if not 1 <= self.master_node_id <= 127 or self.master_node_id in self.node_ids:
             raise ValueError(f"DriverConfig.master_node_id must be in 1..127 and not a drive's, got {self.master_node_id}")
+        if not 0 <= self.rpdo_timeout_ms <= 0xFFFF:
+            raise ValueError(f"DriverConfig.rpdo_timeout_ms must be 0..65535, got {self.rpdo_timeout_ms}")
         if self.abort_connection_option not in (0, 1, 2, 3):
             raise ValueError(f"DriverConfig.abort_connection_option must be 0..3, got {self.abort_connection_option}")
         if self.consumer_heartbeat_ms and self.consumer_heartbeat_ms <= self.heartbeat_ms:
@@ -124,6 +129,7 @@ class DriverConfig:
             enable_timeout_s=float(v["drives.enable_timeout_s"]), sdo_timeout_s=float(v["drives.sdo_timeout_s"]),
             fault_reset_timeout_s=float(v["drives.fault_reset_timeout_s"]),
             master_node_id=int(v["drives.master_node_id"]), consumer_heartbeat_ms=int(v["drives.consumer_heartbeat_ms"]),
+            rpdo_timeout_ms=int(v["drives.rpdo_timeout_ms"]),
             abort_connection_option=int(v["drives.abort_connection_option"]),
             emulate=bool(v["emulate"]),
             emulator={k.removeprefix("emulator."): float(val) for k, val in v.items() if k.startswith("emulator.")},
@@ -211,13 +217,10 @@ class ElmoMaster:
         self.drive_max_current_a = [config.max_current_a] * len(config.node_ids)   # from 0x6072 and 0x6073
         self.notes: list[str] = []   # what configure found worth a warning
         self._supervised: list[canopen.RemoteNode] = []   # drives whose 0x1016 watches our heartbeat
-        # when each SYNC went on the bus (time.time()), by its number there. On the SYNC grid
-        # (the first SYNC's time + one period per SYNC) where the SYNCs are periodic by the bus:
-        # socketcan's kernel-timed SYNC (configure decides), and the emulated buses, whose drives
-        # count their time in SYNCs; else when our thread sent each one.
+        # when each SYNC was on the bus (its echo's receive time stamp: socketcan's kernel time,
+        # the hop_unix and virtual buses' send time), by its number there: the drives sample then
         self._sync_time_s = [math.nan] * SYNC_TIMES
-        self._sync_grid = config.interface in EMULATED_BUSES
-        self._first_sync_s = math.nan
+        self.late_syncs = 0   # SYNCs more than half a period later than the period after the one before
         #: Called on the receive thread with each complete sample (both TPDOs of every drive after
         #: one SYNC), once per SYNC: the driver publishes it at once.
         self.on_sample: Callable[[Reading], None] | None = None
@@ -254,9 +257,12 @@ class ElmoMaster:
             self.network.subscribe(Cob.HEARTBEAT + node_id, self._heartbeat_callback(i))
 
     def _sync_echo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        t_s = timestamp if timestamp > 0.0 else time.time()   # an interface without time stamps: now
+        previous = self._sync_time_s[self.bus_syncs % SYNC_TIMES]
+        if self.bus_syncs and t_s - previous > 1.5 * self.config.cycle_period_s:
+            self.late_syncs += 1
         self.bus_syncs += 1
-        if self.bus_syncs == 1 and self._sync_task is not None:   # kernel-timed: the echo's time stamp
-            self._first_sync_s = timestamp
+        self._sync_time_s[self.bus_syncs % SYNC_TIMES] = t_s
 
     def _tpdo1_callback(self, i: int):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
@@ -388,6 +394,8 @@ class ElmoMaster:
                     self._sdo_write(node, mapping, k, "<I", pdo_mapping_entry(index, sub, bits))
                 self._sdo_write(node, mapping, 0, "<B", len(entries))
                 self._sdo_write(node, comm, 2, "<B", TRANSMISSION_SYNC)
+                if comm == Obj.RPDO1_COMM:
+                    self._rpdo_deadline(node)
                 self._sdo_write(node, comm, 1, "<I", cob + node.id)
         self.mode = modes[0]
         # no heartbeat of ours yet: a consumer starts watching at the first one it gets (CiA 301),
@@ -398,6 +406,18 @@ class ElmoMaster:
         if c.interface == "socketcan":  # kernel-timed SYNC
             self._sync_task = self.bus.send_periodic(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False),
                                                      c.cycle_period_s)
+
+    def _rpdo_deadline(self, node: canopen.RemoteNode) -> None:
+        """The set point's deadline on the drive: RPDO1's event timer 0x1400:5 [ms] (CiA 301 v4.2).
+        A drive without it is still stopped by its heartbeat consumer (0x1016), later: say so."""
+        c = self.config
+        try:
+            self._sdo_write(node, Obj.RPDO1_COMM, 5, "<H", c.rpdo_timeout_ms, attempts=1)
+        except DriveError as err:
+            if c.rpdo_timeout_ms:
+                self.notes.append(f"drive {node.id} takes no RPDO deadline (0x1400:5 = {c.rpdo_timeout_ms} ms: {err}): "
+                                  f"a dead master is stopped by its heartbeat consumer only "
+                                  f"({c.consumer_heartbeat_ms} ms)")
 
     def close(self) -> None:
         """Stop everything we opened; safe to call twice and after a failed open."""
@@ -446,10 +466,6 @@ class ElmoMaster:
                 data = encode_rpdo1(Rpdo1(controlwords[i], self.to_permille(i, current_a[i])))
                 self.bus.send(can.Message(arbitration_id=Cob.RPDO1 + node_id, data=data, is_extended_id=False))
             if self._sync_task is None:
-                sent_s = time.time()
-                self._sync_time_s[(self.cycles + 1) % SYNC_TIMES] = sent_s
-                if self.cycles == 0:
-                    self._first_sync_s = sent_s
                 self.bus.send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
             if self.cycles % self._heartbeat_every == 0:
                 self._send_heartbeat()
@@ -469,12 +485,9 @@ class ElmoMaster:
             sw.append(latest.statusword)
             st.append(state_from_statusword(latest.statusword))
             age.append(self.bus_syncs - latest.tpdo_sync if latest.tpdo_sync >= 0 else self.bus_syncs)
-        # the values are from the SYNC of the oldest TPDO: the drives sampled them then
+        # the values are from the SYNC of the oldest TPDO: the drives sampled them when it was on the bus
         sync = min(latest.tpdo_sync for latest in self.latest)
-        if self._sync_grid or self._sync_task is not None:
-            sampled = self._first_sync_s + (sync - 1) * c.cycle_period_s if sync > 0 else math.nan
-        else:
-            sampled = self._sync_time_s[sync % SYNC_TIMES] if 0 < sync and self.bus_syncs - sync < SYNC_TIMES - 1 else math.nan
+        sampled = self._sync_time_s[sync % SYNC_TIMES] if 0 < sync and self.bus_syncs - sync < SYNC_TIMES - 1 else math.nan
         return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(age), sampled, max(sync, 0))
 
     def receive_lag_cycles(self) -> int:

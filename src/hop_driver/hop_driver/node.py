@@ -128,6 +128,8 @@ class DriverNode(LifecycleNode):
         # the controller answers the joint states we publish while inactive: a valid command fresh
         # within command_timeout_s (a publisher alone can still be seconds from its first message)
         s, p = self._safety, self._p
+        if self._autostart_timer is None:   # already done: a timer event queued before it was destroyed
+            return
         if p is None or s.command_a is None or time.monotonic() - s.command_t_s > p.safety.command_timeout_s:
             return
         self.destroy_timer(self._autostart_timer)
@@ -341,10 +343,13 @@ class DriverNode(LifecycleNode):
         self.cycle_time_s = now  # the time this cycle's safety decision used
         reading = master.reading()
         self._check_drives(reading)
-        verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s)
+        # no limit is judged on a drive that has not sampled yet: its position reads 0 counts,
+        # which with a zero offset is a joint angle the leg is not at
+        sampled = all(latest.tpdo_sync >= 0 for latest in master.latest)
+        verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s, sampled)
         if verdict.new_fault:
             self._latch(verdict.new_fault, verdict.fault_action or DISABLE)
-            verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s)
+            verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s, sampled)
         enabled = self._want_enabled and verdict.enable
         if self._reset_started_s is not None:
             in_fault = [i for i, st in enumerate(reading.states) if st in FAULT_STATES]

@@ -270,10 +270,14 @@ def decode_tpdo2(data: bytes) -> Tpdo2:
 EMCY_HEARTBEAT = 0x8130   # life guard / heartbeat error (CiA 301)
 
 #: EMCY codes (CiA 301 table 21) that report a degraded but working link: logged and shown, no stop.
+EMCY_RPDO_TIMEOUT = 0x8250
 EMCY_WARNINGS: dict[int, str] = {
     0x8110: "CAN overrun (a frame was lost)",
     0x8120: "CAN in error passive mode",
     0x8140: "recovered from bus-off",
+    # the set-point RPDO's deadline (0x1400:5) ran out: the drive holds zero current until set
+    # points come again (our cycle was late, docs/driver.md "Drive-side stop")
+    EMCY_RPDO_TIMEOUT: "RPDO deadline missed (the drive held zero current until the next set point)",
 }
 
 

@@ -3,6 +3,8 @@
     safe_output(params, state, t, q, qd) -> Verdict(current, enable, new fault)
 
 Rules, in order:
+0. Before every drive has sampled once (its first TPDOs after configure) there is no joint state:
+   zero current, drives disabled, nothing judged (an encoder reads 0 counts, q = -zero offset).
 1. A latched fault stays until reset: a "damp" fault (joint limit) commands damping only,
    i = -d q_dot clamped; any other fault commands zero current and disables the drives.
 2. A joint outside its position or velocity limit: damping only, and a "damp" fault is latched.
@@ -113,8 +115,12 @@ def damping_current(params: SafetyParams, qd: FloatArray) -> FloatArray:
     return np.clip(-params.limit_damping_a_per_rad_s * np.asarray(qd, dtype=float), -limit, limit)
 
 
-def safe_output(params: SafetyParams, state: SafetyState, t_s: float, q: FloatArray, qd: FloatArray) -> Verdict:
+def safe_output(params: SafetyParams, state: SafetyState, t_s: float, q: FloatArray, qd: FloatArray,
+                sampled: bool = True) -> Verdict:
+    """`sampled`: every drive has sent its joint's state at least once (rule 0)."""
     zero = np.zeros(len(params.min_position_rad))
+    if not sampled:
+        return Verdict(zero, False, None)
     if state.fault is not None:
         if state.fault_action == DAMP:
             return Verdict(damping_current(params, qd), True, None)

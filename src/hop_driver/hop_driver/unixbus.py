@@ -11,6 +11,10 @@ order): the hub hands a SYNC to the drives in its process, which answer at once,
 the master's next frame, so the master sees SYNC, the drives' TPDOs, the next SYNC, as on a real
 bus, however late either process runs.
 
+The hub never blocks a sender, as a CAN bus does not: a client that does not read (its socket
+holds ~10 frames) gets the frames queued for it, up to PENDING_FRAMES (a socketcan socket's
+receive queue), and loses the rest, counted in `dropped`; every other client goes on at once.
+
 Frames are SOCK_SEQPACKET datagrams of FRAME: arbitration id, flags (extended, remote, error),
 DLC, 8 data bytes and the frame's time on the bus (time.time()): when its sender sent it, since a
 real bus carries a frame within microseconds. Every client, and the drives in the hub's process,
@@ -21,6 +25,7 @@ time, and its leg moves as the real one would between them).
 
 from __future__ import annotations
 
+import collections
 import os
 import selectors
 import socket
@@ -33,6 +38,7 @@ import can
 
 FRAME = struct.Struct("<IBB8sd")
 HELLO_ECHO = b"E"   # a client's first datagram when it wants its own frames back
+PENDING_FRAMES = 4096   # frames queued for a client that does not read; beyond: lost (counted)
 _EXTENDED, _REMOTE, _ERROR = 0x01, 0x02, 0x04
 
 
@@ -71,7 +77,9 @@ class Hub:
         self._server.listen(8)
         self._clients: list[socket.socket] = []
         self._echo: set[socket.socket] = set()   # clients that receive their own frames
-        self._lock = threading.Lock()
+        self._pending: dict[socket.socket, collections.deque[bytes]] = {}   # frames waiting for a slow client
+        self.dropped = 0   # frames a client lost because it did not read (its queue was full)
+        self._lock = threading.RLock()
         self.listeners: list[Callable[[can.Message], None]] = []
         # called on the hub's thread after every round in which all waiting frames were handed
         # on, and at least every idle_s: the drives' clock (their supervision then judges the
@@ -81,6 +89,8 @@ class Hub:
         self._selector = selectors.DefaultSelector()
         self._selector.register(self._server, selectors.EVENT_READ)
         self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
         self._selector.register(self._wake_r, selectors.EVENT_READ)
         self._running = True
         self._thread = threading.Thread(target=self._run, name="hop-can-hub", daemon=True)
@@ -96,16 +106,53 @@ class Hub:
         for client in clients:
             if client is source and client not in self._echo:
                 continue
+            with self._lock:
+                queue = self._pending.get(client)
+                if queue:   # frames already wait for it: in order, behind them
+                    if len(queue) < PENDING_FRAMES:
+                        queue.append(raw)
+                    else:
+                        self.dropped += 1
+                    continue
+                try:
+                    client.send(raw)
+                except BlockingIOError:   # its socket is full: queue, and send when it is writable
+                    self._pending[client] = collections.deque([raw])
+                    self._watch(client, selectors.EVENT_READ | selectors.EVENT_WRITE)
+                except OSError:
+                    self._drop(client)
+
+    def _watch(self, client: socket.socket, events: int) -> None:
+        try:
+            self._selector.modify(client, events)
+        except (KeyError, ValueError):
+            pass
+        if threading.current_thread() is not self._thread:
             try:
-                client.setblocking(True)   # a full receiver makes the bus wait, as a real bus does
-                client.send(raw)
-                client.setblocking(False)
-            except OSError:
-                self._drop(client)
+                self._wake_w.send(b"w")   # the hub's thread selects again with the new events
+            except BlockingIOError:
+                pass   # a wake-up is already waiting
+
+    def _flush(self, client: socket.socket) -> None:
+        """Send what waits for a client that can take frames again."""
+        with self._lock:
+            queue = self._pending.get(client)
+            while queue:
+                try:
+                    client.send(queue[0])
+                except BlockingIOError:
+                    return
+                except OSError:
+                    self._drop(client)
+                    return
+                queue.popleft()
+            self._pending.pop(client, None)
+            self._watch(client, selectors.EVENT_READ)
 
     def _drop(self, client: socket.socket) -> None:
         with self._lock:
             self._echo.discard(client)
+            self._pending.pop(client, None)
             if client in self._clients:
                 self._clients.remove(client)
                 try:
@@ -116,10 +163,20 @@ class Hub:
 
     def _run(self) -> None:
         while self._running:
-            for key, _ in self._selector.select(timeout=self.idle_s if self.on_idle else 0.5):
+            for key, events in self._selector.select(timeout=self.idle_s if self.on_idle else 0.5):
                 sock = key.fileobj
                 if sock is self._wake_r:
-                    return
+                    if not self._running:
+                        return
+                    try:
+                        self._wake_r.recv(4096)
+                    except BlockingIOError:
+                        pass
+                    continue
+                if events & selectors.EVENT_WRITE:
+                    self._flush(sock)
+                    if not events & selectors.EVENT_READ:
+                        continue
                 if sock is self._server:
                     client, _ = self._server.accept()
                     client.setblocking(False)

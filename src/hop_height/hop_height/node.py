@@ -32,8 +32,8 @@ from hop_vmc.kinematics import LegGeometry
 from hop_vmc.config import RobotModel
 from hop_vmc.realtime import take_rt_priority
 from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, REPORT_QOS, SAMPLE_QUEUE_QOS, SETPOINT_QOS, WARN,
-    declare_all, live_update_callback, run, status)
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, LATCHED_QOS, OK, REPORT_QOS, SAMPLE_QUEUE_QOS,
+    SETPOINT_QOS, WARN, declare_all, live_update_callback, run, status)
 from hop_vmc.vmc import VMC_TARGET_FIELDS
 from hop_height.contact import CONTACT_FORCE_FIELDS, ContactParams, ForceEstimate, estimate_step
 from hop_height.height_map import HeightMap, load_height_map
@@ -41,9 +41,12 @@ from hop_height.leg_markers import FRAME_ID, Shape, leg_shapes
 from hop_height.leg_view import STANCE_PHASES, TrunkTracker, leg_measures_at, view_params
 from hop_height.planner import (
     HOP_REPORT_FIELDS, PlannerParams, PlannerState, TargetRejected, check_target, planner_params_from_parameters,
-    planner_step, sample_from_joints)
+    planner_step, sample_from_joints, stop_planning)
+from hop_height.state_machine import Phase
 
 NODE_NAME = "hop_planner"
+DRIVER_NODE = "hop_driver"          # whose latched fault (/diagnostics, level ERROR) ends the run
+ERROR_LEVEL = bytes([ERROR])        # DiagnosticStatus.level is a byte
 LOG_THROTTLE_S = 1.0
 MARKER_TYPES = {"cube": Marker.CUBE, "sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER,
                 "line_list": Marker.LINE_LIST, "line_strip": Marker.LINE_STRIP, "text": Marker.TEXT_VIEW_FACING}
@@ -118,6 +121,8 @@ class PlannerNode(Node):
         # backlog after a stall is caught up on, while an overwritten sample is a hole in the force
         # estimate and the liftoff's dating
         self.create_subscription(JointState, "/joint_states", self._on_joint_state, SAMPLE_QUEUE_QOS)
+        # the run ends when the driver latches a fault: no more planning on a leg without motors
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, DIAGNOSTICS_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.get_logger().info(
             f"height map {self._params.height_map.form} from {map_file} (eq. 17 fits it to R^2 = "
@@ -149,6 +154,19 @@ class PlannerNode(Node):
             return
         self._state = replace(self._state, target_m=target)
         self.get_logger().info(f"target summit height {target:.3f} m")
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name.endswith(DRIVER_NODE) and st.level == ERROR_LEVEL:
+                self._stop(f"the driver latched a fault: {st.message}")
+
+    def _stop(self, reason: str) -> None:
+        if self._state.machine.phase is Phase.STOPPED:
+            return
+        t_s = self._last_t_s if math.isfinite(self._last_t_s) else self.get_clock().now().nanoseconds * 1e-9
+        self._state = stop_planning(self._state, t_s, reason)
+        self._phase_pub.publish(String(data=Phase.STOPPED.value))
+        self.get_logger().error(f"planning stopped at t = {t_s:.3f} s: {reason}")
 
     def _on_current(self, msg: Float64MultiArray) -> None:
         if msg.data:
@@ -196,6 +214,8 @@ class PlannerNode(Node):
             self._target_pub.publish(labelled_to_msg(VMC_TARGET_FIELDS, out.gains.as_tuple()))
         if out.phase is not None:
             self._phase_pub.publish(String(data=out.phase.value))
+            if out.phase is Phase.STOPPED:
+                self.get_logger().error(f"planning stopped at t = {t_s:.3f} s: {self._state.stopped_reason}")
         if out.summit_m is not None:
             self._summit_pub.publish(Float64(data=out.summit_m))
             self._last["summit_m"] = out.summit_m
@@ -235,12 +255,15 @@ class PlannerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         level = WARN if self._counts["rejected_targets"] or self._counts["bad_joint_states"] else OK
+        if self._state.machine.phase is Phase.STOPPED:
+            level = ERROR
         values = {"phase": self._state.machine.phase.value, "target_m": f"{self._state.target_m:.3f}",
                   "correction_ratio": f"{self._state.correction_ratio:+.4f}",
                   "rls_scale": f"{self._state.rls.a:.4f}", "rls_offset_m": f"{self._state.rls.b:+.4f}",
                   "rls_h_b_slope": f"{self._state.rls.c:+.4f}", **self._counts,
                   **{k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in self._last.items()}}
-        self._diag_pub.publish(status(self, level, self._state.machine.phase.value, values))
+        message = self._state.stopped_reason or self._state.machine.phase.value
+        self._diag_pub.publish(status(self, level, message, values))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -112,6 +112,8 @@ class PlannerParams:
     link_scale_max: float = 3.0            # the scale is kept in [0, this]
     link_scale_guard_s: float = 0.02       # flight samples this close before the touchdown decision are not used
     link_scale_min_links_force_n: float = 10.0   # flight samples whose links' part is smaller are not used
+    down_summit_m: float = 0.05            # a hop whose summit estimate is below this is no hop ...
+    down_hops: int = 3                     # ... and this many in a row: the leg is down, the planner stops
 
     def __post_init__(self) -> None:
         if self.adaptation not in ADAPTATIONS:
@@ -194,6 +196,8 @@ class PlannerState:
     gains: Gains | None = None
     rls: RlsState = field(default_factory=RlsState)    # planner.adaptation "rls": the map's correction
     goal_m: float = math.nan                           # what the map was asked for at the last bottom
+    low_hops: int = 0                                  # hops in a row whose summit was below down_summit_m
+    stopped_reason: str = ""                           # why the planner stopped (phase STOPPED)
 
 
 class PlannerOutput(NamedTuple):
@@ -245,6 +249,8 @@ def _summit(params: PlannerParams, flight_s: float, drop_m: float) -> float:
 def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple[PlannerState, PlannerOutput]:
     """Advance the planner by one joint-state sample."""
     notes: list[str] = []
+    if state.machine.phase is Phase.STOPPED:
+        return state, PlannerOutput(None, None, None, None, ())
     if state.gains is None:  # first sample: start compliant
         state = replace(state, gains=params.flight_gains, machine=MachineState(Phase.FLIGHT, x.t_s))
         first_gains: Gains | None = params.flight_gains
@@ -273,6 +279,12 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
                     # this flight has just taught the scale: when the force ran out, with it
                     s = _settle_liftoff(s, _date_liftoff(s.liftoff.search, s.liftoff.t_kin_s, s.link_scale))
             s, summit, report = _on_touchdown(params, s, state.prev, x, notes)
+            if summit is not None:
+                s = replace(s, low_hops=s.low_hops + 1 if summit < params.down_summit_m else 0)
+                if s.low_hops >= params.down_hops:
+                    s = stop_planning(s, x.t_s, f"the leg is down: {s.low_hops} hops in a row with a summit under "
+                                                f"{params.down_summit_m:.2f} m")
+                    return s, PlannerOutput(Phase.STOPPED, params.flight_gains, None, None, (s.stopped_reason,))
         elif phase is Phase.TOUCHDOWN:  # takeoff abandoned
             notes.append("no liftoff within the takeoff timeout: thrust abandoned")
             gains = params.flight_gains
@@ -287,6 +299,14 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     if gains is not None:
         s = replace(s, gains=gains)
     return s, PlannerOutput(phase, gains, summit, report, tuple(notes))
+
+
+def stop_planning(state: PlannerState, t_s: float, reason: str) -> PlannerState:
+    """The run is over (the driver latched a fault, the leg is down): phase STOPPED from t_s on,
+    for good; planner_step answers nothing more."""
+    if state.machine.phase is Phase.STOPPED:
+        return state
+    return replace(state, machine=MachineState(Phase.STOPPED, t_s), stopped_reason=reason, liftoff_search=None)
 
 
 #: ref counts as having begun to drop (the pull began inside its interval) when its own drop from
@@ -565,6 +585,8 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
             flight_check_ratio=float(flat.get("planner.flight_check_ratio", PlannerParams.flight_check_ratio)),
             adaptation=str(flat.get("planner.adaptation", PlannerParams.adaptation)),
             link_scale_identify=bool(flat.get("contact.identify_link_scale", PlannerParams.link_scale_identify)),
+            down_summit_m=float(flat.get("planner.down_summit_m", PlannerParams.down_summit_m)),
+            down_hops=int(flat.get("planner.down_hops", PlannerParams.down_hops)),
             link_scale_prior_weight_n2=float(flat.get("contact.link_scale_prior_weight_n2",
                                                       PlannerParams.link_scale_prior_weight_n2)),
             link_scale_forgetting=float(flat.get("contact.link_scale_forgetting", PlannerParams.link_scale_forgetting)),

@@ -9,6 +9,7 @@
               (the physical liftoff), or the leg extended to liftoff_length_m--> LIFTOFF
     TAKEOFF --no liftoff within takeoff_timeout_s--> TOUCHDOWN (thrust abandoned, flight VMC holds)
     LIFTOFF --next sample--> FLIGHT
+    any phase --the driver latched a fault, or the leg is down (planner.py)--> STOPPED, for good
 
 Only what the robot measures enters: the leg length and the trunk's rate relative to the toe
 (-p_z_dot in the hip frame, equal to the trunk's velocity while the toe stands on the ground), and
@@ -35,6 +36,7 @@ class Phase(str, Enum):
     BOTTOM = "bottom"
     TAKEOFF = "takeoff"
     LIFTOFF = "liftoff"
+    STOPPED = "stopped"   # the run is over: no more planning, no more hop reports
 
 
 @dataclass(frozen=True)
@@ -125,6 +127,7 @@ TRANSITIONS: dict[Phase, tuple[tuple[Guard, Phase], ...]] = {
     Phase.BOTTOM: ((_always, Phase.TAKEOFF),),
     Phase.TAKEOFF: ((_lifted_off, Phase.LIFTOFF), (_takeoff_timed_out, Phase.TOUCHDOWN)),
     Phase.LIFTOFF: ((_always, Phase.FLIGHT),),
+    Phase.STOPPED: (),
 }
 
 

@@ -2,7 +2,11 @@
 
 Applies the schedules at their (sim) times, collects /hop/hop_report, /hop/sim/truth and every
 /hop/current_cmd, and at the end (after --duration s, or on Ctrl-C) prints the per-hop table and
-the settling summary and writes them as JSON. Started by launch/sim.py.
+the settling summary and writes them as JSON. Started by launch/sim.py and launch/robot.py.
+
+A run that ends by itself ends here too: when the planner stops (phase "stopped": the driver
+latched a fault, or the leg is down) or a node reports an error on /diagnostics, the scenario says
+what happened and when, writes it in the report ("ended") and exits with ENDED_EXIT_CODE.
 """
 
 from __future__ import annotations
@@ -28,6 +32,10 @@ from hop_height.report import (TRUTH_FIELDS, HopRow, format_summary, format_tabl
 from hop_sim.schedule import parse_schedule
 
 POLL_S = 0.005
+ENDED_EXIT_CODE = 3
+#: Nodes whose error on /diagnostics ends the run.
+WATCHED_NODES = ("hop_driver", "hop_planner", "hop_sim")
+END_GRACE_S = 0.5
 
 
 class ScenarioNode(Node):
@@ -44,6 +52,9 @@ class ScenarioNode(Node):
         self._phases: list[str] = []
         self._sim_diag: dict[str, str] = {}
         self.finished = False
+        self.exit_code = 0
+        self.ended: dict[str, Any] | None = None   # how the run ended by itself (None: it did not)
+        self._end_at_s = math.inf
         self._t0: float | None = None
         super().__init__("hop_scenario", parameter_overrides=[
             Parameter("use_sim_time", Parameter.Type.BOOL, args.sim_time)])
@@ -53,7 +64,7 @@ class ScenarioNode(Node):
         self.create_subscription(Float64MultiArray, "/hop/sim/truth", self._on_truth, CONTROL_QOS)
         if args.watch_commands:  # every command at 500 Hz: costs a fourth process in each lockstep step
             self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_cmd, CONTROL_QOS)
-        self.create_subscription(String, "/hop/phase", lambda m: self._phases.append(m.data), LATCHED_QOS)
+        self.create_subscription(String, "/hop/phase", self._on_phase, LATCHED_QOS)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, DIAGNOSTICS_QOS)
         self.create_timer(POLL_S, self._on_poll)
         for t, v in self._targets:
@@ -88,6 +99,8 @@ class ScenarioNode(Node):
             self.get_logger().info(f"t = {now:.2f} s: ground {v:.3f} m")
         if self._args.duration and now >= self._args.duration:
             self.finished = True  # ends the spin loop; on_exit writes the report
+        if self.ended is not None and now >= self._end_at_s:
+            self.finished = True
 
     def _on_report(self, msg: Float64MultiArray) -> None:
         try:
@@ -112,10 +125,30 @@ class ScenarioNode(Node):
         if msg.data:
             self._max_cmd_a = max(self._max_cmd_a, max(abs(v) for v in msg.data))
 
+    def _on_phase(self, msg: String) -> None:
+        self._phases.append(msg.data)
+        if msg.data == "stopped":
+            self._end("hop_planner", "the planner stopped")
+
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
             if st.name.endswith("hop_sim"):
                 self._sim_diag = {kv.key: kv.value for kv in st.values}
+            node = next((n for n in WATCHED_NODES if st.name.endswith(n)), None)
+            if node is not None and st.level == bytes([2]):   # ERROR
+                self._end(node, st.message)
+            elif node == "hop_planner" and self.ended is not None and self.ended["node"] == "hop_planner":
+                self.ended["what"] = st.message   # the planner's reason, after its phase said "stopped"
+
+    def _end(self, node: str, what: str) -> None:
+        if self.ended is not None:
+            return
+        now = self._now()
+        self.ended = {"t_s": now, "node": node, "what": what}
+        self.get_logger().error(f"the run ended at t = {now:.2f} s: {node}: {what}")
+        self.exit_code = ENDED_EXIT_CODE
+        # a moment more for the other nodes' words on it (the planner's reason, the driver's fault)
+        self._end_at_s = now + END_GRACE_S
 
     def rows(self) -> list[HopRow]:
         return hop_rows(self._reports, self._landings)
@@ -134,7 +167,10 @@ class ScenarioNode(Node):
                           "max_true_error_from_hop2_m": s.worst_after(2)[1]} for s in segs],
             "current_commands": self._cmds, "max_current_cmd_a": self._max_cmd_a, "nan_current_cmds": self._nan_cmds,
             "phases_seen": sorted(set(self._phases)), "sim_diagnostics": self._sim_diag,
+            "ended": self.ended,
         }
+        if self.ended is not None:
+            print(f"\nthe run ended at t = {self.ended['t_s']:.2f} s: {self.ended['node']}: {self.ended['what']}")
         if self._args.out:
             path = Path(self._args.out)
             path.parent.mkdir(parents=True, exist_ok=True)

@@ -107,6 +107,8 @@ SPECS: dict[str, ParamSpec] = {
     "planner.outlier_m": ParamSpec("a hop this far from its target is not learned from [m]", 0.0, 5.0, True),
     "planner.flight_check_ratio": ParamSpec("a hop whose summit from the flight time and from the liftoff speed (v^2 / 2 g_up) differ by more than this fraction landed elsewhere than it took off (the ground moved): not learned from; 0: no check", 0.0, 10.0, True),
     "planner.liftoff_rate_drop_m_s": ParamSpec("the foot has left the ground when the hip's rate relative to the toe falls this far below the ballistic continuation of the last stance sample (the flight VMC pulls it up) [m/s]", 1e-3, 100.0, True),
+    "planner.down_summit_m": ParamSpec("a hop whose summit estimate is below this is no hop (the leg is down) [m]", 0.0, 1.0),
+    "planner.down_hops": ParamSpec("this many such hops in a row: the planner stops (phase stopped, the run ends)", 1.0, 100.0),
     "planner.liftoff_search_s": ParamSpec("how long after the liftoff decision that drop is looked for; without one the liftoff is where the force ran out [s]", 0.0, 1.0, True),
     "planner.liftoff_fit_samples": ParamSpec("unfiltered force values in the line whose zero says when the force ran out", 2, 100, True),
     "planner.height_map_form": ParamSpec("which form of the height map file solves for k: 'grid' (the simulated heights, bilinear) or 'quadratic' (the paper's eq. 17)"),
@@ -163,6 +165,8 @@ SPECS: dict[str, ParamSpec] = {
         "our own SYNCs not seen back on the bus for this long (receive thread stalled): fault [s]", 0.004, 10.0),
     "drives.fault_reset_timeout_s": ParamSpec("a drive still in Fault this long after the fault-reset edge (controlword bit 7 rising): the fault is latched again [s]", 0.001, 10.0),
     "drives.master_node_id": ParamSpec("the node ID of our heartbeat (COB-ID 0x700 + it), sent every heartbeat_ms", 1.0, 127.0),
+    "drives.rpdo_timeout_ms": ParamSpec("0x1400:5 on the drives, the set point's deadline: no RPDO this long and they hold "
+                                        "zero current until the next [ms]; 0: off", 0.0, 65535.0),
     "drives.consumer_heartbeat_ms": ParamSpec("0x1016 on the drives: our heartbeat missing this long makes them stop by themselves [ms]; 0: off", 0.0, 65535.0),
     "drives.abort_connection_option": ParamSpec("0x6007 on the drives: their reaction to our missing heartbeat (0 none, 1 fault, 2 disable voltage, 3 quick stop)", 0.0, 3.0),
     "drives.enable_timeout_s": ParamSpec("the CiA 402 enable sequence must finish within this [s]", 0.01, 10.0),

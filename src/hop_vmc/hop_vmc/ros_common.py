@@ -145,7 +145,7 @@ def run(node_factory: Callable[[], Any], args: list[str] | None = None, executor
     could no longer publish its zero currents; so the node takes SIGINT and SIGTERM itself: the
     handler only sets a flag, which the spin loop checks between callbacks (a signal never cuts a
     control step in half), and `on_exit` runs with the context still up. A node ends itself
-    by setting its `finished` attribute. `executor` "single" or "events" overrides HOP_EXECUTOR.
+    by setting its `finished` attribute, and makes the process exit non-zero with `exit_code`. `executor` "single" or "events" overrides HOP_EXECUTOR.
     """
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -183,7 +183,7 @@ def run(node_factory: Callable[[], Any], args: list[str] | None = None, executor
                 on_exit()
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return max((int(getattr(n, "exit_code", 0)) for n in nodes), default=0)
 
 
 #: On a stop, a node that counts what it takes (the recorder: messages_taken()) is spun on until
