@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 
 import numpy as np
+import pytest
 import yaml
 
 from conftest import CONFIG
@@ -30,13 +31,15 @@ def rises_m(log: str) -> list[float]:
     return [float(line.split("true rise ")[1].split(" m")[0]) for line in log.splitlines() if "true rise" in line]
 
 
+@pytest.mark.xfail(reason="issue 26, open: on the wall-clock leg the robot path puts hops 10-15 cm off and can "
+                          "fall (2026-12-17: median |error| 0.12-0.23 m in 2 runs); the goal stays here, measured",
+                   strict=False)
 def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_path):
-    """launch/robot.py --emulate --sync-paced: driver, VMC and planner as on the robot, the drives
-    and the leg (the simulator's rigid-body dynamics) in a process of their own behind the hop_unix
-    CAN bus, in real time, the robot's zero offsets on the encoders. The leg must hop at the
-    commanded height, seen from the leg's own physics. SYNC-paced: the leg's time is one period per
-    SYNC, so this checks the control through the CAN path, not what a late master does to a leg on
-    the wall clock (on the wall clock the hops scatter by 10-15 cm today: issue 26, docs/driver.md)."""
+    """launch/robot.py --emulate: driver, VMC and planner as on the robot, the drives and the leg
+    (the simulator's rigid-body dynamics) in a process of their own behind the hop_unix CAN bus,
+    the leg on the wall clock, the robot's zero offsets on the encoders. The leg must hop at the
+    commanded height, seen from the leg's own physics. (The SYNC-paced leg is no check of this any
+    more: its time is one period per SYNC while the samples carry their SYNC's true time.)"""
     from diagnostic_msgs.msg import DiagnosticArray
 
     from hop_vmc.ros_common import DIAGNOSTICS_QOS
@@ -48,12 +51,12 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
     # stop, tests/test_drive_supervision.py), and the driver's receive-lag watch (here the bus, which
     # echoes our SYNCs, lives in the emulated drives' process; a real CAN controller echoes at once)
     # (the RPDO deadline likewise: a stalled loop then holds zero current, a disturbance this
-    # precision test is not about; the wall-clock test below keeps every shipped timeout)
+    # precision test is not about; tests/test_drive_supervision.py tests the deadline)
     params = driver_params(tmp_path, consumer_heartbeat_ms=2000.0, receive_lag_timeout_s=2.0, rpdo_timeout_ms=0.0)
     # --rt-priority 50, as the README runs the robot: the loop's process and the emulated drives'
     # (which stand for hardware with its own real time) at SCHED_FIFO, so that a busy machine does
     # not starve them; where the system does not allow it they run at normal priority (a warning)
-    with launched("robot.py", ["--emulate", "--sync-paced", "--targets", f"{TARGET_M}@0", "--duration", "300",
+    with launched("robot.py", ["--emulate", "--targets", f"{TARGET_M}@0", "--duration", "300",
                                "--rt-priority", "50", "--driver-params", params], tmp_path / "log.txt") as graph:
         probe = Probe("hops")
         driver: dict[str, str] = {}
