@@ -223,11 +223,11 @@ class DrivesOnAHub:
         self.hub.idle_s, self.hub.on_idle = 0.001, self._tick
 
     def _tick(self) -> None:
+        from hop_driver.emulator import tick_at_deadlines
+
         now, bus_now = time.monotonic(), time.time()
         if self.clock == "bus":   # a set point's deadline is the drive's hardware timer: at its time
-            while (due := min(d.rpdo_deadline_s() for d in self.drives)) <= bus_now:
-                for d in self.drives:
-                    d.tick(now, due)
+            tick_at_deadlines(self.drives, now, bus_now)
         for d in self.drives:
             d.tick(now, bus_now if self.clock == "bus" else float("nan"))
             while d.events:

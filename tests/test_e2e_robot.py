@@ -31,8 +31,9 @@ def rises_m(log: str) -> list[float]:
     return [float(line.split("true rise ")[1].split(" m")[0]) for line in log.splitlines() if "true rise" in line]
 
 
-@pytest.mark.xfail(reason="issue 26, open: on the wall-clock leg the robot path puts hops 10-15 cm off and can "
-                          "fall (2026-12-17: median |error| 0.12-0.23 m in 2 runs); the goal stays here, measured",
+@pytest.mark.xfail(reason="issue 26, open: on the wall-clock leg the robot path puts single hops up to 15 cm off "
+                          "and can fall (2026-12-17, this test at --rt-priority 50: median |error| 0.225 m in one "
+                          "run); the goal stays here, measured",
                    strict=False)
 def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_path):
     """launch/robot.py --emulate: driver, VMC and planner as on the robot, the drives and the leg

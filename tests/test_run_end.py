@@ -49,6 +49,8 @@ def test_a_leg_that_is_down_stops_the_planner_and_it_reports_no_more_hops(params
 
 def test_real_hops_do_not_stop_it(params):
     outs, state = _bounces(params, 6, 0.5)   # flights of 0.5 s: summits of ~0.3 m
+    summits = [o.summit_m for o in outs if o.summit_m is not None]
+    assert len(summits) >= params.down_hops and min(summits) > params.down_summit_m, summits   # hops were judged
     assert Phase.STOPPED not in [o.phase for o in outs]
     assert state.low_hops == 0
 

@@ -35,7 +35,7 @@ import time
 from dataclasses import replace
 from typing import Sequence
 
-from hop_driver.emulator import drive_motors, emulated_drives
+from hop_driver.emulator import drive_motors, emulated_drives, tick_at_deadlines
 from hop_driver.master import DriverConfig
 from hop_vmc.realtime import real_time
 from hop_driver.unixbus import Hub
@@ -82,10 +82,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if leg is not None and clock == "bus" and bus_now - max(d.drive_time_s for d in drives) > hold_s:
             # no SYNC: the leg does not wait for one. A set point's deadline (a timer in the drive's
             # hardware) that ran out meanwhile zeroes the current at its time, not when we got here
-            while (due := min(d.rpdo_deadline_s() for d in drives)) <= bus_now:
-                leg.advance_to(due)
-                for d in drives:
-                    d.tick(now, due)
+            tick_at_deadlines(drives, now, bus_now, leg.advance_to)
             leg.advance_to(bus_now)
         for i, d in enumerate(drives):
             d.tick(now, bus_now if clock == "bus" else float("nan"))

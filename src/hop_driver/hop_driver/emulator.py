@@ -61,7 +61,7 @@ import struct
 import threading
 import time
 from dataclasses import dataclass, fields, replace
-from typing import Any, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 import can
 from canopen import LocalNode, ObjectDictionary
@@ -796,14 +796,12 @@ class EmulatedDrive:
     def _check_rpdo_deadline(self, bus_now_s: float) -> None:
         """RPDO1's event timer (0x1400:5, ms) as a deadline: no set point within it and the drive
         holds zero current (EMCY 0x8250) until the next RPDO comes (EMCY 0x0000)."""
-        timer_ms = self._get(Obj.RPDO1_COMM, 5)
-        late = bool(timer_ms) and math.isfinite(self.last_rpdo_s) and bus_now_s - self.last_rpdo_s >= timer_ms / 1000.0 - BUS_TIME_EPS_S
         if self.rpdo_expired:
             if self.last_rpdo_s != self._expired_rpdo_s:   # a set point came since: applied again
                 self.rpdo_expired = False
                 self._emcy(0x0000, 0x00)
             return
-        if late and self.state is State.OPERATION_ENABLED:   # a disabled motor has no current to stop
+        if bus_now_s >= self.rpdo_deadline_s() - BUS_TIME_EPS_S:
             self.rpdo_expired, self._expired_rpdo_s, self.expired_at_s = True, self.last_rpdo_s, bus_now_s
             self._emcy(EMCY_RPDO_TIMEOUT, ERROR_REGISTER_COMMUNICATION | ERROR_REGISTER_GENERIC)
             was_a, self.current_a = self.current_a, 0.0
@@ -850,6 +848,18 @@ def emulated_drives(node_ids: Sequence[int], motors: Sequence[MotorModel], chann
     """The leg's drives: each with a joint of its own, or all on one `load` (joint i = drive i)."""
     return [EmulatedDrive(node_id, channel, motor, send=send, load=load, joint=i, clock=clock)
             for i, (node_id, motor) in enumerate(zip(node_ids, motors))]
+
+
+def tick_at_deadlines(drives: Sequence[EmulatedDrive], now_s: float, bus_now_s: float,
+                      advance: Callable[[float], None] | None = None) -> None:
+    """Timed drives on the bus's clock: each set-point deadline (0x1400:5) that ran out before
+    bus_now_s acts at its own time, as the drive's hardware timer does, however late this process
+    got here; `advance(t)` first moves what the drives turn (the leg) on to that time."""
+    while (due := min(d.rpdo_deadline_s() for d in drives)) <= bus_now_s:
+        if advance is not None:
+            advance(due)
+        for d in drives:
+            d.tick(now_s, due)
 
 
 def drive_motors(config: Any) -> list[MotorModel]:

@@ -40,6 +40,8 @@ from hop_driver.protocol import (
 SDO_ATTEMPTS = 3
 #: SYNC times kept (by the SYNC's number on the bus), for the sample time of a reading.
 SYNC_TIMES = 64
+#: A SYNC this many periods after the one before is late (counted in `late_syncs`).
+LATE_SYNC_PERIODS = 1.5
 
 
 class DriveError(Exception):
@@ -220,7 +222,7 @@ class ElmoMaster:
         # when each SYNC was on the bus (its echo's receive time stamp: socketcan's kernel time,
         # the hop_unix and virtual buses' send time), by its number there: the drives sample then
         self._sync_time_s = [math.nan] * SYNC_TIMES
-        self.late_syncs = 0   # SYNCs more than half a period later than the period after the one before
+        self.late_syncs = 0   # SYNCs more than LATE_SYNC_PERIODS after the one before
         #: Called on the receive thread with each complete sample (both TPDOs of every drive after
         #: one SYNC), once per SYNC: the driver publishes it at once.
         self.on_sample: Callable[[Reading], None] | None = None
@@ -259,7 +261,7 @@ class ElmoMaster:
     def _sync_echo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         t_s = timestamp if timestamp > 0.0 else time.time()   # an interface without time stamps: now
         previous = self._sync_time_s[self.bus_syncs % SYNC_TIMES]
-        if self.bus_syncs and t_s - previous > 1.5 * self.config.cycle_period_s:
+        if self.bus_syncs and t_s - previous > LATE_SYNC_PERIODS * self.config.cycle_period_s:
             self.late_syncs += 1
         self.bus_syncs += 1
         self._sync_time_s[self.bus_syncs % SYNC_TIMES] = t_s

@@ -435,7 +435,8 @@ class DriverNode(LifecycleNode):
                   "last_warning": self._last_warning,
                   "drive_states": [st.value for st in self._last_states],
                   "current_a": list(np.round(self._last_current, 3)),
-                  "cycle_cpu_us": f"{self._cycle_cpu_s / cycles * 1e6:.0f}"}
+                  "cycle_cpu_us": f"{self._cycle_cpu_s / cycles * 1e6:.0f}",
+                  "late_syncs": self._master.late_syncs if self._master is not None else 0}
         self._diag_pub.publish(status(self, level, message, values))
 
 

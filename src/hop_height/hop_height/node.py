@@ -32,7 +32,7 @@ from hop_vmc.kinematics import LegGeometry
 from hop_vmc.config import RobotModel
 from hop_vmc.realtime import take_rt_priority
 from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, LATCHED_QOS, OK, REPORT_QOS, SAMPLE_QUEUE_QOS,
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, ERROR_LEVEL, LATCHED_QOS, OK, REPORT_QOS, SAMPLE_QUEUE_QOS,
     SETPOINT_QOS, WARN, declare_all, live_update_callback, run, status)
 from hop_vmc.vmc import VMC_TARGET_FIELDS
 from hop_height.contact import CONTACT_FORCE_FIELDS, ContactParams, ForceEstimate, estimate_step
@@ -46,7 +46,6 @@ from hop_height.state_machine import Phase
 
 NODE_NAME = "hop_planner"
 DRIVER_NODE = "hop_driver"          # whose latched fault (/diagnostics, level ERROR) ends the run
-ERROR_LEVEL = bytes([ERROR])        # DiagnosticStatus.level is a byte
 LOG_THROTTLE_S = 1.0
 MARKER_TYPES = {"cube": Marker.CUBE, "sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER,
                 "line_list": Marker.LINE_LIST, "line_strip": Marker.LINE_STRIP, "text": Marker.TEXT_VIEW_FACING}
@@ -166,7 +165,10 @@ class PlannerNode(Node):
         t_s = self._last_t_s if math.isfinite(self._last_t_s) else self.get_clock().now().nanoseconds * 1e-9
         self._state = stop_planning(self._state, t_s, reason)
         self._phase_pub.publish(String(data=Phase.STOPPED.value))
-        self.get_logger().error(f"planning stopped at t = {t_s:.3f} s: {reason}")
+        self._log_stopped(t_s)
+
+    def _log_stopped(self, t_s: float) -> None:
+        self.get_logger().error(f"planning stopped at t = {t_s:.3f} s: {self._state.stopped_reason}")
 
     def _on_current(self, msg: Float64MultiArray) -> None:
         if msg.data:
@@ -215,7 +217,7 @@ class PlannerNode(Node):
         if out.phase is not None:
             self._phase_pub.publish(String(data=out.phase.value))
             if out.phase is Phase.STOPPED:
-                self.get_logger().error(f"planning stopped at t = {t_s:.3f} s: {self._state.stopped_reason}")
+                self._log_stopped(t_s)
         if out.summit_m is not None:
             self._summit_pub.publish(Float64(data=out.summit_m))
             self._last["summit_m"] = out.summit_m

@@ -25,7 +25,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from hop_vmc.conversions import MessageError, labelled_from_msg
-from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, REPORT_QOS, SETPOINT_QOS, run
+from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS, ERROR_LEVEL, LATCHED_QOS, REPORT_QOS, SETPOINT_QOS, run
 from hop_height.planner import HOP_REPORT_FIELDS
 from hop_height.report import (TRUTH_FIELDS, HopRow, format_summary, format_table, hop_rows, landings_from_truth,
                                segments)
@@ -36,6 +36,7 @@ ENDED_EXIT_CODE = 3
 #: Nodes whose error on /diagnostics ends the run.
 WATCHED_NODES = ("hop_driver", "hop_planner", "hop_sim")
 END_GRACE_S = 0.5
+PLANNER_STOPPED = "the planner stopped"   # until its /diagnostics give the reason
 
 
 class ScenarioNode(Node):
@@ -128,17 +129,19 @@ class ScenarioNode(Node):
     def _on_phase(self, msg: String) -> None:
         self._phases.append(msg.data)
         if msg.data == "stopped":
-            self._end("hop_planner", "the planner stopped")
+            self._end("hop_planner", PLANNER_STOPPED)
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
             if st.name.endswith("hop_sim"):
                 self._sim_diag = {kv.key: kv.value for kv in st.values}
             node = next((n for n in WATCHED_NODES if st.name.endswith(n)), None)
-            if node is not None and st.level == bytes([2]):   # ERROR
-                self._end(node, st.message)
-            elif node == "hop_planner" and self.ended is not None and self.ended["node"] == "hop_planner":
+            if node is None or st.level != ERROR_LEVEL:
+                continue
+            if self.ended is not None and node == "hop_planner" and self.ended["what"] == PLANNER_STOPPED:
                 self.ended["what"] = st.message   # the planner's reason, after its phase said "stopped"
+            else:
+                self._end(node, st.message)
 
     def _end(self, node: str, what: str) -> None:
         if self.ended is not None:

@@ -112,6 +112,7 @@ def status(node: Node, level: int, message: str, values: Mapping[str, Any]) -> D
 
 
 OK, WARN, ERROR = 0, 1, 2
+ERROR_LEVEL = bytes([ERROR])   # as a received DiagnosticStatus.level reads (a byte)
 
 
 EXECUTOR_ENV = "HOP_EXECUTOR"
