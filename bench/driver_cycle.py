@@ -22,7 +22,8 @@ def main() -> int:
     master = ElmoMaster(DriverConfig(channel="bench"), in_process_drives)
     master.open()
     master.configure()
-    reading = master.cycle([0.0, 0.0], [0, 0])
+    master.cycle([0.0, 0.0], [0, 0])
+    reading = master.reading()
     period = master.config.cycle_period_s
     thread_cpu = 0.0
     proc0, wall0 = time.process_time(), time.perf_counter()
@@ -31,7 +32,8 @@ def main() -> int:
     for _ in range(args.cycles):
         next_t += period
         t0 = time.thread_time()
-        reading = master.cycle([1.0, -1.0], enable_controlwords(reading.states))
+        master.cycle([1.0, -1.0], enable_controlwords(reading.states))
+        reading = master.reading()
         thread_cpu += time.thread_time() - t0
         delay = next_t - time.perf_counter()
         if delay > 0:

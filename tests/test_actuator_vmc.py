@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from hop_vmc.actuator import (
-    ActuatorParams, current_for_torque, estimated_output_torque_nm, friction_torque_nm, motor_torque_nm)
+    ActuatorParams, current_for_torque, current_for_torque_1, estimated_output_torque_1, estimated_output_torque_nm,
+    friction_torque_nm, motor_torque_nm)
 from hop_vmc.kinematics import WorkspaceError, inverse_kinematics, leg_polar, polar_jacobian
 from hop_vmc.vmc import VmcLimits, VmcTarget, validate_target, vmc_step
 
@@ -21,6 +22,9 @@ def test_current_for_torque_inverts_the_model_with_full_compensation(tau, qd):
     cmd = current_for_torque(act, tau, qd)
     assert not cmd.saturated
     assert estimated_output_torque_nm(act, cmd.current_a, qd) == pytest.approx(tau, abs=1e-9)
+    one, saturated = current_for_torque_1(act, tau, qd)   # the 2 ms loop's floats
+    assert one == pytest.approx(float(cmd.current_a), rel=1e-12) and not saturated
+    assert estimated_output_torque_1(act, one, qd) == pytest.approx(tau, abs=1e-9)
 
 
 def test_current_is_saturated_and_flagged():
@@ -97,3 +101,28 @@ def test_vmc_target_validation(robot_model):
         VmcTarget(0.5, 0.0, -1.0, 30, 100, 4)
     with pytest.raises(ValueError, match="6 values"):
         VmcTarget.from_sequence([0.5, 0.0])
+
+
+def test_one_sample_in_floats_is_the_batched_vmc(robot_model):
+    """The 2 ms loop's path (one sample, floats) against the vectorised one on the same samples
+    (a batch of shape (n, 2) takes the arrays' path), saturation and NaN included."""
+    geo, act = robot_model.geometry, robot_model.actuator
+    rng = np.random.default_rng(3)
+    lengths, angles = rng.uniform(0.23, 0.65, 200), rng.uniform(-0.55, 0.55, 200)
+    q = inverse_kinematics(geo, lengths, angles)
+    qd = rng.normal(0.0, 8.0, (200, 2))
+    gains = np.column_stack([rng.uniform(0.25, 0.65, 200), rng.uniform(-0.3, 0.3, 200), rng.uniform(0, 5000, 200),
+                             rng.uniform(0, 200, 200), rng.uniform(0, 500, 200), rng.uniform(0, 50, 200)])
+    batch = vmc_step(geo, act, q, qd, gains)
+    assert batch.saturated.any() and not batch.saturated.all()
+    for n in range(200):
+        one = vmc_step(geo, act, q[n], qd[n], gains[n])
+        np.testing.assert_allclose(one.current_a, batch.current_a[n], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(one.tau_joint_nm, batch.tau_joint_nm[n], rtol=1e-12, atol=1e-9)
+        np.testing.assert_array_equal(one.saturated, batch.saturated[n])
+        for field in one.leg._fields:
+            assert getattr(one.leg, field) == pytest.approx(getattr(batch.leg, field)[n], rel=1e-12, abs=1e-12)
+        assert one.force_length_n == pytest.approx(batch.force_length_n[n], rel=1e-12, abs=1e-9)
+    bad = vmc_step(geo, act, np.array([np.nan, 0.0]), np.zeros(2), gains[0])
+    np.testing.assert_array_equal(bad.current_a, [0.0, 0.0])
+    assert bad.saturated.all()

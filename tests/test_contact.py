@@ -196,3 +196,26 @@ def test_in_the_closed_loop_the_flights_teach_the_link_scale(loop_setup, factor)
     print(f"links x{factor}: link scale per flight", np.round(trace.link_scales, 3))
     assert len(trace.link_scales) >= 4 and trace.touchdowns_in_air == 0
     assert scale == pytest.approx(factor, abs=0.15)
+
+
+def test_the_residual_solves_the_three_equations_as_numpy_does(rigid_model):
+    """Cramer's rule in floats (the planner's 2 ms path) against numpy's solve of the module
+    docstring's system [M[:, 0]  -J_f^T] (z_dd, F_x, F_z) = (0, tau) - h - G - M[:, 1:] q_dd."""
+    import math
+
+    from hop_vmc.kinematics import inverse_kinematics
+    from hop_vmc.leg_dynamics import bias_terms, mass_entries
+
+    rng = np.random.default_rng(5)
+    t, (l1, l2) = rigid_model.mass_terms(), (rigid_model.geometry.l1_m, rigid_model.geometry.l2_m)
+    for _ in range(50):
+        q = inverse_kinematics(rigid_model.geometry, rng.uniform(0.25, 0.64), rng.uniform(-0.5, 0.5))
+        qd, qdd, tau = rng.normal(0, 5, 2), rng.normal(0, 200, 2), rng.normal(0, 60, 2)
+        s1, c1, s2, c2 = math.sin(q[0]), math.cos(q[0]), math.sin(q[1]), math.cos(q[1])
+        a, b, c, d, e, f = mass_entries(t, s1, c1, s2, c2)
+        h0, h1, h2 = bias_terms(t, rigid_model.gravity_m_s2, s1, c1, s2, c2, qd[0] ** 2, qd[1] ** 2)
+        lhs = np.array([[a, 0.0, -1.0], [b, -l1 * c1, -l1 * s1], [c, -l2 * c2, -l2 * s2]])
+        rhs = np.array([-h0 - (b * qdd[0] + c * qdd[1]), tau[0] - h1 - (d * qdd[0] + e * qdd[1]),
+                        tau[1] - h2 - (e * qdd[0] + f * qdd[1])])
+        np.testing.assert_allclose(toe_force_residual_n(rigid_model, q, qd, qdd, tau), np.linalg.solve(lhs, rhs),
+                                   rtol=1e-9, atol=1e-9)

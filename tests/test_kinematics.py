@@ -5,7 +5,7 @@ import pytest
 
 from hop_vmc.kinematics import (
     LegGeometry, WorkspaceError, cartesian_jacobian, forward_kinematics, inverse_kinematics,
-    leg_polar, polar_jacobian)
+    leg_polar, leg_pose, polar_jacobian)
 
 LENGTHS = [0.22, 0.3, 0.45, 0.5, 0.6, 0.66]
 ANGLES = [-0.6, -0.2, 0.0, 0.15, 0.6]
@@ -86,3 +86,15 @@ def test_targets_outside_the_workspace_are_rejected(geometry, length, angle, mat
 def test_bad_geometry_is_rejected(kwargs, match):
     with pytest.raises(ValueError, match=match):
         LegGeometry(**kwargs)
+
+
+@pytest.mark.parametrize("length", LENGTHS)
+@pytest.mark.parametrize("angle", ANGLES)
+def test_one_sample_in_floats_is_the_arrays_kinematics(geometry, length, angle):
+    q = inverse_kinematics(geometry, length, angle)
+    qd = np.array([1.3, -0.7])
+    pose = leg_pose(geometry, float(q[0]), float(q[1]), float(qd[0]), float(qd[1]))
+    np.testing.assert_allclose((pose.x_m, pose.z_m), forward_kinematics(geometry, q), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose((pose.x_rate_m_s, pose.z_rate_m_s), cartesian_jacobian(geometry, q) @ qd, rtol=1e-13)
+    np.testing.assert_allclose((pose.jp_length, pose.jp_angle), polar_jacobian(geometry, q), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(pose.polar, leg_polar(geometry, q, qd), rtol=1e-12, atol=1e-14)

@@ -459,9 +459,9 @@ class ElmoMaster:
         torque = current * self.config.torque_constant_nm_per_a
         return int(round(self.config.polarity[i] * torque / self.rated_torque_nm[i] * 1000.0))
 
-    def cycle(self, current_a: Sequence[float], controlwords: Sequence[int]) -> Reading:
-        """Send set points and SYNC; return the readings (of the SYNC before). Raises DriveError
-        when a write to the bus fails (bus-off and the like)."""
+    def cycle(self, current_a: Sequence[float], controlwords: Sequence[int]) -> None:
+        """Send set points and SYNC (`reading()` has what the drives sent). Raises DriveError when a
+        write to the bus fails (bus-off and the like)."""
         assert self.bus is not None
         try:
             for i, node_id in enumerate(self.config.node_ids):
@@ -474,7 +474,6 @@ class ElmoMaster:
         except can.CanError as err:
             raise DriveError(f"CAN write failed: {err}") from err
         self.cycles += 1
-        return self.reading()
 
     def reading(self) -> Reading:
         c = self.config

@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
+from hop_vmc.actuator import ActuatorParams, estimated_output_torque_1
 from hop_vmc.config import config_path, load_parameters
 from hop_vmc.conversions import command_stamp_ns, joint_state_to_msg, stamp_ns
 from hop_vmc.loop_timing import LoopTiming
@@ -397,7 +397,8 @@ class DriverNode(LifecycleNode):
             stamp = Time(nanoseconds=int(reading.sample_time_s * 1e9)).to_msg()
         else:
             stamp = self.get_clock().now().to_msg()
-        effort = estimated_output_torque_nm(p.actuator, reading.current_a, reading.qd_rad_s)
+        effort = [estimated_output_torque_1(p.actuator, float(i), float(w))
+                  for i, w in zip(reading.current_a, reading.qd_rad_s)]
         msg = joint_state_to_msg(stamp, p.config.joints, reading.q_rad, reading.qd_rad_s, effort)
         if self._timing is not None:   # before: the answer may come on the executor's thread at once
             self._timing.published(stamp_ns(stamp))

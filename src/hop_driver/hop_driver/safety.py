@@ -125,17 +125,17 @@ def safe_output(params: SafetyParams, state: SafetyState, t_s: float, q: FloatAr
         if state.fault_action == DAMP:
             return Verdict(damping_current(params, qd), True, None)
         return Verdict(zero, False, None)
-    q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-    low, high = np.asarray(params.min_position_rad), np.asarray(params.max_position_rad)
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+    # in floats: two joints, every 2 ms (numpy's per-call cost is most of the check on arrays of two)
+    q, qd = [float(v) for v in q], [float(v) for v in qd]
+    if not (all(map(math.isfinite, q)) and all(map(math.isfinite, qd))):
         return Verdict(zero, False, "joint state not finite", DISABLE)
-    outside = (q < low) | (q > high)
-    fast = np.abs(qd) > params.max_velocity_rad_s
-    if np.any(outside | fast):
-        joint = int(np.flatnonzero(outside | fast)[0])
-        what = (f"position {q[joint]:.3f} rad outside [{low[joint]:.3f}, {high[joint]:.3f}]" if outside[joint]
-                else f"velocity {qd[joint]:.2f} rad/s above {params.max_velocity_rad_s}")
-        return Verdict(damping_current(params, qd), True, f"joint {joint + 1} {what}", DAMP)
+    low, high = params.min_position_rad, params.max_position_rad
+    for joint, (angle, rate) in enumerate(zip(q, qd)):
+        outside = angle < low[joint] or angle > high[joint]
+        if outside or abs(rate) > params.max_velocity_rad_s:
+            what = (f"position {angle:.3f} rad outside [{low[joint]:.3f}, {high[joint]:.3f}]" if outside
+                    else f"velocity {rate:.2f} rad/s above {params.max_velocity_rad_s}")
+            return Verdict(damping_current(params, qd), True, f"joint {joint + 1} {what}", DAMP)
     age = t_s - state.command_t_s
     if state.command_a is None or age > params.disable_timeout_s:
         if math.isnan(state.activated_t_s) or t_s - state.activated_t_s <= params.disable_timeout_s:

@@ -39,12 +39,12 @@ open loop.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields
 from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
-from hop_vmc.kinematics import LegGeometry, cartesian_jacobian, forward_kinematics
+from hop_vmc.kinematics import LegGeometry, leg_pose
 from hop_height.height_map import HeightMap, solve_stiffness
 from hop_height.adaptation import ADAPTATIONS, RlsParams, RlsState, rls_goal_m, rls_update
 from hop_height.state_machine import Inputs, MachineState, Phase, StateMachineParams, step
@@ -200,6 +200,20 @@ class PlannerState:
     stopped_reason: str = ""                           # why the planner stopped (phase STOPPED)
 
 
+_STATE_FIELDS = frozenset(f.name for f in fields(PlannerState))
+
+
+def _with(state: PlannerState, **changes: Any) -> PlannerState:
+    """dataclasses.replace(state, **changes) without its __init__ call (PlannerState checks nothing
+    there): ~1 us against ~40 us here, and it runs several times per joint state."""
+    unknown = changes.keys() - _STATE_FIELDS
+    if unknown:
+        raise TypeError(f"PlannerState has no field {sorted(unknown)}")
+    new = object.__new__(PlannerState)
+    new.__dict__.update(state.__dict__, **changes)
+    return new
+
+
 class PlannerOutput(NamedTuple):
     phase: Phase | None            # set when the phase changed
     gains: Gains | None            # set when the VMC target changed
@@ -213,10 +227,8 @@ def sample_from_joints(geometry: LegGeometry, q_rad: np.ndarray, qd_rad_s: np.nd
                        contact_force_raw_n: float = math.nan, contact_force_links_raw_n: float = math.nan) -> Sample:
     """The planner's view of one joint sample: leg length, the hip's height above the toe (-p_z)
     and its rate, from the encoders only."""
-    p = forward_kinematics(geometry, q_rad)
-    pd = cartesian_jacobian(geometry, q_rad) @ qd_rad_s
-    length = math.hypot(float(p[0]), float(p[1]))
-    return Sample(t_s, length, float(-p[1]), float(-pd[1]), float(p @ pd) / length, current_abs_max_a,
+    pose = leg_pose(geometry, float(q_rad[0]), float(q_rad[1]), float(qd_rad_s[0]), float(qd_rad_s[1]))
+    return Sample(t_s, pose.polar.length_m, -pose.z_m, -pose.z_rate_m_s, pose.polar.length_rate_m_s, current_abs_max_a,
                   contact_force_n, contact_force_raw_n, contact_force_links_raw_n)
 
 
@@ -252,7 +264,7 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     if state.machine.phase is Phase.STOPPED:
         return state, PlannerOutput(None, None, None, None, ())
     if state.gains is None:  # first sample: start compliant
-        state = replace(state, gains=params.flight_gains, machine=MachineState(Phase.FLIGHT, x.t_s))
+        state = _with(state, gains=params.flight_gains, machine=MachineState(Phase.FLIGHT, x.t_s))
         first_gains: Gains | None = params.flight_gains
     else:
         first_gains = None
@@ -260,7 +272,7 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
                                          x.contact_force_raw_n), params.machine)
     peak = max(state.peak_current_a, x.current_abs_max_a if math.isfinite(x.current_abs_max_a) else 0.0)
     window = _force_window(params, state, x)
-    s = replace(state, machine=machine, prev=x, peak_current_a=peak, raw_forces=window)
+    s = _with(state, machine=machine, prev=x, peak_current_a=peak, raw_forces=window)
     if s.liftoff_search is not None:
         s = _settle_liftoff(s, _advance_liftoff_search(params, s.liftoff_search, x))
     elif (params.link_scale_identify and machine.phase is Phase.FLIGHT and s.liftoff is not None
@@ -280,7 +292,7 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
                     s = _settle_liftoff(s, _date_liftoff(s.liftoff.search, s.liftoff.t_kin_s, s.link_scale))
             s, summit, report = _on_touchdown(params, s, state.prev, x, notes)
             if summit is not None:
-                s = replace(s, low_hops=s.low_hops + 1 if summit < params.down_summit_m else 0)
+                s = _with(s, low_hops=s.low_hops + 1 if summit < params.down_summit_m else 0)
                 if s.low_hops >= params.down_hops:
                     s = stop_planning(s, x.t_s, f"the leg is down: {s.low_hops} hops in a row with a summit under "
                                                 f"{params.down_summit_m:.2f} m")
@@ -292,12 +304,12 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
             s, gains = _on_bottom(params, s, x, notes)
         elif phase is Phase.LIFTOFF:
             search = _LiftoffSearch(x.t_s, window, s.link_scale, tuple(p for p in (state.prev, x) if p is not None))
-            s = replace(s, liftoff_search=search, liftoff=None, t_liftoff_s=math.nan)
+            s = _with(s, liftoff_search=search, liftoff=None, t_liftoff_s=math.nan)
             gains = params.flight_gains
     if machine.phase is Phase.TOUCHDOWN:
-        s = replace(s, h_b_m=min(s.h_b_m, x.hip_height_m))
+        s = _with(s, h_b_m=min(s.h_b_m, x.hip_height_m))
     if gains is not None:
-        s = replace(s, gains=gains)
+        s = _with(s, gains=gains)
     return s, PlannerOutput(phase, gains, summit, report, tuple(notes))
 
 
@@ -306,7 +318,7 @@ def stop_planning(state: PlannerState, t_s: float, reason: str) -> PlannerState:
     for good; planner_step answers nothing more."""
     if state.machine.phase is Phase.STOPPED:
         return state
-    return replace(state, machine=MachineState(Phase.STOPPED, t_s), stopped_reason=reason, liftoff_search=None)
+    return _with(state, machine=MachineState(Phase.STOPPED, t_s), stopped_reason=reason, liftoff_search=None)
 
 
 #: ref counts as having begun to drop (the pull began inside its interval) when its own drop from
@@ -418,8 +430,8 @@ def _advance_liftoff_search(params: PlannerParams, search: _LiftoffSearch, x: Sa
 
 def _settle_liftoff(s: PlannerState, result: _LiftoffSearch | _Liftoff) -> PlannerState:
     if isinstance(result, _LiftoffSearch):
-        return replace(s, liftoff_search=result)
-    return replace(s, liftoff_search=None, liftoff=result, t_liftoff_s=result.t_s, hip_liftoff_m=result.hip_m,
+        return _with(s, liftoff_search=result)
+    return _with(s, liftoff_search=None, liftoff=result, t_liftoff_s=result.t_s, hip_liftoff_m=result.hip_m,
                    liftoff_speed_m_s=result.speed_m_s)
 
 
@@ -438,7 +450,7 @@ def _flight_sample(params: PlannerParams, s: PlannerState, x: Sample) -> Planner
     while recent and recent[0][0] < x.t_s - params.link_scale_guard_s:
         dd, fd = dd + recent[0][1], fd + recent[0][2]
         recent = recent[1:]
-    return replace(s, flight_sums=(dd, fd), flight_recent=recent)
+    return _with(s, flight_sums=(dd, fd), flight_recent=recent)
 
 
 def _learn_link_scale(params: PlannerParams, s: PlannerState) -> PlannerState:
@@ -450,7 +462,7 @@ def _learn_link_scale(params: PlannerParams, s: PlannerState) -> PlannerState:
     fd = lam * s.link_scale_sums[1] + s.flight_sums[1]
     w = params.link_scale_prior_weight_n2
     scale = min(max((w - fd) / (w + dd), 0.0), params.link_scale_max)
-    return replace(s, link_scale=scale, link_scale_sums=(dd, fd), flight_sums=(0.0, 0.0), flight_recent=())
+    return _with(s, link_scale=scale, link_scale_sums=(dd, fd), flight_sums=(0.0, 0.0), flight_recent=())
 
 
 def _touchdown_time(prev: Sample | None, x: Sample) -> tuple[float, float]:
@@ -507,11 +519,11 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
                 rls = rls_update(params.rls, rls, s.predicted_m, measured, s.h_b_m)
             report = (s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
                       s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.goal_m - s.takeoff_target_m)
-            s = replace(s, correction_ratio=ratio, hops=s.hops + 1, outliers_in_row=outliers,
+            s = _with(s, correction_ratio=ratio, hops=s.hops + 1, outliers_in_row=outliers,
                         last_target_m=s.takeoff_target_m, rls=rls)
         else:
             notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")
-    return replace(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,
+    return _with(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,
                    t_liftoff_s=math.nan, liftoff_speed_m_s=math.nan, liftoff=None, peak_current_a=0.0), summit, report
 
 
@@ -527,7 +539,7 @@ def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[st
     sol = solve_stiffness(params.height_map, goal, h_b, params.k_min_n_per_m, params.k_max_n_per_m)
     if not sol.reachable:
         notes.append(f"{goal:.3f} m not reachable from h_B = {h_b:.3f} m: k clamped to {sol.k_n_per_m:.0f} N/m")
-    s = replace(s, t_bottom_s=x.t_s, h_b_m=h_b, k_n_per_m=sol.k_n_per_m, takeoff_target_m=s.target_m,
+    s = _with(s, t_bottom_s=x.t_s, h_b_m=h_b, k_n_per_m=sol.k_n_per_m, takeoff_target_m=s.target_m,
                 predicted_m=sol.predicted_height_m, goal_m=goal)
     return s, params.takeoff_gains(sol.k_n_per_m)
 

@@ -17,6 +17,8 @@ from dataclasses import dataclass, fields
 from functools import cached_property
 from typing import Any, NamedTuple
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -115,3 +117,23 @@ def current_for_torque(params: ActuatorParams, tau_nm: FloatArray, qd_rad_s: Flo
     raw = np.where(finite, raw, 0.0)
     saturated = (np.abs(raw) > limit) | ~finite
     return CurrentCommand(np.clip(raw, -limit, limit), saturated)
+
+
+def current_for_torque_1(params: ActuatorParams, tau_nm: float, qd_rad_s: float) -> tuple[float, bool]:
+    """current_for_torque of one joint in floats: (current [A], saturated)."""
+    comp = (params.static_friction_compensation * params.static_friction_nm
+            * math.tanh(qd_rad_s / params.friction_velocity_eps_rad_s)
+            + params.viscous_friction_compensation * params.viscous_friction_nms_per_rad * qd_rad_s)
+    raw = (tau_nm + comp) / params.torque_per_amp_nm_per_a
+    if not math.isfinite(raw):
+        return 0.0, True
+    limit = params.current_limit_a
+    return min(max(raw, -limit), limit), abs(raw) > limit
+
+
+def estimated_output_torque_1(params: ActuatorParams, current_a: float, qd_rad_s: float) -> float:
+    """estimated_output_torque_nm of one joint in floats [N m]."""
+    limit = params.current_limit_a
+    return (params.torque_per_amp_nm_per_a * min(max(current_a, -limit), limit)
+            - params.viscous_friction_nms_per_rad * qd_rad_s
+            - params.static_friction_nm * math.tanh(qd_rad_s / params.friction_velocity_eps_rad_s))

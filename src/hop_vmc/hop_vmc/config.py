@@ -108,7 +108,9 @@ def load_parameters(path: Path | str, node_name: str | None = None) -> dict[str,
         return merged
     path = files[0]
     try:
-        document = yaml.safe_load(path.read_text())
+        # libyaml's loader where PyYAML has it: the height map's grid takes ~0.5 s in pure Python
+        # here, at the start of a run when every process wants the CPU
+        document = yaml.load(path.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except (OSError, yaml.YAMLError) as err:
         raise ConfigError(f"cannot read parameter file {path}: {err}") from err
     if not isinstance(document, Mapping):

@@ -52,11 +52,11 @@ def joints_from_msg(msg: JointState, index: Sequence[int]) -> tuple[np.ndarray, 
     not finite."""
     if len(msg.velocity) != len(msg.position) or max(index) >= len(msg.position):
         raise MessageError(f"joint state has {len(msg.position)} positions and {len(msg.velocity)} velocities")
-    q = np.array([msg.position[i] for i in index])
-    qd = np.array([msg.velocity[i] for i in index])
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+    q = [msg.position[i] for i in index]
+    qd = [msg.velocity[i] for i in index]
+    if not (all(map(math.isfinite, q)) and all(map(math.isfinite, qd))):
         raise MessageError("joint state holds NaN or inf")
-    return q, qd
+    return np.array(q), np.array(qd)
 
 
 def joint_state_to_msg(stamp: Time, names: Sequence[str], q: Sequence[float], qd: Sequence[float],

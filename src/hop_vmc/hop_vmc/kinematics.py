@@ -13,11 +13,13 @@ and only L1, L2 enter the toe kinematics; L3 = L1 is the parallelogram condition
 Polar leg coordinates: leg length l = |p|, leg angle theta = atan2(p_x, -p_z) (0 = straight down).
 With L1 = L2 a vertical leg has q1 = -q2 = acos(l / 2 L1).
 
-Every function takes arrays with any leading shape: q is (..., 2).
+Every function takes arrays with any leading shape: q is (..., 2); `leg_pose` is the same for one
+sample in floats (the 2 ms loop: numpy costs ~1 us per operation on arrays of two).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -137,6 +139,37 @@ def leg_polar(geometry: LegGeometry, q_rad: FloatArray, qd_rad_s: FloatArray) ->
         length_rate_m_s=rates[..., 0],
         angle_rate_rad_s=rates[..., 1],
     )
+
+
+class LegPose(NamedTuple):
+    """One sample of the leg in floats: the toe p = (x, z) and its rate in the hip frame, the
+    polar leg state, and the polar Jacobian J_P = d(l, theta)/dq by rows."""
+
+    x_m: float
+    z_m: float
+    x_rate_m_s: float
+    z_rate_m_s: float
+    polar: LegPolar
+    jp_length: tuple[float, float]   # (dl/dq1, dl/dq2) [m/rad]
+    jp_angle: tuple[float, float]    # (dtheta/dq1, dtheta/dq2) [rad/rad]
+
+
+def leg_pose(geometry: LegGeometry, q1_rad: float, q2_rad: float, qd1_rad_s: float, qd2_rad_s: float) -> LegPose:
+    """forward_kinematics, cartesian_jacobian, polar_jacobian and leg_polar of one sample in floats
+    (the same equations; tests/test_kinematics.py holds them to the arrays' results)."""
+    s1, c1, s2, c2 = math.sin(q1_rad), math.cos(q1_rad), math.sin(q2_rad), math.cos(q2_rad)
+    l1, l2 = geometry.l1_m, geometry.l2_m
+    x, z = l1 * s1 + l2 * s2, -l1 * c1 - l2 * c2
+    j11, j12, j21, j22 = l1 * c1, l2 * c2, l1 * s1, l2 * s2          # J = dp/dq (rows x, z)
+    xd, zd = j11 * qd1_rad_s + j12 * qd2_rad_s, j21 * qd1_rad_s + j22 * qd2_rad_s
+    l_sq = x * x + z * z
+    length = math.sqrt(l_sq)
+    r11, r12, r21, r22 = x / length, z / length, -z / l_sq, x / l_sq   # R = d(l, theta)/d(x, z)
+    jl = (r11 * j11 + r12 * j21, r11 * j12 + r12 * j22)
+    ja = (r21 * j11 + r22 * j21, r21 * j12 + r22 * j22)
+    polar = LegPolar(length, math.atan2(x, -z), jl[0] * qd1_rad_s + jl[1] * qd2_rad_s,
+                     ja[0] * qd1_rad_s + ja[1] * qd2_rad_s)
+    return LegPose(x, z, xd, zd, polar, jl, ja)
 
 
 def check_in_workspace(geometry: LegGeometry, length_m: float, angle_rad: float) -> None:

@@ -17,8 +17,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from hop_vmc.actuator import ActuatorParams, current_for_torque
-from hop_vmc.kinematics import LegGeometry, LegPolar, check_in_workspace, leg_polar, polar_jacobian
+from hop_vmc.actuator import ActuatorParams, current_for_torque, current_for_torque_1
+from hop_vmc.kinematics import LegGeometry, LegPolar, check_in_workspace, leg_polar, leg_pose, polar_jacobian
 
 FloatArray = NDArray[np.float64]
 
@@ -105,9 +105,13 @@ def vmc_step(geometry: LegGeometry, actuator: ActuatorParams, q_rad: FloatArray,
     """One VMC evaluation, vectorised: q, qd (..., 2), gains (..., 6) -> currents (..., 2).
 
     tau = J_P^T f (eq. 12), then i = current_for_torque(tau) saturated at the actuator's limit.
+    One sample (q, qd of shape (2,), gains (6,)) is evaluated in floats (vmc_step_1).
     """
     q = np.asarray(q_rad, dtype=float)
     qd = np.asarray(qd_rad_s, dtype=float)
+    if q.shape == (2,) and qd.shape == (2,) and np.shape(gains) == (6,):
+        return vmc_step_1(geometry, actuator, float(q[0]), float(q[1]), float(qd[0]), float(qd[1]),
+                          tuple(float(g) for g in gains))
     leg = leg_polar(geometry, q, qd)
     f_l, tau_th = virtual_force(leg, np.asarray(gains, dtype=float))
     jac_p = polar_jacobian(geometry, q)
@@ -115,3 +119,20 @@ def vmc_step(geometry: LegGeometry, actuator: ActuatorParams, q_rad: FloatArray,
     tau = (np.swapaxes(jac_p, -1, -2) @ f[..., None])[..., 0]
     command = current_for_torque(actuator, tau, qd)
     return VmcOutput(leg, f_l, tau_th, tau, command.current_a, command.saturated)
+
+
+def vmc_step_1(geometry: LegGeometry, actuator: ActuatorParams, q1_rad: float, q2_rad: float, qd1_rad_s: float,
+               qd2_rad_s: float, gains: tuple[float, ...]) -> VmcOutput:
+    """vmc_step of one sample in floats (the 2 ms loop); the same equations, held to the arrays'
+    result by tests/test_vmc.py. Arrays of shape (2,) in the output, scalars for the leg's values."""
+    pose = leg_pose(geometry, q1_rad, q2_rad, qd1_rad_s, qd2_rad_s)
+    leg = pose.polar
+    l0, th0, k_l, c_l, k_th, c_th = gains
+    f_l = k_l * (l0 - leg.length_m) - c_l * leg.length_rate_m_s
+    tau_th = k_th * (th0 - leg.angle_rad) - c_th * leg.angle_rate_rad_s
+    tau1 = pose.jp_length[0] * f_l + pose.jp_angle[0] * tau_th
+    tau2 = pose.jp_length[1] * f_l + pose.jp_angle[1] * tau_th
+    i1, sat1 = current_for_torque_1(actuator, tau1, qd1_rad_s)
+    i2, sat2 = current_for_torque_1(actuator, tau2, qd2_rad_s)
+    return VmcOutput(leg, np.float64(f_l), np.float64(tau_th), np.array([tau1, tau2]), np.array([i1, i2]),
+                     np.array([sat1, sat2]))

@@ -1,0 +1,47 @@
+#!/usr/bin/env python3
+"""Profile the robot path (launch/robot.py --emulate, default layout): the drives' process, the
+loop's process (driver + VMC) and the planner's, each under bench/sampler.py (every thread,
+weighted by its CPU time).
+
+    bench/profile_robot.py [--duration 25] [--out build/bench/profile_robot] [robot.py arguments...]
+
+Writes OUT/<process>.txt.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "launch"))
+import robot  # noqa: E402
+from launcher import Launcher, environment  # noqa: E402
+
+PROFILED = ("drives", "loop", "planner")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(prog="bench/profile_robot.py", description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=25.0)
+    ap.add_argument("--out", default=str(REPO / "build" / "bench" / "profile_robot"))
+    ap.add_argument("--wrapper", default=str(REPO / "bench" / "sampler.py"), help=argparse.SUPPRESS)
+    args, rest = ap.parse_known_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    procs = robot.build(robot.parse(["--emulate", "--duration", str(args.duration), "--targets", "0.45@0", *rest]))
+    for p in procs:
+        if p.name in PROFILED:
+            p.argv = [sys.executable, args.wrapper, "--out", str(out / f"{p.name}.txt"), "--", *p.argv]
+    env = environment(None)
+    env.setdefault("ROS_DOMAIN_ID", str(180 + os.getpid() % 20))
+    code = Launcher(procs, env).run(args.duration + 60.0)
+    for name in PROFILED:
+        print(f"profile: {out / name}.txt")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
