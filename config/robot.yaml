@@ -108,6 +108,9 @@
       liftoff_rate_drop_m_s: 0.2       # the foot is off when the hip's rate relative to the toe falls this far below the ballistic (the flight VMC's pull: ~0.5 m/s per 2 ms; stance noise < 0.13)
       liftoff_search_s: 0.012          # that drop is looked for this long after the liftoff decision
       liftoff_fit_samples: 5           # unfiltered force values in the line that says when the force ran out (before the flight current arrived)
+      down_summit_m: 0.05              # a summit estimate under this is no hop ...
+      down_hops: 3                     # ... this many in a row: the leg is down, the planner stops (phase stopped)
+      disturbed_gap_s: 0.005           # a joint-state interval this long in a hop (2.5 periods: the drives held a set point, a late SYNC or a stalled loop): flagged, not learned from
       rls_forgetting: 0.95             # "rls": forgetting factor per hop
       rls_scale_std: 0.1               # "rls": prior standard deviation of the scale a
       rls_offset_std_m: 0.05           # "rls": prior standard deviation of the offset b [m]

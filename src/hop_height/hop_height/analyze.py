@@ -39,7 +39,7 @@ from hop_height.bag import BagError, open_reader
 from hop_height.contact import CONTACT_FORCE_FIELDS
 from hop_height.leg_markers import Shape, leg_shapes
 from hop_height.leg_view import STANCE_PHASES, TrunkEstimate, ViewParams, track, view_params
-from hop_height.planner import HOP_REPORT_FIELDS
+from hop_height.planner import HOP_REPORT_ADDED, HOP_REPORT_FIELDS
 from hop_height.report import (
     SETTLE_HOP, TOLERANCE_M, TRUTH_FIELDS, HopRow, Segment, format_summary, format_table, hop_rows,
     landings_from_truth, segments)
@@ -134,7 +134,7 @@ def read_run(bag: Path, joints: Sequence[str]) -> RunData:
                 cur.append(current)
             elif topic == "/hop/hop_report":
                 try:
-                    d.reports.append(labelled_from_msg(msg, HOP_REPORT_FIELDS))
+                    d.reports.append(labelled_from_msg(msg, HOP_REPORT_FIELDS, HOP_REPORT_ADDED))
                 except MessageError:
                     bad["hop_report"] += 1
             elif topic == "/hop/sim/truth":

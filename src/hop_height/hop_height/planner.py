@@ -56,8 +56,10 @@ from hop_height.summit import summit_asymmetric, summit_from_flight_time
 #: |current| commanded in the hop, and the correction the map was asked to add.
 HOP_REPORT_FIELDS: tuple[str, ...] = (
     "target_m", "predicted_m", "measured_m", "k_n_per_m", "h_b_m", "t_touchdown_s", "t_bottom_s",
-    "t_liftoff_s", "t_landing_s", "peak_current_a", "correction_m",
+    "t_liftoff_s", "t_landing_s", "peak_current_a", "correction_m", "disturbed",
 )
+#: The report's fields that came after the first (a bag recorded before lacks them): `disturbed`.
+HOP_REPORT_ADDED = 1
 
 
 class TargetRejected(ValueError):
@@ -114,6 +116,7 @@ class PlannerParams:
     link_scale_min_links_force_n: float = 10.0   # flight samples whose links' part is smaller are not used
     down_summit_m: float = 0.05            # a hop whose summit estimate is below this is no hop ...
     down_hops: int = 3                     # ... and this many in a row: the leg is down, the planner stops
+    disturbed_gap_s: float = 0.005         # a joint-state interval longer than this in a hop: disturbed, not learned from
 
     def __post_init__(self) -> None:
         if self.adaptation not in ADAPTATIONS:
@@ -138,6 +141,8 @@ class PlannerParams:
         for name in ("link_scale_prior_weight_n2", "link_scale_max", "link_scale_guard_s", "link_scale_min_links_force_n"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0):
                 raise ValueError(f"PlannerParams.{name} must be finite and > 0, got {getattr(self, name)}")
+        if not (math.isfinite(self.disturbed_gap_s) and self.disturbed_gap_s > 0.0):
+            raise ValueError(f"PlannerParams.disturbed_gap_s must be finite and > 0, got {self.disturbed_gap_s}")
         if not 0.0 < self.link_scale_forgetting <= 1.0:
             raise ValueError(f"PlannerParams.link_scale_forgetting must be in (0, 1], got {self.link_scale_forgetting}")
 
@@ -198,6 +203,8 @@ class PlannerState:
     goal_m: float = math.nan                           # what the map was asked for at the last bottom
     low_hops: int = 0                                  # hops in a row whose summit was below down_summit_m
     stopped_reason: str = ""                           # why the planner stopped (phase STOPPED)
+    max_gap_s: float = 0.0                             # the longest joint-state interval since the last touchdown
+    extrapolated: bool = False                         # this hop's bottom was outside the map's domain
 
 
 _STATE_FIELDS = frozenset(f.name for f in fields(PlannerState))
@@ -272,7 +279,9 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
                                          x.contact_force_raw_n), params.machine)
     peak = max(state.peak_current_a, x.current_abs_max_a if math.isfinite(x.current_abs_max_a) else 0.0)
     window = _force_window(params, state, x)
-    s = _with(state, machine=machine, prev=x, peak_current_a=peak, raw_forces=window)
+    gap = x.t_s - state.prev.t_s if state.prev is not None else 0.0
+    s = _with(state, machine=machine, prev=x, peak_current_a=peak, raw_forces=window,
+              max_gap_s=max(state.max_gap_s, gap) if math.isfinite(gap) else state.max_gap_s)
     if s.liftoff_search is not None:
         s = _settle_liftoff(s, _advance_liftoff_search(params, s.liftoff_search, x))
     elif (params.link_scale_identify and machine.phase is Phase.FLIGHT and s.liftoff is not None
@@ -285,7 +294,7 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
         if phase is Phase.TOUCHDOWN and state.machine.phase is Phase.FLIGHT:
             if s.liftoff_search is not None:   # a flight shorter than the search: what the force said
                 s = _settle_liftoff(s, _date_liftoff(s.liftoff_search, math.inf, s.liftoff_search.scale))
-            if params.link_scale_identify:
+            if params.link_scale_identify and not _disturbance(params, s):
                 s = _learn_link_scale(params, s)
                 if s.liftoff is not None and s.liftoff.search.scale != s.link_scale:
                     # this flight has just taught the scale: when the force ran out, with it
@@ -514,17 +523,35 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
                 ratio = min(max(ratio + params.correction_gain * error / s.takeoff_target_m,
                                 -params.max_correction_ratio), params.max_correction_ratio)
             rls = s.rls
-            skipped = moved or (outlier and outliers == 1)   # the first outlier in a row only
+            disturbed = _disturbance(params, s)
+            if disturbed:
+                notes.append(f"hop {s.hops + 1}: disturbed ({disturbed}): reported, not learned from")
+                ratio = s.correction_ratio
+            skipped = moved or (outlier and outliers == 1) or bool(disturbed)   # the first outlier in a row only
             if params.adaptation == "rls" and not skipped:
                 rls = rls_update(params.rls, rls, s.predicted_m, measured, s.h_b_m)
             report = (s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
-                      s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.goal_m - s.takeoff_target_m)
+                      s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.goal_m - s.takeoff_target_m,
+                      1.0 if disturbed else 0.0)
             s = _with(s, correction_ratio=ratio, hops=s.hops + 1, outliers_in_row=outliers,
                         last_target_m=s.takeoff_target_m, rls=rls)
         else:
             notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")
     return _with(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,
-                   t_liftoff_s=math.nan, liftoff_speed_m_s=math.nan, liftoff=None, peak_current_a=0.0), summit, report
+                 t_liftoff_s=math.nan, liftoff_speed_m_s=math.nan, liftoff=None, peak_current_a=0.0, max_gap_s=0.0,
+                 extrapolated=False), summit, report
+
+
+def _disturbance(params: PlannerParams, s: PlannerState) -> str:
+    """Why this hop (touchdown to touchdown) is no measure of the map: a late sample (the drives
+    held a set point that long: a stalled loop, a late SYNC) or a bottom the map does not know.
+    Empty when it is none."""
+    why = []
+    if s.max_gap_s > params.disturbed_gap_s:
+        why.append(f"a joint-state interval of {s.max_gap_s * 1000:.1f} ms")
+    if s.extrapolated:
+        why.append(f"the bottom {s.h_b_m:.3f} m outside the map's domain")
+    return ", ".join(why)
 
 
 def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[str]) -> tuple[PlannerState, Gains]:
@@ -536,11 +563,23 @@ def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[st
     lo, hi = params.height_map.h_b_range_m
     if not lo <= h_b <= hi:
         notes.append(f"bottom height {h_b:.3f} m outside the map's domain [{lo:.3f}, {hi:.3f}] m")
+    if h_b < lo < params.takeoff_length_m:
+        # deeper than the map knows (a leg that sagged while its drives held zero): the quadratic
+        # extrapolated there asks for k_min and the spring, compressed that far, threw the trunk
+        # 1.9 m (seen on the wall-clock leg). Plan at the domain's edge and store what the spring
+        # stores there: k (L_to - h_B)^2 = k_edge (L_to - lo)^2, a hop lower rather than higher
+        edge = solve_stiffness(params.height_map, goal, lo, params.k_min_n_per_m, params.k_max_n_per_m)
+        k = edge.k_n_per_m * ((params.takeoff_length_m - lo) / (params.takeoff_length_m - h_b)) ** 2
+        notes.append(f"bottom {h_b:.3f} m below the map's domain: k {k:.0f} N/m stores what "
+                     f"{edge.k_n_per_m:.0f} N/m stores from {lo:.3f} m")
+        s = _with(s, t_bottom_s=x.t_s, h_b_m=h_b, k_n_per_m=k, takeoff_target_m=s.target_m,
+                  predicted_m=edge.predicted_height_m, goal_m=goal, extrapolated=True)
+        return s, params.takeoff_gains(k)
     sol = solve_stiffness(params.height_map, goal, h_b, params.k_min_n_per_m, params.k_max_n_per_m)
     if not sol.reachable:
         notes.append(f"{goal:.3f} m not reachable from h_B = {h_b:.3f} m: k clamped to {sol.k_n_per_m:.0f} N/m")
     s = _with(s, t_bottom_s=x.t_s, h_b_m=h_b, k_n_per_m=sol.k_n_per_m, takeoff_target_m=s.target_m,
-                predicted_m=sol.predicted_height_m, goal_m=goal)
+              predicted_m=sol.predicted_height_m, goal_m=goal)
     return s, params.takeoff_gains(sol.k_n_per_m)
 
 
@@ -599,6 +638,7 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
             link_scale_identify=bool(flat.get("contact.identify_link_scale", PlannerParams.link_scale_identify)),
             down_summit_m=float(flat.get("planner.down_summit_m", PlannerParams.down_summit_m)),
             down_hops=int(flat.get("planner.down_hops", PlannerParams.down_hops)),
+            disturbed_gap_s=float(flat.get("planner.disturbed_gap_s", PlannerParams.disturbed_gap_s)),
             link_scale_prior_weight_n2=float(flat.get("contact.link_scale_prior_weight_n2",
                                                       PlannerParams.link_scale_prior_weight_n2)),
             link_scale_forgetting=float(flat.get("contact.link_scale_forgetting", PlannerParams.link_scale_forgetting)),

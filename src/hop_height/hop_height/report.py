@@ -37,6 +37,7 @@ class HopRow:
     k_n_per_m: float
     h_b_m: float
     peak_current_a: float
+    disturbed: bool = False   # the planner's flag (a late sample in the hop, a bottom off the map)
 
     @property
     def error_m(self) -> float:
@@ -93,7 +94,8 @@ def hop_rows(reports: Sequence[dict[str, float]], landings: Sequence[tuple[float
         near = [rise for t, rise in landings if abs(t - r["t_landing_s"]) <= MATCH_S]
         true = near[-1] if near else math.nan
         out.append(HopRow(r["t_landing_s"], r["t_bottom_s"], r["target_m"], r["predicted_m"],
-                          r["measured_m"], true, r["k_n_per_m"], r["h_b_m"], r["peak_current_a"]))
+                          r["measured_m"], true, r["k_n_per_m"], r["h_b_m"], r["peak_current_a"],
+                          r.get("disturbed", 0.0) == 1.0))
     return out
 
 
@@ -118,13 +120,13 @@ def segments(rows: Sequence[HopRow], changes: Sequence[tuple[float, str]]) -> li
 
 def format_table(rows: Sequence[HopRow]) -> str:
     lines = [f"{'hop':>4} {'t_land':>7} {'target':>7} {'pred':>7} {'measured':>8} {'true':>7} {'error':>7} "
-             f"{'est-true':>8} {'k':>6} {'h_B':>6} {'I_peak':>6}",
+             f"{'est-true':>8} {'k':>6} {'h_B':>6} {'I_peak':>6} disturbed",
              f"{'':>4} {'[s]':>7} {'[m]':>7} {'[m]':>7} {'[m]':>8} {'[m]':>7} {'[m]':>7} {'[m]':>8} "
              f"{'[N/m]':>6} {'[m]':>6} {'[A]':>6}"]
     for i, r in enumerate(rows, 1):
         lines.append(f"{i:>4} {r.t_landing_s:7.2f} {r.target_m:7.3f} {r.predicted_m:7.3f} {r.measured_m:8.3f} "
                      f"{r.true_m:7.3f} {r.error_m:+7.3f} {r.estimate_error_m:+8.4f} {r.k_n_per_m:6.0f} "
-                     f"{r.h_b_m:6.3f} {r.peak_current_a:6.1f}")
+                     f"{r.h_b_m:6.3f} {r.peak_current_a:6.1f}{' yes' if r.disturbed else ''}")
     return "\n".join(lines)
 
 

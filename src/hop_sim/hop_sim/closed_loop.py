@@ -49,6 +49,7 @@ class Trace:
     apexes: list[tuple[float, float]] = field(default_factory=list)    # (t touchdown, true rise above the liftoff)
     liftoffs_s: list[float] = field(default_factory=list)              # true liftoff times
     link_scales: list[float] = field(default_factory=list)            # the planner's link scale after each hop
+    adaptations: list[tuple[float, ...]] = field(default_factory=list)   # its rls (a, b, c) and correction ratio after each
     touchdowns_in_air: int = 0      # the planner entered touchdown with the toe > IN_AIR_CLEARANCE_M up
     max_current_a: float = 0.0
 
@@ -59,8 +60,10 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
                     ground_schedule: Sequence[tuple[float, float]] = (),
                     initial_hip_m: float = 0.8, initial_target_m: float = 0.5,
                     contact: ContactParams | None = None, sensing: Sensing = Sensing(),
-                    extra_delay_periods: int = 0) -> Trace:
+                    extra_delay_periods: int = 0, stalls: Sequence[tuple[float, float]] = ()) -> Trace:
     """Simulate `duration_s` of hopping; schedules are (t_s, value) pairs applied in order.
+    `stalls`: (start [s], length [s]) windows in which the controller gets no sample (a stalled
+    loop): the plant goes on with the last set point held, as a drive holds it.
     `contact` None: the kinematic touchdown and liftoff rules (robot.yaml contact.estimate false)."""
     s0 = flight_state(plant, np.array([initial_hip_m]), params.machine.flight_length_m).floats()
     x = (s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s, s0.contact, s0.anchor_x_m)
@@ -76,7 +79,23 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
     t = 0.0
     truth = FlightTruth()
     l1, l2 = plant.geometry.l1_m, plant.geometry.l2_m
+
+    def advance(current: np.ndarray) -> None:
+        nonlocal x, t
+        i1, i2 = float(current[0]), float(current[1])
+        for _ in range(substeps):
+            x, liftoff, touchdown = dyn.step(x, i1, i2, dt)
+            t += dt
+            truth.update(t, x[0], x[6], dyn.normal_force_n, liftoff, touchdown)
+            if liftoff:
+                trace.liftoffs_s.append(truth.liftoff_s)
+            if touchdown and math.isfinite(truth.rise_m) and truth.touchdown_s == t:
+                trace.apexes.append((t, truth.rise_m))
+
     for _ in range(int(round(duration_s / plant.control_period_s))):
+        if any(t0 <= t + 1e-9 < t0 + length for t0, length in stalls):
+            advance(pipe[0])   # no sample, no new set point: the drives hold the last one
+            continue
         while targets and targets[0][0] <= t + 1e-9:
             planner = replace(planner, target_m=targets.pop(0)[1])
         while grounds and grounds[0][0] <= t + 1e-9:
@@ -103,6 +122,7 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
             trace.reports.append(out.report)
             trace.report_t_s.append(t)
             trace.link_scales.append(planner.link_scale)
+            trace.adaptations.append((planner.rls.a, planner.rls.b, planner.rls.c, planner.correction_ratio))
         gains = np.array(planner.gains.as_tuple())
         command = vmc_step(controller.geometry, controller.actuator, q, qd, gains).current_a
         trace.t_s.append(t)
@@ -117,15 +137,7 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         trace.phase.append(planner.machine.phase.value)
         trace.force_n.append(force)
         trace.force_raw_n.append(force_raw)
-        i1, i2 = float(applied[0]), float(applied[1])
-        for _ in range(substeps):
-            x, liftoff, touchdown = dyn.step(x, i1, i2, dt)
-            t += dt
-            truth.update(t, x[0], x[6], dyn.normal_force_n, liftoff, touchdown)
-            if liftoff:
-                trace.liftoffs_s.append(truth.liftoff_s)
-            if touchdown and math.isfinite(truth.rise_m) and truth.touchdown_s == t:
-                trace.apexes.append((t, truth.rise_m))
+        advance(applied)
         pipe.popleft()
         pipe.append(command)
         trace.max_current_a = max(trace.max_current_a, float(np.abs(command).max()))

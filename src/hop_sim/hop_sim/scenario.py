@@ -26,7 +26,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from hop_vmc.conversions import MessageError, labelled_from_msg
 from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS, ERROR_LEVEL, LATCHED_QOS, REPORT_QOS, SETPOINT_QOS, run
-from hop_height.planner import HOP_REPORT_FIELDS
+from hop_height.planner import HOP_REPORT_ADDED, HOP_REPORT_FIELDS
 from hop_height.report import (TRUTH_FIELDS, HopRow, format_summary, format_table, hop_rows, landings_from_truth,
                                segments)
 from hop_sim.schedule import parse_schedule
@@ -105,7 +105,7 @@ class ScenarioNode(Node):
 
     def _on_report(self, msg: Float64MultiArray) -> None:
         try:
-            self._reports.append(labelled_from_msg(msg, HOP_REPORT_FIELDS))
+            self._reports.append(labelled_from_msg(msg, HOP_REPORT_FIELDS, HOP_REPORT_ADDED))
         except MessageError as err:
             self.get_logger().warning(f"hop report ignored: {err}")
 

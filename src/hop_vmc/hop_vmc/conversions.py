@@ -118,16 +118,19 @@ def labelled_to_msg(labels: Sequence[str], values: Sequence[float], stamp: Time 
 _LABELLED_DIMS: dict[tuple[str, ...], tuple[MultiArrayDimension, ...]] = {}
 
 
-def labelled_from_msg(msg: Float64MultiArray, labels: Sequence[str]) -> dict[str, float]:
-    """Values by label; MessageError if the length is wrong, or if labels are given and differ."""
-    if len(msg.data) != len(labels):
+def labelled_from_msg(msg: Float64MultiArray, labels: Sequence[str], added: int = 0) -> dict[str, float]:
+    """Values by label; MessageError if the length is wrong, or if labels are given and differ.
+    `added`: the last this many labels came later (a message recorded before them lacks them: NaN)."""
+    missing = len(labels) - len(msg.data)
+    if not 0 <= missing <= added:
         raise MessageError(f"expected {len(labels)} values {list(labels)}, got {len(msg.data)}")
     given = [d.label for d in msg.layout.dim]
     if given and given[-1] == STAMP_LABEL:
         given = given[:-1]
-    if given and given != list(labels):
+    if given and given != list(labels[:len(labels) - missing]):
         raise MessageError(f"expected labels {list(labels)}, got {given}")
-    return dict(zip(labels, (float(v) for v in msg.data)))
+    values = dict(zip(labels, (float(v) for v in msg.data)))
+    return values | {label: math.nan for label in labels[len(labels) - missing:]}
 
 
 def finite(values: Sequence[float]) -> bool:
