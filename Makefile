@@ -12,7 +12,7 @@ PACKAGES := src/hop_vmc src/hop_height src/hop_sim src/hop_driver
 # Fast DDS must not multicast out of this machine; a user's own setting wins.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: all venv test test-inner test-loaded robustness adaptation demo calibrate bench docs identify clean
+.PHONY: all venv test test-inner test-loaded robustness adaptation demo calibrate bench stalls docs identify clean
 
 all: test
 
@@ -91,6 +91,15 @@ demo: venv
 # drives, the calibration sweep against a solve_ivp loop, lockstep speed. build/bench/results.md.
 bench: venv
 	$(BIN)/python bench/run.py
+
+# The robot path (emulated drives, wall-clock leg) quiet and with stalls of the loop's process and of
+# the planner's (launch/stall.py, SIGSTOP/SIGCONT by PID): build/stalls/stalls.md (~4 minutes)
+stalls: venv
+	@if unshare -n true 2>/dev/null; then \
+	  unshare -n sh -c 'ip link set lo up && exec $(BIN)/python bench/stalls.py'; \
+	else \
+	  $(BIN)/python bench/stalls.py; \
+	fi
 
 # docs/parameters.md from hop_vmc/parameters.py and config/ (tests/test_docs.py fails when it is stale)
 docs: venv

@@ -75,8 +75,11 @@ class Launcher:
         signal.signal(signal.SIGINT, self._signal)
         signal.signal(signal.SIGTERM, self._signal)
         for p in self.procs:
+            # "{pid:NAME}" in a command: the PID of a process started before it (launch/stall.py's target)
+            started = {q.name: str(q.popen.pid) for q in self.procs if q.popen is not None}
+            argv = [started.get(a[5:-1], a) if a.startswith("{pid:") and a.endswith("}") else a for a in p.argv]
             # a session of its own: a terminal's Ctrl-C reaches the launcher only, which forwards it
-            p.popen = subprocess.Popen(p.argv, env=self.env, start_new_session=True)
+            p.popen = subprocess.Popen(argv, env=self.env, start_new_session=True)
             print(f"launcher: started {p.name} (pid {p.popen.pid})", flush=True)
         code = 0
         start = time.monotonic()

@@ -4,6 +4,7 @@
     launch/robot.py [--emulate [--sim-params FILE]] [--layout loop|composed|separate] [--handoff direct|topics]
                     [--rt-priority N] [--duration S] [--targets 0.5@0,...] [--driver-params FILE]
                     [--robot-params FILE] [--report FILE] [--record DIR [--analyze [--animate]]]
+                    [--stall loop|planner|both [--stall-ms 10-40] [--stall-every-s 1-3] [--stall-seed N]]
 
 --emulate runs the driver against two emulated drives in a process of their own
 (hop-emulated-drives, on a hop_unix bus over a Unix-domain socket), as real drives are: they keep
@@ -18,7 +19,8 @@ the driver uses config/driver.yaml as it is (socketcan can0 on the robot: set `e
 start (autostart); Ctrl-C stops everything and leaves the drives disabled. --rt-priority N runs
 the loop's process at SCHED_FIFO N, the planner's at N - 1 (its phase changes switch the VMC's
 gains), and with --emulate the emulated drives' at N (they stand for hardware with its own real
-time).
+time). --stall stops the loop's process, the planner's or both for 10-40 ms every 1-3 s
+(launch/stall.py, SIGSTOP/SIGCONT by PID, seeded), as a machine that takes the CPU from them does.
 """
 
 from __future__ import annotations
@@ -63,6 +65,13 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--domain-id", type=int, default=None)
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
     add_record_arguments(ap)
+    ap.add_argument("--stall", choices=("loop", "planner", "both"), default="",
+                    help="stop that process (the loop's: driver and VMC; the planner's) for a while, again and again "
+                         "(launch/stall.py)")
+    ap.add_argument("--stall-ms", default="10-40", help="--stall: the length of each stall [ms], low-high")
+    ap.add_argument("--stall-every-s", default="1-3", help="--stall: the pause between stalls [s], low-high")
+    ap.add_argument("--stall-seed", type=int, default=1)
+    ap.add_argument("--stall-log", default="", help="--stall: write each stall's start and length here")
     return ap.parse_args(argv)
 
 
@@ -113,8 +122,24 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
     ]
 
 
+def with_stalls(args: argparse.Namespace, procs: list[Proc]) -> list[Proc]:
+    """launch/stall.py aimed at the processes --stall names (after them: it needs their PIDs)."""
+    if not args.stall:
+        return procs
+    names = {p.name for p in procs}
+    targets = ["loop", "planner"] if args.stall == "both" else [args.stall]
+    if args.layout != "loop" or not set(targets) <= names:
+        raise ValueError(f"--stall {args.stall} needs the default layout (loop), got {args.layout}")
+    argv = [sys.executable, str(Path(__file__).resolve().parent / "stall.py"), "--ms", args.stall_ms,
+            "--every-s", args.stall_every_s, "--seed", str(args.stall_seed)]
+    argv += ["--log", args.stall_log] if args.stall_log else []
+    for name in targets:
+        argv += ["--pid", f"{{pid:{name}}}"]
+    return procs + [Proc("stall", argv)]
+
+
 def main(argv: list[str] | None = None) -> int:
-    return launch_main("launch/robot.py", parse, build, argv)
+    return launch_main("launch/robot.py", parse, lambda a, rec=None: with_stalls(a, build(a, rec)), argv)
 
 
 if __name__ == "__main__":

@@ -92,10 +92,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 states[i] = d.state
                 print(f"hop-emulated-drives: drive {d.node_id}: {d.state.value}", flush=True)
         if leg is not None:
-            for t_s, rise_m in leg.rises[reported[0]:]:
+            for t_s, rise_m, clock_s in leg.rises[reported[0]:]:
                 reported[0] += 1
-                print(f"hop-emulated-drives: hop {reported[0]}: true rise {rise_m:.4f} m, landed at {t_s:.3f} s",
-                      flush=True)
+                print(f"hop-emulated-drives: hop {reported[0]}: true rise {rise_m:.4f} m, landed at {t_s:.3f} s "
+                      f"(drives' clock {clock_s:.3f} s)", flush=True)
             if leg.falls > reported[1]:
                 reported[1] = leg.falls
                 print(f"hop-emulated-drives: fall: hip {leg.hip_m():.3f} m above the ground", flush=True)

@@ -51,7 +51,7 @@ class LegLoad:
         self._clock_s: float | None = None   # the drives' time the leg has reached [s]
         self.t_s = 0.0                       # time since the release [s]
         self.truth = FlightTruth()
-        self.rises: list[tuple[float, float]] = []   # (true touchdown time [s], true rise [m]) per hop
+        self.rises: list[tuple[float, float, float]] = []   # (true touchdown since the release [s], true rise [m], the drives' clock then [s]) per hop
         self.falls = 0
         self._fallen = False
 
@@ -88,12 +88,12 @@ class LegLoad:
         dt = duration / steps
         i1, i2 = self.current_a
         x = self.state
-        for _ in range(steps):
+        for k in range(steps):
             x, liftoff, touchdown = self._dynamics.step(x, i1, i2, dt)
             self.t_s += dt
             self.truth.update(self.t_s, x[0], x[6], self._dynamics.normal_force_n, liftoff, touchdown)
             if touchdown and self.truth.touchdown_s == self.t_s and math.isfinite(self.truth.rise_m):
-                self.rises.append((self.t_s, self.truth.rise_m))
+                self.rises.append((self.t_s, self.truth.rise_m, t_s - duration + (k + 1) * dt))
         self.state = x
         hip = x[0] - self.ground.height_m
         fallen = hip < self.fall_height_m or not math.isfinite(hip)

@@ -1,0 +1,100 @@
+#!/usr/bin/env python3
+"""make stalls: the robot path (launch/robot.py --emulate, wall-clock leg, offsets [0.3, -0.45])
+quiet and with stalls of the loop's process, then of the planner's (launch/stall.py: 10-40 ms every
+1-3 s, seeded). Writes build/stalls/stalls.md: per run the hops, how many are within 3 cm of their
+target in truth from the 3rd hop of each target, the worst, how many beyond 3 cm the planner
+flagged (`disturbed`), falls, and whether the run ended early.
+
+    bench/stalls.py [--duration 60] [--runs none,loop,planner] [--seed 1]
+
+The truth is the emulated leg's: each landing's rise as the drives' process prints it, matched to
+the planner's report of the same landing by the drives' clock (the bus's time, as the stamps).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+OUT = REPO / "build" / "stalls"
+TARGETS = "0.45@0,0.6@15,0.35@30,0.55@45"
+OFFSETS = "[0.3, -0.45]"
+RISE = re.compile(r"true rise ([-\d.]+) m, landed at [-\d.]+ s \(drives' clock ([\d.]+) s\)")
+MATCH_S = 0.03   # a report and a landing this close are the same hop
+WITHIN_M, BEYOND_M, FROM_HOP = 0.03, 0.06, 3
+
+
+def driver_params(dst: Path) -> Path:
+    text = (REPO / "config" / "driver.yaml").read_text()
+    dst.write_text(re.sub(r"zero_offsets_rad: \[[^\]]*\]", f"zero_offsets_rad: {OFFSETS}", text))
+    return dst
+
+
+def run_one(kind: str, args: argparse.Namespace, params: Path, domain: int) -> dict:
+    report = OUT / f"report_{kind}.json"
+    log = OUT / f"log_{kind}.txt"
+    cmd = [sys.executable, str(REPO / "launch" / "robot.py"), "--emulate", "--driver-params", str(params),
+           "--duration", str(args.duration), "--targets", TARGETS, "--report", str(report),
+           "--domain-id", str(domain), "--timeout", str(args.duration + 90)]
+    if kind != "none":
+        cmd += ["--stall", kind, "--stall-seed", str(args.seed)]
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
+    with log.open("w") as fh:
+        code = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env).returncode
+    text = log.read_text()
+    landings = [(float(c), float(r)) for r, c in RISE.findall(text)]
+    hops = json.loads(report.read_text())["hops"] if report.exists() else []
+    ended = json.loads(report.read_text()).get("ended") if report.exists() else None
+    rows, target, count = [], None, 0
+    for h in hops:
+        count = count + 1 if h["target_m"] == target else 1
+        target = h["target_m"]
+        near = [r for c, r in landings if abs(c - h["t_landing_s"]) <= MATCH_S]
+        rows.append({"n": count, "target": target, "true": near[-1] if near else float("nan"),
+                     "disturbed": bool(h.get("disturbed", False))})
+    judged = [r for r in rows if r["n"] >= FROM_HOP and r["true"] == r["true"]]
+    errors = [abs(r["true"] - r["target"]) for r in judged]
+    beyond3 = [r for r, e in zip(judged, errors) if e > WITHIN_M]
+    return {"kind": kind, "exit": code, "hops": len(hops), "matched": sum(r["true"] == r["true"] for r in rows),
+            "judged": len(judged), "within_3cm": sum(e <= WITHIN_M for e in errors),
+            "beyond_6cm": sum(e > BEYOND_M for e in errors), "worst_m": max(errors) if errors else float("nan"),
+            "beyond_3cm_flagged": sum(r["disturbed"] for r in beyond3), "beyond_3cm": len(beyond3),
+            "flagged": sum(r["disturbed"] for r in rows), "falls": text.count("hop-emulated-drives: fall"),
+            "stalls": text.count("launch/stall.py: stall"), "ended": ended["what"] if ended else ""}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(prog="bench/stalls.py", description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--runs", default="none,loop,planner")
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args()
+    OUT.mkdir(parents=True, exist_ok=True)
+    params = driver_params(OUT / "driver_offsets.yaml")
+    results = [run_one(kind, args, params, 140 + i) for i, kind in enumerate(args.runs.split(","))]
+    lines = ["# The robot path with stalls (make stalls)", "",
+             f"`launch/robot.py --emulate`, wall-clock leg, zero offsets {OFFSETS}, targets {TARGETS}, "
+             f"{args.duration:.0f} s, stalls 10-40 ms every 1-3 s (seed {args.seed}). Truth: the emulated leg's "
+             f"rise of each landing; judged: hops from the {FROM_HOP}rd of each target.", "",
+             "| stalls of | stalls | hops | judged | within 3 cm | beyond 6 cm | worst [m] | beyond 3 cm flagged | "
+             "flagged | falls | ended early |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for r in results:
+        share = f"{r['within_3cm']} ({100.0 * r['within_3cm'] / r['judged']:.0f} %)" if r["judged"] else "0"
+        lines.append(f"| {r['kind']} | {r['stalls']} | {r['hops']} | {r['judged']} | {share} | {r['beyond_6cm']} | "
+                     f"{r['worst_m']:.3f} | {r['beyond_3cm_flagged']} of {r['beyond_3cm']} | {r['flagged']} | "
+                     f"{r['falls']} | {r['ended'] or 'no'} |")
+    (OUT / "stalls.md").write_text("\n".join(lines) + "\n")
+    (OUT / "stalls.json").write_text(json.dumps(results, indent=1))
+    print("\n".join(lines))
+    print(f"\nwritten: {OUT / 'stalls.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
