@@ -3,7 +3,8 @@
 quiet and with stalls of the loop's process, then of the planner's (launch/stall.py: 10-40 ms every
 1-3 s, seeded). Writes build/stalls/stalls.md: per run the hops, how many are within 3 cm of their
 target in truth from the 3rd hop of each target, the worst, how many beyond 3 cm the planner
-flagged (`disturbed`), falls, and whether the run ended early.
+flagged (`disturbed`), falls, and whether the run ended early. A report with no true landing within
+30 ms of its landing time is a touchdown declared where the foot was not (in the air).
 
     bench/stalls.py [--duration 60] [--runs none,loop,planner] [--seed 1]
 
@@ -48,6 +49,10 @@ def run_one(kind: str, args: argparse.Namespace, params: Path, domain: int) -> d
     with log.open("w") as fh:
         code = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env).returncode
     text = log.read_text()
+    # a leg that lands unpowered after the run (the driver disables the drives at its end) is no fall
+    end = min((i for i in (text.find("shutdown: zero currents"), text.find("drives disabled, bus closed")) if i >= 0),
+              default=len(text))
+    running = text[:end]
     landings = [(float(c), float(r)) for r, c in RISE.findall(text)]
     hops = json.loads(report.read_text())["hops"] if report.exists() else []
     ended = json.loads(report.read_text()).get("ended") if report.exists() else None
@@ -65,7 +70,7 @@ def run_one(kind: str, args: argparse.Namespace, params: Path, domain: int) -> d
             "judged": len(judged), "within_3cm": sum(e <= WITHIN_M for e in errors),
             "beyond_6cm": sum(e > BEYOND_M for e in errors), "worst_m": max(errors) if errors else float("nan"),
             "beyond_3cm_flagged": sum(r["disturbed"] for r in beyond3), "beyond_3cm": len(beyond3),
-            "flagged": sum(r["disturbed"] for r in rows), "falls": text.count("hop-emulated-drives: fall"),
+            "flagged": sum(r["disturbed"] for r in rows), "falls": running.count("hop-emulated-drives: fall"),
             "stalls": text.count("launch/stall.py: stall"), "ended": ended["what"] if ended else ""}
 
 
@@ -82,11 +87,13 @@ def main() -> int:
              f"`launch/robot.py --emulate`, wall-clock leg, zero offsets {OFFSETS}, targets {TARGETS}, "
              f"{args.duration:.0f} s, stalls 10-40 ms every 1-3 s (seed {args.seed}). Truth: the emulated leg's "
              f"rise of each landing; judged: hops from the {FROM_HOP}rd of each target.", "",
-             "| stalls of | stalls | hops | judged | within 3 cm | beyond 6 cm | worst [m] | beyond 3 cm flagged | "
-             "flagged | falls | ended early |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "| stalls of | stalls | hops | no landing within 30 ms | judged | within 3 cm | beyond 6 cm | worst [m] | "
+             "beyond 3 cm flagged | flagged | falls | ended early |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in results:
         share = f"{r['within_3cm']} ({100.0 * r['within_3cm'] / r['judged']:.0f} %)" if r["judged"] else "0"
-        lines.append(f"| {r['kind']} | {r['stalls']} | {r['hops']} | {r['judged']} | {share} | {r['beyond_6cm']} | "
+        lines.append(f"| {r['kind']} | {r['stalls']} | {r['hops']} | {r['hops'] - r['matched']} | {r['judged']} | "
+                     f"{share} | {r['beyond_6cm']} | "
                      f"{r['worst_m']:.3f} | {r['beyond_3cm_flagged']} of {r['beyond_3cm']} | {r['flagged']} | "
                      f"{r['falls']} | {r['ended'] or 'no'} |")
     (OUT / "stalls.md").write_text("\n".join(lines) + "\n")

@@ -44,11 +44,11 @@ def test_a_stall_in_a_stance_flags_that_hop_and_it_is_not_learned_from(setup):
                               stalls=[(bottom_s - 0.004, 0.012)])
     flags = [h["disturbed"] for h, _ in _hops(stalled)]
     assert flags[:3] == [0.0, 0.0, 0.0]
-    assert flags[3] == 1.0, flags
-    assert sum(flags) == 1.0, flags    # only the hop with the stall
-    # the map's adaptation (rls) is what it was after the hop before: the disturbed hop taught nothing
-    assert stalled.adaptations[3] == stalled.adaptations[2]
-    assert stalled.adaptations[4] != stalled.adaptations[3]   # the next, undisturbed hop does
+    assert flags[3] == 1.0 and flags[4] == 1.0, flags   # the stalled hop, and the one that landed from it
+    assert sum(flags) == 2.0, flags
+    # the map's adaptation (rls) is what it was after the hop before: the disturbed hops taught nothing
+    assert stalled.adaptations[4] == stalled.adaptations[3] == stalled.adaptations[2]
+    assert stalled.adaptations[5] != stalled.adaptations[4]   # the next, undisturbed hop does
 
 
 def test_short_jitter_is_no_disturbance(setup):
@@ -95,6 +95,8 @@ def test_the_sagged_leg_hops_lower_not_higher_and_the_hop_is_flagged(setup):
     hops = _hops(stalled)
     lo, _ = params.height_map.h_b_range_m
     sagged = [(h, t) for h, t in hops if h["h_b_m"] < lo]
+    after = hops[hops.index(sagged[0]) + 1][0] if sagged else {}
+    assert after.get("disturbed") == 1.0   # it landed from the sagged one
     assert len(sagged) == 1
     h, t = sagged[0]
     assert h["disturbed"] == 1.0 and h["k_n_per_m"] < params.k_min_n_per_m

@@ -203,9 +203,16 @@ class PlannerState:
     goal_m: float = math.nan                           # what the map was asked for at the last bottom
     low_hops: int = 0                                  # hops in a row whose summit was below down_summit_m
     stopped_reason: str = ""                           # why the planner stopped (phase STOPPED)
-    max_gap_s: float = 0.0                             # the longest joint-state interval since the last touchdown
+    max_gap_s: float = 0.0                             # the longest joint-state interval in this hop's stance and events
     extrapolated: bool = False                         # this hop's bottom was outside the map's domain
+    landed_disturbed: bool = False                     # this hop began with the landing of a disturbed one
+    flight_gap: tuple[float, float] = (-math.inf, 0.0)  # (end [s], length [s]) of the last long flight interval
 
+
+#: A long joint-state interval in flight this shortly before the touchdown decision disturbs the hop:
+#: the estimate needs two samples after the contact to see it (qdd by backward difference), so a
+#: stall across the contact ends a sample or two before the decision.
+TOUCHDOWN_LOOKBACK_S = 0.01
 
 _STATE_FIELDS = frozenset(f.name for f in fields(PlannerState))
 
@@ -279,9 +286,15 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
                                          x.contact_force_raw_n), params.machine)
     peak = max(state.peak_current_a, x.current_abs_max_a if math.isfinite(x.current_abs_max_a) else 0.0)
     window = _force_window(params, state, x)
+    # a late sample disturbs the hop in the stance (the set point held that long changes what the
+    # spring puts in) and where it dates the touchdown or the liftoff; in mid-flight it changes nothing
     gap = x.t_s - state.prev.t_s if state.prev is not None else 0.0
+    counts = (state.machine.phase is not Phase.FLIGHT or machine.phase is not Phase.FLIGHT
+              or state.liftoff_search is not None)
+    gap = gap if math.isfinite(gap) else 0.0
     s = _with(state, machine=machine, prev=x, peak_current_a=peak, raw_forces=window,
-              max_gap_s=max(state.max_gap_s, gap) if math.isfinite(gap) else state.max_gap_s)
+              max_gap_s=max(state.max_gap_s, gap) if counts else state.max_gap_s,
+              flight_gap=(x.t_s, gap) if not counts and gap > params.disturbed_gap_s else state.flight_gap)
     if s.liftoff_search is not None:
         s = _settle_liftoff(s, _advance_liftoff_search(params, s.liftoff_search, x))
     elif (params.link_scale_identify and machine.phase is Phase.FLIGHT and s.liftoff is not None
@@ -292,6 +305,8 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     if machine.phase is not state.machine.phase:
         phase = machine.phase
         if phase is Phase.TOUCHDOWN and state.machine.phase is Phase.FLIGHT:
+            if x.t_s - s.flight_gap[0] <= TOUCHDOWN_LOOKBACK_S:   # a gap just before it dates it too
+                s = _with(s, max_gap_s=max(s.max_gap_s, s.flight_gap[1]))
             if s.liftoff_search is not None:   # a flight shorter than the search: what the force said
                 s = _settle_liftoff(s, _date_liftoff(s.liftoff_search, math.inf, s.liftoff_search.scale))
             if params.link_scale_identify and not _disturbance(params, s):
@@ -495,6 +510,7 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
     t_td, hip_td = _touchdown_time(prev, x)
     summit = None
     report = None
+    disturbed = ""
     if math.isfinite(s.t_liftoff_s):
         flight = t_td - s.t_liftoff_s
         drop = s.hip_liftoff_m - hip_td
@@ -539,19 +555,27 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
             notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")
     return _with(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,
                  t_liftoff_s=math.nan, liftoff_speed_m_s=math.nan, liftoff=None, peak_current_a=0.0, max_gap_s=0.0,
-                 extrapolated=False), summit, report
+                 extrapolated=False, landed_disturbed=bool(disturbed) and disturbed != _AFTER_DISTURBED), summit, report
 
 
 def _disturbance(params: PlannerParams, s: PlannerState) -> str:
-    """Why this hop (touchdown to touchdown) is no measure of the map: a late sample (the drives
-    held a set point that long: a stalled loop, a late SYNC) or a bottom the map does not know.
-    Empty when it is none."""
+    """Why this hop (touchdown to touchdown) is no measure of the map: a late sample in its stance
+    or at its liftoff or touchdown (the drives held a set point that long: a stalled loop, a late
+    SYNC), a bottom the map does not know, or a landing from a hop disturbed so. Empty: none."""
     why = []
     if s.max_gap_s > params.disturbed_gap_s:
         why.append(f"a joint-state interval of {s.max_gap_s * 1000:.1f} ms")
     if s.extrapolated:
         why.append(f"the bottom {s.h_b_m:.3f} m outside the map's domain")
+    if s.landed_disturbed and not why:
+        # its touchdown speed and bottom came from a disturbed flight (seen: 6 cm over after a hop
+        # that a stall in its takeoff cut to half its height)
+        why.append(_AFTER_DISTURBED)
     return ", ".join(why)
+
+
+#: A hop disturbed only by the landing of a disturbed one does not make the next one so.
+_AFTER_DISTURBED = "the landing of a disturbed hop"
 
 
 def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[str]) -> tuple[PlannerState, Gains]:

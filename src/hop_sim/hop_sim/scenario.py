@@ -15,7 +15,7 @@ import argparse
 import json
 import math
 import sys
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -158,7 +158,11 @@ class ScenarioNode(Node):
 
     def on_exit(self) -> None:
         rows = self.rows()
-        segs = segments(rows, self._changes)
+        # the hops carry their joint states' stamps: sim time in lockstep, else the wall clock of the
+        # drives' SYNCs or the sim's (epoch), while the changes count from this node's start
+        offset = 0.0 if self._args.sim_time or self._t0 is None else self._t0
+        segs = [replace(seg, start_s=seg.start_s - offset)
+                for seg in segments(rows, [(t + offset, label) for t, label in self._changes])]
         print(format_table(rows))
         print()
         print(format_summary(segs))

@@ -109,7 +109,7 @@ SPECS: dict[str, ParamSpec] = {
     "planner.liftoff_rate_drop_m_s": ParamSpec("the foot has left the ground when the hip's rate relative to the toe falls this far below the ballistic continuation of the last stance sample (the flight VMC pulls it up) [m/s]", 1e-3, 100.0, True),
     "planner.down_summit_m": ParamSpec("a hop whose summit estimate is below this is no hop (the leg is down) [m]", 0.0, 1.0),
     "planner.down_hops": ParamSpec("this many such hops in a row: the planner stops (phase stopped, the run ends)", 1.0, 100.0),
-    "planner.disturbed_gap_s": ParamSpec("a hop (touchdown to touchdown) with a joint-state interval longer than this (the drives held a set point that long: a stalled loop, a late SYNC) is disturbed: flagged in /hop/hop_report, not learned from [s]", 1e-4, 10.0, True),
+    "planner.disturbed_gap_s": ParamSpec("a hop with a joint-state interval longer than this in its stance or at its touchdown or liftoff (the drives held a set point that long: a stalled loop, a late SYNC) is disturbed, and so is the hop that lands from it: flagged in /hop/hop_report, not learned from [s]", 1e-4, 10.0, True),
     "planner.liftoff_search_s": ParamSpec("how long after the liftoff decision that drop is looked for; without one the liftoff is where the force ran out [s]", 0.0, 1.0, True),
     "planner.liftoff_fit_samples": ParamSpec("unfiltered force values in the line whose zero says when the force ran out", 2, 100, True),
     "planner.height_map_form": ParamSpec("which form of the height map file solves for k: 'grid' (the simulated heights, bilinear) or 'quadratic' (the paper's eq. 17)"),
