@@ -18,9 +18,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "launch"))
 import robot  # noqa: E402
-from launcher import Launcher, environment  # noqa: E402
+from launcher import Launcher, environment, recorder  # noqa: E402
 
-PROFILED = ("drives", "loop", "planner")
+PROFILED = ("drives", "loop", "planner", "record")
 
 
 def main() -> int:
@@ -31,7 +31,9 @@ def main() -> int:
     args, rest = ap.parse_known_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    procs = robot.build(robot.parse(["--emulate", "--duration", str(args.duration), "--targets", "0.45@0", *rest]))
+    parsed = robot.parse(["--emulate", "--duration", str(args.duration), "--targets", "0.45@0", *rest])
+    rec, _ = recorder(parsed)
+    procs = ([rec] if rec is not None else []) + robot.build(parsed, rec)
     for p in procs:
         if p.name in PROFILED:
             p.argv = [sys.executable, args.wrapper, "--out", str(out / f"{p.name}.txt"), "--", *p.argv]
@@ -39,7 +41,8 @@ def main() -> int:
     env.setdefault("ROS_DOMAIN_ID", str(180 + os.getpid() % 20))
     code = Launcher(procs, env).run(args.duration + 60.0)
     for name in PROFILED:
-        print(f"profile: {out / name}.txt")
+        if (out / f"{name}.txt").exists():
+            print(f"profile: {out / name}.txt")
     return code
 
 

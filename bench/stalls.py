@@ -6,7 +6,9 @@ target in truth from the 3rd hop of each target, the worst, how many beyond 3 cm
 flagged (`disturbed`), falls, and whether the run ended early. A report with no true landing within
 30 ms of its landing time is a touchdown declared where the foot was not (in the air).
 
-    bench/stalls.py [--duration 60] [--runs none,loop,planner] [--seed 1]
+    bench/stalls.py [--duration 60] [--runs none,loop,planner] [--seed 1] [--record] [--out DIR]
+
+--runs none,none,none,none,none: the quiet goal five times; --record: each run records a bag too.
 
 The truth is the emulated leg's: each landing's rise as the drives' process prints it, matched to
 the planner's report of the same landing by the drives' clock (the bus's time, as the stamps).
@@ -37,14 +39,17 @@ def driver_params(dst: Path) -> Path:
     return dst
 
 
-def run_one(kind: str, args: argparse.Namespace, params: Path, domain: int) -> dict:
-    report = OUT / f"report_{kind}.json"
-    log = OUT / f"log_{kind}.txt"
+def run_one(kind: str, index: int, args: argparse.Namespace, params: Path, domain: int) -> dict:
+    out = Path(args.out)
+    report = out / f"report_{index}_{kind}.json"
+    log = out / f"log_{index}_{kind}.txt"
     cmd = [sys.executable, str(REPO / "launch" / "robot.py"), "--emulate", "--driver-params", str(params),
            "--duration", str(args.duration), "--targets", TARGETS, "--report", str(report),
            "--domain-id", str(domain), "--timeout", str(args.duration + 90)]
     if kind != "none":
-        cmd += ["--stall", kind, "--stall-seed", str(args.seed)]
+        cmd += ["--stall", kind, "--stall-seed", str(args.seed + index)]
+    if args.record:
+        cmd += ["--record", str(out / "bags")]
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
     with log.open("w") as fh:
         code = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env).returncode
@@ -79,13 +84,17 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--runs", default="none,loop,planner")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--record", action="store_true", help="record a bag of each run (launch/robot.py --record)")
+    ap.add_argument("--out", default=str(OUT))
     args = ap.parse_args()
-    OUT.mkdir(parents=True, exist_ok=True)
-    params = driver_params(OUT / "driver_offsets.yaml")
-    results = [run_one(kind, args, params, 140 + i) for i, kind in enumerate(args.runs.split(","))]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    params = driver_params(out / "driver_offsets.yaml")
+    results = [run_one(kind, i, args, params, 140 + i) for i, kind in enumerate(args.runs.split(","))]
     lines = ["# The robot path with stalls (make stalls)", "",
              f"`launch/robot.py --emulate`, wall-clock leg, zero offsets {OFFSETS}, targets {TARGETS}, "
-             f"{args.duration:.0f} s, stalls 10-40 ms every 1-3 s (seed {args.seed}). Truth: the emulated leg's "
+             f"{args.duration:.0f} s{', recorded' if args.record else ''}, stalls 10-40 ms every 1-3 s (seed "
+             f"{args.seed} + the run's index). Truth: the emulated leg's "
              f"rise of each landing; judged: hops from the {FROM_HOP}rd of each target.", "",
              "| stalls of | stalls | hops | no landing within 30 ms | judged | within 3 cm | beyond 6 cm | worst [m] | "
              "beyond 3 cm flagged | flagged | falls | ended early |",
@@ -96,10 +105,10 @@ def main() -> int:
                      f"{share} | {r['beyond_6cm']} | "
                      f"{r['worst_m']:.3f} | {r['beyond_3cm_flagged']} of {r['beyond_3cm']} | {r['flagged']} | "
                      f"{r['falls']} | {r['ended'] or 'no'} |")
-    (OUT / "stalls.md").write_text("\n".join(lines) + "\n")
-    (OUT / "stalls.json").write_text(json.dumps(results, indent=1))
+    (out / "stalls.md").write_text("\n".join(lines) + "\n")
+    (out / "stalls.json").write_text(json.dumps(results, indent=1))
     print("\n".join(lines))
-    print(f"\nwritten: {OUT / 'stalls.md'}")
+    print(f"\nwritten: {out / 'stalls.md'}")
     return 0
 
 

@@ -110,7 +110,7 @@
       liftoff_fit_samples: 5           # unfiltered force values in the line that says when the force ran out (before the flight current arrived)
       down_summit_m: 0.05              # a summit estimate under this is no hop ...
       down_hops: 3                     # ... this many in a row: the leg is down, the planner stops (phase stopped)
-      disturbed_gap_s: 0.005           # a joint-state interval this long in a stance or at a touchdown or liftoff (2.5 periods: the drives held a set point, a late SYNC or a stalled loop): that hop and the next flagged, not learned from
+      disturbed_gap_s: 0.01            # a joint-state interval this long in a stance or at a touchdown or liftoff (5 periods: the drives held a set point, a stalled loop): that hop and the next flagged, not learned from (5-7 ms, a late SYNC or two, is common on a loaded machine and harmless: with 5 ms the first hops of a run were not learned from and stayed 8 cm low)
       rls_forgetting: 0.95             # "rls": forgetting factor per hop
       rls_scale_std: 0.1               # "rls": prior standard deviation of the scale a
       rls_offset_std_m: 0.05           # "rls": prior standard deviation of the offset b [m]

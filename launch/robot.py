@@ -75,8 +75,19 @@ def parse(argv: list[str]) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+#: What a robot run records: everything the robot measured and decided, not the views derived from
+#: it by kinematics (/hop/leg_state) or for RViz (/hop/leg_markers), which cost the recorder, the VMC
+#: and the planner their making and taking at 500 Hz (measured: --record took 75 % of a core here and
+#: four runs of five faulted while it started; hop-analyze draws the leg from /joint_states).
+ROBOT_TOPICS = ("/joint_states", "/hop/current_cmd", "/hop/vmc_target", "/hop/phase", "/hop/hop_report",
+                "/hop/summit_height", "/hop/target_height", "/hop/contact_force", "/diagnostics")
+
+
 def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
     from hop_sim.schedule import format_schedule, parse_schedule
+
+    if recorder is not None:   # the EventsExecutor: less than half the CPU, missed messages not counted
+        recorder.argv += ["--topics", ",".join(ROBOT_TOPICS), "--executor", "events"]
 
     targets = parse_schedule(args.targets)
     driver = ["--ros-args", "--params-file", args.driver_params, "-p", "autostart:=true"]

@@ -52,11 +52,11 @@ def test_a_stall_in_a_stance_flags_that_hop_and_it_is_not_learned_from(setup):
 
 
 def test_short_jitter_is_no_disturbance(setup):
-    """One period late (4 ms between samples, a SYNC a period late) is what a loaded machine does
-    every second: below planner.disturbed_gap_s (5 ms) it is a normal hop."""
+    """A SYNC or two late (4-8 ms between samples) is what a loaded machine does every second:
+    below planner.disturbed_gap_s (10 ms) it is a normal hop."""
     model, params = setup
     trace = run_closed_loop(model, model, params, GroundParams(), 4.0, contact=ContactParams(60.0),
-                            stalls=[(t, 0.002) for t in np.arange(0.5, 4.0, 0.3)])
+                            stalls=[(t, 0.006) for t in np.arange(0.5, 4.0, 0.3)])
     hops = _hops(trace)
     assert len(hops) >= 4 and all(h["disturbed"] == 0.0 for h, _ in hops)
 

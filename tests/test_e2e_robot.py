@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
+import math
+import re
 import signal
 
 import numpy as np
-import pytest
 import yaml
 
 from conftest import CONFIG
@@ -31,34 +33,40 @@ def rises_m(log: str) -> list[float]:
     return [float(line.split("true rise ")[1].split(" m")[0]) for line in log.splitlines() if "true rise" in line]
 
 
-@pytest.mark.xfail(reason="issue 26, open: on the wall-clock leg the robot path puts single hops up to 15 cm off "
-                          "and can fall (2026-12-17, this test at --rt-priority 50: median |error| 0.225 m in one "
-                          "run); the goal stays here, measured",
-                   strict=False)
+LANDING = re.compile(r"true rise ([-\d.]+) m, landed at [-\d.]+ s \(drives' clock ([\d.]+) s\)")
+MATCH_S = 0.03
+
+
+def judged_hops(log: str, report: dict) -> list[tuple[float, bool]]:
+    """(true rise, disturbed) of each reported hop, matched to the leg's landing of the same time
+    (the drives' clock is the bus's, as the joint states' stamps); NaN where no landing is near."""
+    landings = [(float(c), float(r)) for r, c in LANDING.findall(log)]
+    out = []
+    for hop in report["hops"]:
+        near = [r for c, r in landings if abs(c - hop["t_landing_s"]) <= MATCH_S]
+        out.append((near[-1] if near else math.nan, bool(hop["disturbed"])))
+    return out
+
+
 def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_path):
-    """launch/robot.py --emulate: driver, VMC and planner as on the robot, the drives and the leg
-    (the simulator's rigid-body dynamics) in a process of their own behind the hop_unix CAN bus,
-    the leg on the wall clock, the robot's zero offsets on the encoders. The leg must hop at the
-    commanded height, seen from the leg's own physics. (The SYNC-paced leg is no check of this any
-    more: its time is one period per SYNC while the samples carry their SYNC's true time.)"""
+    """launch/robot.py --emulate --record: driver, VMC and planner as on the robot, the drives and
+    the leg (the simulator's rigid-body dynamics) in a process of their own behind the hop_unix CAN
+    bus, the leg on the wall clock, the robot's zero offsets on the encoders, the shipped timeouts
+    (driver.yaml as it is but for the offsets), normal priority, a bag recorded beside it. The leg
+    must hop at the commanded height, seen from its own physics: every hop from the 3rd within
+    2 cm but those the planner flagged as disturbed (a late cycle on a busy machine), none beyond
+    6 cm, every landing where the planner says, no fall, no fault."""
     from diagnostic_msgs.msg import DiagnosticArray
 
     from hop_vmc.ros_common import DIAGNOSTICS_QOS
 
     # the duration is only an upper bound: the test ends the graph with Ctrl-C once it has seen
-    # enough, however long a loaded machine takes to start the processes. Two watchdogs get 2 s
-    # instead of 100 ms, because on a busy test machine a process can stall for longer than that:
-    # the drives' supervision of our heartbeat (the driver's process stalls; then the drives rightly
-    # stop, tests/test_drive_supervision.py), and the driver's receive-lag watch (here the bus, which
-    # echoes our SYNCs, lives in the emulated drives' process; a real CAN controller echoes at once)
-    # (the RPDO deadline likewise: a stalled loop then holds zero current, a disturbance this
-    # precision test is not about; tests/test_drive_supervision.py tests the deadline)
-    params = driver_params(tmp_path, consumer_heartbeat_ms=2000.0, receive_lag_timeout_s=2.0, rpdo_timeout_ms=0.0)
-    # --rt-priority 50, as the README runs the robot: the loop's process and the emulated drives'
-    # (which stand for hardware with its own real time) at SCHED_FIFO, so that a busy machine does
-    # not starve them; where the system does not allow it they run at normal priority (a warning)
-    with launched("robot.py", ["--emulate", "--targets", f"{TARGET_M}@0", "--duration", "300",
-                               "--rt-priority", "50", "--driver-params", params], tmp_path / "log.txt") as graph:
+    # enough, however long a loaded machine takes to start the processes
+    params = driver_params(tmp_path)
+    report_path = tmp_path / "report.json"
+    with launched("robot.py", ["--emulate", "--targets", f"{TARGET_M}@0", "--duration", "300", "--driver-params",
+                               params, "--report", str(report_path), "--record", str(tmp_path / "bags")],
+                  tmp_path / "log.txt") as graph:
         probe = Probe("hops")
         driver: dict[str, str] = {}
         probe.node.create_subscription(
@@ -66,9 +74,9 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
             lambda m: [driver.update({kv.key: kv.value for kv in s.values}) for s in m.status if s.name.endswith("hop_driver")],
             DIAGNOSTICS_QOS)
         try:
-            assert probe.spin_until(lambda: len(rises_m(graph.output())) >= HOPS or "fall:" in graph.output(), 240, graph), \
-                graph.output()[-3000:]
-            assert probe.spin_until(lambda: "drive_states" in driver, 30, graph)
+            assert probe.spin_until(lambda: len(rises_m(graph.output())) >= HOPS or "fall:" in graph.output()
+                                    or graph.popen.poll() is not None, 240, graph), graph.output()[-3000:]
+            assert probe.spin_until(lambda: "drive_states" in driver, 30, graph), graph.output()[-3000:]
         finally:
             probe.close()
         pids = graph.child_pids()
@@ -78,14 +86,49 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
         log = graph.output()
     assert code == 0, log[-3000:]
     assert "fall:" not in running and "fault latched" not in running, running[-3000:]
-    rises = np.array(rises_m(running)[3:HOPS])
-    errors = np.abs(rises - TARGET_M)
-    print(f"robot path: true rises from hop 4 {np.round(rises, 3).tolist()}, median |error| {np.median(errors):.3f} m")
-    # height control through the CAN path, in real time on a test machine: the median hop within
-    # 2 cm, none off by more than 6 cm (docs/driver.md: the measured runs, quiet and beside CPU hogs)
-    assert np.median(errors) < 0.02 and errors.max() < 0.06, rises
+    hops = judged_hops(log, json.loads(report_path.read_text()))
+    assert len(hops) >= HOPS - 2 and all(math.isfinite(r) for r, _ in hops), (hops, log[-3000:])
+    rises = np.array([r for r, _ in hops[2:]])
+    calm = np.array([r for r, disturbed in hops[2:] if not disturbed])
+    print(f"robot path: true rises from hop 3 {np.round(rises, 3).tolist()}, {len(rises) - len(calm)} disturbed")
+    assert len(calm) >= len(rises) // 2, hops
+    assert np.abs(calm - TARGET_M).max() < 0.02 and np.abs(rises - TARGET_M).max() < 0.06, hops
     assert driver["fault"] == "" and "operation enabled" in driver["drive_states"], driver
     assert "drives disabled, bus closed" in log
+    bags = list((tmp_path / "bags").glob("hop_*"))
+    assert len(bags) == 1 and (bags[0] / "metadata.yaml").exists(), log[-2000:]
     assert not any(alive(pid) for pid in pids.values())
-    assert "drives" in pids and len(pids) >= 3   # the drives in a process of their own
+    assert "drives" in pids and len(pids) >= 4   # the drives in a process of their own, the recorder
 
+
+ZEROED = re.compile(r"drive (\d): no set point for ([\d.]+) ms: EMCY 0x8250, zero current \(was ([-\d.]+) A\)")
+
+
+def test_kill_9_of_the_loops_process_in_a_takeoff_leaves_zero_current_within_25_ms(tmp_path):
+    """kill -9 of the driver's and VMC's process while the leg thrusts: nobody sends a set point
+    any more, and the drives, by their own clock (0x1400:5 = drives.rpdo_timeout_ms, as shipped),
+    hold zero current within 25 ms of the last one; the trunk is not thrown (no rise of a metre).
+    The launcher sees its node die, stops the rest and exits non-zero."""
+    import os
+
+    with launched("robot.py", ["--emulate", "--targets", f"{TARGET_M}@0", "--duration", "300", "--driver-params",
+                               driver_params(tmp_path)], tmp_path / "log.txt") as graph:
+        probe = Probe("kill")
+        try:
+            assert probe.spin_until(lambda: len(rises_m(graph.output())) >= 3, 240, graph), graph.output()[-3000:]
+            probe.phases.clear()
+            assert probe.spin_until(lambda: "takeoff" in probe.phases, 30, graph), graph.output()[-3000:]
+            pids = graph.child_pids()
+            before = len(graph.output())
+            os.kill(pids["loop"], signal.SIGKILL)
+        finally:
+            probe.close()
+        code = graph.wait(timeout_s=120)
+        after = graph.output()[before:]
+    assert code != 0 and "loop exited with -9" in after, after[-3000:]
+    zeroed = {int(d): (float(ms), float(a)) for d, ms, a in ZEROED.findall(after)}
+    assert set(zeroed) == {1, 2}, after[-3000:]
+    assert all(ms <= 25.0 for ms, _ in zeroed.values()), zeroed
+    assert max(abs(a) for _, a in zeroed.values()) > 5.0, zeroed   # it was thrusting
+    assert all(r < 1.0 for r in rises_m(after)), after[-3000:]
+    assert not any(alive(pid) for pid in pids.values())

@@ -24,9 +24,9 @@ TOPIC = "/hop/test/counter"      # not in the hop interface: found by the record
 
 
 @contextmanager
-def recorder(venv_bin: Path, bag: Path, storage: str, log: Path) -> Iterator[subprocess.Popen]:
+def recorder(venv_bin: Path, bag: Path, storage: str, log: Path, executor: str = "single") -> Iterator[subprocess.Popen]:
     handle = log.open("w")
-    proc = subprocess.Popen([str(venv_bin / "hop-record"), "--out", str(bag), "--storage", storage,
+    proc = subprocess.Popen([str(venv_bin / "hop-record"), "--out", str(bag), "--storage", storage, "--executor", executor,
                              "--ros-args", "-p", "record.flush_period_s:=0.2"],
                             stdout=handle, stderr=subprocess.STDOUT, env=dict(os.environ), start_new_session=True)
     try:
@@ -131,6 +131,21 @@ def test_stop_closes_the_bag_with_every_message(tmp_path, venv_bin, probe, stora
         statuses = [s for c, _, raw in reader.messages(connections=conns)
                     for s in reader.deserialize(raw, c.msgtype).status if s.name.endswith("hop_record")]
     assert statuses and any(kv.key == f"{TOPIC} missed" for kv in statuses[-1].values)
+
+
+def test_the_events_executor_records_every_message_and_says_it_counts_no_missed_ones(tmp_path, venv_bin, probe):
+    """--executor events (launch/robot.py --record): the same bag, at a fraction of the CPU; the
+    EventsExecutor hands over no message info, so nothing missed can be counted, and it says so."""
+    bag = tmp_path / "bag"
+    with recorder(venv_bin, bag, "mcap", tmp_path / "record.log", executor="events") as proc:
+        status = publish_counter(probe, COUNT)
+        reports = status.reports
+        status.wait(lambda: status.reports > reports, "reported again")
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+    log = (tmp_path / "record.log").read_text()
+    assert bag_counter(bag) == list(range(COUNT)), log
+    assert f"{TOPIC}: {COUNT} messages\n" in log + "\n" and f"{TOPIC}: {COUNT} messages," not in log, log
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])

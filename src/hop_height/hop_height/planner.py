@@ -116,7 +116,7 @@ class PlannerParams:
     link_scale_min_links_force_n: float = 10.0   # flight samples whose links' part is smaller are not used
     down_summit_m: float = 0.05            # a hop whose summit estimate is below this is no hop ...
     down_hops: int = 3                     # ... and this many in a row: the leg is down, the planner stops
-    disturbed_gap_s: float = 0.005         # a joint-state interval longer than this in a hop: disturbed, not learned from
+    disturbed_gap_s: float = 0.01          # a joint-state interval longer than this in a hop: disturbed, not learned from
 
     def __post_init__(self) -> None:
         if self.adaptation not in ADAPTATIONS:

@@ -21,7 +21,10 @@ every step. (The other topics, low rate and reliable, are covered by the gap cou
 Counts per topic, and for a topic with one publisher the messages missed (gaps in the DDS
 publication sequence numbers), go to the log at the end and to /diagnostics every second. This
 node uses rclpy's SingleThreadedExecutor: the EventsExecutor of Jazzy does not hand over the
-message info that holds the sequence numbers. A thread of its own writes the bag and fsyncs it,
+message info that holds the sequence numbers. `--executor events` takes that one instead, at less
+than half the CPU (measured on the robot path here: ~75 % of a core with the default, the loop
+beside it starved), and then counts the messages but not the missed ones, and stamps each with its
+time of taking; launch/robot.py --record uses it. A thread of its own writes the bag and fsyncs it,
 so a slow disk never holds up taking messages.
 """
 
@@ -178,6 +181,10 @@ class RecordSettings:
                    bool(values["record.lockstep"]), lockstep_topics)
 
 
+#: The message info of a message taken without one (--executor events): its time of taking is used.
+NO_INFO: dict[str, Any] = {}
+
+
 class TopicRecord:
     """One recorded topic: its bag connection, counts and sequence tracking."""
 
@@ -188,7 +195,8 @@ class TopicRecord:
         self.last_seq = 0
         self.publishers = 0        # as last seen in the graph; gaps are counted only with exactly one
         self.subscription: Any = None
-        self.on_message: Callable[[bytes, dict[str, Any]], None] | None = None
+        self.on_message: Callable[..., None] | None = None          # the subscription's callback
+        self.take: Callable[[bytes, dict[str, Any]], None] | None = None   # one message and its info
 
     def received(self, seq: int | None) -> None:
         """Count one message; `seq` is its DDS publication sequence number (None: not known)."""
@@ -206,8 +214,11 @@ class TopicRecord:
 
 
 class RecorderNode(Node):
-    def __init__(self, **kwargs: Any) -> None:
+    """`with_info` False: for the EventsExecutor (message only; nothing missed is counted)."""
+
+    def __init__(self, with_info: bool = True, **kwargs: Any) -> None:
         self.finished = False
+        self._with_info = with_info
         self._writer: BackgroundWriter | None = None
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_all(self, load_parameters(config_path("record.yaml"), NODE_NAME))
@@ -247,7 +258,12 @@ class RecorderNode(Node):
             self._topics[name] = TopicRecord(name, msgtype, None)
             return
         rec = TopicRecord(name, msgtype, conn)
-        rec.on_message = self._callback(rec)
+        rec.take = self._callback(rec)
+        if self._with_info:
+            rec.on_message = rec.take
+        else:   # rclpy hands info only to a callback of two parameters; the EventsExecutor never
+            take = rec.take
+            rec.on_message = lambda data: take(data, NO_INFO)
         rec.subscription = self.create_subscription(
             cls, name, rec.on_message, subscription_qos(offered, self.settings.queue_depth), raw=True)
         self._topics[name] = rec
@@ -306,7 +322,7 @@ class RecorderNode(Node):
     # -- reporting --------------------------------------------------------------------------
     def counts(self) -> dict[str, tuple[int, int | None]]:
         """topic -> (messages written, messages missed; None where it cannot be known)."""
-        return {r.name: (r.count, r.missed if r.publishers <= 1 else None)
+        return {r.name: (r.count, r.missed if r.publishers <= 1 and self._with_info else None)
                 for r in self._topics.values() if r.connection is not None}
 
     def _publish_diagnostics(self) -> None:
@@ -316,7 +332,7 @@ class RecorderNode(Node):
                                   "messages": sum(c for c, _ in counts.values()), "missed": missed}
         for name, (count, miss) in sorted(counts.items()):
             values[f"{name} count"] = count
-            values[f"{name} missed"] = "n/a (several publishers)" if miss is None else miss
+            values[f"{name} missed"] = ("n/a (several publishers)" if self._with_info else "not counted (--executor events)") if miss is None else miss
         level, message = (WARN, f"{missed} messages missed") if missed else (OK, "recording")
         self._diag_pub.publish(status(self, level, message, values))
 
@@ -338,7 +354,7 @@ class RecorderNode(Node):
                     taken = rec.subscription.handle.take_message(rec.subscription.msg_type, True)
                     if taken is None:
                         break
-                    rec.on_message(*taken)
+                    rec.take(*taken)
         try:
             writer.close()
         except BagError as err:
@@ -354,6 +370,8 @@ def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     parser.add_argument("--out", "-o", default="", help="the bag folder to create (record.output)")
     parser.add_argument("--storage", "-s", choices=sorted(STORAGES), help="record.storage (default mcap)")
     parser.add_argument("--topics", default="", help="comma-separated names or prefixes ending in / (record.topics)")
+    parser.add_argument("--executor", choices=("single", "events"), default="single",
+                        help="single (default): counts missed messages; events: less CPU, no missed count")
     ours, ros = [], []
     if "--ros-args" in argv:
         i = list(argv).index("--ros-args")
@@ -375,7 +393,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides += ["-p", "record.topics:=[" + ",".join(f"'{t}'" for t in topics) + "]"]
     if overrides:
         ros_args = (ros_args or ["--ros-args"]) + overrides
-    return run(RecorderNode, ["hop-record"] + ros_args, executor="single")
+    with_info = args.executor == "single"
+    return run(lambda: RecorderNode(with_info=with_info), ["hop-record"] + ros_args, executor=args.executor)
 
 
 if __name__ == "__main__":
