@@ -21,6 +21,13 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 STOP_GRACE_S = 5.0
 POLL_S = 0.1
+#: quiet(): the processes started so far use less than this share of one CPU together over a
+#: window, or QUIET_MAX_S passed. Starting the loop's process while the others still import and
+#: load (a second or two of CPU each on a 2-core machine) stalled its first cycles past the drives'
+#: 100 ms heartbeat check.
+QUIET_CPU = 0.5
+QUIET_WINDOW_S = 0.3
+QUIET_MAX_S = 20.0
 
 
 @dataclass
@@ -29,6 +36,7 @@ class Proc:
     argv: list[str]
     main: bool = False            # the launcher ends when this one ends, with its exit code
     stop_last: bool = False       # stopped after all the others (the recorder: it sees their last messages)
+    after_quiet: bool = False     # started once those before it have done their start-up work (quiet())
     popen: subprocess.Popen | None = field(default=None, repr=False)
 
 
@@ -62,6 +70,28 @@ def environment(domain_id: int | None = None) -> dict[str, str]:
     return env
 
 
+def _cpu_s(pid: int) -> float:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def quiet(pids: list[int]) -> float:
+    """Wait until the processes `pids` have done their start-up work (together under QUIET_CPU of
+    a CPU over QUIET_WINDOW_S), at most QUIET_MAX_S; the seconds waited."""
+    start = time.monotonic()
+    if not pids or not Path("/proc/self/stat").exists():
+        return 0.0
+    while time.monotonic() - start < QUIET_MAX_S:
+        before = sum(_cpu_s(p) for p in pids)
+        time.sleep(QUIET_WINDOW_S)
+        if sum(_cpu_s(p) for p in pids) - before < QUIET_CPU * QUIET_WINDOW_S:
+            break
+    return time.monotonic() - start
+
+
 class Launcher:
     def __init__(self, procs: list[Proc], env: dict[str, str]) -> None:
         self.procs = procs
@@ -75,6 +105,9 @@ class Launcher:
         signal.signal(signal.SIGINT, self._signal)
         signal.signal(signal.SIGTERM, self._signal)
         for p in self.procs:
+            if p.after_quiet and not self._stopping:
+                waited = quiet([q.popen.pid for q in self.procs if q.popen is not None])
+                print(f"launcher: the others started ({waited:.1f} s)", flush=True)
             # "{pid:NAME}" in a command: the PID of a process started before it (launch/stall.py's target)
             started = {q.name: str(q.popen.pid) for q in self.procs if q.popen is not None}
             argv = [started.get(a[5:-1], a) if a.startswith("{pid:") and a.endswith("}") else a for a in p.argv]

@@ -120,16 +120,20 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
                                                          "--handoff", args.handoff]
         if args.rt_priority:
             command += ["--rt-priority", str(args.rt_priority)]
+        # the loop's process last, once the others have done their start-up work (Proc.after_quiet)
         if args.layout == "loop":   # the planner out of the loop's process: it is not in the 2 ms path
-            return drives + [composed(command + ["--no-planner"], [("driver", driver), ("vmc", common)]),
-                             Proc("planner", executable("hop_height", "planner_node") + planner_rt + planner),
-                             scenario_proc]
-        return drives + [composed(command, [("driver", driver), ("vmc", common), ("planner", planner)]), scenario_proc]
+            loop = composed(command + ["--no-planner"], [("driver", driver), ("vmc", common)])
+            loop.after_quiet = True
+            return drives + [Proc("planner", executable("hop_height", "planner_node") + planner_rt + planner),
+                             scenario_proc, loop]
+        loop = composed(command, [("driver", driver), ("vmc", common), ("planner", planner)])
+        loop.after_quiet = True
+        return drives + [scenario_proc, loop]
     return drives + [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),
         Proc("planner", executable("hop_height", "planner_node") + planner),
         scenario_proc,
-        Proc("driver", executable("hop_driver", "driver_node") + driver),
+        Proc("driver", executable("hop_driver", "driver_node") + driver, after_quiet=True),
     ]
 
 
