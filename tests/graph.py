@@ -85,9 +85,10 @@ def launched(script: str, args: list[str], log: Path, env: dict[str, str] | None
 
 
 class Probe:
-    """An rclpy node of the test's own (own context) on the graph's domain."""
+    """An rclpy node of the test's own (own context) on the graph's domain (`domain_id`: another
+    than the session's, for a graph launched on it)."""
 
-    def __init__(self, name: str = "probe") -> None:
+    def __init__(self, name: str = "probe", domain_id: int | None = None) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -96,7 +97,7 @@ class Probe:
         from hop_vmc.ros_common import LATCHED_QOS
 
         self.ctx = Context()
-        rclpy.init(context=self.ctx)
+        rclpy.init(context=self.ctx, domain_id=domain_id)
         self.node = rclpy.create_node(name, context=self.ctx)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)

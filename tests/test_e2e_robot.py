@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import signal
 
@@ -27,6 +28,15 @@ def driver_params(tmp_path, **drives) -> str:
     params = tmp_path / "driver.yaml"
     params.write_text(yaml.safe_dump(doc))
     return str(params)
+
+
+def own_domain() -> tuple[int, dict[str, str]]:
+    """A ROS domain of these tests' own and the environment that puts a graph on it. The in-process
+    node tests before them leave DDS participants in this process on the session's domain (47
+    threads here after test_driver_node.py); a robot graph started among them stalled its loop's
+    process past the drives' 100 ms heartbeat check at its start, in 3 suite runs of 3 (alone: 0 of 5)."""
+    domain = 101 + int(os.environ.get("ROS_DOMAIN_ID", "0")) % 100
+    return domain, dict(os.environ, ROS_DOMAIN_ID=str(domain))
 
 
 def rises_m(log: str) -> list[float]:
@@ -65,10 +75,11 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
     # enough, however long a loaded machine takes to start the processes
     params = driver_params(tmp_path)
     report_path = tmp_path / "report.json"
+    domain, env = own_domain()
     with launched("robot.py", ["--emulate", "--targets", f"{TARGET_M}@0", "--duration", "300", "--driver-params",
                                params, "--report", str(report_path), "--record", str(tmp_path / "bags")],
-                  tmp_path / "log.txt") as graph:
-        probe = Probe("hops")
+                  tmp_path / "log.txt", env) as graph:
+        probe = Probe("hops", domain)
         driver: dict[str, str] = {}
         probe.node.create_subscription(
             DiagnosticArray, "/diagnostics",
@@ -114,11 +125,10 @@ def test_kill_9_of_the_loops_process_in_a_takeoff_leaves_zero_current_within_25_
     any more, and the drives, by their own clock (0x1400:5 = drives.rpdo_timeout_ms, as shipped),
     hold zero current within 25 ms of the last one; the trunk is not thrown (no rise of a metre).
     The launcher sees its node die, stops the rest and exits non-zero."""
-    import os
-
+    domain, env = own_domain()
     with launched("robot.py", ["--emulate", "--targets", f"{TARGET_M}@0", "--duration", "300", "--driver-params",
-                               driver_params(tmp_path)], tmp_path / "log.txt") as graph:
-        probe = Probe("kill")
+                               driver_params(tmp_path)], tmp_path / "log.txt", env) as graph:
+        probe = Probe("kill", domain)
         try:
             assert probe.spin_until(lambda: len(rises_m(graph.output())) >= 3, 240, graph), graph.output()[-3000:]
             probe.phases.clear()
