@@ -33,8 +33,12 @@ test: venv
 	  $(MAKE) -s test-inner; \
 	fi
 
+# The robot path's real-time e2e tests in a pytest process of their own: after the suite's
+# in-process node tests, a robot graph started beside that process stalled its loop past the drives'
+# 100 ms heartbeat check at its start (3 suite runs of 3, even on a domain of its own; alone 0 of 8)
 test-inner:
-	$(BIN)/python -m pytest tests -q -p no:cacheprovider
+	$(BIN)/python -m pytest tests -q -p no:cacheprovider --ignore=tests/test_e2e_robot.py
+	$(BIN)/python -m pytest tests/test_e2e_robot.py -q -p no:cacheprovider
 
 # The busy-machine check (issue: tests that hold on a busy machine): `make test` three times in a
 # row with two CPU-bound processes beside it, which this target starts and stops by their PIDs.
