@@ -24,10 +24,11 @@ TOPIC = "/hop/test/counter"      # not in the hop interface: found by the record
 
 
 @contextmanager
-def recorder(venv_bin: Path, bag: Path, storage: str, log: Path, executor: str = "single") -> Iterator[subprocess.Popen]:
+def recorder(venv_bin: Path, bag: Path, storage: str, log: Path,
+             executor: str = "single") -> Iterator[subprocess.Popen]:
     handle = log.open("w")
-    proc = subprocess.Popen([str(venv_bin / "hop-record"), "--out", str(bag), "--storage", storage, "--executor", executor,
-                             "--ros-args", "-p", "record.flush_period_s:=0.2"],
+    proc = subprocess.Popen([str(venv_bin / "hop-record"), "--out", str(bag), "--storage", storage,
+                             "--executor", executor, "--ros-args", "-p", "record.flush_period_s:=0.2"],
                             stdout=handle, stderr=subprocess.STDOUT, env=dict(os.environ), start_new_session=True)
     try:
         yield proc

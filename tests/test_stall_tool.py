@@ -49,9 +49,9 @@ def test_stalls_are_seeded_and_logged(tmp_path):
         logs = []
         for run in range(2):
             log = tmp_path / f"stalls{run}.log"
-            subprocess.run([sys.executable, str(STALL), "--pid", str(child.pid), "--ms", "5-15", "--every-s", "0.05-0.1",
-                            "--start-s", "0", "--duration", "0.6", "--seed", "7", "--log", str(log)], check=True,
-                           timeout=60)
+            subprocess.run([sys.executable, str(STALL), "--pid", str(child.pid), "--ms", "5-15",
+                            "--every-s", "0.05-0.1", "--start-s", "0", "--duration", "0.6", "--seed", "7",
+                            "--log", str(log)], check=True, timeout=60)
             logs.append([line.split()[2] for line in log.read_text().splitlines()])   # the lengths [ms]
             assert _state(child.pid) != "T"
         n = min(len(logs[0]), len(logs[1]))

@@ -116,7 +116,7 @@ class PlannerParams:
     link_scale_min_links_force_n: float = 10.0   # flight samples whose links' part is smaller are not used
     down_summit_m: float = 0.05            # a hop whose summit estimate is below this is no hop ...
     down_hops: int = 3                     # ... and this many in a row: the leg is down, the planner stops
-    disturbed_gap_s: float = 0.01          # a joint-state interval longer than this in a hop: disturbed, not learned from
+    disturbed_gap_s: float = 0.01          # a longer joint-state interval in a hop: disturbed, not learned from
 
     def __post_init__(self) -> None:
         if self.adaptation not in ADAPTATIONS:
@@ -203,7 +203,7 @@ class PlannerState:
     goal_m: float = math.nan                           # what the map was asked for at the last bottom
     low_hops: int = 0                                  # hops in a row whose summit was below down_summit_m
     stopped_reason: str = ""                           # why the planner stopped (phase STOPPED)
-    max_gap_s: float = 0.0                             # the longest joint-state interval in this hop's stance and events
+    max_gap_s: float = 0.0                             # the longest joint-state interval of this hop that counts
     extrapolated: bool = False                         # this hop's bottom was outside the map's domain
     landed_disturbed: bool = False                     # this hop began with the landing of a disturbed one
     flight_gap: tuple[float, float] = (-math.inf, 0.0)  # (end [s], length [s]) of the last long flight interval

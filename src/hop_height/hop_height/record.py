@@ -332,7 +332,8 @@ class RecorderNode(Node):
                                   "messages": sum(c for c, _ in counts.values()), "missed": missed}
         for name, (count, miss) in sorted(counts.items()):
             values[f"{name} count"] = count
-            values[f"{name} missed"] = ("n/a (several publishers)" if self._with_info else "not counted (--executor events)") if miss is None else miss
+            unknown = "n/a (several publishers)" if self._with_info else "not counted (--executor events)"
+            values[f"{name} missed"] = unknown if miss is None else miss
         level, message = (WARN, f"{missed} messages missed") if missed else (OK, "recording")
         self._diag_pub.publish(status(self, level, message, values))
 

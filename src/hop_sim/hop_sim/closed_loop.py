@@ -49,7 +49,7 @@ class Trace:
     apexes: list[tuple[float, float]] = field(default_factory=list)    # (t touchdown, true rise above the liftoff)
     liftoffs_s: list[float] = field(default_factory=list)              # true liftoff times
     link_scales: list[float] = field(default_factory=list)            # the planner's link scale after each hop
-    adaptations: list[tuple[float, ...]] = field(default_factory=list)   # its rls (a, b, c) and correction ratio after each
+    adaptations: list[tuple[float, ...]] = field(default_factory=list)   # rls (a, b, c), correction ratio, per hop
     touchdowns_in_air: int = 0      # the planner entered touchdown with the toe > IN_AIR_CLEARANCE_M up
     max_current_a: float = 0.0
 

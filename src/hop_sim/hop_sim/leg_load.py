@@ -51,7 +51,8 @@ class LegLoad:
         self._clock_s: float | None = None   # the drives' time the leg has reached [s]
         self.t_s = 0.0                       # time since the release [s]
         self.truth = FlightTruth()
-        self.rises: list[tuple[float, float, float]] = []   # (true touchdown since the release [s], true rise [m], the drives' clock then [s]) per hop
+        # per hop: (true touchdown since the release [s], true rise [m], the drives' clock then [s])
+        self.rises: list[tuple[float, float, float]] = []
         self.falls = 0
         self._fallen = False
 
