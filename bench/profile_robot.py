@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Profile the robot path (launch/robot.py --emulate, default layout): the drives' process, the
-loop's process (driver + VMC) and the planner's, each under bench/sampler.py (every thread,
-weighted by its CPU time).
+loop's process (driver + VMC), the planner's and with --record the recorder's, each under
+bench/sampler.py (a cProfile per thread, in that thread's CPU time).
 
     bench/profile_robot.py [--duration 25] [--out build/bench/profile_robot] [robot.py arguments...]
 
