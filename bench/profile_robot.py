@@ -27,7 +27,6 @@ def main() -> int:
     ap = argparse.ArgumentParser(prog="bench/profile_robot.py", description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=25.0)
     ap.add_argument("--out", default=str(REPO / "build" / "bench" / "profile_robot"))
-    ap.add_argument("--wrapper", default=str(REPO / "bench" / "sampler.py"), help=argparse.SUPPRESS)
     args, rest = ap.parse_known_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -36,7 +35,8 @@ def main() -> int:
     procs = ([rec] if rec is not None else []) + robot.build(parsed, rec)
     for p in procs:
         if p.name in PROFILED:
-            p.argv = [sys.executable, args.wrapper, "--out", str(out / f"{p.name}.txt"), "--", *p.argv]
+            p.argv = [sys.executable, str(REPO / "bench" / "sampler.py"), "--out", str(out / f"{p.name}.txt"),
+                      "--", *p.argv]
     env = environment(None)
     env.setdefault("ROS_DOMAIN_ID", str(180 + os.getpid() % 20))
     code = Launcher(procs, env).run(args.duration + 60.0)

@@ -38,20 +38,15 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
+sys.path.insert(0, str(REPO / "launch"))
 from hop_vmc.config import load_parameters  # noqa: E402
 from hop_vmc.loop_timing import loop_stats  # noqa: E402
+from launcher import cpu_s  # noqa: E402
 
 OUT = REPO / "build" / "bench"
 PID_LINE = re.compile(r"launcher: started (\S+) \(pid (\d+)\)")
-CLK_TCK = os.sysconf("SC_CLK_TCK")
 PERIOD_S = float(load_parameters(REPO / "config" / "robot.yaml")["control_period_s"])   # 2 ms
 WARMUP_S = 6.0
-
-
-def cpu_s(pid: int) -> float:
-    """utime + stime of a process [s]."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
 def params_file(src: Path, dst: Path, overrides: dict[str, Any]) -> Path:

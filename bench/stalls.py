@@ -24,11 +24,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+from hop_driver.drives_process import landings_from_log
+from hop_height.report import hop_rows
+
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "build" / "stalls"
 TARGETS = "0.45@0,0.6@15,0.35@30,0.55@45"
 OFFSETS = "[0.3, -0.45]"
-RISE = re.compile(r"true rise ([-\d.]+) m, landed at [-\d.]+ s \(drives' clock ([\d.]+) s\)")
 MATCH_S = 0.03   # a report and a landing this close are the same hop
 WITHIN_M, BEYOND_M, FROM_HOP = 0.03, 0.06, 3
 
@@ -58,16 +60,13 @@ def run_one(kind: str, index: int, args: argparse.Namespace, params: Path, domai
     end = min((i for i in (text.find("shutdown: zero currents"), text.find("drives disabled, bus closed")) if i >= 0),
               default=len(text))
     running = text[:end]
-    landings = [(float(c), float(r)) for r, c in RISE.findall(text)]
     hops = json.loads(report.read_text())["hops"] if report.exists() else []
     ended = json.loads(report.read_text()).get("ended") if report.exists() else None
     rows, target, count = [], None, 0
-    for h in hops:
-        count = count + 1 if h["target_m"] == target else 1
-        target = h["target_m"]
-        near = [r for c, r in landings if abs(c - h["t_landing_s"]) <= MATCH_S]
-        rows.append({"n": count, "target": target, "true": near[-1] if near else float("nan"),
-                     "disturbed": bool(h.get("disturbed", False))})
+    for h in hop_rows(hops, landings_from_log(text), MATCH_S):
+        count = count + 1 if h.target_m == target else 1
+        target = h.target_m
+        rows.append({"n": count, "target": target, "true": h.true_m, "disturbed": h.disturbed})
     judged = [r for r in rows if r["n"] >= FROM_HOP and r["true"] == r["true"]]
     errors = [abs(r["true"] - r["target"]) for r in judged]
     beyond3 = [r for r, e in zip(judged, errors) if e > WITHIN_M]

@@ -70,12 +70,17 @@ def environment(domain_id: int | None = None) -> dict[str, str]:
     return env
 
 
-def _cpu_s(pid: int) -> float:
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return 0.0
+def cpu_s(pid: int) -> float:
+    """utime + stime of a process [s] (OSError when it is gone)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_or_zero_s(pid: int) -> float:
+    try:
+        return cpu_s(pid)
+    except OSError:   # it has ended: it takes no CPU
+        return 0.0
 
 
 def quiet(pids: list[int]) -> float:
@@ -85,9 +90,9 @@ def quiet(pids: list[int]) -> float:
     if not pids or not Path("/proc/self/stat").exists():
         return 0.0
     while time.monotonic() - start < QUIET_MAX_S:
-        before = sum(_cpu_s(p) for p in pids)
+        before = sum(_cpu_or_zero_s(p) for p in pids)
         time.sleep(QUIET_WINDOW_S)
-        if sum(_cpu_s(p) for p in pids) - before < QUIET_CPU * QUIET_WINDOW_S:
+        if sum(_cpu_or_zero_s(p) for p in pids) - before < QUIET_CPU * QUIET_WINDOW_S:
             break
     return time.monotonic() - start
 

@@ -141,14 +141,12 @@ def with_stalls(args: argparse.Namespace, procs: list[Proc]) -> list[Proc]:
     """launch/stall.py aimed at the processes --stall names (after them: it needs their PIDs)."""
     if not args.stall:
         return procs
-    names = {p.name for p in procs}
-    targets = ["loop", "planner"] if args.stall == "both" else [args.stall]
-    if args.layout != "loop" or not set(targets) <= names:
+    if args.layout != "loop":   # the layout with both a loop's and a planner's process
         raise ValueError(f"--stall {args.stall} needs the default layout (loop), got {args.layout}")
     argv = [sys.executable, str(Path(__file__).resolve().parent / "stall.py"), "--ms", args.stall_ms,
             "--every-s", args.stall_every_s, "--seed", str(args.stall_seed)]
     argv += ["--log", args.stall_log] if args.stall_log else []
-    for name in targets:
+    for name in ["loop", "planner"] if args.stall == "both" else [args.stall]:
         argv += ["--pid", f"{{pid:{name}}}"]
     return procs + [Proc("stall", argv)]
 

@@ -11,6 +11,9 @@ import signal
 import numpy as np
 import yaml
 
+from hop_driver.drives_process import landings_from_log
+from hop_height.report import hop_rows
+
 from conftest import CONFIG
 from graph import Probe, alive, launched
 
@@ -31,32 +34,28 @@ def driver_params(tmp_path, **drives) -> str:
 
 
 def own_domain() -> tuple[int, dict[str, str]]:
-    """A ROS domain of these tests' own and the environment that puts a graph on it. The in-process
-    node tests before them leave DDS participants in this process on the session's domain (47
-    threads here after test_driver_node.py); a robot graph started among them stalled its loop's
-    process past the drives' 100 ms heartbeat check at its start, in 3 suite runs of 3 (alone: 0 of 5)."""
+    """A ROS domain of these tests' own and the environment that puts a graph on it, away from the
+    DDS participants that the in-process node tests leave in pytest's process on the session's
+    domain (47 threads there after test_driver_node.py). With those tests before it in one pytest
+    process, a robot graph on the session's domain stalled its loop past the drives' 100 ms
+    heartbeat check at its start, and ran on a domain of its own; in the whole suite it stalled on
+    its own domain too, so make test runs this file in a pytest process of its own as well."""
     domain = 101 + int(os.environ.get("ROS_DOMAIN_ID", "0")) % 100
     return domain, dict(os.environ, ROS_DOMAIN_ID=str(domain))
 
 
 def rises_m(log: str) -> list[float]:
     """The true rise of each hop, as the emulated drives' process prints it."""
-    return [float(line.split("true rise ")[1].split(" m")[0]) for line in log.splitlines() if "true rise" in line]
+    return [rise for _, rise in landings_from_log(log)]
 
 
-LANDING = re.compile(r"true rise ([-\d.]+) m, landed at [-\d.]+ s \(drives' clock ([\d.]+) s\)")
-MATCH_S = 0.03
+MATCH_S = 0.03   # a report and the leg's landing this close are the same hop
 
 
 def judged_hops(log: str, report: dict) -> list[tuple[float, bool]]:
     """(true rise, disturbed) of each reported hop, matched to the leg's landing of the same time
     (the drives' clock is the bus's, as the joint states' stamps); NaN where no landing is near."""
-    landings = [(float(c), float(r)) for r, c in LANDING.findall(log)]
-    out = []
-    for hop in report["hops"]:
-        near = [r for c, r in landings if abs(c - hop["t_landing_s"]) <= MATCH_S]
-        out.append((near[-1] if near else math.nan, bool(hop["disturbed"])))
-    return out
+    return [(row.true_m, row.disturbed) for row in hop_rows(report["hops"], landings_from_log(log), MATCH_S)]
 
 
 def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_path):

@@ -28,6 +28,7 @@ does not allow it).
 from __future__ import annotations
 
 import argparse
+import re
 import signal
 import sys
 import threading
@@ -45,6 +46,16 @@ TICK_S = 0.001   # the drives' clock
 RELEASE_MARGIN_S = 0.5   # the leg is let go this long after the driver's soft start is over
 #: No SYNC for this many periods: the leg moves on by the wall clock (the set points held)
 LEG_HOLD_PERIODS = 2.0
+#: Each landing of the leg, as printed (the drives' clock is the bus's, as the joint states' stamps)
+LANDING_LINE = ("hop-emulated-drives: hop {n}: true rise {rise_m:.4f} m, landed at {t_s:.3f} s "
+                "(drives' clock {clock_s:.3f} s)")
+_LANDING = re.compile(r"true rise ([-\d.]+) m, landed at [-\d.]+ s \(drives' clock ([\d.]+) s\)")
+
+
+def landings_from_log(text: str) -> list[tuple[float, float]]:
+    """(the drives' clock at each landing [s], its true rise [m]) from this process's output: the
+    landings that hop_height.report.hop_rows matches to the planner's reports."""
+    return [(float(clock), float(rise)) for rise, clock in _LANDING.findall(text)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -94,8 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if leg is not None:
             for t_s, rise_m, clock_s in leg.rises[reported[0]:]:
                 reported[0] += 1
-                print(f"hop-emulated-drives: hop {reported[0]}: true rise {rise_m:.4f} m, landed at {t_s:.3f} s "
-                      f"(drives' clock {clock_s:.3f} s)", flush=True)
+                print(LANDING_LINE.format(n=reported[0], rise_m=rise_m, t_s=t_s, clock_s=clock_s), flush=True)
             if leg.falls > reported[1]:
                 reported[1] = leg.falls
                 print(f"hop-emulated-drives: fall: hip {leg.hip_m():.3f} m above the ground", flush=True)

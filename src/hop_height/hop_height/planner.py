@@ -288,10 +288,9 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     window = _force_window(params, state, x)
     # a late sample disturbs the hop in the stance (the set point held that long changes what the
     # spring puts in) and where it dates the touchdown or the liftoff; in mid-flight it changes nothing
-    gap = x.t_s - state.prev.t_s if state.prev is not None else 0.0
+    gap = x.t_s - state.prev.t_s if state.prev is not None and math.isfinite(state.prev.t_s) else 0.0
     counts = (state.machine.phase is not Phase.FLIGHT or machine.phase is not Phase.FLIGHT
               or state.liftoff_search is not None)
-    gap = gap if math.isfinite(gap) else 0.0
     s = _with(state, machine=machine, prev=x, peak_current_a=peak, raw_forces=window,
               max_gap_s=max(state.max_gap_s, gap) if counts else state.max_gap_s,
               flight_gap=(x.t_s, gap) if not counts and gap > params.disturbed_gap_s else state.flight_gap)
@@ -309,7 +308,7 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
                 s = _with(s, max_gap_s=max(s.max_gap_s, s.flight_gap[1]))
             if s.liftoff_search is not None:   # a flight shorter than the search: what the force said
                 s = _settle_liftoff(s, _date_liftoff(s.liftoff_search, math.inf, s.liftoff_search.scale))
-            if params.link_scale_identify and not _disturbance(params, s):
+            if params.link_scale_identify and not (s.landed_disturbed or _own_disturbance(params, s)):
                 s = _learn_link_scale(params, s)
                 if s.liftoff is not None and s.liftoff.search.scale != s.link_scale:
                     # this flight has just taught the scale: when the force ran out, with it
@@ -510,7 +509,8 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
     t_td, hip_td = _touchdown_time(prev, x)
     summit = None
     report = None
-    disturbed = ""
+    own = _own_disturbance(params, s)
+    disturbed = ", ".join(own) or (_AFTER_DISTURBED if s.landed_disturbed else "")
     if math.isfinite(s.t_liftoff_s):
         flight = t_td - s.t_liftoff_s
         drop = s.hip_liftoff_m - hip_td
@@ -535,14 +535,12 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
             elif outlier and outliers == 1:
                 notes.append(f"hop {s.hops + 1}: measured {measured:.3f} m for a target of {s.takeoff_target_m:.3f} m: "
                              "outlier (ground moved?), not used for the correction")
-            elif math.isfinite(error) and params.adaptation == "relative":
+            elif math.isfinite(error) and params.adaptation == "relative" and not disturbed:
                 ratio = min(max(ratio + params.correction_gain * error / s.takeoff_target_m,
                                 -params.max_correction_ratio), params.max_correction_ratio)
             rls = s.rls
-            disturbed = _disturbance(params, s)
             if disturbed:
                 notes.append(f"hop {s.hops + 1}: disturbed ({disturbed}): reported, not learned from")
-                ratio = s.correction_ratio
             skipped = moved or (outlier and outliers == 1) or bool(disturbed)   # the first outlier in a row only
             if params.adaptation == "rls" and not skipped:
                 rls = rls_update(params.rls, rls, s.predicted_m, measured, s.h_b_m)
@@ -555,26 +553,24 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
             notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")
     return _with(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,
                  t_liftoff_s=math.nan, liftoff_speed_m_s=math.nan, liftoff=None, peak_current_a=0.0, max_gap_s=0.0,
-                 extrapolated=False, landed_disturbed=bool(disturbed) and disturbed != _AFTER_DISTURBED), summit, report
+                 extrapolated=False, landed_disturbed=bool(own) and report is not None), summit, report
 
 
-def _disturbance(params: PlannerParams, s: PlannerState) -> str:
-    """Why this hop (touchdown to touchdown) is no measure of the map: a late sample in its stance
-    or at its liftoff or touchdown (the drives held a set point that long: a stalled loop, a late
-    SYNC), a bottom the map does not know, or a landing from a hop disturbed so. Empty: none."""
+def _own_disturbance(params: PlannerParams, s: PlannerState) -> list[str]:
+    """Why this hop (touchdown to touchdown) is by itself no measure of the map: a late sample in
+    its stance or at its liftoff or touchdown (the drives held a set point that long: a stalled
+    loop, a late SYNC), or a bottom the map does not know. Empty: none. Such a hop disturbs the
+    next one too (PlannerState.landed_disturbed): its touchdown speed and bottom came from a
+    disturbed flight (seen: 6 cm over after a hop that a stall in its takeoff cut to half its
+    height); a hop disturbed only so does not pass it on."""
     why = []
     if s.max_gap_s > params.disturbed_gap_s:
         why.append(f"a joint-state interval of {s.max_gap_s * 1000:.1f} ms")
     if s.extrapolated:
         why.append(f"the bottom {s.h_b_m:.3f} m outside the map's domain")
-    if s.landed_disturbed and not why:
-        # its touchdown speed and bottom came from a disturbed flight (seen: 6 cm over after a hop
-        # that a stall in its takeoff cut to half its height)
-        why.append(_AFTER_DISTURBED)
-    return ", ".join(why)
+    return why
 
 
-#: A hop disturbed only by the landing of a disturbed one does not make the next one so.
 _AFTER_DISTURBED = "the landing of a disturbed hop"
 
 
@@ -587,24 +583,25 @@ def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[st
     lo, hi = params.height_map.h_b_range_m
     if not lo <= h_b <= hi:
         notes.append(f"bottom height {h_b:.3f} m outside the map's domain [{lo:.3f}, {hi:.3f}] m")
-    if h_b < lo < params.takeoff_length_m:
+    extrapolated = h_b < lo < params.takeoff_length_m
+    if extrapolated:
         # deeper than the map knows (a leg that sagged while its drives held zero): the quadratic
         # extrapolated there asks for k_min and the spring, compressed that far, threw the trunk
         # 1.9 m (seen on the wall-clock leg). Plan at the domain's edge and store what the spring
         # stores there: k (L_to - h_B)^2 = k_edge (L_to - lo)^2, a hop lower rather than higher
         edge = solve_stiffness(params.height_map, goal, lo, params.k_min_n_per_m, params.k_max_n_per_m)
         k = edge.k_n_per_m * ((params.takeoff_length_m - lo) / (params.takeoff_length_m - h_b)) ** 2
+        predicted = edge.predicted_height_m
         notes.append(f"bottom {h_b:.3f} m below the map's domain: k {k:.0f} N/m stores what "
                      f"{edge.k_n_per_m:.0f} N/m stores from {lo:.3f} m")
-        s = _with(s, t_bottom_s=x.t_s, h_b_m=h_b, k_n_per_m=k, takeoff_target_m=s.target_m,
-                  predicted_m=edge.predicted_height_m, goal_m=goal, extrapolated=True)
-        return s, params.takeoff_gains(k)
-    sol = solve_stiffness(params.height_map, goal, h_b, params.k_min_n_per_m, params.k_max_n_per_m)
-    if not sol.reachable:
-        notes.append(f"{goal:.3f} m not reachable from h_B = {h_b:.3f} m: k clamped to {sol.k_n_per_m:.0f} N/m")
-    s = _with(s, t_bottom_s=x.t_s, h_b_m=h_b, k_n_per_m=sol.k_n_per_m, takeoff_target_m=s.target_m,
-              predicted_m=sol.predicted_height_m, goal_m=goal)
-    return s, params.takeoff_gains(sol.k_n_per_m)
+    else:
+        sol = solve_stiffness(params.height_map, goal, h_b, params.k_min_n_per_m, params.k_max_n_per_m)
+        k, predicted = sol.k_n_per_m, sol.predicted_height_m
+        if not sol.reachable:
+            notes.append(f"{goal:.3f} m not reachable from h_B = {h_b:.3f} m: k clamped to {k:.0f} N/m")
+    s = _with(s, t_bottom_s=x.t_s, h_b_m=h_b, k_n_per_m=k, takeoff_target_m=s.target_m, predicted_m=predicted,
+              goal_m=goal, extrapolated=extrapolated)
+    return s, params.takeoff_gains(k)
 
 
 class VmcSettings(NamedTuple):

@@ -21,9 +21,9 @@ every step. (The other topics, low rate and reliable, are covered by the gap cou
 Counts per topic, and for a topic with one publisher the messages missed (gaps in the DDS
 publication sequence numbers), go to the log at the end and to /diagnostics every second. This
 node uses rclpy's SingleThreadedExecutor: the EventsExecutor of Jazzy does not hand over the
-message info that holds the sequence numbers. `--executor events` takes that one instead, at less
-than half the CPU (measured on the robot path here: ~75 % of a core with the default, the loop
-beside it starved), and then counts the messages but not the missed ones, and stamps each with its
+message info that holds the sequence numbers. `--executor events` takes that one instead, at a
+fifth of the CPU (measured on the robot path here: 152 against 743 ms per s; with the default the
+loop beside it starved), and then counts the messages but not the missed ones, and stamps each with its
 time of taking; launch/robot.py --record uses it. A thread of its own writes the bag and fsyncs it,
 so a slow disk never holds up taking messages.
 """

@@ -86,12 +86,13 @@ def landings_from_truth(truths: Sequence[dict[str, float]]) -> list[tuple[float,
     return out
 
 
-def hop_rows(reports: Sequence[dict[str, float]], landings: Sequence[tuple[float, float]]) -> list[HopRow]:
+def hop_rows(reports: Sequence[dict[str, float]], landings: Sequence[tuple[float, float]],
+             match_s: float = MATCH_S) -> list[HopRow]:
     """One row per planner report (/hop/hop_report), with the true summit where the simulator's
-    landing matches the report's landing time within MATCH_S (NaN otherwise, e.g. on the robot)."""
+    landing matches the report's landing time within match_s (NaN otherwise, e.g. on the robot)."""
     out = []
     for r in reports:
-        near = [rise for t, rise in landings if abs(t - r["t_landing_s"]) <= MATCH_S]
+        near = [rise for t, rise in landings if abs(t - r["t_landing_s"]) <= match_s]
         true = near[-1] if near else math.nan
         out.append(HopRow(r["t_landing_s"], r["t_bottom_s"], r["target_m"], r["predicted_m"],
                           r["measured_m"], true, r["k_n_per_m"], r["h_b_m"], r["peak_current_a"],

@@ -13,11 +13,10 @@ current and torque limits.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from functools import cached_property
 from typing import Any, NamedTuple
-
-import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -108,10 +107,7 @@ def current_for_torque(params: ActuatorParams, tau_nm: FloatArray, qd_rad_s: Flo
     """
     tau = np.asarray(tau_nm, dtype=float)
     qd = np.asarray(qd_rad_s, dtype=float)
-    comp = (params.static_friction_compensation * params.static_friction_nm
-            * np.tanh(qd / params.friction_velocity_eps_rad_s)
-            + params.viscous_friction_compensation * params.viscous_friction_nms_per_rad * qd)
-    raw = (tau + comp) / params.torque_per_amp_nm_per_a
+    raw = (tau + _compensation_nm(params, qd, np)) / params.torque_per_amp_nm_per_a
     limit = params.current_limit_a
     finite = np.isfinite(raw)
     raw = np.where(finite, raw, 0.0)
@@ -119,12 +115,16 @@ def current_for_torque(params: ActuatorParams, tau_nm: FloatArray, qd_rad_s: Flo
     return CurrentCommand(np.clip(raw, -limit, limit), saturated)
 
 
+def _compensation_nm(params: ActuatorParams, qd_rad_s: Any, xp: Any) -> Any:
+    """The friction compensation a_S S tanh(q_dot / eps) + a_B B q_dot [N m] (xp: numpy or math)."""
+    return (params.static_friction_compensation * params.static_friction_nm
+            * xp.tanh(qd_rad_s / params.friction_velocity_eps_rad_s)
+            + params.viscous_friction_compensation * params.viscous_friction_nms_per_rad * qd_rad_s)
+
+
 def current_for_torque_1(params: ActuatorParams, tau_nm: float, qd_rad_s: float) -> tuple[float, bool]:
     """current_for_torque of one joint in floats: (current [A], saturated)."""
-    comp = (params.static_friction_compensation * params.static_friction_nm
-            * math.tanh(qd_rad_s / params.friction_velocity_eps_rad_s)
-            + params.viscous_friction_compensation * params.viscous_friction_nms_per_rad * qd_rad_s)
-    raw = (tau_nm + comp) / params.torque_per_amp_nm_per_a
+    raw = (tau_nm + _compensation_nm(params, qd_rad_s, math)) / params.torque_per_amp_nm_per_a
     if not math.isfinite(raw):
         return 0.0, True
     limit = params.current_limit_a
@@ -135,5 +135,4 @@ def estimated_output_torque_1(params: ActuatorParams, current_a: float, qd_rad_s
     """estimated_output_torque_nm of one joint in floats [N m]."""
     limit = params.current_limit_a
     return (params.torque_per_amp_nm_per_a * min(max(current_a, -limit), limit)
-            - params.viscous_friction_nms_per_rad * qd_rad_s
-            - params.static_friction_nm * math.tanh(qd_rad_s / params.friction_velocity_eps_rad_s))
+            - friction_torque_nm(params, qd_rad_s, xp=math))

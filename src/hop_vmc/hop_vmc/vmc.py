@@ -12,7 +12,7 @@ and the joint torques become motor currents through the actuator model, saturate
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -95,9 +95,13 @@ class VmcOutput(NamedTuple):
 
 def virtual_force(leg: LegPolar, gains: FloatArray) -> tuple[FloatArray, FloatArray]:
     """f_l and tau_th of eq. 11 for gains = (..., 6) in VMC_TARGET_FIELDS order."""
-    f_l = gains[..., 2] * (gains[..., 0] - leg.length_m) - gains[..., 3] * leg.length_rate_m_s
-    tau_th = gains[..., 4] * (gains[..., 1] - leg.angle_rad) - gains[..., 5] * leg.angle_rate_rad_s
-    return f_l, tau_th
+    return _spring_damper(leg, *(gains[..., i] for i in range(len(VMC_TARGET_FIELDS))))
+
+
+def _spring_damper(leg: LegPolar, l0: Any, th0: Any, k_l: Any, c_l: Any, k_th: Any, c_th: Any) -> tuple[Any, Any]:
+    """Eq. 11 on arrays or floats alike."""
+    return (k_l * (l0 - leg.length_m) - c_l * leg.length_rate_m_s,
+            k_th * (th0 - leg.angle_rad) - c_th * leg.angle_rate_rad_s)
 
 
 def vmc_step(geometry: LegGeometry, actuator: ActuatorParams, q_rad: FloatArray,
@@ -124,12 +128,10 @@ def vmc_step(geometry: LegGeometry, actuator: ActuatorParams, q_rad: FloatArray,
 def vmc_step_1(geometry: LegGeometry, actuator: ActuatorParams, q1_rad: float, q2_rad: float, qd1_rad_s: float,
                qd2_rad_s: float, gains: tuple[float, ...]) -> VmcOutput:
     """vmc_step of one sample in floats (the 2 ms loop); the same equations, held to the arrays'
-    result by tests/test_vmc.py. Arrays of shape (2,) in the output, scalars for the leg's values."""
+    result by tests/test_actuator_vmc.py. Arrays of shape (2,) in the output, scalars for the leg's values."""
     pose = leg_pose(geometry, q1_rad, q2_rad, qd1_rad_s, qd2_rad_s)
     leg = pose.polar
-    l0, th0, k_l, c_l, k_th, c_th = gains
-    f_l = k_l * (l0 - leg.length_m) - c_l * leg.length_rate_m_s
-    tau_th = k_th * (th0 - leg.angle_rad) - c_th * leg.angle_rate_rad_s
+    f_l, tau_th = _spring_damper(leg, *gains)
     tau1 = pose.jp_length[0] * f_l + pose.jp_angle[0] * tau_th
     tau2 = pose.jp_length[1] * f_l + pose.jp_angle[1] * tau_th
     i1, sat1 = current_for_torque_1(actuator, tau1, qd1_rad_s)
