@@ -12,7 +12,7 @@ PACKAGES := src/hop_vmc src/hop_height src/hop_sim src/hop_driver
 # Fast DDS must not multicast out of this machine; a user's own setting wins.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: all venv test test-inner test-loaded robustness adaptation demo calibrate bench stalls docs identify clean
+.PHONY: all venv test test-inner realtime realtime-inner test-loaded robustness adaptation demo calibrate bench stalls docs identify clean
 
 all: test
 
@@ -33,12 +33,28 @@ test: venv
 	  $(MAKE) -s test-inner; \
 	fi
 
-# The robot path's real-time e2e tests in a pytest process of their own: after the suite's
-# in-process node tests, a robot graph started beside that process stalled its loop past the drives'
-# 100 ms heartbeat check at its start (3 suite runs of 3, even on a domain of its own; alone 0 of 8)
+# The robot path's real-time e2e tests (tests/test_e2e_robot.py: the wall-clock leg behind emulated
+# drives, the shipped 100 ms heartbeat and 20 ms set-point deadlines) are not in `make test`: whether
+# the loop keeps them depends on how this machine schedules it. Measured on one idle 2-core machine,
+# the same commit: 2 runs of 3 passed, and twenty minutes later 0 of 5 (the loop stalled past a
+# drive's deadline within a second of enabling); the suite itself took 574 s one day and 872 s the
+# next. `make realtime` runs them (REALTIME_RUNS times, in a pytest process of their own, away from
+# the DDS participants the in-process node tests leave behind); `make stalls` measures the goals.
 test-inner:
 	$(BIN)/python -m pytest tests -q -p no:cacheprovider --ignore=tests/test_e2e_robot.py
-	$(BIN)/python -m pytest tests/test_e2e_robot.py -q -p no:cacheprovider
+
+REALTIME_RUNS ?= 3
+realtime: venv
+	@if unshare -n true 2>/dev/null; then \
+	  unshare -n sh -c 'ip link set lo up && exec $(MAKE) -s realtime-inner'; \
+	else \
+	  $(MAKE) -s realtime-inner; \
+	fi
+
+realtime-inner:
+	@passed=0; for i in $$(seq $(REALTIME_RUNS)); do \
+	  $(BIN)/python -m pytest tests/test_e2e_robot.py -q -p no:cacheprovider && passed=$$((passed + 1)); \
+	done; echo "make realtime: $$passed of $(REALTIME_RUNS) runs passed"; test $$passed -eq $(REALTIME_RUNS)
 
 # The busy-machine check (issue: tests that hold on a busy machine): `make test` three times in a
 # row with two CPU-bound processes beside it, which this target starts and stops by their PIDs.

@@ -6,6 +6,9 @@
     control_period_s: 0.002            # SYNC period = communication cycle period 0x1006
     emulate: true                      # true: two emulated drives on a virtual bus in this process
     autostart: false                   # configure at start, activate once the controller's commands arrive (the launcher sets it; on the robot, activate by hand)
+    autostart_subscribers: 0           # with autostart: configure once /joint_states has this many readers (launch/robot.py counts them)
+    autostart_subscriber_timeout_s: 10.0   # ... or after this long, with a warning
+    autostart_settle_s: 0.5            # ... and this long after the last matched (a reader matching the 500 Hz stream held the loop ~335 ms)
     can:
       interface: "virtual"             # python-can interface: socketcan, pcan, kvaser, virtual, ...
       channel: "hop0"                  # can0 on the robot

@@ -55,6 +55,8 @@
     vmc:
       angle_stiffness_nm_per_rad: 100.0   # torsional spring keeping the leg vertical (estimate)
       angle_damping_nms_per_rad: 4.0
+      latency_compensation: true       # a late answer acts on the leg as it will be (hop_vmc.vmc.command_lead_s); false: as sampled
+      max_command_lead_s: 0.006        # at most 3 periods ahead: beyond, the rates as sampled are no guide (an impact changes them in a few ms)
     flight_vmc:                        # paper 5.2: flight and touchdown VMC
       leg_length_m: 0.5
       k_length_n_per_m: 1000.0

@@ -126,3 +126,30 @@ def test_one_sample_in_floats_is_the_batched_vmc(robot_model):
     bad = vmc_step(geo, act, np.array([np.nan, 0.0]), np.zeros(2), gains[0])
     np.testing.assert_array_equal(bad.current_a, [0.0, 0.0])
     assert bad.saturated.all()
+
+
+@pytest.mark.parametrize("age_ms, lead_ms", [
+    (0.0, 0.0), (0.8, 0.0), (2.0, 0.0),   # answered within a period: in time for the next SYNC
+    (2.1, 2.0), (4.0, 2.0), (4.5, 4.0),   # each period beyond the first: one period late
+    (50.0, 20.0),                          # capped (older still: the driver's receive-lag watchdog)
+    (-1.0, 0.0), (float("nan"), 0.0), (1e9, 0.0)])   # unknown, or stamps on another clock
+def test_a_command_answering_an_old_sample_looks_ahead_by_the_periods_it_comes_late(age_ms, lead_ms):
+    from hop_vmc.vmc import command_lead_s
+
+    assert command_lead_s(age_ms / 1000, 0.002, 0.02) == pytest.approx(lead_ms / 1000)
+
+
+def test_the_look_ahead_gives_the_command_of_the_leg_where_it_will_be(robot_model):
+    """At constant joint rates the leg lead_s later is q + q_dot lead_s exactly: the look-ahead's
+    command is the command of that later sample, and a delayed spring fed the old sample pushes
+    harder while the leg extends (the energy a late loop puts in)."""
+    from hop_vmc.vmc import predicted_joints
+
+    q0 = inverse_kinematics(robot_model.geometry, 0.40, 0.0)
+    qd = np.array([-4.0, 4.0])   # extending
+    gains = np.array([0.6, 0.0, 1100.0, 0.0, 100.0, 4.0])
+    later = vmc_step(robot_model.geometry, robot_model.actuator, q0 + 0.004 * qd, qd, gains)
+    ahead = vmc_step(robot_model.geometry, robot_model.actuator, predicted_joints(q0, qd, 0.004), qd, gains)
+    stale = vmc_step(robot_model.geometry, robot_model.actuator, q0, qd, gains)
+    np.testing.assert_allclose(ahead.current_a, later.current_a)
+    assert later.leg.length_m > stale.leg.length_m and stale.force_length_n > later.force_length_n > 0

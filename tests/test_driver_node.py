@@ -646,3 +646,27 @@ def test_composed_with_the_vmc_the_command_comes_by_direct_hand_off(rig):
         r.node._close()                      # the bus thread first: it calls into the VMC
         r.executor.remove_node(vmc)
         vmc.destroy_node()
+
+
+def test_autostart_configures_once_the_expected_readers_of_the_joint_states_have_matched(rig):
+    """launch/robot.py tells the driver how many readers /joint_states will have
+    (autostart_subscribers): the drives are configured (and watch our heartbeat) only once they
+    have matched and settled, not while a reader joins the 500 Hz stream. One reader of two: not
+    configured; the second: configured, then activated as the commands arrive."""
+    r = rig(Parameter("autostart", value=True), Parameter("autostart_subscribers", value=2), NO_SOFT_START)
+    assert r.spin_until(lambda: r.node._js_pub.get_subscription_count() >= 1, 30.0)
+    r.spin_for(1.0)   # well inside the shipped 10 s timeout and past the 0.5 s settle
+    assert r.node._master is None
+    second: list[JointState] = []
+    r.client.create_subscription(JointState, "/joint_states", second.append, CONTROL_QOS)
+    assert r.spin_until(lambda: r.node._master is not None, 30.0)
+    assert r.spin_until(lambda: r.node._want_enabled and len(second) > 0, 30.0)
+
+
+def test_autostart_configures_after_its_timeout_with_fewer_readers(rig):
+    """Readers that never come (a layout counted wrong, a recorder that failed): configured after
+    autostart_subscriber_timeout_s all the same (here 0.5 s instead of the shipped 10 s, so that
+    the test is short)."""
+    r = rig(Parameter("autostart", value=True), Parameter("autostart_subscribers", value=5),
+            Parameter("autostart_subscriber_timeout_s", value=0.5), NO_SOFT_START)
+    assert r.spin_until(lambda: r.node._master is not None, 30.0)

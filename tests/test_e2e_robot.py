@@ -1,4 +1,10 @@
-"""End to end: launch/robot.py --emulate (driver on two emulated drives, VMC, planner)."""
+"""End to end, in real time: launch/robot.py --emulate (driver on two emulated drives, VMC, planner).
+
+The robot path's acceptance tests, run by `make realtime`, not by `make test`: the leg moves on the
+wall clock and the drives keep the shipped deadlines (100 ms heartbeat, 20 ms set point), so
+whether a run passes depends on how the machine schedules the loop, not only on the code (the
+same commit passed 2 runs of 3 here and, twenty minutes later on the same idle machine, 0 of 5).
+"""
 
 from __future__ import annotations
 
@@ -39,7 +45,7 @@ def own_domain() -> tuple[int, dict[str, str]]:
     domain (47 threads there after test_driver_node.py). With those tests before it in one pytest
     process, a robot graph on the session's domain stalled its loop past the drives' 100 ms
     heartbeat check at its start, and ran on a domain of its own; in the whole suite it stalled on
-    its own domain too, so make test runs this file in a pytest process of its own as well."""
+    its own domain too, so make realtime runs this file in a pytest process of its own as well."""
     domain = 101 + int(os.environ.get("ROS_DOMAIN_ID", "0")) % 100
     return domain, dict(os.environ, ROS_DOMAIN_ID=str(domain))
 

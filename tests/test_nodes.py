@@ -76,6 +76,44 @@ def test_vmc_node_answers_each_joint_state_with_stamped_currents(ros):
     np.testing.assert_allclose(current, vmc_step(model.geometry, model.actuator, q, qd, flight).current_a)
 
 
+def test_vmc_node_answers_a_late_joint_state_for_the_leg_as_it_will_be(ros):
+    """A joint state answered more than a period after its stamp (on the node's clock, here the
+    ROS time set by /clock, so that the test's own timing plays no part) has its command computed
+    for q + q_dot * lead, lead the periods beyond the first; in time, on another clock or with
+    vmc.latency_compensation false, for q as sampled."""
+    from rosgraph_msgs.msg import Clock
+
+    from hop_vmc.node import VmcNode
+
+    ctx, add, spin_until = ros
+    vmc = add(VmcNode(context=ctx, parameter_overrides=[Parameter("use_sim_time", value=True)]))
+    client = add(_client(ctx))
+    clock = client.create_publisher(Clock, "/clock", CONTROL_QOS)
+    now_ns = 1_000_000_000_000
+    assert spin_until(lambda: (clock.publish(Clock(clock=time_from_ns(now_ns)))
+                               or vmc.get_clock().now().nanoseconds == now_ns))
+    model = load_robot_model(CONFIG / "robot.yaml")
+    q = inverse_kinematics(model.geometry, 0.45, 0.05)
+    qd = np.array([-4.0, 4.0])   # the leg extending fast, as in a takeoff
+    flight = np.array([0.5, 0.0, 1000.0, 30.0, 100.0, 4.0])
+
+    def answered(age_ns: int) -> np.ndarray:
+        msg = joint_state_to_msg(time_from_ns(now_ns - age_ns), ["joint1", "joint2"], q, qd, [0, 0])
+        return np.array(current_cmd_from_msg(vmc.answer(msg)[0], 2)[0])
+
+    def at(lead_s: float) -> np.ndarray:
+        return vmc_step(model.geometry, model.actuator, q + lead_s * qd, qd, flight).current_a
+
+    np.testing.assert_allclose(answered(1_000_000), at(0.0))          # 1 ms: in time for the next SYNC
+    np.testing.assert_allclose(answered(5_000_000), at(0.004))        # 5 ms: acts 2 periods late
+    np.testing.assert_allclose(answered(60_000_000), at(0.006))       # capped at vmc.max_command_lead_s
+    np.testing.assert_allclose(answered(now_ns - 5_000_000), at(0.0))  # a simulator's stamps from 0
+    assert vmc._counts["late_answers"] == 2
+    assert np.abs(at(0.004) - at(0.0)).max() > 0.5   # the look-ahead matters at this speed
+    assert vmc.set_parameters([Parameter("vmc.latency_compensation", value=False)])[0].successful
+    np.testing.assert_allclose(answered(5_000_000), at(0.0))
+
+
 def test_vmc_node_rejects_bad_targets_and_input_and_zeroes_on_shutdown(ros):
     from hop_vmc.node import VmcNode
 

@@ -116,13 +116,51 @@ class DriverNode(LifecycleNode):
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self._guard_change_state()
         self._autostart_timer = None
+        self._graph_timer = None
         if values["autostart"]:
-            self.trigger_configure()
-            if self._master is not None:
-                # activate once the controller's commands arrive: the command watchdog (no valid
-                # command within disable_timeout_s of activation: fault) must not race the start
-                # of the VMC's process, which on a loaded machine takes seconds
-                self._autostart_timer = self.create_timer(AUTOSTART_POLL_S, self._autostart_when_commanded)
+            self._readers_wanted = int(values["autostart_subscribers"])
+            self._readers_wait_s = float(values["autostart_subscriber_timeout_s"])
+            self._readers_settle_s = float(values["autostart_settle_s"])
+            self._readers_since_s = math.nan
+            self._created_s = time.monotonic()
+            if self._readers_wanted > 0:
+                self._graph_timer = self.create_timer(AUTOSTART_POLL_S, self._autostart_when_subscribed)
+            else:
+                self._autostart_configure()
+
+    def _autostart_when_subscribed(self) -> None:
+        """Configure once the readers of /joint_states that the launcher expects have matched it,
+        and a little later: a reader that matches a writer in the middle of its 500 Hz stream held
+        the writer's publish 330-340 ms (seen here in 3 of ~20 robot runs with --record, each ~2 s
+        after the start; 0 of 14 without the recorder), and with the GIL the whole loop with it:
+        the drives' 100 ms heartbeat check faulted them and the leg fell. Before configure the
+        drives do not watch us yet, and nothing is published at 500 Hz."""
+        if self._graph_timer is None:
+            return
+        now = time.monotonic()
+        if self._js_pub.get_subscription_count() >= self._readers_wanted:
+            if math.isnan(self._readers_since_s):
+                self._readers_since_s = now
+            if now - self._readers_since_s < self._readers_settle_s:
+                return
+        elif now - self._created_s < self._readers_wait_s:
+            self._readers_since_s = math.nan
+            return
+        else:
+            self.get_logger().warning(
+                f"autostart: {self._js_pub.get_subscription_count()} of {self._readers_wanted} readers of "
+                f"/joint_states after {self._readers_wait_s:.0f} s; configuring all the same")
+        self.destroy_timer(self._graph_timer)
+        self._graph_timer = None
+        self._autostart_configure()
+
+    def _autostart_configure(self) -> None:
+        self.trigger_configure()
+        if self._master is not None:
+            # activate once the controller's commands arrive: the command watchdog (no valid
+            # command within disable_timeout_s of activation: fault) must not race the start
+            # of the VMC's process, which on a loaded machine takes seconds
+            self._autostart_timer = self.create_timer(AUTOSTART_POLL_S, self._autostart_when_commanded)
 
     def _autostart_when_commanded(self) -> None:
         # the controller answers the joint states we publish while inactive: a valid command fresh

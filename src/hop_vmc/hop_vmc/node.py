@@ -1,7 +1,9 @@
 """VMC node: joint states in, motor currents out (paper eq. 11, 12 through the actuator model).
 
 Subscribes /joint_states and /hop/vmc_target; publishes /hop/current_cmd and /hop/leg_state on
-every joint state, and /diagnostics at 1 Hz. Until a target arrives it holds the flight VMC of
+every joint state, and /diagnostics at 1 Hz. A joint state answered late (its stamp, on this
+node's clock, more than a period old) is answered for the leg as it will be when the set point acts
+(vmc.latency_compensation). Until a target arrives it holds the flight VMC of
 robot.yaml. A target that is malformed, not finite, outside the workspace or above the gain limits
 is rejected with a log and the previous one is kept. A joint state that is malformed gives zero
 current. On shutdown it publishes zero currents.
@@ -21,12 +23,13 @@ from std_msgs.msg import Float64MultiArray
 from hop_vmc.actuator import ActuatorParams
 from hop_vmc.config import RobotModel, config_path, load_parameters, vmc_limits_from_parameters
 from hop_vmc.conversions import (
-    MessageError, current_cmd_to_msg, joint_indices, joint_state_to_msg, joints_from_msg, labelled_from_msg)
+    MessageError, current_cmd_to_msg, joint_indices, joint_state_to_msg, joints_from_msg, labelled_from_msg, stamp_ns)
 from hop_vmc.kinematics import LegGeometry
 from hop_vmc.ros_common import (
     CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, LATCHED_QOS, OK, WARN, declare_all,
     live_update_callback, run, status)
-from hop_vmc.vmc import VMC_TARGET_FIELDS, VmcLimits, VmcTarget, validate_target, vmc_step
+from hop_vmc.vmc import (
+    VMC_TARGET_FIELDS, VmcLimits, VmcTarget, command_lead_s, predicted_joints, validate_target, vmc_step)
 
 NODE_NAME = "hop_vmc"
 LOG_THROTTLE_S = 1.0
@@ -40,6 +43,8 @@ class VmcNodeParams:
     actuator: ActuatorParams
     limits: VmcLimits
     initial: VmcTarget
+    period_s: float = 0.002
+    max_lead_s: float = 0.0   # 0: no latency compensation (vmc.latency_compensation false)
 
     @classmethod
     def from_values(cls, values: dict[str, Any]) -> "VmcNodeParams":
@@ -52,7 +57,13 @@ class VmcNodeParams:
                             values["vmc.angle_damping_nms_per_rad"])
         limits = vmc_limits_from_parameters(values)
         validate_target(initial, model.geometry, limits)
-        return cls(joints, model.geometry, model.actuator, limits, initial)
+        period_s = float(values["control_period_s"])
+        max_lead_s = float(values["vmc.max_command_lead_s"])
+        if not (period_s > 0.0 and max_lead_s >= 0.0):
+            raise ValueError(f"control_period_s must be > 0 and vmc.max_command_lead_s >= 0, "
+                             f"got {period_s}, {max_lead_s}")
+        return cls(joints, model.geometry, model.actuator, limits, initial, period_s,
+                   max_lead_s if values["vmc.latency_compensation"] else 0.0)
 
 
 def vmc_defaults() -> dict[str, Any]:
@@ -71,7 +82,8 @@ class VmcNode(Node):
         self._gains = np.zeros(6)
         self._index: tuple[int, ...] | None = None
         self._index_names: tuple[str, ...] = ()
-        self._counts = {"joint_states": 0, "saturated": 0, "bad_joint_states": 0, "rejected_targets": 0}
+        self._counts = {"joint_states": 0, "saturated": 0, "bad_joint_states": 0, "rejected_targets": 0,
+                        "late_answers": 0}
         self._last_counts = 0
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_all(self, vmc_defaults())
@@ -132,6 +144,12 @@ class VmcNode(Node):
                 self.get_logger().warning(f"bad joint state, commanding zero current: {why}",
                                           throttle_duration_sec=LOG_THROTTLE_S)
             return zero, publish_zero
+        if params.max_lead_s > 0.0:   # a late answer: the leg as it will be when the set point acts
+            age_s = (self.get_clock().now().nanoseconds - stamp_ns(msg.header.stamp)) * 1e-9
+            lead_s = command_lead_s(age_s, params.period_s, params.max_lead_s)
+            if lead_s > 0.0:
+                self._counts["late_answers"] += 1
+                q = predicted_joints(q, qd, lead_s)
         out = vmc_step(params.geometry, params.actuator, q, qd, self._gains)
         if out.saturated.any():
             self._counts["saturated"] += 1

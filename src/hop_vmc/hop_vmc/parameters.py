@@ -58,6 +58,10 @@ SPECS: dict[str, ParamSpec] = {
     "actuator.viscous_friction_compensation": ParamSpec("fraction of B q_dot added to the commanded current", 0.0, 1.0),
     "vmc.angle_stiffness_nm_per_rad": ParamSpec("torsional stiffness keeping the leg vertical [N m/rad]", 0.0, 500.0, True),
     "vmc.angle_damping_nms_per_rad": ParamSpec("torsional damping [N m s/rad]", 0.0, 50.0, True),
+    "vmc.latency_compensation": ParamSpec(
+        "answer a joint state that came more than a period late for the leg as it will be when the set point acts "
+        "(q + q_dot * lead); false: as sampled", live=True),
+    "vmc.max_command_lead_s": ParamSpec("the most that compensation looks ahead [s]", 0.0, 0.1, True),
     "vmc_limits.max_k_length_n_per_m": ParamSpec("largest radial stiffness a VMC target may ask for [N/m]", 0.0, 1e5),
     "vmc_limits.max_c_length_ns_per_m": ParamSpec("largest radial damping a VMC target may ask for [N s/m]", 0.0, 1e4),
     "vmc_limits.max_k_angle_nm_per_rad": ParamSpec("largest torsional stiffness in a VMC target [N m/rad]", 0.0, 1e4),
@@ -151,6 +155,13 @@ SPECS: dict[str, ParamSpec] = {
     "record.lockstep_topics": ParamSpec("lockstep: the per-step topics whose every message must be taken before the ack"),
     # the driver (driver.yaml)
     "autostart": ParamSpec("configure the driver at start and activate it once the controller's commands arrive (on /hop/current_cmd, or from the VMC composed with it; otherwise through its lifecycle services)"),
+    "autostart_subscribers": ParamSpec(
+        "with autostart: configure only once /joint_states has this many readers "
+        "(the launcher counts them; 0: at once)",
+        0.0, 64.0),
+    "autostart_subscriber_timeout_s": ParamSpec("with autostart: configure after this long even with fewer readers [s]",
+                                                0.0, 600.0),
+    "autostart_settle_s": ParamSpec("with autostart: and this long after the last of them matched [s]", 0.0, 10.0),
     "emulate": ParamSpec("run two emulated drives on a virtual bus in the driver's process"),
     "can.interface": ParamSpec("python-can interface (socketcan, pcan, kvaser, virtual, ...)"),
     "can.channel": ParamSpec("CAN channel (can0 on the robot)"),

@@ -11,6 +11,7 @@ and the joint torques become motor currents through the actuator model, saturate
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
 
@@ -123,6 +124,35 @@ def vmc_step(geometry: LegGeometry, actuator: ActuatorParams, q_rad: FloatArray,
     tau = (np.swapaxes(jac_p, -1, -2) @ f[..., None])[..., 0]
     command = current_for_torque(actuator, tau, qd)
     return VmcOutput(leg, f_l, tau_th, tau, command.current_a, command.saturated)
+
+
+def command_lead_s(age_s: float, period_s: float, max_lead_s: float) -> float:
+    """How much later than one period after its sample a command computed now takes effect [s].
+
+    A sample `age_s` old when the VMC answers it (now minus its stamp, the time its SYNC was on
+    the bus) has its command sent with the next SYNC: at the first multiple of the period after the
+    age. One period is the loop as the height map was built (sample, then set point at the next
+    SYNC); every period beyond it the set point comes late, and a spring fed an older leg length
+    pushes harder while the leg extends (a delayed stiffness puts energy in: measured on the
+    wall-clock leg, a loop 10-16 ms behind in a takeoff threw the trunk 15 cm above the target).
+    0 when the age is unknown, negative or not on this clock (above 5 s: a simulator's stamps);
+    at most max_lead_s (older still, the driver's receive-lag watchdog takes over)."""
+    if not (math.isfinite(age_s) and 0.0 <= age_s <= STAMP_CLOCK_LIMIT_S) or period_s <= 0.0:
+        return 0.0
+    periods = math.ceil(age_s / period_s - LEAD_ROUNDING)
+    return min(max(periods - 1, 0) * period_s, max_lead_s)
+
+
+#: An age above this is no lateness but stamps on another clock (a simulator's time from 0).
+STAMP_CLOCK_LIMIT_S = 5.0
+#: Ages within this fraction of a period of a multiple count as that multiple (stamp rounding).
+LEAD_ROUNDING = 1e-3
+
+
+def predicted_joints(q_rad: FloatArray, qd_rad_s: FloatArray, lead_s: float) -> FloatArray:
+    """The joint angles lead_s later at the sampled rates (first order): what the leg will be
+    when a late set point acts. The rates are kept (the damper acts on them as sampled)."""
+    return np.asarray(q_rad, dtype=float) + lead_s * np.asarray(qd_rad_s, dtype=float)
 
 
 def vmc_step_1(geometry: LegGeometry, actuator: ActuatorParams, q1_rad: float, q2_rad: float, qd1_rad_s: float,
