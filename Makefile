@@ -26,12 +26,10 @@ venv: $(STAMP)
 
 # Tests run in a private network namespace with only loopback where the machine allows it
 # (root), so that nothing can leave the machine whatever DDS does; otherwise directly.
+comma := ,
+in_loopback = if unshare -n true 2>/dev/null; then unshare -n sh -c 'ip link set lo up && exec $(1)'; else $(1); fi
 test: venv
-	@if unshare -n true 2>/dev/null; then \
-	  unshare -n sh -c 'ip link set lo up && exec $(MAKE) -s test-inner'; \
-	else \
-	  $(MAKE) -s test-inner; \
-	fi
+	@$(call in_loopback,$(MAKE) -s test-inner)
 
 # The robot path's real-time e2e tests (tests/test_e2e_robot.py: the wall-clock leg behind emulated
 # drives, the shipped 100 ms heartbeat and 20 ms set-point deadlines) are not in `make test`: whether
@@ -45,11 +43,7 @@ test-inner:
 
 REALTIME_RUNS ?= 3
 realtime: venv
-	@if unshare -n true 2>/dev/null; then \
-	  unshare -n sh -c 'ip link set lo up && exec $(MAKE) -s realtime-inner'; \
-	else \
-	  $(MAKE) -s realtime-inner; \
-	fi
+	@$(call in_loopback,$(MAKE) -s realtime-inner)
 
 realtime-inner:
 	@passed=0; for i in $$(seq $(REALTIME_RUNS)); do \
@@ -65,30 +59,19 @@ test-loaded: venv
 # The unchanged controller on plants it does not know (link masses, trunk, friction, noise, ground,
 # delay): one tracking run each, in lockstep; writes docs/robustness.md (README, "Robustness").
 robustness: venv
-	@if unshare -n true 2>/dev/null; then \
-	  unshare -n sh -c 'ip link set lo up && exec $(BIN)/python tests/robustness.py'; \
-	else \
-	  $(BIN)/python tests/robustness.py; \
-	fi
+	@$(call in_loopback,$(BIN)/python tests/robustness.py)
 
 # The two height-map adaptations (planner.adaptation relative, rls) on the robustness plants:
 # hops to settle after a target change and the worst error from the 2nd hop (docs/adaptation.md).
+ADAPTATION_RUN = $(BIN)/python tests/robustness.py --adaptation relative$(comma)rls --out ""
 adaptation: venv
-	@if unshare -n true 2>/dev/null; then \
-	  unshare -n sh -c 'ip link set lo up && exec $(BIN)/python tests/robustness.py --adaptation relative,rls --out ""'; \
-	else \
-	  $(BIN)/python tests/robustness.py --adaptation relative,rls --out ""; \
-	fi
+	@$(call in_loopback,$(ADAPTATION_RUN))
 
 # From recorded hops to a better height map on the simulated mismatched plant: record, hop-identify,
 # hop-calibrate, and the first hop after every target change with the per-hop correction off,
 # nominal against identified (launch/identify_loop.py; build/identify/summary.md; ~2 minutes).
 identify: venv
-	@if unshare -n true 2>/dev/null; then \
-	  unshare -n sh -c 'ip link set lo up && exec $(BIN)/python launch/identify_loop.py'; \
-	else \
-	  $(BIN)/python launch/identify_loop.py; \
-	fi
+	@$(call in_loopback,$(BIN)/python launch/identify_loop.py)
 
 calibrate: venv
 	$(BIN)/hop-calibrate --plot docs/height_map.png
@@ -115,11 +98,7 @@ bench: venv
 # The robot path (emulated drives, wall-clock leg) quiet and with stalls of the loop's process and of
 # the planner's (launch/stall.py, SIGSTOP/SIGCONT by PID): build/stalls/stalls.md (~4 minutes)
 stalls: venv
-	@if unshare -n true 2>/dev/null; then \
-	  unshare -n sh -c 'ip link set lo up && exec $(BIN)/python bench/stalls.py'; \
-	else \
-	  $(BIN)/python bench/stalls.py; \
-	fi
+	@$(call in_loopback,$(BIN)/python bench/stalls.py)
 
 # docs/parameters.md from hop_vmc/parameters.py and config/ (tests/test_docs.py fails when it is stale)
 docs: venv

@@ -93,7 +93,8 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
     # the driver configures once the other processes' readers of /joint_states have matched it
     # (autostart_subscribers): a reader matching the 500 Hz stream held the loop ~335 ms
     readers = {"loop": 1 + (args.handoff == "topics"), "separate": 2, "composed": 0}[args.layout]
-    readers += recorder is not None and readers > 0
+    if recorder is not None and readers:   # composed: the planner reads in the loop's own process
+        readers += 1
     driver = ["--ros-args", "--params-file", args.driver_params, "-p", "autostart:=true",
               "-p", f"autostart_subscribers:={readers}"]
     drives = []
