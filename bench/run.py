@@ -296,8 +296,8 @@ def main(argv: list[str] | None = None) -> int:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 60))
     env.setdefault("PYTHONUNBUFFERED", "1")
-    cpu = next((l.split(":", 1)[1].strip() for l in Path("/proc/cpuinfo").read_text().splitlines()
-                if l.startswith("model name")), platform.processor())
+    cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
+                if ln.startswith("model name")), platform.processor())
     res: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "cpu": cpu, "python": platform.python_version(),
                                        "date": time.strftime("%Y-%m-%d %H:%M")}}
     only = set(args.only.split(","))

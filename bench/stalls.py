@@ -1,17 +1,23 @@
 #!/usr/bin/env python3
 """make stalls: the robot path (launch/robot.py --emulate, wall-clock leg, offsets [0.3, -0.45])
 quiet and with stalls of the loop's process, then of the planner's (launch/stall.py: 10-40 ms every
-1-3 s, seeded). Writes build/stalls/stalls.md: per run the hops, how many are within 3 cm of their
+1-3 s, seeded), and at SCHED_FIFO 50 beside two CPU-bound processes (`rt-hogs`: the shipped
+timeouts; RT throttling or the kernel's fair server must not starve the loop). Writes build/stalls/stalls.md: per run the hops, how many are within 3 cm of their
 target in truth from the 3rd hop of each target, the worst, how many beyond 3 cm the planner
 flagged (`disturbed`), falls, and whether the run ended early. A report with no true landing within
 30 ms of its landing time is a touchdown declared where the foot was not (in the air).
 
-    bench/stalls.py [--duration 60] [--runs none,loop,planner] [--seed 1] [--record] [--out DIR]
+    bench/stalls.py [--duration 60] [--runs none,loop,planner,rt-hogs] [--seed 1] [--record] [--out DIR]
+
+A run is none (quiet), loop, planner or both (whose process is stalled), rt (--rt-priority 50, quiet)
+or rt-hogs (--rt-priority 50 beside two busy-looping processes, which this tool starts and stops by PID).
 
 --runs none,none,none,none,none: the quiet goal five times; --record: each run records a bag too.
 
 The truth is the emulated leg's: each landing's rise as the drives' process prints it, matched to
 the planner's report of the same landing by the drives' clock (the bus's time, as the stamps).
+Beside each run bench/hiccups.py counts the machine's own stalls (a SCHED_FIFO 90 thread waking
+more than 10 ms late: on a VM, the host taking the virtual CPU), which no priority of ours can help.
 """
 
 from __future__ import annotations
@@ -20,8 +26,10 @@ import argparse
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from hop_driver.drives_process import landings_from_log
@@ -33,6 +41,8 @@ TARGETS = "0.45@0,0.6@15,0.35@30,0.55@45"
 OFFSETS = "[0.3, -0.45]"
 MATCH_S = 0.03   # a report and a landing this close are the same hop
 WITHIN_M, BEYOND_M, FROM_HOP = 0.03, 0.06, 3
+RT_PRIORITY, HOGS = 50, 2   # the README's --rt-priority; the issue's "beside 2 CPU-bound processes"
+HICCUP_MS = 10.0            # bench/hiccups.py: a wake-up this late at SCHED_FIFO 90 is the machine's stall
 
 
 def driver_params(dst: Path) -> Path:
@@ -48,13 +58,29 @@ def run_one(kind: str, index: int, args: argparse.Namespace, params: Path, domai
     cmd = [sys.executable, str(REPO / "launch" / "robot.py"), "--emulate", "--driver-params", str(params),
            "--duration", str(args.duration), "--targets", TARGETS, "--report", str(report),
            "--domain-id", str(domain), "--timeout", str(args.duration + 90)]
-    if kind != "none":
+    if kind in ("loop", "planner", "both"):
         cmd += ["--stall", kind, "--stall-seed", str(args.seed + index)]
+    elif kind in ("rt", "rt-hogs"):
+        cmd += ["--rt-priority", str(RT_PRIORITY)]
+    elif kind != "none":
+        raise SystemExit(f"bench/stalls.py: unknown run {kind!r}")
     if args.record:
         cmd += ["--record", str(out / "bags")]
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
-    with log.open("w") as fh:
-        code = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env).returncode
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(HOGS if kind == "rt-hogs" else 0)]
+    machine = out / f"hiccups_{index}_{kind}.json"
+    probe = subprocess.Popen([sys.executable, str(REPO / "bench" / "hiccups.py"), "--out", str(machine),
+                              "--gap-ms", str(HICCUP_MS)])
+    try:
+        with log.open("w") as fh:
+            code = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env).returncode
+    finally:
+        for hog in hogs:   # ours, by PID
+            hog.kill()
+            hog.wait()
+        probe.send_signal(signal.SIGINT)
+        probe.wait()
+    hiccups = json.loads(machine.read_text())["gaps"] if machine.exists() else []
     text = log.read_text()
     # a leg that lands unpowered after the run (the driver disables the drives at its end) is no fall
     end = min((i for i in (text.find("shutdown: zero currents"), text.find("drives disabled, bus closed")) if i >= 0),
@@ -75,13 +101,14 @@ def run_one(kind: str, index: int, args: argparse.Namespace, params: Path, domai
             "beyond_6cm": sum(e > BEYOND_M for e in errors), "worst_m": max(errors) if errors else float("nan"),
             "beyond_3cm_flagged": sum(r["disturbed"] for r in beyond3), "beyond_3cm": len(beyond3),
             "flagged": sum(r["disturbed"] for r in rows), "falls": running.count("hop-emulated-drives: fall"),
-            "stalls": text.count("launch/stall.py: stall"), "ended": ended["what"] if ended else ""}
+            "stalls": text.count("launch/stall.py: stall"), "ended": ended["what"] if ended else "",
+            "machine_stalls": len(hiccups), "machine_worst_ms": max((g[1] for g in hiccups), default=0.0)}
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(prog="bench/stalls.py", description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0)
-    ap.add_argument("--runs", default="none,loop,planner")
+    ap.add_argument("--runs", default="none,loop,planner,rt-hogs")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--record", action="store_true", help="record a bag of each run (launch/robot.py --record)")
     ap.add_argument("--out", default=str(OUT))
@@ -91,19 +118,21 @@ def main() -> int:
     params = driver_params(out / "driver_offsets.yaml")
     results = [run_one(kind, i, args, params, 140 + i) for i, kind in enumerate(args.runs.split(","))]
     lines = ["# The robot path with stalls (make stalls)", "",
+             f"`bench/stalls.py --runs {args.runs}{' --record' if args.record else ''}`, {time.strftime('%Y-%m-%d %H:%M')}, "
+             f"{os.cpu_count()} CPUs.", "",
              f"`launch/robot.py --emulate`, wall-clock leg, zero offsets {OFFSETS}, targets {TARGETS}, "
              f"{args.duration:.0f} s{', recorded' if args.record else ''}, stalls 10-40 ms every 1-3 s (seed "
              f"{args.seed} + the run's index). Truth: the emulated leg's "
              f"rise of each landing; judged: hops from the {FROM_HOP}rd of each target.", "",
-             "| stalls of | stalls | hops | no landing within 30 ms | judged | within 3 cm | beyond 6 cm | worst [m] | "
-             "beyond 3 cm flagged | flagged | falls | ended early |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "| run | stalls | hops | no landing within 30 ms | judged | within 3 cm | beyond 6 cm | worst [m] | "
+             "beyond 3 cm flagged | flagged | falls | ended early | machine stalls > 10 ms (worst) |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"]
     for r in results:
         share = f"{r['within_3cm']} ({100.0 * r['within_3cm'] / r['judged']:.0f} %)" if r["judged"] else "0"
         lines.append(f"| {r['kind']} | {r['stalls']} | {r['hops']} | {r['hops'] - r['matched']} | {r['judged']} | "
                      f"{share} | {r['beyond_6cm']} | "
                      f"{r['worst_m']:.3f} | {r['beyond_3cm_flagged']} of {r['beyond_3cm']} | {r['flagged']} | "
-                     f"{r['falls']} | {r['ended'] or 'no'} |")
+                     f"{r['falls']} | {r['ended'] or 'no'} | {r['machine_stalls']} ({r['machine_worst_ms']:.0f} ms) |")
     (out / "stalls.md").write_text("\n".join(lines) + "\n")
     (out / "stalls.json").write_text(json.dumps(results, indent=1))
     print("\n".join(lines))

@@ -28,6 +28,12 @@ POLL_S = 0.1
 QUIET_CPU = 0.5
 QUIET_WINDOW_S = 0.3
 QUIET_MAX_S = 20.0
+#: --rt-priority: the share of the kernel's real-time budget (RT throttling) that the real-time
+#: processes' mean CPU over the run must leave free; the kernel judges each period (1 s), the mean
+#: hides a second of bursts
+RT_MARGIN = 0.25
+#: ... measured from this long after the last process started (its imports and configure are not the loop)
+RT_WARMUP_S = 5.0
 
 
 @dataclass
@@ -37,6 +43,7 @@ class Proc:
     main: bool = False            # the launcher ends when this one ends, with its exit code
     stop_last: bool = False       # stopped after all the others (the recorder: it sees their last messages)
     after_quiet: bool = False     # started once those before it have done their start-up work (quiet())
+    realtime: bool = False        # runs at SCHED_FIFO (--rt-priority): its CPU is checked against the kernel's budget
     popen: subprocess.Popen | None = field(default=None, repr=False)
 
 
@@ -121,6 +128,15 @@ class Launcher:
             print(f"launcher: started {p.name} (pid {p.popen.pid})", flush=True)
         code = 0
         start = time.monotonic()
+        rt = [p for p in self.procs if p.realtime and p.popen is not None]
+        rt0: dict[str, float] | None = None   # their CPU at RT_WARMUP_S
+        if rt:
+            from hop_vmc.realtime import RT_PERIOD_FILE, RT_RUNTIME_FILE, rt_share_limit
+
+            limit = rt_share_limit()
+            print(f"launcher: real-time processes {', '.join(p.name for p in rt)}; the kernel lets them have "
+                  f"{'an unknown share' if limit is None else f'{100.0 * limit:.0f} %'} of each of {os.cpu_count()} "
+                  f"CPUs ({RT_RUNTIME_FILE} / {RT_PERIOD_FILE})", flush=True)
         try:
             while not self._stopping:
                 for p in self.procs:
@@ -140,11 +156,26 @@ class Launcher:
                 if timeout_s is not None and time.monotonic() - start > timeout_s:
                     print(f"launcher: time-out after {timeout_s:.0f} s", file=sys.stderr, flush=True)
                     code, self._stopping = 124, True
+                if rt and rt0 is None and time.monotonic() - start >= RT_WARMUP_S:
+                    rt0, rt_start = {p.name: _cpu_or_zero_s(p.popen.pid) for p in rt}, time.monotonic()
                 if not self._stopping:
                     time.sleep(POLL_S)
+            if rt0 is not None:
+                self._rt_report(rt0, time.monotonic() - rt_start)
         finally:
             self.stop()
         return code
+
+    def _rt_report(self, cpu0: dict[str, float], wall_s: float) -> None:
+        """The real-time processes' CPU since they all ran, against the kernel's real-time budget."""
+        from hop_vmc.realtime import rt_budget_verdict, rt_share_limit
+
+        if wall_s <= 0.0:
+            return
+        procs = {p.name: p for p in self.procs}
+        shares = {name: max(0.0, _cpu_or_zero_s(procs[name].popen.pid) - c0) / wall_s for name, c0 in cpu0.items()}
+        fits, text = rt_budget_verdict(shares, rt_share_limit(), os.cpu_count() or 1, RT_MARGIN)
+        print(f"launcher: {text}", file=sys.stdout if fits else sys.stderr, flush=True)
 
     def stop(self) -> None:
         """SIGINT to every node still running (by PID), then SIGTERM, then SIGKILL."""

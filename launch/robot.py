@@ -107,7 +107,7 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         rt += ["--sync-paced"] if args.sync_paced else []
         drives = [Proc("drives", executable("hop_driver", "hop-emulated-drives")
                        + ["--socket", sock, "--params", args.driver_params, "--physics", args.sim_params] + rt,
-                       stop_last=True)]
+                       stop_last=True, realtime=bool(args.rt_priority))]
     common = ["--ros-args", *params_files(args.robot_params)]
     planner = list(common)
     # its phase changes switch the VMC's gains: below the loop's priority, but not starved behind
@@ -129,11 +129,11 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         # the loop's process last, once the others have done their start-up work (Proc.after_quiet)
         if args.layout == "loop":   # the planner out of the loop's process: it is not in the 2 ms path
             loop = composed(command + ["--no-planner"], [("driver", driver), ("vmc", common)])
-            loop.after_quiet = True
-            return drives + [Proc("planner", executable("hop_height", "planner_node") + planner_rt + planner),
-                             scenario_proc, loop]
+            loop.after_quiet, loop.realtime = True, bool(args.rt_priority)
+            return drives + [Proc("planner", executable("hop_height", "planner_node") + planner_rt + planner,
+                                  realtime=bool(args.rt_priority)), scenario_proc, loop]
         loop = composed(command, [("driver", driver), ("vmc", common), ("planner", planner)])
-        loop.after_quiet = True
+        loop.after_quiet, loop.realtime = True, bool(args.rt_priority)
         return drives + [scenario_proc, loop]
     return drives + [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),

@@ -13,8 +13,11 @@ import math
 import os
 import re
 import signal
+import subprocess
+import sys
 
 import numpy as np
+import pytest
 import yaml
 
 from hop_driver.drives_process import landings_from_log
@@ -64,11 +67,20 @@ def judged_hops(log: str, report: dict) -> list[tuple[float, bool]]:
     return [(row.true_m, row.disturbed) for row in hop_rows(report["hops"], landings_from_log(log), MATCH_S)]
 
 
-def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_path):
+def _real_time_allowed() -> bool:
+    """Whether a process of ours may take SCHED_FIFO (root, CAP_SYS_NICE or an rtprio limit)."""
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+@pytest.mark.parametrize("rt_priority", [0, 50], ids=["normal-priority", "rt-priority-50"])
+def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_path, rt_priority):
     """launch/robot.py --emulate --record: driver, VMC and planner as on the robot, the drives and
     the leg (the simulator's rigid-body dynamics) in a process of their own behind the hop_unix CAN
     bus, the leg on the wall clock, the robot's zero offsets on the encoders, the shipped timeouts
-    (driver.yaml as it is but for the offsets), normal priority, a bag recorded beside it. The leg
+    (driver.yaml as it is but for the offsets), a bag recorded beside it; at normal priority and
+    at the README's --rt-priority 50 (where the kernel's RT throttling must not stall the loop past
+    the drives' 100 ms heartbeat check; skipped where this user may not take SCHED_FIFO). The leg
     must hop at the commanded height, seen from its own physics: none beyond 6 cm from the 3rd
     hop, every hop from the 6th within 2 cm but those the planner flagged as disturbed (a late
     cycle on a busy machine), every landing where the planner says, no fall, no fault."""
@@ -76,13 +88,16 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
 
     from hop_vmc.ros_common import DIAGNOSTICS_QOS
 
+    if rt_priority and not _real_time_allowed():
+        pytest.skip("SCHED_FIFO not allowed here (needs root, CAP_SYS_NICE or an rtprio limit)")
     # the duration is only an upper bound: the test ends the graph with Ctrl-C once it has seen
     # enough, however long a loaded machine takes to start the processes
     params = driver_params(tmp_path)
+    priority = ["--rt-priority", str(rt_priority)] if rt_priority else []
     report_path = tmp_path / "report.json"
     domain, env = own_domain()
     with launched("robot.py", ["--emulate", "--targets", f"{TARGET_M}@0", "--duration", "300", "--driver-params",
-                               params, "--report", str(report_path), "--record", str(tmp_path / "bags")],
+                               params, "--report", str(report_path), "--record", str(tmp_path / "bags"), *priority],
                   tmp_path / "log.txt", env) as graph:
         probe = Probe("hops", domain)
         driver: dict[str, str] = {}
@@ -102,6 +117,7 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
         code = graph.wait(timeout_s=120)
         log = graph.output()
     assert code == 0, log[-3000:]
+    assert not rt_priority or "SCHED_FIFO priority" in log, log[-3000:]
     assert "fall:" not in running and "fault latched" not in running, running[-3000:]
     hops = judged_hops(log, json.loads(report_path.read_text()))
     assert len(hops) >= HOPS - 2 and all(math.isfinite(r) for r, _ in hops), (hops, log[-3000:])

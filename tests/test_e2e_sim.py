@@ -53,7 +53,7 @@ def test_every_target_is_held_within_2_cm_from_the_third_hop(demo):
         assert seg["max_true_error_from_hop3_m"] <= TOL_M, seg
         checked += 1
     labels = [s["label"] for s in result["segments"] if s["hops"] >= 3]
-    assert checked >= 5 and any("0.30" in l for l in labels) and any("0.70" in l for l in labels), labels
+    assert checked >= 5 and any("0.30" in lab for lab in labels) and any("0.70" in lab for lab in labels), labels
 
 
 def test_the_stool_is_removed_without_a_fall_or_a_limit_fault(demo):
@@ -237,7 +237,7 @@ def test_realtime_mode_hops_and_ctrl_c_stops_everything(tmp_path):
     assert code == 0, log[-3000:]
     assert "shutdown: zero currents published" in log
     assert not any(alive(pid) for pid in pids.values())
-    rows = [l for l in log.splitlines() if l.strip()[:1].isdigit() and ("0.400" in l or "0.350" in l)]
+    rows = [ln for ln in log.splitlines() if ln.strip()[:1].isdigit() and ("0.400" in ln or "0.350" in ln)]
     assert len(rows) >= 3, log[-3000:]
 
 

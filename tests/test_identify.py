@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hop_height.identify import IdentificationError, Recording, identify, model_values
+from hop_height.identify import IdentificationError, identify, model_values
 
 from conftest import CONFIG
 

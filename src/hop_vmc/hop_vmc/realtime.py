@@ -1,6 +1,7 @@
 """Real-time scheduling for a process that keeps a clock: the loop's (hop-composed), the
 emulated drives' (hop-emulated-drives), which stand for hardware with its own real time, and the
-planner's (planner_node), whose phase changes switch the VMC's gains."""
+planner's (planner_node), whose phase changes switch the VMC's gains; and the kernel's budget for
+such processes (RT throttling), which the launcher checks their CPU against."""
 
 from __future__ import annotations
 
@@ -39,3 +40,40 @@ def take_rt_priority(argv: list[str], who: str) -> list[str]:
         raise SystemExit(f"{who}: --rt-priority takes an integer, got {argv[i + 1]!r}")
     real_time(priority, who)
     return argv[:i] + argv[i + 2:]
+
+
+#: The kernel's limit on SCHED_FIFO/RR threads: at most runtime of every period on each CPU.
+RT_RUNTIME_FILE = "/proc/sys/kernel/sched_rt_runtime_us"
+RT_PERIOD_FILE = "/proc/sys/kernel/sched_rt_period_us"
+
+
+def rt_share_limit(runtime_file: str = RT_RUNTIME_FILE, period_file: str = RT_PERIOD_FILE) -> float | None:
+    """The share of each CPU that the kernel lets real-time threads take before it throttles them
+    (sched_rt_runtime_us / sched_rt_period_us; 0.95 by default, 1.0 when the runtime is -1, no
+    limit); None where the files cannot be read."""
+    try:
+        runtime_us = int(open(runtime_file).read())
+        period_us = int(open(period_file).read())
+    except (OSError, ValueError):
+        return None
+    if runtime_us < 0:
+        return 1.0
+    return runtime_us / period_us if period_us > 0 else None
+
+
+def rt_budget_verdict(shares: dict[str, float], limit: float | None, cpus: int, margin: float) -> tuple[bool, str]:
+    """Whether real-time processes that took `shares` of one CPU each (name: share) fit what the
+    kernel lets them have on `cpus` CPUs with `limit` of each, keeping `margin` of it free (bursts:
+    the kernel judges each period, the shares are means over the run); and the sentence that says so."""
+    total = sum(shares.values())
+    parts = ", ".join(f"{name} {100.0 * share:.0f} %" for name, share in shares.items())
+    if limit is None:
+        return True, f"real-time processes took {100.0 * total:.0f} % of one CPU ({parts}); the kernel's limit unknown"
+    budget = limit * cpus
+    fits = total <= (1.0 - margin) * budget and all(share <= (1.0 - margin) * limit for share in shares.values())
+    text = (f"real-time processes took {100.0 * total:.0f} % of one CPU ({parts}) of the {100.0 * budget:.0f} % the "
+            f"kernel lets them have ({cpus} CPUs x {100.0 * limit:.0f} %, {RT_RUNTIME_FILE})")
+    if not fits:
+        text += (f": less than {100.0 * margin:.0f} % of it left, the kernel may throttle them (a stall of the "
+                 f"loop past the drives' heartbeat check); run fewer of them at real-time priority or free CPUs")
+    return fits, text

@@ -1,0 +1,56 @@
+"""--rt-priority and the kernel's real-time budget: the share of each CPU that SCHED_FIFO threads may
+take (RT throttling), read from /proc, the launcher's verdict on what its real-time processes took,
+and which processes launch/robot.py runs at real-time priority."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+from hop_vmc.realtime import rt_budget_verdict, rt_share_limit
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _files(tmp_path: Path, runtime: str, period: str = "1000000") -> tuple[str, str]:
+    (tmp_path / "runtime").write_text(runtime + "\n")
+    (tmp_path / "period").write_text(period + "\n")
+    return str(tmp_path / "runtime"), str(tmp_path / "period")
+
+
+def test_the_kernels_default_leaves_5_percent_of_each_cpu_to_normal_threads(tmp_path):
+    assert rt_share_limit(*_files(tmp_path, "950000")) == pytest.approx(0.95)
+
+
+def test_a_runtime_of_minus_one_is_no_limit_and_unreadable_files_are_unknown(tmp_path):
+    assert rt_share_limit(*_files(tmp_path, "-1")) == 1.0
+    assert rt_share_limit(str(tmp_path / "missing"), str(tmp_path / "missing")) is None
+    assert rt_share_limit(*_files(tmp_path, "not a number")) is None
+
+
+def test_the_verdict_keeps_a_margin_of_the_budget_in_total_and_per_process():
+    fits, text = rt_budget_verdict({"loop": 0.55, "drives": 0.30, "planner": 0.30}, 0.95, 2, 0.25)
+    assert fits and "115 %" in text and "190 %" in text
+    fits, text = rt_budget_verdict({"loop": 0.9, "drives": 0.6, "planner": 0.2}, 0.95, 2, 0.25)
+    assert not fits and "throttle" in text                   # 170 % of 190 %: less than a quarter left
+    fits, _ = rt_budget_verdict({"loop": 0.8}, 0.95, 2, 0.25)
+    assert not fits                                          # one thread cannot spread over two CPUs
+    fits, text = rt_budget_verdict({"loop": 0.8}, None, 2, 0.25)
+    assert fits and "unknown" in text
+
+
+@pytest.mark.parametrize("layout", ["loop", "composed", "separate"])
+def test_robot_py_marks_what_it_runs_at_real_time_priority(layout):
+    sys.path.insert(0, str(REPO / "launch"))
+    try:
+        import robot
+        with_rt = robot.build(robot.parse(["--emulate", "--layout", layout, "--rt-priority", "50"]))
+        without = robot.build(robot.parse(["--emulate", "--layout", layout]))
+    finally:
+        sys.path.remove(str(REPO / "launch"))
+    realtime = {p.name for p in with_rt if p.realtime}
+    prioritised = {p.name for p in with_rt if "--rt-priority" in p.argv}
+    assert realtime == prioritised and not any(p.realtime for p in without)
+    assert "drives" in realtime and "scenario" not in realtime
