@@ -518,13 +518,15 @@ class ReceiveStall:
         self.release = threading.Event()
         self.entered = threading.Event()
         self.armed = False
-        master.network.subscribe(Cob.SYNC, self._on_sync)
+        self._handler = master.receiver.fast[Cob.SYNC]   # the SYNC echo's handler, held up first
+        master.receiver.fast[Cob.SYNC] = self._on_sync
 
     def _on_sync(self, can_id, data, timestamp) -> None:
         if self.armed:
             self.armed = False
             self.entered.set()
             self.release.wait(5.0)
+        self._handler(can_id, data, timestamp)
 
 
 def _stall_receive(r, cycles: int, until=lambda: False) -> int:

@@ -4,6 +4,7 @@ height estimated from joint states and phases against the simulator's truth, and
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -302,3 +303,23 @@ def test_the_markers_survive_a_bag(geometry):
     assert all(m.header.frame_id == "world" and m.header.stamp.sec == 3 for m in back.markers)
     spring = next(m for m in back.markers if m.ns == "spring")
     assert len(spring.points) == len(next(s for s in shapes if s.ns == "spring").points)
+
+
+def test_the_default_window_fits_a_short_run_and_a_bag_without_joint_states():
+    """A run of a few hops (hop-analyze --animate once read past the last hop: IndexError) gets
+    the last WINDOW_HOPS hops; one without joint states no window, and --animate says why."""
+    from types import SimpleNamespace
+
+    from hop_height.analyze import WINDOW_HOPS, animate, default_window
+
+    js = SimpleNamespace(js_t=np.linspace(0.0, 9.0, 10))
+    for n in range(WINDOW_HOPS + 2, WINDOW_HOPS + 8):
+        rows = [SimpleNamespace(t_landing_s=float(i)) for i in range(n)]
+        t0, t1 = default_window(rows, js)
+        assert t1 - t0 == pytest.approx(WINDOW_HOPS) and t1 <= n - 1
+    assert default_window([SimpleNamespace(t_landing_s=1.0)] * 2, js) == (0.0, 9.0)   # few hops: the whole run
+    empty = SimpleNamespace(js_t=np.zeros(0))
+    window = default_window([], empty)
+    assert all(math.isnan(t) for t in window)
+    with pytest.raises(ValueError, match="needs /joint_states"):
+        animate(Path("unused"), empty, None, None, window)

@@ -31,6 +31,7 @@ import can
 import canopen
 import numpy as np
 
+from hop_driver.receiver import Receiver
 from hop_driver.protocol import (
     EMCY_HEARTBEAT, ENABLE_PATH, FAULT_STATES, INTERPOLATION_PERIOD_EXPONENT, PDO_DISABLED, RPDO1_MAP, TORQUE_SLOPE_STEP, TPDO1_MAP,
     TPDO2_MAP, TRANSMISSION_SYNC, UNUSED_PDOS, Cob, Control, Mode, Nmt, NmtState, Obj, Rpdo1, State, decode_emcy,
@@ -196,6 +197,13 @@ class _Latest:
         return min(self.tpdo1_sync, self.tpdo2_sync)
 
 
+def receive_filters(node_ids: Sequence[int]) -> list[dict[str, Any]]:
+    """python-can acceptance filters for what the master reads: the SYNC's echo (its time on the
+    bus), and of each drive its TPDOs, EMCY, SDO answers and heartbeat; not our set points' echoes."""
+    ids = [Cob.SYNC] + [base + n for n in node_ids for base in (Cob.TPDO1, Cob.TPDO2, Cob.EMCY, Cob.SDO_TX, Cob.HEARTBEAT)]
+    return [{"can_id": int(i), "can_mask": 0x7FF, "extended": False} for i in ids]
+
+
 class ElmoMaster:
     """`devices`: where the drives are test doubles in this process (hop_driver.emulator
     .in_process_drives), a factory of them, put on the bus at open() and answered through
@@ -213,6 +221,7 @@ class ElmoMaster:
         self.mode: Mode | None = None
         self.cycles = 0
         self._sync_task: Any = None
+        self.receiver: Receiver | None = None   # the receive thread, from open() to close()
         self.rated_current_a = [config.rated_current_a] * len(config.node_ids)
         # torque set points are per mille of the motor's rated torque (0x6076), read at configure
         self.rated_torque_nm = [config.torque_constant_nm_per_a * config.rated_current_a] * len(config.node_ids)
@@ -242,21 +251,30 @@ class ElmoMaster:
                 kwargs["bitrate"] = c.bitrate
             bus = can.Bus(**kwargs)
             self.bus = PolledBus(bus, self.emulated) if self.emulated else bus
+            # canopen's Network sends through the bus; frames come in through our Receiver, not
+            # through Network.connect()'s Notifier (hop_driver.receiver: the 2 ms path's frames by
+            # one dict lookup)
             self.network = canopen.Network(self.bus)
-            self.network.connect()
         except (can.CanError, OSError, ValueError, ImportError) as err:
             self.close()
             raise DriveError(f"cannot open CAN {c.interface}:{c.channel}: {err}") from err
-        self.network.subscribe(Cob.SYNC, self._sync_echo)
+        fast = {Cob.SYNC: self._sync_echo}
         for i, node_id in enumerate(c.node_ids):
             node = canopen.RemoteNode(node_id, canopen.ObjectDictionary())
             node.sdo.RESPONSE_TIMEOUT = c.sdo_timeout_s
             self.network.add_node(node)
             self.nodes.append(node)
-            self.network.subscribe(Cob.TPDO1 + node_id, self._tpdo1_callback(i))
-            self.network.subscribe(Cob.TPDO2 + node_id, self._tpdo2_callback(i))
+            fast[Cob.TPDO1 + node_id] = self._tpdo1_callback(i)
+            fast[Cob.TPDO2 + node_id] = self._tpdo2_callback(i)
             self.network.subscribe(Cob.EMCY + node_id, self._emcy_callback(i))
             self.network.subscribe(Cob.HEARTBEAT + node_id, self._heartbeat_callback(i))
+        try:   # the bus (the kernel, the hub) hands us only what we read: no wake-up for our own set points
+            self.bus.set_filters(receive_filters(c.node_ids))
+        except can.CanError as err:
+            self.close()
+            raise DriveError(f"cannot set CAN filters on {c.interface}:{c.channel}: {err}") from err
+        self.receiver = Receiver(self.bus, self.network.notify, fast, drop=[Cob.RPDO1 + n for n in c.node_ids])
+        self.receiver.start()
 
     def _sync_echo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         t_s = timestamp if timestamp > 0.0 else time.time()   # an interface without time stamps: now
@@ -440,6 +458,9 @@ class ElmoMaster:
                 self.network.send_message(Cob.NMT, bytes([Nmt.PRE_OPERATIONAL, 0]))
             except (can.CanError, DriveError):
                 pass
+            if self.receiver is not None:
+                self.receiver.stop()
+                self.receiver = None
             self.network.disconnect()
             self.network = None
         elif self.bus is not None:

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.time import Time
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -29,9 +29,10 @@ from std_srvs.srv import Trigger
 
 from hop_vmc.actuator import ActuatorParams, estimated_output_torque_1
 from hop_vmc.config import config_path, load_parameters
-from hop_vmc.conversions import command_stamp_ns, joint_state_to_msg, stamp_ns
+from hop_vmc.conversions import JointStateOut, command_stamp_ns
 from hop_vmc.loop_timing import LoopTiming
 from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, WARN, declare_all, run, status
+from hop_driver.cycle_thread import CycleThread
 from hop_driver.master import (
     DriveError, DriverConfig, ElmoMaster, Reading, disable_controlwords, enable_controlwords, fault_reset_controlwords)
 from hop_driver.protocol import EMCY_WARNINGS, FAULT_STATES, STATUSWORD_LIMIT_ACTIVE, State, emcy_class
@@ -87,7 +88,12 @@ class DriverNode(LifecycleNode):
         self._reset_started_s: float | None = None   # a fault reset in progress since (monotonic)
         self._last_warning = ""
         self._reset_cycle = 0
-        self._timer: Any = None
+        self._cycle_thread: CycleThread | None = None
+        # the cycle runs on its own thread (CycleThread); this lock serialises it with the
+        # executor's callbacks (commands, services, lifecycle, diagnostics) that change its state
+        self._lock = threading.RLock()
+        self.finished = False   # ros_common.run ends the process when the cycle thread failed
+        self.exit_code = 0
         self._fault_code: dict[str, str] = {}
         self._counts = {"cycles": 0, "rejected_commands": 0, "faults": 0, "emcy_warnings": 0,
                         "drive_limit_cycles": 0, "stale_readings": 0, "controller_errors": 0}
@@ -108,6 +114,7 @@ class DriverNode(LifecycleNode):
         self._timing_file = str(values["bench.timing_file"])
         self._timing = LoopTiming() if self._timing_file else None
         self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
+        self._js_out = JointStateOut(self._p.config.joints)   # filled for each sample on the bus thread
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._cmd_sub: Any = self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command,
                                                        CONTROL_QOS)
@@ -214,25 +221,35 @@ class DriverNode(LifecycleNode):
         self._cycle_sync = 0
         master.on_sample = self._on_sample
         self._safety = SafetyState()
-        self._timer = self.create_timer(self._p.config.cycle_period_s, self._cycle)
+        self._cycle_thread = CycleThread(self._p.config.cycle_period_s, self._cycle, self._cycle_failed)
+        self._cycle_thread.start()
         self.get_logger().info(f"drives {list(self._p.config.node_ids)} on {self._p.config.interface}:"
                                f"{self._p.config.channel} configured, mode {int(master.mode or 0)}")
         for note in master.notes:
             self.get_logger().warning(note)
         return TransitionCallbackReturn.SUCCESS
 
+    def _cycle_failed(self, err: BaseException) -> None:
+        """The cycle thread's end on an exception: said, and the process ends (run() sees
+        `finished`); the drives, without SYNC and heartbeat, stop by themselves."""
+        self.get_logger().fatal(f"the driver's cycle failed, stopping: {err!r}")
+        self.exit_code, self.finished = 1, True
+
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         now = time.monotonic()
-        self._want_enabled = True
-        self._enable_started = now
-        self._safety = SafetyState(activated_t_s=now, fault=self._safety.fault, fault_action=self._safety.fault_action)
+        with self._lock:
+            self._want_enabled = True
+            self._enable_started = now
+            self._safety = SafetyState(activated_t_s=now, fault=self._safety.fault,
+                                       fault_action=self._safety.fault_action)
         self.get_logger().info("activating: enabling the drives, soft start")
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._want_enabled = False
-        self._safety = SafetyState(fault=self._safety.fault, fault_action=self._safety.fault_action)
-        self._send_disable()
+        with self._lock:
+            self._want_enabled = False
+            self._safety = SafetyState(fault=self._safety.fault, fault_action=self._safety.fault_action)
+            self._send_disable()
         self.get_logger().info("deactivated: zero current, drives disabled")
         return super().on_deactivate(state)
 
@@ -265,14 +282,15 @@ class DriverNode(LifecycleNode):
 
     def _close(self) -> None:
         self._want_enabled = False
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
-            self._timer = None
-        if self._master is not None:
-            self._send_disable()
-            self._master.close()
-            self._master = None
-            self.get_logger().info("drives disabled, bus closed")
+        if self._cycle_thread is not None:   # not under the lock: its last step may wait for it
+            self._cycle_thread.stop()
+            self._cycle_thread = None
+        with self._lock:
+            if self._master is not None:
+                self._send_disable()
+                self._master.close()
+                self._master = None
+                self.get_logger().info("drives disabled, bus closed")
 
     def use_local_controller(self, answer: Callable[[JointState], tuple[Float64MultiArray, Callable[[], None]]]) -> None:
         """Composed with the VMC in one process (hop-composed): each complete sample goes to
@@ -290,7 +308,8 @@ class DriverNode(LifecycleNode):
     def _on_command(self, msg: Float64MultiArray) -> None:
         if self._timing is not None:
             self._timing.answered(command_stamp_ns(msg))
-        self._take_command(msg.data, time.monotonic())
+        with self._lock:
+            self._take_command(msg.data, time.monotonic())
 
     def _take_command(self, data: Any, received_s: float) -> None:
         before = self._safety.rejected
@@ -309,6 +328,10 @@ class DriverNode(LifecycleNode):
         self._safety = latch(self._safety, fault, action)
 
     def _on_reset_fault(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            return self._reset_fault(resp)
+
+    def _reset_fault(self, resp: Trigger.Response) -> Trigger.Response:
         if self._safety.fault is None:
             resp.success, resp.message = False, "no fault latched"
             return resp
@@ -324,8 +347,9 @@ class DriverNode(LifecycleNode):
         return resp
 
     def _on_estop(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
-        self._latch("emergency stop requested", DISABLE)
-        self._send_disable()
+        with self._lock:
+            self._latch("emergency stop requested", DISABLE)
+            self._send_disable()
         resp.success, resp.message = True, "stopped: zero current, drives disabled, fault latched"
         return resp
 
@@ -369,6 +393,10 @@ class DriverNode(LifecycleNode):
                 self._latch(f"drive {p.config.node_ids[i]} heartbeat lost ({age * 1000:.0f} ms)", DISABLE)
 
     def _cycle(self) -> None:
+        with self._lock:
+            self._cycle_locked()
+
+    def _cycle_locked(self) -> None:
         p, master = self._p, self._master
         if p is None or master is None:
             return
@@ -432,14 +460,14 @@ class DriverNode(LifecycleNode):
         sample interval."""
         p = self._p   # the master hands each SYNC's sample on once (ElmoMaster._maybe_sample)
         if math.isfinite(reading.sample_time_s):
-            stamp = Time(nanoseconds=int(reading.sample_time_s * 1e9)).to_msg()
+            ns = int(reading.sample_time_s * 1e9)
         else:
-            stamp = self.get_clock().now().to_msg()
+            ns = self.get_clock().now().nanoseconds
         effort = [estimated_output_torque_1(p.actuator, float(i), float(w))
                   for i, w in zip(reading.current_a, reading.qd_rad_s)]
-        msg = joint_state_to_msg(stamp, p.config.joints, reading.q_rad, reading.qd_rad_s, effort)
+        msg = self._js_out.fill(ns // 1_000_000_000, ns % 1_000_000_000, reading.q_rad, reading.qd_rad_s, effort)
         if self._timing is not None:   # before: the answer may come on the executor's thread at once
-            self._timing.published(stamp_ns(stamp))
+            self._timing.published(ns)
         if self._local_controller is None:
             self._js_pub.publish(msg)
             return
@@ -460,6 +488,11 @@ class DriverNode(LifecycleNode):
         publish()
 
     def _publish_diagnostics(self) -> None:
+        with self._lock:
+            msg = self._diagnostics()
+        self._diag_pub.publish(msg)
+
+    def _diagnostics(self) -> DiagnosticArray:
         s = self._safety
         level, message = OK, "ok"
         if s.fault is not None:
@@ -475,8 +508,9 @@ class DriverNode(LifecycleNode):
                   "drive_states": [st.value for st in self._last_states],
                   "current_a": list(np.round(self._last_current, 3)),
                   "cycle_cpu_us": f"{self._cycle_cpu_s / cycles * 1e6:.0f}",
-                  "late_syncs": self._master.late_syncs if self._master is not None else 0}
-        self._diag_pub.publish(status(self, level, message, values))
+                  "late_syncs": self._master.late_syncs if self._master is not None else 0,
+                  "skipped_cycles": self._cycle_thread.skipped if self._cycle_thread is not None else 0}
+        return status(self, level, message, values)
 
 
 def main(args: list[str] | None = None) -> int:

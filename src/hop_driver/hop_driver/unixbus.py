@@ -15,6 +15,11 @@ The hub never blocks a sender, as a CAN bus does not: a client that does not rea
 holds ~10 frames) gets the frames queued for it, up to PENDING_FRAMES (a socketcan socket's
 receive queue), and loses the rest, counted in `dropped`; every other client goes on at once.
 
+A client's `set_filters` (python-can's can_filters: id and mask) goes to the hub, which then hands
+it only the frames that match, its own echoes included, as a CAN controller's acceptance filter
+or socketcan's CAN_RAW_FILTER does in the kernel: a frame the reader would drop costs it no
+wake-up. No filters: every frame.
+
 Frames are SOCK_SEQPACKET datagrams of FRAME: arbitration id, flags (extended, remote, error),
 DLC, 8 data bytes and the frame's time on the bus (time.time()): when its sender sent it, since a
 real bus carries a frame within microseconds. Every client, and the drives in the hub's process,
@@ -38,6 +43,11 @@ import can
 
 FRAME = struct.Struct("<IBB8sd")
 HELLO_ECHO = b"E"   # a client's first datagram when it wants its own frames back
+FILTERS = b"F"      # then (id, mask) pairs of "<II": a client's acceptance filters (none: every frame)
+FILTER = struct.Struct("<II")
+_EXTENDED_FLAG, _EXTENDED_GIVEN = 0x8000_0000, 0x4000_0000   # in a filter's id: the frame type it takes, if given
+MAX_FILTERS = 64
+_DATAGRAM = max(FRAME.size, 1 + MAX_FILTERS * FILTER.size)   # the longest datagram a client sends
 PENDING_FRAMES = 4096   # frames queued for a client that does not read; beyond: lost (counted)
 _EXTENDED, _REMOTE, _ERROR = 0x01, 0x02, 0x04
 
@@ -63,6 +73,20 @@ def decode(raw: bytes, channel: str) -> can.Message:
                        data=data[:dlc], channel=channel)
 
 
+def _acceptance(pairs: list[tuple[int, int]]) -> tuple[frozenset[tuple[int, bool]], tuple[tuple[int, int, bool | None], ...]]:
+    """A client's filters as the hub checks them for every frame: the exact ones (a full mask and
+    a given frame type) as a set of (id, extended), the others as (id, mask, extended or None)."""
+    exact, general = set(), []
+    for fid, mask in pairs:
+        can_id, ext = fid & 0x1FFF_FFFF, (bool(fid & _EXTENDED_FLAG) if fid & _EXTENDED_GIVEN else None)
+        full = 0x1FFF_FFFF if ext else 0x7FF
+        if ext is not None and mask & full == full:
+            exact.add((can_id, ext))
+        else:
+            general.append((can_id, mask, ext))
+    return frozenset(exact), tuple(general)
+
+
 class Hub:
     """The bus: accepts clients on `path` and passes each frame to all others and to `listeners`
     (callables taking a can.Message, run on the hub's thread). `send` puts a frame of the hub's
@@ -77,6 +101,8 @@ class Hub:
         self._server.listen(8)
         self._clients: list[socket.socket] = []
         self._echo: set[socket.socket] = set()   # clients that receive their own frames
+        # clients' acceptance filters: (id, mask, extended) triples; a client not here takes every frame
+        self._filters: dict[socket.socket, tuple[frozenset[tuple[int, bool]], tuple[tuple[int, int, bool | None], ...]]] = {}
         self._pending: dict[socket.socket, collections.deque[bytes]] = {}   # frames waiting for a slow client
         self.dropped = 0   # frames a client lost because it did not read (its queue was full)
         self._lock = threading.RLock()
@@ -103,9 +129,20 @@ class Hub:
     def _broadcast(self, raw: bytes, source: socket.socket | None) -> None:
         with self._lock:
             clients = list(self._clients)
+            filters = self._filters
+        can_id = extended = None
         for client in clients:
             if client is source and client not in self._echo:
                 continue
+            accept = filters.get(client)
+            if accept is not None:
+                if can_id is None:
+                    can_id, flags = struct.unpack_from("<IB", raw)
+                    extended = bool(flags & _EXTENDED)
+                exact, general = accept
+                if (can_id, extended) not in exact and not any(
+                        (can_id & mask) == (fid & mask) and ext in (None, extended) for fid, mask, ext in general):
+                    continue
             with self._lock:
                 queue = self._pending.get(client)
                 if queue:   # frames already wait for it: in order, behind them
@@ -152,6 +189,7 @@ class Hub:
     def _drop(self, client: socket.socket) -> None:
         with self._lock:
             self._echo.discard(client)
+            self._filters = {k: v for k, v in self._filters.items() if k is not client}
             self._pending.pop(client, None)
             if client in self._clients:
                 self._clients.remove(client)
@@ -192,13 +230,21 @@ class Hub:
         """Hand on every frame waiting on one client's socket, in order."""
         while True:
             try:
-                raw = sock.recv(FRAME.size)
+                raw = sock.recv(_DATAGRAM)
             except BlockingIOError:
                 return
             except OSError:
                 raw = b""
             if raw == HELLO_ECHO:
                 self._echo.add(sock)
+                continue
+            if raw[:1] == FILTERS and (len(raw) - 1) % FILTER.size == 0:
+                pairs = [FILTER.unpack_from(raw, 1 + k * FILTER.size) for k in range((len(raw) - 1) // FILTER.size)]
+                with self._lock:
+                    if pairs:
+                        self._filters = {**self._filters, sock: _acceptance(pairs)}
+                    else:
+                        self._filters = {k: v for k, v in self._filters.items() if k is not sock}
                 continue
             if len(raw) != FRAME.size:   # closed (or garbage): the client is gone
                 self._drop(sock)
@@ -229,6 +275,8 @@ class UnixSocketBus(can.BusABC):
     def __init__(self, channel: str, receive_own_messages: bool = False, connect_timeout_s: float = 30.0,
                  **kwargs: Any) -> None:
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        self._timeout: float | None = -1.0   # what settimeout was last given (-1: never)
+        self._hub_filters = False            # the hub filters for us (set_filters)
         deadline = time.monotonic() + connect_timeout_s
         while True:   # the hub's process may still be starting
             try:
@@ -252,8 +300,23 @@ class UnixSocketBus(can.BusABC):
         except OSError as err:
             raise can.CanOperationError(f"hop_unix send failed: {err}") from err
 
+    def _apply_filters(self, filters: Any) -> None:
+        """python-can's set_filters: to the hub, which filters for us (none: every frame)."""
+        if filters and len(filters) > MAX_FILTERS:
+            raise can.CanOperationError(f"hop_unix takes at most {MAX_FILTERS} filters, got {len(filters)}")
+        pairs = b"".join(FILTER.pack((f["can_id"] & 0x1FFF_FFFF) | (_EXTENDED_FLAG if f.get("extended") else 0)
+                                     | (_EXTENDED_GIVEN if "extended" in f else 0), f["can_mask"] & 0x1FFF_FFFF)
+                         for f in (filters or []))
+        try:
+            self._sock.send(FILTERS + pairs)
+        except OSError as err:
+            raise can.CanOperationError(f"hop_unix filters not set: {err}") from err
+        self._hub_filters = bool(filters)
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        self._sock.settimeout(timeout)
+        if timeout != self._timeout:   # settimeout costs a system call: only when it changes
+            self._sock.settimeout(timeout)
+            self._timeout = timeout
         try:
             raw = self._sock.recv(FRAME.size)
         except socket.timeout:
@@ -262,7 +325,7 @@ class UnixSocketBus(can.BusABC):
             raise can.CanOperationError(f"hop_unix receive failed: {err}") from err
         if len(raw) != FRAME.size:
             raise can.CanOperationError("hop_unix bus closed")
-        return decode(raw, self._channel), False
+        return decode(raw, self._channel), self._hub_filters
 
     def shutdown(self) -> None:
         super().shutdown()

@@ -445,9 +445,13 @@ class Analysis:
 
 
 def default_window(rows: Sequence[HopRow], d: RunData) -> tuple[float, float]:
+    """WINDOW_HOPS hops from the middle of the run (from landing to landing), or the whole run
+    when it has fewer; NaN without joint states (the leg figure and the animation need them)."""
     if len(rows) > WINDOW_HOPS + 1:
-        mid = len(rows) // 2
-        return rows[mid].t_landing_s - 0.05, rows[mid + WINDOW_HOPS].t_landing_s - 0.05
+        start = min(len(rows) // 2, len(rows) - 1 - WINDOW_HOPS)
+        return rows[start].t_landing_s - 0.05, rows[start + WINDOW_HOPS].t_landing_s - 0.05
+    if not len(d.js_t):
+        return math.nan, math.nan
     return float(d.js_t[0]), float(d.js_t[-1])
 
 

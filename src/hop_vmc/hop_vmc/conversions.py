@@ -71,6 +71,42 @@ def joint_state_to_msg(stamp: Time, names: Sequence[str], q: Sequence[float], qd
     return msg
 
 
+class JointStateOut:
+    """One JointState filled again for every sample of a 500 Hz publisher: names set once, the
+    stamp and the arrays replaced (rclpy serialises the message inside publish(), so it can be
+    filled again once published; a new message per sample cost ~24 µs more here). Publish what
+    `fill` returns before the next `fill`."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.msg = JointState()
+        self.msg.name = list(names)
+
+    def fill(self, sec: int, nanosec: int, q: Sequence[float], qd: Sequence[float],
+             effort: Sequence[float]) -> JointState:
+        msg = self.msg
+        stamp = msg.header.stamp
+        stamp.sec, stamp.nanosec = sec, nanosec
+        msg.position = array("d", q)
+        msg.velocity = array("d", qd)
+        msg.effort = array("d", effort)
+        return msg
+
+
+class CurrentCmdOut:
+    """One /hop/current_cmd message filled again for every command (as JointStateOut): the
+    currents and the stamp of the joint state answered."""
+
+    def __init__(self, count: int) -> None:
+        self.msg = Float64MultiArray()
+        self._stamp = MultiArrayDimension(label=STAMP_LABEL, size=0, stride=0)
+        self.msg.layout.dim = [MultiArrayDimension(label=CURRENT_LABEL, size=count, stride=count), self._stamp]
+
+    def fill(self, current_a: Sequence[float], sec: int, nanosec: int) -> Float64MultiArray:
+        self._stamp.size, self._stamp.stride = sec, nanosec
+        self.msg.data = array("d", current_a)
+        return self.msg
+
+
 def current_cmd_to_msg(current_a: Sequence[float], stamp: Time | None) -> Float64MultiArray:
     msg = Float64MultiArray()
     dims = [MultiArrayDimension(label=CURRENT_LABEL, size=len(current_a), stride=len(current_a))]

@@ -23,7 +23,8 @@ from std_msgs.msg import Float64MultiArray
 from hop_vmc.actuator import ActuatorParams
 from hop_vmc.config import RobotModel, config_path, load_parameters, vmc_limits_from_parameters
 from hop_vmc.conversions import (
-    MessageError, current_cmd_to_msg, joint_indices, joint_state_to_msg, joints_from_msg, labelled_from_msg, stamp_ns)
+    CurrentCmdOut, JointStateOut, MessageError, current_cmd_to_msg, joint_indices, joints_from_msg, labelled_from_msg,
+    stamp_ns)
 from hop_vmc.kinematics import LegGeometry
 from hop_vmc.ros_common import (
     CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, LATCHED_QOS, OK, WARN, declare_all,
@@ -92,6 +93,10 @@ class VmcNode(Node):
         live_update_callback(self, self._values, self._rebuild)
         self._cmd_pub = self.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
         self._leg_pub = self.create_publisher(JointState, "/hop/leg_state", CONTROL_QOS)
+        # one message each, filled again for every answer (published before the next: answer() is
+        # called on one thread, the executor's or the driver's bus thread)
+        self._cmd_out = CurrentCmdOut(2)
+        self._leg_out = JointStateOut(("leg_length", "leg_angle"))
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         # created first: when a target and a joint state are both waiting, the target is taken first
         self.create_subscription(Float64MultiArray, "/hop/vmc_target", self._on_target, LATCHED_QOS)
@@ -124,8 +129,9 @@ class VmcNode(Node):
         """The command for one joint state, and a function that publishes it (/hop/current_cmd) and
         the leg's state: the driver composed with the VMC takes the command first and has it
         published after. Safe to call from another thread than the executor's (the driver's bus
-        thread): it reads the target as one reference and changes nothing but counters and its
-        cache of the joints' indices."""
+        thread), from one thread at a time: it reads the target as one reference and changes
+        nothing but counters, its cache of the joints' indices and the two messages it fills again
+        for each answer (published before the next answer)."""
         params = self._params
         assert params is not None
         self._counts["joint_states"] += 1
@@ -153,13 +159,15 @@ class VmcNode(Node):
         out = vmc_step(params.geometry, params.actuator, q, qd, self._gains)
         if out.saturated.any():
             self._counts["saturated"] += 1
-        command = current_cmd_to_msg(out.current_a, msg.header.stamp)
+        stamp = msg.header.stamp
+        sec, nanosec = stamp.sec, stamp.nanosec
+        command = self._cmd_out.fill(out.current_a, sec, nanosec)
 
         def publish() -> None:
             self._cmd_pub.publish(command)
             if self._leg_pub.get_subscription_count():   # an observation topic: no work when nobody listens
-                self._leg_pub.publish(joint_state_to_msg(
-                    msg.header.stamp, ("leg_length", "leg_angle"), (out.leg.length_m, out.leg.angle_rad),
+                self._leg_pub.publish(self._leg_out.fill(
+                    sec, nanosec, (out.leg.length_m, out.leg.angle_rad),
                     (out.leg.length_rate_m_s, out.leg.angle_rate_rad_s), (out.force_length_n, out.torque_angle_nm)))
         return command, publish
 

@@ -1,0 +1,164 @@
+"""The driver's cyclic path without ROS: the cycle's deadline grid (hop_driver.cycle_thread), the
+receive thread's dispatch (hop_driver.receiver), the acceptance filters the master asks the bus
+for (the hop_unix hub filters as socketcan's kernel does), and the messages filled again for every
+sample (hop_vmc.conversions.JointStateOut, CurrentCmdOut)."""
+
+from __future__ import annotations
+
+import threading
+
+import can
+import pytest
+
+from hop_driver.cycle_thread import CycleThread, next_deadline
+from hop_driver.master import receive_filters
+from hop_driver.protocol import Cob
+from hop_driver.receiver import Receiver
+
+WAIT_S = 10.0   # an upper bound for a thread's answer on a busy machine, never a timing check
+
+
+def test_the_next_deadline_is_the_next_grid_point_and_a_late_step_skips_what_it_missed():
+    assert next_deadline(1.000, 1.0005, 0.002) == (pytest.approx(1.002), 0)
+    deadline, missed = next_deadline(1.000, 1.0051, 0.002)   # 5.1 ms late: 1.002 and 1.004 are past
+    assert missed == 2 and deadline == pytest.approx(1.006)
+    deadline, missed = next_deadline(1.000, 1.002, 0.002)    # exactly on the next point: it is past
+    assert missed == 1 and deadline == pytest.approx(1.004)
+
+
+class FakeTime:
+    def __init__(self) -> None:
+        self.now = 100.0
+        self.sleeps: list[float] = []
+
+    def clock(self) -> float:
+        return self.now
+
+    def sleep(self, s: float) -> None:
+        self.sleeps.append(s)
+        self.now += s
+
+
+def test_the_cycle_thread_steps_on_the_grid_skips_after_a_late_step_and_reports_an_error():
+    t = FakeTime()
+    steps: list[float] = []
+    errors: list[BaseException] = []
+    done = threading.Event()
+
+    def step() -> None:
+        steps.append(t.now)
+        if len(steps) == 3:
+            t.now += 0.0051   # this step overran by 5.1 ms: two grid points are skipped, not caught up
+        if len(steps) == 6:
+            raise RuntimeError("bus gone")
+
+    thread = CycleThread(0.002, step, lambda err: (errors.append(err), done.set()), clock=t.clock, sleep=t.sleep)
+    thread.start()
+    assert done.wait(WAIT_S)
+    thread.stop()
+    assert not thread.running
+    assert [round(s - 100.0, 4) for s in steps] == [0.0, 0.002, 0.004, 0.010, 0.012, 0.014]
+    assert thread.skipped == 2
+    assert len(errors) == 1 and "bus gone" in str(errors[0])
+    with pytest.raises(ValueError, match="positive"):
+        CycleThread(0.0, step, errors.append)
+
+
+def test_the_receive_thread_hands_cyclic_frames_to_their_handlers_drops_echoes_and_passes_on_the_rest():
+    channel = f"receive-path-{id(object())}"
+    rx_bus = can.Bus(interface="virtual", channel=channel)
+    tx_bus = can.Bus(interface="virtual", channel=channel)
+    fast: list[tuple[int, bytes]] = []
+    other: list[int] = []
+    last = threading.Event()
+
+    def tpdo(can_id: int, data: bytearray, timestamp: float) -> None:
+        if data == b"bad":
+            raise ValueError("cannot decode")
+        fast.append((can_id, bytes(data)))
+
+    def notify(can_id: int, data: bytearray, timestamp: float) -> None:
+        other.append(can_id)
+        if can_id == 0x701:
+            last.set()
+
+    receiver = Receiver(rx_bus, notify, {0x181: tpdo}, drop=[0x201])
+    receiver.start()
+    try:
+        for can_id, data in [(0x181, b"\x01"), (0x201, b"\x02"), (0x181, b"bad"), (0x581, b"\x03"),
+                             (0x181, b"\x04"), (0x701, b"\x05")]:
+            tx_bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        assert last.wait(WAIT_S)
+        assert fast == [(0x181, b"\x01"), (0x181, b"\x04")]   # a frame whose handler failed ends nothing
+        assert other == [0x581, 0x701]                         # the set point's echo (0x201) dropped
+        assert receiver.handler_errors == 1
+    finally:
+        receiver.stop()
+        rx_bus.shutdown()
+        tx_bus.shutdown()
+
+
+def test_the_master_reads_the_sync_and_each_drives_tpdos_emcy_sdo_and_heartbeat_but_not_its_set_points():
+    ids = {f["can_id"] for f in receive_filters([1, 2])}
+    assert all(f["can_mask"] == 0x7FF and f["extended"] is False for f in receive_filters([1, 2]))
+    assert Cob.SYNC in ids
+    for n in (1, 2):
+        assert {Cob.TPDO1 + n, Cob.TPDO2 + n, Cob.EMCY + n, Cob.SDO_TX + n, Cob.HEARTBEAT + n} <= ids
+        assert Cob.RPDO1 + n not in ids and Cob.SDO_RX + n not in ids
+
+
+def test_the_hop_unix_hub_hands_a_filtered_client_only_the_frames_it_accepts_its_own_echoes_too(tmp_path):
+    from hop_driver.unixbus import Hub
+
+    hub = Hub(str(tmp_path / "bus.sock"))
+    reader = can.Bus(interface="hop_unix", channel=hub.path, receive_own_messages=True,
+                     can_filters=receive_filters([1]))
+    sender = can.Bus(interface="hop_unix", channel=hub.path)
+    try:
+        # the hub takes a client's datagrams in order: once its SYNC comes back, its filters are in
+        reader.send(can.Message(arbitration_id=Cob.RPDO1 + 1, data=b"\x00" * 6, is_extended_id=False))
+        reader.send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
+        assert reader.recv(WAIT_S).arbitration_id == Cob.SYNC   # its set point's echo was not handed back
+        # the sender may connect after the hub saw the reader's filters: frames until one comes through
+        for can_id in (Cob.RPDO1 + 2, Cob.TPDO1 + 2, 0x123, Cob.TPDO1 + 1):
+            sender.send(can.Message(arbitration_id=can_id, data=b"\x01", is_extended_id=False))
+        got = reader.recv(WAIT_S)
+        assert got is not None and got.arbitration_id == Cob.TPDO1 + 1, got
+        # no filters: every frame again
+        reader.set_filters(None)
+        reader.send(can.Message(arbitration_id=0x123, data=b"", is_extended_id=False))
+        assert reader.recv(WAIT_S).arbitration_id == 0x123
+        # a masked filter (every heartbeat), either frame type
+        reader.set_filters([{"can_id": 0x700, "can_mask": 0x780}])
+        for can_id in (0x123, 0x705):
+            reader.send(can.Message(arbitration_id=can_id, data=b"", is_extended_id=False))
+        assert reader.recv(WAIT_S).arbitration_id == 0x705
+    finally:
+        reader.shutdown()
+        sender.shutdown()
+        hub.close()
+
+
+def test_the_filled_messages_carry_each_samples_values_and_stamp():
+    from hop_vmc.conversions import CurrentCmdOut, JointStateOut, command_stamp_ns, current_cmd_from_msg
+
+    js = JointStateOut(("hip", "knee"))
+    first = js.fill(12, 345, [0.1, 0.2], [1.0, 2.0], [3.0, 4.0])
+    assert list(first.name) == ["hip", "knee"] and (first.header.stamp.sec, first.header.stamp.nanosec) == (12, 345)
+    second = js.fill(13, 7, [0.5, 0.6], [0.0, -1.0], [0.0, 0.0])
+    assert second is first   # the same message, filled again (publish before the next fill)
+    assert list(second.position) == [0.5, 0.6] and list(second.velocity) == [0.0, -1.0]
+    cmd = CurrentCmdOut(2)
+    msg = cmd.fill([1.5, -2.5], 1_797_000_000, 999_999_999)
+    current, stamp = current_cmd_from_msg(msg, 2)
+    assert list(current) == [1.5, -2.5] and stamp == 1_797_000_000 * 1_000_000_000 + 999_999_999
+    assert command_stamp_ns(cmd.fill([0.0, 0.0], 1, 2)) == 1_000_000_002
+
+
+def test_the_hubs_acceptance_takes_exact_filters_by_id_and_masked_ones_by_mask():
+    from hop_driver.unixbus import _EXTENDED_FLAG, _EXTENDED_GIVEN, _acceptance
+
+    exact, general = _acceptance([(0x181 | _EXTENDED_GIVEN, 0x7FF), (0x100, 0x700),
+                                  (0x1234567 | _EXTENDED_GIVEN | _EXTENDED_FLAG, 0x1FFFFFFF)])
+    assert exact == {(0x181, False), (0x1234567, True)}
+    assert general == ((0x100, 0x700, None),)   # no frame type given: both types, by mask
