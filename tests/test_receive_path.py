@@ -10,7 +10,7 @@ import threading
 import can
 import pytest
 
-from hop_driver.cycle_thread import CycleThread, next_deadline
+from hop_driver.cycle_thread import CycleThread, due_grid_point
 from hop_driver.master import receive_filters
 from hop_driver.protocol import Cob
 from hop_driver.receiver import Receiver
@@ -18,12 +18,11 @@ from hop_driver.receiver import Receiver
 WAIT_S = 10.0   # an upper bound for a thread's answer on a busy machine, never a timing check
 
 
-def test_the_next_deadline_is_the_next_grid_point_and_a_late_step_skips_what_it_missed():
-    assert next_deadline(1.000, 1.0005, 0.002) == (pytest.approx(1.002), 0)
-    deadline, missed = next_deadline(1.000, 1.0051, 0.002)   # 5.1 ms late: 1.002 and 1.004 are past
-    assert missed == 2 and deadline == pytest.approx(1.006)
-    deadline, missed = next_deadline(1.000, 1.002, 0.002)    # exactly on the next point: it is past
-    assert missed == 1 and deadline == pytest.approx(1.004)
+def test_a_step_less_than_a_period_late_keeps_its_grid_point_one_later_skips_to_the_last_passed():
+    assert due_grid_point(1.000, 1.0019, 0.002) == (1.000, 0)   # late, within the period: this point
+    deadline, missed = due_grid_point(1.000, 1.0051, 0.002)     # 5.1 ms late: 1.000 and 1.002 skipped
+    assert missed == 2 and deadline == pytest.approx(1.004)
+    assert due_grid_point(1.000, 1.000, 0.002) == (1.000, 0)
 
 
 class FakeTime:
@@ -48,7 +47,9 @@ def test_the_cycle_thread_steps_on_the_grid_skips_after_a_late_step_and_reports_
     def step() -> None:
         steps.append(t.now)
         if len(steps) == 3:
-            t.now += 0.0051   # this step overran by 5.1 ms: two grid points are skipped, not caught up
+            t.now += 0.0031   # this step overran by 3.1 ms: the next starts at once, 1.1 ms late, on its grid
+        if len(steps) == 4:
+            t.now += 0.0042   # and this one by 4.2 ms: the next starts 3.3 ms late, one grid point skipped
         if len(steps) == 6:
             raise RuntimeError("bus gone")
 
@@ -57,8 +58,8 @@ def test_the_cycle_thread_steps_on_the_grid_skips_after_a_late_step_and_reports_
     assert done.wait(WAIT_S)
     thread.stop()
     assert not thread.running
-    assert [round(s - 100.0, 4) for s in steps] == [0.0, 0.002, 0.004, 0.010, 0.012, 0.014]
-    assert thread.skipped == 2
+    assert [round(s - 100.0, 4) for s in steps] == [0.0, 0.002, 0.004, 0.0071, 0.0113, 0.012]
+    assert thread.skipped == 1
     assert len(errors) == 1 and "bus gone" in str(errors[0])
     with pytest.raises(ValueError, match="positive"):
         CycleThread(0.0, step, errors.append)

@@ -3,9 +3,10 @@
 An rclpy timer at 500 Hz costs the executor's thread about 120 µs of CPU per tick before the
 callback runs (measured here: a bare 2 ms timer in Jazzy's EventsExecutor, 121 µs per tick; a
 thread sleeping to the same grid, 38 µs). This thread calls `step` at t0 + k * period on the
-monotonic clock and sleeps in between; a step that ends past the next grid point skips the points
-it missed (counted in `skipped`) instead of running them back to back, so SYNCs never come in a
-burst. Threads inherit the process's scheduling: under `--rt-priority` it runs at SCHED_FIFO.
+monotonic clock and sleeps in between. As rcl's timers do, a step that starts late but within a
+period keeps the grid (the next one follows at its grid point, or at once); a step that starts a
+period or more late skips the points it missed (counted in `skipped`) instead of running them
+back to back. Threads inherit the process's scheduling: under `--rt-priority` it runs at SCHED_FIFO.
 No ROS here: the node (hop_driver.node) owns the lock that serialises `step` with its callbacks.
 """
 
@@ -16,14 +17,13 @@ import time
 from typing import Callable
 
 
-def next_deadline(deadline_s: float, now_s: float, period_s: float) -> tuple[float, int]:
-    """The grid point after `deadline_s` to wait for at `now_s`, and how many points were missed
-    (those already past: a late step skips them instead of running them back to back)."""
-    nxt = deadline_s + period_s
-    if now_s < nxt:
-        return nxt, 0
-    missed = int((now_s - nxt) // period_s) + 1
-    return nxt + missed * period_s, missed
+def due_grid_point(deadline_s: float, started_s: float, period_s: float) -> tuple[float, int]:
+    """The grid point a step that starts at `started_s` runs for: its own `deadline_s` when it is
+    less than a period late, else the last grid point passed; and how many points it skipped."""
+    late = int((started_s - deadline_s) // period_s)
+    if late < 1:
+        return deadline_s, 0
+    return deadline_s + late * period_s, late
 
 
 class CycleThread:
@@ -59,13 +59,14 @@ class CycleThread:
     def _run(self) -> None:
         deadline = self._clock()
         while not self._stop.is_set():
+            deadline, missed = due_grid_point(deadline, self._clock(), self.period_s)
+            self.skipped += missed
             try:
                 self._step()
             except BaseException as err:  # noqa: BLE001 - reported, and the thread ends
                 self._on_error(err)
                 return
-            deadline, missed = next_deadline(deadline, self._clock(), self.period_s)
-            self.skipped += missed
+            deadline += self.period_s
             delay = deadline - self._clock()
             if delay > 0.0:
                 self._sleep(delay)
