@@ -363,7 +363,8 @@ def test_emcy_by_class_a_warning_is_shown_an_error_reset_is_logged_an_error_stop
 
 def test_configure_disables_a_drive_left_enabled_and_sets_up_what_it_does_not_use(rig):
     """A drive still enabled from an earlier run (its old set point acting) is disabled and its set
-    point zeroed before the PDOs start; the PDOs we do not use are disabled; 0x60C2 is the cycle."""
+    point zeroed before the PDOs start; the PDOs we do not use are disabled; our TPDOs say "no RTR"
+    (COB-ID bit 30); 0x60C2 is the cycle."""
     from hop_driver.protocol import UNUSED_PDOS, Obj
 
     from hop_driver import master as master_module
@@ -385,8 +386,13 @@ def test_configure_disables_a_drive_left_enabled_and_sets_up_what_it_does_not_us
         master_module.ElmoMaster.open = real_open
     for d in node._master.emulated:
         assert d.state_at_start is State.SWITCH_ON_DISABLED and d.target_at_start == 0
-        for comm, base in UNUSED_PDOS:
-            assert struct.unpack("<I", d.od[(comm, 1)])[0] == 0x8000_0000 | (base + d.node_id)
+        for comm, base in UNUSED_PDOS:   # disabled; a TPDO's with bit 30 (no RTR) too
+            no_rtr = 0x4000_0000 if comm >= Obj.TPDO1_COMM else 0
+            assert struct.unpack("<I", d.od[(comm, 1)])[0] == 0x8000_0000 | no_rtr | (base + d.node_id)
+        # ours valid, the TPDOs without RTR (drives without RTR support refuse it), RPDO bit 30 reserved
+        assert struct.unpack("<I", d.od[(Obj.TPDO1_COMM, 1)])[0] == 0x4000_0000 | (0x180 + d.node_id)
+        assert struct.unpack("<I", d.od[(Obj.TPDO2_COMM, 1)])[0] == 0x4000_0000 | (0x280 + d.node_id)
+        assert struct.unpack("<I", d.od[(Obj.RPDO1_COMM, 1)])[0] == 0x200 + d.node_id
         assert struct.unpack("<B", d.od[(Obj.INTERPOLATION_PERIOD, 1)])[0] == 2
         assert struct.unpack("<b", d.od[(Obj.INTERPOLATION_PERIOD, 2)])[0] == -3
 

@@ -79,7 +79,7 @@ class Rig:
             self.write(mapping, k, "<I", index << 16 | sub << 8 | bits)
         self.write(mapping, 0, "<B", len(entries))
         self.write(comm, 2, "<B", kind)
-        self.write(comm, 1, "<I", cob)
+        self.write(comm, 1, "<I", cob | (0x4000_0000 if comm >= Obj.TPDO1_COMM else 0))   # a TPDO: no RTR
 
 
 @pytest.fixture
@@ -113,6 +113,7 @@ def test_identity_device_type_and_a_segmented_upload(rig):
     (Obj.TPDO1_MAP, 1, struct.pack("<I", 0x6041_0010), emu.ABORT_DEVICE_STATE),   # TPDO1 valid: no remapping
     (Obj.TPDO1_COMM, 1, struct.pack("<I", 0x1F1), emu.ABORT_VALUE_RANGE),          # new COB-ID while valid
     (Obj.TPDO1_COMM, 2, struct.pack("<B", 245), emu.ABORT_VALUE_RANGE),            # reserved type
+    (Obj.TPDO2_COMM, 1, struct.pack("<I", 0x281), emu.ABORT_VALUE_RANGE),          # RTR allowed: no RTR here
 ], ids=lambda v: f"0x{v:04X}" if isinstance(v, int) and v > 0xFF else None)
 def test_what_a_real_drive_refuses_is_refused_with_its_abort_code(rig, index, sub, data, code):
     assert rig.abort(index, sub, data) == code

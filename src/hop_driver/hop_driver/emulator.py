@@ -70,7 +70,7 @@ from canopen.objectdictionary import datatypes as dt
 from canopen.sdo import SdoAbortedError
 
 from hop_driver.protocol import (
-    EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT, STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, Cob, Emcy, Mode, Nmt, NmtState, Obj, State,
+    EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT, STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, TPDO_NO_RTR, Cob, Emcy, Mode, Nmt, NmtState, Obj, State,
     drive_next_state, encode_emcy)
 
 # SDO abort codes (CiA 301 table 22)
@@ -623,6 +623,8 @@ class EmulatedDrive:
                     raise SdoAbortedError(ABORT_VALUE_RANGE)
                 if valid and not value & 0x8000_0000 and (value & 0x7FF) != (self._get(comm, 1) & 0x7FF):
                     raise SdoAbortedError(ABORT_VALUE_RANGE)   # CiA 301: no new COB-ID while the PDO exists
+                if kind == "tpdo" and not value & 0x8000_0000 and not value & TPDO_NO_RTR:
+                    raise SdoAbortedError(ABORT_VALUE_RANGE)   # no RTR support: a valid TPDO must say "no RTR"
                 if not value & 0x8000_0000:
                     self._check_mapping(kind, n, self._get(comm + (Obj.RPDO1_MAP - Obj.RPDO1_COMM), 0))
             elif sub == 2:

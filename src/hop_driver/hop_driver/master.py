@@ -34,7 +34,7 @@ import numpy as np
 from hop_driver.receiver import Receiver
 from hop_driver.protocol import (
     EMCY_HEARTBEAT, ENABLE_PATH, FAULT_STATES, INTERPOLATION_PERIOD_EXPONENT, PDO_DISABLED, RPDO1_MAP, TORQUE_SLOPE_STEP, TPDO1_MAP,
-    TPDO2_MAP, TRANSMISSION_SYNC, UNUSED_PDOS, Cob, Control, Mode, Nmt, NmtState, Obj, Rpdo1, State, decode_emcy,
+    TPDO2_MAP, TPDO_NO_RTR, TRANSMISSION_SYNC, UNUSED_PDOS, Cob, Control, Mode, Nmt, NmtState, Obj, Rpdo1, State, decode_emcy,
     decode_tpdo1, decode_tpdo2, encode_rpdo1, pdo_mapping_entry, state_from_statusword)
 
 #: Attempts of an SDO transfer that times out (a drive that boots late, a lost frame).
@@ -195,6 +195,12 @@ class _Latest:
     def tpdo_sync(self) -> int:
         """The SYNC count of the older of the two TPDOs (-1: one of them never came)."""
         return min(self.tpdo1_sync, self.tpdo2_sync)
+
+
+def cob_id_flags(comm: int) -> int:
+    """The flags of a PDO's COB-ID besides bit 31 (valid): bit 30 (no RTR) for a TPDO
+    (communication objects 0x1800-0x19FF), none for an RPDO (its bit 30 is reserved)."""
+    return TPDO_NO_RTR if Obj.TPDO1_COMM <= comm < Obj.TPDO1_COMM + 0x200 else 0
 
 
 def receive_filters(node_ids: Sequence[int]) -> list[dict[str, Any]]:
@@ -404,11 +410,11 @@ class ElmoMaster:
                                   f"(0x6072 torque {max_torque_a:.1f} A, 0x6073 current {max_current_a:.1f} A), below "
                                   f"actuator.max_current_a {c.max_current_a:.1f} A: commands are clamped to it")
             for comm, cob in UNUSED_PDOS:
-                self._sdo_write(node, comm, 1, "<I", PDO_DISABLED | (cob + node.id))
+                self._sdo_write(node, comm, 1, "<I", PDO_DISABLED | cob_id_flags(comm) | (cob + node.id))
             for comm, mapping, entries, cob in ((Obj.RPDO1_COMM, Obj.RPDO1_MAP, RPDO1_MAP, Cob.RPDO1),
                                                 (Obj.TPDO1_COMM, Obj.TPDO1_MAP, TPDO1_MAP, Cob.TPDO1),
                                                 (Obj.TPDO2_COMM, Obj.TPDO2_MAP, TPDO2_MAP, Cob.TPDO2)):
-                self._sdo_write(node, comm, 1, "<I", PDO_DISABLED | (cob + node.id))
+                self._sdo_write(node, comm, 1, "<I", PDO_DISABLED | cob_id_flags(comm) | (cob + node.id))
                 self._sdo_write(node, mapping, 0, "<B", 0)
                 for k, (index, sub, bits) in enumerate(entries, 1):
                     self._sdo_write(node, mapping, k, "<I", pdo_mapping_entry(index, sub, bits))
@@ -416,7 +422,7 @@ class ElmoMaster:
                 self._sdo_write(node, comm, 2, "<B", TRANSMISSION_SYNC)
                 if comm == Obj.RPDO1_COMM:
                     self._rpdo_deadline(node)
-                self._sdo_write(node, comm, 1, "<I", cob + node.id)
+                self._sdo_write(node, comm, 1, "<I", cob_id_flags(comm) | (cob + node.id))
         self.mode = modes[0]
         # no heartbeat of ours yet: a consumer starts watching at the first one it gets (CiA 301),
         # and ours come with the cycle (cycle 0 sends one). Sent here, the drives would count the

@@ -310,6 +310,9 @@ RPDO1_MAP = ((Obj.CONTROLWORD, 0, 16), (Obj.TARGET_TORQUE, 0, 16))
 TPDO1_MAP = ((Obj.POSITION_ACTUAL, 0, 32), (Obj.VELOCITY_ACTUAL, 0, 32))
 TPDO2_MAP = ((Obj.STATUSWORD, 0, 16), (Obj.CURRENT_ACTUAL, 0, 16))
 PDO_DISABLED = 0x8000_0000
+#: COB-ID bit 30 of a TPDO: no remote request (RTR) for it (CiA 301 7.5.2.35). Drives without RTR
+#: support refuse a TPDO COB-ID that allows it; the driver asks for none. Reserved in an RPDO's COB-ID.
+TPDO_NO_RTR = 0x4000_0000
 TRANSMISSION_SYNC = 1   # act on / send at every SYNC
 INTERPOLATION_PERIOD_EXPONENT = -3   # 0x60C2 sub 2: the period in 0x60C2 sub 1 is in milliseconds
 #: 0x6087 in profile torque mode (4): rated torque per millisecond, i.e. a set point is a step
