@@ -504,11 +504,10 @@ def test_bad_commands_are_rejected_counted_and_not_applied(rig):
     r.start()
     r.command = [2.0, 2.0]
     assert r.spin_until(lambda: r.log and r.log[-1][1] == [2.0, 2.0])
-    for bad in ([5.0], [5.0, 5.0, 5.0], [float("nan"), 5.0], [float("inf"), 5.0]):
-        r.command = bad
-        r.spin_for(0.01)
+    for k, bad in enumerate(([5.0], [5.0, 5.0, 5.0], [float("nan"), 5.0], [float("inf"), 5.0]), 1):
+        r.command = bad   # until the driver has rejected it (counted, not timed: a busy machine delivers late)
+        assert r.spin_until(lambda: r.node._counts["rejected_commands"] >= k)
     r.command = None
-    assert r.node._counts["rejected_commands"] >= 4
     assert all(abs(c) <= 2.0 for _, cur, _ in r.log for c in cur)
 
 

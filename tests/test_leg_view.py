@@ -209,9 +209,9 @@ def test_the_spring_zigzags_between_hip_and_toe():
     assert max(abs(p[0]) for p in pts) == pytest.approx(0.02)
 
 
-def _write_bag(bag, trace, phases=True):
+def _write_bag(bag, trace, phases=True, joint_states=True):
     """A bag of a closed_loop.py trace as hop-record writes it: joint states (with the effort), the
-    planner's phases when they changed, its hop reports."""
+    planner's phases when they changed, its hop reports (without joint states: the rest alone)."""
     from hop_height.bag import DurableWriter, typestore
     from hop_height.planner import HOP_REPORT_FIELDS
 
@@ -219,7 +219,7 @@ def _write_bag(bag, trace, phases=True):
     T = ts.types
     ser = lambda msg, kind: bytes(ts.serialize_cdr(msg, kind))   # noqa: E731
     with DurableWriter(bag, "mcap") as w:
-        js = w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        js = w.add_topic("/joint_states", "sensor_msgs/msg/JointState") if joint_states else None
         phase = w.add_topic("/hop/phase", "std_msgs/msg/String") if phases else None
         report = w.add_topic("/hop/hop_report", "std_msgs/msg/Float64MultiArray")
         last = None
@@ -228,7 +228,7 @@ def _write_bag(bag, trace, phases=True):
         for i, (t, q, qd, e, p) in enumerate(zip(trace.t_s, trace.q_rad, trace.qd_rad_s, efforts, trace.phase)):
             ns = 1_000_000_000 + int(round(t * 1e9))
             stamp = T["builtin_interfaces/msg/Time"](sec=int(t), nanosec=int(round((t % 1) * 1e9)))
-            w.write(js, ns, ser(T["sensor_msgs/msg/JointState"](
+            js is not None and w.write(js, ns, ser(T["sensor_msgs/msg/JointState"](
                 header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=""), name=["joint1", "joint2"],
                 position=np.array(q), velocity=np.array(qd), effort=np.array(e, dtype=float)),
                 "sensor_msgs/msg/JointState"))
@@ -323,3 +323,53 @@ def test_the_default_window_fits_a_short_run_and_a_bag_without_joint_states():
     assert all(math.isnan(t) for t in window)
     with pytest.raises(ValueError, match="needs /joint_states"):
         animate(Path("unused"), empty, None, None, window)
+
+
+def _cut(trace, t_end_s):
+    """The trace up to t_end_s: what a recording stopped then holds."""
+    from types import SimpleNamespace
+
+    n = sum(1 for t in trace.t_s if t <= t_end_s)
+    kept = [i for i, t in enumerate(trace.report_t_s) if t <= t_end_s]
+    return SimpleNamespace(t_s=trace.t_s[:n], q_rad=trace.q_rad[:n], qd_rad_s=trace.qd_rad_s[:n],
+                           effort_nm=trace.effort_nm[:n], phase=trace.phase[:n],
+                           report_t_s=[trace.report_t_s[i] for i in kept], reports=[trace.reports[i] for i in kept])
+
+
+def test_hop_analyze_takes_short_and_empty_recordings_without_a_traceback(tmp_path, rigid_model, capsys):
+    """Bad recordings are normal input (issue 24): a bag cut before the first, second and third hop
+    report, one with joint states only, one with reports only, one with no messages at all: each gets
+    its report.md and what can be drawn, or a clear message with exit code 2, never a traceback."""
+    from hop_height.analyze import main as analyze_main
+    from hop_height.bag import DurableWriter
+
+    _, trace = _hop_bag(tmp_path, rigid_model)
+    assert len(trace.reports) >= 2
+    first, second = trace.report_t_s[0], trace.report_t_s[1]
+    cases = {"no hop": _cut(trace, first - 0.01), "one hop": _cut(trace, first + 0.01),
+             "two hops": _cut(trace, second + 0.01)}
+    for name, cut in cases.items():
+        bag = _write_bag(tmp_path / name.replace(" ", "_"), cut)
+        out = tmp_path / f"{name.replace(' ', '_')}-out"
+        assert analyze_main([str(bag), "--out", str(out), "--animate", "--fps", "5"]) == 0, name
+        assert (out / "report.md").exists(), name
+    burst = _write_bag(tmp_path / "burst", _cut(trace, 0.01))   # 10 ms: figures, but not one frame at 5 fps
+    assert analyze_main([str(burst), "--out", str(tmp_path / "b-out")]) == 0
+    capsys.readouterr()
+    assert analyze_main([str(burst), "--out", str(tmp_path / "b-out"), "--animate", "--fps", "5"]) == 2
+    assert "share less than two frames at 5 fps" in capsys.readouterr().err
+    no_reports = _cut(trace, second + 0.01)
+    no_reports.reports, no_reports.report_t_s = [], []
+    assert analyze_main([str(_write_bag(tmp_path / "joint_states_only", no_reports)), "--out",
+                         str(tmp_path / "js-out"), "--animate", "--fps", "5"]) == 0
+    bag = _write_bag(tmp_path / "reports_only", _cut(trace, second + 0.01), joint_states=False)
+    assert analyze_main([str(bag), "--out", str(tmp_path / "r-out")]) == 0
+    assert "no /joint_states in the bag" in (tmp_path / "r-out" / "report.md").read_text()
+    capsys.readouterr()
+    assert analyze_main([str(bag), "--out", str(tmp_path / "r-out"), "--animate"]) == 2
+    assert "needs /joint_states" in capsys.readouterr().err
+    empty = tmp_path / "empty"
+    with DurableWriter(empty, "mcap") as w:
+        w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+    assert analyze_main([str(empty), "--out", str(tmp_path / "e-out")]) == 0
+    assert "no joint states" in (tmp_path / "e-out" / "report.md").read_text()

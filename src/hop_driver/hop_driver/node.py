@@ -407,11 +407,14 @@ class DriverNode(LifecycleNode):
             self._take_command(mail[1], mail[2])
         now = time.monotonic()
         self.cycle_time_s = now  # the time this cycle's safety decision used
+        # no limit is judged on a drive that has not sampled yet: its position reads 0 counts,
+        # which with a zero offset is a joint angle the leg is not at. Judged before the reading is
+        # taken: the receive thread sets a TPDO's values before its SYNC count, so a drive seen
+        # sampled here has its values in the reading (the other way round, a TPDO coming in between
+        # made a reading of 0 counts look sampled)
+        sampled = all(latest.tpdo_sync >= 0 for latest in master.latest)
         reading = master.reading()
         self._check_drives(reading)
-        # no limit is judged on a drive that has not sampled yet: its position reads 0 counts,
-        # which with a zero offset is a joint angle the leg is not at
-        sampled = all(latest.tpdo_sync >= 0 for latest in master.latest)
         verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s, sampled)
         if verdict.new_fault:
             self._latch(verdict.new_fault, verdict.fault_action or DISABLE)

@@ -382,7 +382,8 @@ def animate(out: Path, d: RunData, model: RobotModel, view: ViewParams, window: 
     t0, t1 = max(window[0], float(d.js_t[0])), min(window[1], float(d.js_t[-1]))
     frames = int((t1 - t0) * fps) + 1
     if frames < 2:
-        raise ValueError(f"--animate: the window {window[0]:.2f}-{window[1]:.2f} s holds no joint states")
+        raise ValueError(f"--animate: the window {window[0]:.2f}-{window[1]:.2f} s and the joint states "
+                         f"({float(d.js_t[0]):.2f}-{float(d.js_t[-1]):.2f} s) share less than two frames at {fps} fps")
     if frames > MAX_FRAMES:
         raise ValueError(f"--animate: a window of {t1 - t0:.1f} s is {frames} frames, more than {MAX_FRAMES}; "
                          "choose a shorter --window")
