@@ -7,7 +7,7 @@ This thread takes the frames from the bus itself: a SYNC echo or TPDO goes strai
 handler, the echoes of our own set points (nobody reads them) are dropped, and every other frame
 (SDO answers, EMCY, heartbeats, NMT) goes to canopen's `Network.notify` as its MessageListener
 would pass it on. As with the Notifier, a handler's exception is logged and counted and the thread
-goes on; a failing bus ends it (`exception`), and the master's receive-lag watchdog sees that.
+goes on (logged at its 1st, 10th, 100th ... time); a failing bus ends it (`exception`), and the master's receive-lag watchdog sees that.
 """
 
 from __future__ import annotations
@@ -24,6 +24,13 @@ Handler = Callable[[int, bytearray, float], None]
 RECV_TIMEOUT_S = 0.1
 
 log = logging.getLogger(__name__)
+
+
+def _decade(count: int) -> bool:
+    """1, 10, 100, ...: when a repeated error is logged again."""
+    while count and count % 10 == 0:
+        count //= 10
+    return count == 1
 
 
 class Receiver:
@@ -67,4 +74,5 @@ class Receiver:
                     notify(can_id, msg.data, msg.timestamp)
             except Exception as err:  # noqa: BLE001 - as canopen's listener: one frame's error ends nothing
                 self.handler_errors += 1
-                log.error("CAN frame 0x%03X: %r", can_id, err)
+                if _decade(self.handler_errors):   # the 1st, 10th, 100th ...: no log line per 2 ms frame
+                    log.error("CAN frame 0x%03X: %r (%d such errors)", can_id, err, self.handler_errors)

@@ -47,6 +47,7 @@ FILTERS = b"F"      # then (id, mask) pairs of "<II": a client's acceptance filt
 FILTER = struct.Struct("<II")
 _EXTENDED_FLAG, _EXTENDED_GIVEN = 0x8000_0000, 0x4000_0000   # in a filter's id: the frame type it takes, if given
 MAX_FILTERS = 64
+_ID_MASK = 0x1FFF_FFFF   # the 29 bits of an extended identifier
 _DATAGRAM = max(FRAME.size, 1 + MAX_FILTERS * FILTER.size)   # the longest datagram a client sends
 PENDING_FRAMES = 4096   # frames queued for a client that does not read; beyond: lost (counted)
 _EXTENDED, _REMOTE, _ERROR = 0x01, 0x02, 0x04
@@ -78,8 +79,8 @@ def _acceptance(pairs: list[tuple[int, int]]) -> tuple[frozenset[tuple[int, bool
     a given frame type) as a set of (id, extended), the others as (id, mask, extended or None)."""
     exact, general = set(), []
     for fid, mask in pairs:
-        can_id, ext = fid & 0x1FFF_FFFF, (bool(fid & _EXTENDED_FLAG) if fid & _EXTENDED_GIVEN else None)
-        full = 0x1FFF_FFFF if ext else 0x7FF
+        can_id, ext = fid & _ID_MASK, (bool(fid & _EXTENDED_FLAG) if fid & _EXTENDED_GIVEN else None)
+        full = _ID_MASK if ext else 0x7FF
         if ext is not None and mask & full == full:
             exact.add((can_id, ext))
         else:
@@ -304,8 +305,8 @@ class UnixSocketBus(can.BusABC):
         """python-can's set_filters: to the hub, which filters for us (none: every frame)."""
         if filters and len(filters) > MAX_FILTERS:
             raise can.CanOperationError(f"hop_unix takes at most {MAX_FILTERS} filters, got {len(filters)}")
-        pairs = b"".join(FILTER.pack((f["can_id"] & 0x1FFF_FFFF) | (_EXTENDED_FLAG if f.get("extended") else 0)
-                                     | (_EXTENDED_GIVEN if "extended" in f else 0), f["can_mask"] & 0x1FFF_FFFF)
+        pairs = b"".join(FILTER.pack((f["can_id"] & _ID_MASK) | (_EXTENDED_FLAG if f.get("extended") else 0)
+                                     | (_EXTENDED_GIVEN if "extended" in f else 0), f["can_mask"] & _ID_MASK)
                          for f in (filters or []))
         try:
             self._sock.send(FILTERS + pairs)
