@@ -198,6 +198,7 @@ def test_planner_node_draws_the_leg_only_while_someone_looks(ros):
     client.create_subscription(MarkerArray, "/hop/leg_markers", got.append, SETPOINT_QOS)
     assert spin_until(lambda: planner._marker_pub.get_subscription_count() > 0
                       and client.count_publishers("/hop/leg_markers") > 0)
+    assert spin_until(planner._marker_listened)   # the planner asks again within its period (Listened)
     for k in range(100):   # 0.2 s of joint states, 2 ms apart
         js.publish(joint_state_to_msg(time_from_ns(2_000_000 * (k + 1)), ["joint1", "joint2"], q, [0.0, 0.0], [0, 0]))
         spin_until(lambda: planner._counts["joint_states"] == k + 2, 5.0)

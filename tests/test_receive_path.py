@@ -163,3 +163,28 @@ def test_the_hubs_acceptance_takes_exact_filters_by_id_and_masked_ones_by_mask()
                                   (0x1234567 | _EXTENDED_GIVEN | _EXTENDED_FLAG, 0x1FFFFFFF)])
     assert exact == {(0x181, False), (0x1234567, True)}
     assert general == ((0x100, 0x700, None),)   # no frame type given: both types, by mask
+
+
+def test_an_observation_topic_asks_for_its_readers_at_most_every_period():
+    from hop_vmc.ros_common import Listened
+
+    class Publisher:
+        readers, asked = 0, 0
+
+        def get_subscription_count(self) -> int:
+            self.asked += 1
+            return self.readers
+
+    pub, now = Publisher(), [100.0]
+    listened = Listened(pub, period_s=0.25, clock=lambda: now[0])
+    assert not listened() and pub.asked == 1   # the first question goes out at once
+    pub.readers = 1
+    for _ in range(50):   # 500 Hz for 0.1 s: the answer is kept
+        now[0] += 0.002
+        assert not listened()
+    assert pub.asked == 1
+    now[0] += 0.2   # the period is over: asked again, and the new reader is served
+    assert listened() and pub.asked == 2
+    pub.readers = 0
+    now[0] += 0.3
+    assert not listened() and pub.asked == 3

@@ -28,6 +28,7 @@ does not allow it).
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import signal
 import sys
@@ -87,9 +88,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     hold_s = LEG_HOLD_PERIODS * config.cycle_period_s
     states = [d.state for d in drives]
     reported = [0, 0]   # hops and falls printed
+    last_tick_s = [-math.inf]
 
     def tick() -> None:   # on the hub's thread, after every frame that had arrived was handed on
         now, bus_now = time.monotonic(), time.time()
+        if now - last_tick_s[0] < TICK_S:   # the drives' clock ticks at TICK_S, not at every frame
+            return
+        last_tick_s[0] = now
         if leg is not None and clock == "bus" and bus_now - max(d.drive_time_s for d in drives) > hold_s:
             # no SYNC: the leg does not wait for one. A set point's deadline (a timer in the drive's
             # hardware) that ran out meanwhile zeroes the current at its time, not when we got here

@@ -314,6 +314,7 @@ class _OdView:
         self._drive.factory[key] = bytes(value)
         self._drive.node.data_store.setdefault(key[0], {})[key[1]] = bytes(value)
         self._drive._pdos = None
+        self._drive._values.pop(key, None)
 
 
 class EmulatedDrive:
@@ -364,6 +365,10 @@ class EmulatedDrive:
         self._fault_at_s: float | None = None       # fault reaction active -> fault at this drive time
         self._pdos: tuple[list, list] | None = None   # (RPDOs, TPDOs) as configured; None: read again
         self._unpack: dict[tuple[int, int], tuple[Any, bytes]] = {}   # (decoder, power-on raw) per object
+        # decoded values of _get, dropped wherever the dictionary is written (_set, _restore, an
+        # RPDO, an SDO request, the factory view)
+        self._values: dict[tuple[int, int], int] = {}
+        self._objects: dict[tuple[int, int], ODVariable] = {}   # canopen's entry per (index, sub)
         self._lock = threading.RLock()
         self.timed = send is not None          # keeps its own clock (tick)
         self._send_fn = send
@@ -397,18 +402,23 @@ class EmulatedDrive:
     def _get(self, index: int, sub: int = 0) -> int:
         """A stored object's value, as the application sees it (past read access; not the live
         values of _on_sdo_read). Per SYNC and frame, so without canopen's lookups on the way."""
+        value = self._values.get((index, sub))
+        if value is not None:
+            return value
         unpack = self._unpack.get((index, sub))
         if unpack is None:
             obj = self.node._find_object(index, sub)
             unpack = self._unpack[(index, sub)] = (obj.STRUCT_TYPES[obj.data_type].unpack,
                                                     obj.encode_raw(obj.default))
         raw = self.node.data_store.get(index, {}).get(sub)
-        return unpack[0](unpack[1] if raw is None else raw)[0]
+        value = self._values[(index, sub)] = unpack[0](unpack[1] if raw is None else raw)[0]
+        return value
 
     def _set(self, index: int, sub: int, value: int) -> None:
         """The application writes its own object (error code, display, ...)."""
         obj = self.node._find_object(index, sub)
         self.node.data_store.setdefault(index, {})[sub] = obj.encode_raw(value)
+        self._values.pop((index, sub), None)
 
     def _restore(self, communication_only: bool) -> None:
         """Reset node (everything) or reset communication (0x1000-0x1FFF) to the power-on values."""
@@ -422,6 +432,7 @@ class EmulatedDrive:
         self._tpdo_last.clear()
         self._pending = []
         self._pdos = None
+        self._values.clear()
 
     def tick(self, now_s: float, bus_now_s: float = math.nan) -> None:
         """The drive's own clock (timed drives only): heartbeat producer, heartbeat consumer, the
@@ -570,7 +581,10 @@ class EmulatedDrive:
             if self.faults["sdo_timeout"] <= 0:
                 del self.faults["sdo_timeout"]
             return
-        self.node.sdo.on_request(Cob.SDO_RX + self.node_id, req, 0.0)
+        try:
+            self.node.sdo.on_request(Cob.SDO_RX + self.node_id, req, 0.0)
+        finally:   # a download stores after our checks, which may have read the old value
+            self._values.clear()
 
     # --- object dictionary rules
     def _on_sdo_read(self, index: int, subindex: int, od: ODVariable) -> int | None:
@@ -693,13 +707,23 @@ class EmulatedDrive:
             raw = data[offset:offset + bits // 8]
             offset += bits // 8
             self.node.data_store.setdefault(index, {})[sub] = raw
+            self._values.pop((index, sub), None)
             if index == Obj.CONTROLWORD:
                 self.controlword = struct.unpack("<H", raw)[0]
+
+    def _tpdo_entry(self, index: int, sub: int) -> bytes:
+        """A mapped object's bytes as canopen's get_data gives them (a live value, else the
+        stored one), without its lookups: twice per SYNC for each TPDO entry."""
+        obj = self._objects.get((index, sub))
+        if obj is None:
+            obj = self._objects[(index, sub)] = self.node._find_object(index, sub)
+        value = self._on_sdo_read(index, sub, obj)
+        return self.node.get_data(index, sub) if value is None else obj.encode_raw(value)
 
     def _tpdo_frames(self) -> list[tuple[int, bytes]]:
         frames = []
         for n, cob_id, kind, entries in self._pdo_config()[1]:
-            data = b"".join(self.node.get_data(index, sub) for index, sub, _ in entries)
+            data = b"".join(self._tpdo_entry(index, sub) for index, sub, _ in entries)
             if 1 <= kind <= TRANSMISSION_SYNC_MAX:
                 due = self.sync_count % kind == 0
             else:   # acyclic (0) and event-driven (254, 255): when the data changed

@@ -29,7 +29,8 @@ from std_srvs.srv import Trigger
 
 from hop_vmc.actuator import ActuatorParams, estimated_output_torque_1
 from hop_vmc.config import config_path, load_parameters
-from hop_vmc.conversions import JointStateOut, command_stamp_ns
+from hop_vmc.cdr import JointStateCdr, joint_state_of
+from hop_vmc.conversions import command_stamp_ns
 from hop_vmc.loop_timing import LoopTiming
 from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, WARN, declare_all, run, status
 from hop_driver.cycle_thread import CycleThread
@@ -114,7 +115,10 @@ class DriverNode(LifecycleNode):
         self._timing_file = str(values["bench.timing_file"])
         self._timing = LoopTiming() if self._timing_file else None
         self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
-        self._js_out = JointStateOut(self._p.config.joints)   # filled for each sample on the bus thread
+        # serialized for each sample on the bus thread (hop_vmc.cdr: rclpy's conversion of a message
+        # object cost ~40 µs a publish more here)
+        self._js_cdr = JointStateCdr(self._p.config.joints)
+        self._joint_names = tuple(self._p.config.joints)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._cmd_sub: Any = self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command,
                                                        CONTROL_QOS)
@@ -468,12 +472,14 @@ class DriverNode(LifecycleNode):
             ns = self.get_clock().now().nanoseconds
         effort = [estimated_output_torque_1(p.actuator, float(i), float(w))
                   for i, w in zip(reading.current_a, reading.qd_rad_s)]
-        msg = self._js_out.fill(ns // 1_000_000_000, ns % 1_000_000_000, reading.q_rad, reading.qd_rad_s, effort)
+        sec, nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        raw = self._js_cdr.encode(sec, nanosec, reading.q_rad, reading.qd_rad_s, effort)
         if self._timing is not None:   # before: the answer may come on the executor's thread at once
             self._timing.published(ns)
         if self._local_controller is None:
-            self._js_pub.publish(msg)
+            self._js_pub.publish(raw)
             return
+        msg = joint_state_of(sec, nanosec, self._joint_names, reading.q_rad, reading.qd_rad_s, effort)
         # composed: the command first, then what others read (joint state, the VMC's topics)
         try:
             command, publish = self._local_controller(msg)
@@ -481,13 +487,13 @@ class DriverNode(LifecycleNode):
             # no command: the command timeout zeroes the current, the disable timeout disables
             self._counts["controller_errors"] += 1
             self.get_logger().error(f"the composed VMC failed on a sample: {err!r}", throttle_duration_sec=LOG_THROTTLE_S)
-            self._js_pub.publish(msg)
+            self._js_pub.publish(raw)
             return
         number = self._mail[0] + 1 if self._mail is not None else 1
         self._mail = (number, list(command.data), time.monotonic())
         if self._timing is not None:
             self._timing.answered(command_stamp_ns(command))
-        self._js_pub.publish(msg)
+        self._js_pub.publish(raw)
         publish()
 
     def _publish_diagnostics(self) -> None:

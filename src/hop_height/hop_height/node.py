@@ -27,13 +27,14 @@ from std_msgs.msg import ColorRGBA, Float64, Float64MultiArray, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from hop_vmc.config import config_path, load_parameters
-from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, labelled_to_msg, stamp_ns
+from hop_vmc.cdr import JointStateView, current_cmd_data, joint_state_view
+from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, labelled_to_msg, stamp_ns, time_from_ns
 from hop_vmc.kinematics import LegGeometry
 from hop_vmc.config import RobotModel
 from hop_vmc.realtime import take_rt_priority
 from hop_vmc.ros_common import (
     CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, ERROR_LEVEL, LATCHED_QOS, OK, REPORT_QOS, SAMPLE_QUEUE_QOS,
-    SETPOINT_QOS, WARN, declare_all, live_update_callback, run, status)
+    SETPOINT_QOS, WARN, Listened, declare_all, live_update_callback, run, status)
 from hop_vmc.vmc import VMC_TARGET_FIELDS
 from hop_height.contact import CONTACT_FORCE_FIELDS, ContactParams, ForceEstimate, estimate_step
 from hop_height.height_map import HeightMap, load_height_map
@@ -112,14 +113,17 @@ class PlannerNode(Node):
         self._force_pub = self.create_publisher(Float64MultiArray, "/hop/contact_force", CONTROL_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._marker_pub = self.create_publisher(MarkerArray, "/hop/leg_markers", SETPOINT_QOS)
+        self._force_listened, self._marker_listened = Listened(self._force_pub), Listened(self._marker_pub)
         self._tick_pub = (self.create_publisher(Header, "/hop/planner/tick", CONTROL_QOS)
                           if self._values["planner.publish_tick"] else None)
         self.create_subscription(Float64, "/hop/target_height", self._on_target, SETPOINT_QOS)
-        self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_current, CONTROL_QOS)
+        # the two 500 Hz topics taken as their CDR bytes (hop_vmc.cdr): rclpy's conversion to
+        # message objects cost ~100 µs a message here
+        self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_current, CONTROL_QOS, raw=True)
         # a queue, not the latest sample only: the planner works in the samples' own time, so a
         # backlog after a stall is caught up on, while an overwritten sample is a hole in the force
         # estimate and the liftoff's dating
-        self.create_subscription(JointState, "/joint_states", self._on_joint_state, SAMPLE_QUEUE_QOS)
+        self.create_subscription(JointState, "/joint_states", self._on_joint_state, SAMPLE_QUEUE_QOS, raw=True)
         # the run ends when the driver latches a fault: no more planning on a leg without motors
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, DIAGNOSTICS_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
@@ -170,18 +174,29 @@ class PlannerNode(Node):
     def _log_stopped(self, t_s: float) -> None:
         self.get_logger().error(f"planning stopped at t = {t_s:.3f} s: {self._state.stopped_reason}")
 
-    def _on_current(self, msg: Float64MultiArray) -> None:
-        if msg.data:
-            peak = max(abs(v) for v in msg.data)
+    def _on_current(self, raw: bytes) -> None:
+        try:
+            data, _ = current_cmd_data(raw)
+        except MessageError as err:
+            self.get_logger().warning(f"bad current command ignored: {err}", throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        if data:
+            peak = max(abs(v) for v in data)
             if math.isfinite(peak):
                 self._peak_a = max(self._peak_a, peak)
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _on_joint_state(self, raw: bytes) -> None:
         params, geometry = self._params, self._geometry
         assert params is not None and geometry is not None
         self._counts["joint_states"] += 1
         try:
-            names = tuple(msg.name)
+            msg = joint_state_view(raw)
+        except MessageError as err:
+            self._counts["bad_joint_states"] += 1
+            self.get_logger().warning(f"bad joint state ignored: {err}", throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        try:
+            names = msg.name
             if names != self._index_names:
                 self._index, self._index_names = joint_indices(names, self._joints), names
             q, qd = joints_from_msg(msg, self._index)
@@ -233,13 +248,13 @@ class PlannerNode(Node):
             self.get_logger().warning(note, throttle_duration_sec=LOG_THROTTLE_S)
         self._tick(msg)
 
-    def _publish_force(self, values: tuple[float, float, float, float], msg: JointState) -> None:
-        if self._force_pub.get_subscription_count():   # an observation topic: built only when listened to
+    def _publish_force(self, values: tuple[float, float, float, float], msg: JointStateView) -> None:
+        if self._force_listened():   # an observation topic: built only when listened to
             self._force_pub.publish(labelled_to_msg(CONTACT_FORCE_FIELDS, values, msg.header.stamp))
 
-    def _publish_markers(self, t_s: float, q: np.ndarray, qd: np.ndarray, msg: JointState) -> None:
+    def _publish_markers(self, t_s: float, q: np.ndarray, qd: np.ndarray, msg: JointStateView) -> None:
         """The leg's picture: the trunk tracked every sample while someone listens, sent at markers.rate_hz."""
-        if not self._marker_pub.get_subscription_count():
+        if not self._marker_listened():
             self._tracker = None
             return
         if self._tracker is None:
@@ -249,11 +264,12 @@ class PlannerNode(Node):
         estimate = self._tracker.update(t_s, leg_measures_at(self._model, q, qd), phase in STANCE_PHASES)
         if t_s >= self._next_marker_s:
             self._next_marker_s = t_s + self._marker_period_s
-            self._marker_pub.publish(markers_to_msg(leg_shapes(self._geometry, q, estimate, phase), msg.header.stamp))
+            self._marker_pub.publish(markers_to_msg(leg_shapes(self._geometry, q, estimate, phase),
+                                                    time_from_ns(stamp_ns(msg.header.stamp))))
 
-    def _tick(self, msg: JointState) -> None:
+    def _tick(self, msg: JointStateView) -> None:
         if self._tick_pub is not None:
-            self._tick_pub.publish(Header(stamp=msg.header.stamp, frame_id="hop_planner"))
+            self._tick_pub.publish(Header(stamp=time_from_ns(stamp_ns(msg.header.stamp)), frame_id="hop_planner"))
 
     def _publish_diagnostics(self) -> None:
         level = WARN if self._counts["rejected_targets"] or self._counts["bad_joint_states"] else OK

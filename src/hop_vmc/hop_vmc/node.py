@@ -22,12 +22,13 @@ from std_msgs.msg import Float64MultiArray
 
 from hop_vmc.actuator import ActuatorParams
 from hop_vmc.config import RobotModel, config_path, load_parameters, vmc_limits_from_parameters
+from hop_vmc.cdr import CurrentCmdCdr, JointStateView, joint_state_view
 from hop_vmc.conversions import (
     CurrentCmdOut, JointStateOut, MessageError, current_cmd_to_msg, joint_indices, joints_from_msg, labelled_from_msg,
     stamp_ns)
 from hop_vmc.kinematics import LegGeometry
 from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, LATCHED_QOS, OK, WARN, declare_all,
+    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, LATCHED_QOS, OK, WARN, Listened, declare_all,
     live_update_callback, run, status)
 from hop_vmc.vmc import (
     VMC_TARGET_FIELDS, VmcLimits, VmcTarget, command_lead_s, predicted_joints, validate_target, vmc_step)
@@ -93,15 +94,17 @@ class VmcNode(Node):
         live_update_callback(self, self._values, self._rebuild)
         self._cmd_pub = self.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
         self._leg_pub = self.create_publisher(JointState, "/hop/leg_state", CONTROL_QOS)
+        self._leg_listened = Listened(self._leg_pub)
         # one message each, filled again for every answer (published before the next: answer() is
         # called on one thread, the executor's or the driver's bus thread)
         self._cmd_out = CurrentCmdOut(2)
+        self._cmd_cdr = CurrentCmdCdr(2)   # and published as CDR bytes (hop_vmc.cdr: ~40 µs less a publish)
         self._leg_out = JointStateOut(("leg_length", "leg_angle"))
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         # created first: when a target and a joint state are both waiting, the target is taken first
         self.create_subscription(Float64MultiArray, "/hop/vmc_target", self._on_target, LATCHED_QOS)
         if joint_states_topic:
-            self.create_subscription(JointState, "/joint_states", self._on_joint_state, CONTROL_QOS)
+            self.create_subscription(JointState, "/joint_states", self._on_joint_state, CONTROL_QOS, raw=True)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.get_logger().info(f"VMC for joints {list(self._params.joints)}, current limit "
                                f"{self._params.actuator.current_limit_a:.1f} A")
@@ -121,11 +124,18 @@ class VmcNode(Node):
             return
         self._gains = np.array(target.as_tuple())
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _on_joint_state(self, raw: bytes) -> None:
+        try:
+            msg = joint_state_view(raw)
+        except MessageError as err:   # not even a joint state: no stamp to answer, nothing to command
+            self._counts["joint_states"] += 1
+            self._counts["bad_joint_states"] += 1
+            self.get_logger().warning(f"undecodable joint state ignored: {err}", throttle_duration_sec=LOG_THROTTLE_S)
+            return
         _, publish = self.answer(msg)
         publish()
 
-    def answer(self, msg: JointState) -> tuple[Float64MultiArray, Callable[[], None]]:
+    def answer(self, msg: JointState | JointStateView) -> tuple[Float64MultiArray, Callable[[], None]]:
         """The command for one joint state, and a function that publishes it (/hop/current_cmd) and
         the leg's state: the driver composed with the VMC takes the command first and has it
         published after. Safe to call from another thread than the executor's (the driver's bus
@@ -163,9 +173,11 @@ class VmcNode(Node):
         sec, nanosec = stamp.sec, stamp.nanosec
         command = self._cmd_out.fill(out.current_a, sec, nanosec)
 
+        current = out.current_a
+
         def publish() -> None:
-            self._cmd_pub.publish(command)
-            if self._leg_pub.get_subscription_count():   # an observation topic: no work when nobody listens
+            self._cmd_pub.publish(self._cmd_cdr.encode(current, sec, nanosec))
+            if self._leg_listened():   # an observation topic: no work when nobody listens
                 self._leg_pub.publish(self._leg_out.fill(
                     sec, nanosec, (out.leg.length_m, out.leg.angle_rad),
                     (out.leg.length_rate_m_s, out.leg.angle_rate_rad_s), (out.force_length_n, out.torque_angle_nm)))

@@ -6,6 +6,7 @@ This is shell, not core: it imports rclpy. The core modules never import it.
 from __future__ import annotations
 
 import gc
+import math
 import os
 import signal
 import time
@@ -54,6 +55,27 @@ DIAGNOSTICS_PERIOD_S = 1.0
 SPIN_WAKE_S = 0.1
 GC_ENV = "HOP_GC"
 GC_THRESHOLD = 20000   # allocations between young-generation collections (Python's default: 700)
+
+
+#: How often an observation topic's publisher asks whether anyone listens (Listened)
+LISTENED_PERIOD_S = 0.25
+
+
+class Listened:
+    """Whether a publisher has readers, asked of the middleware at most every period_s: the
+    question cost ~18 µs here, at 500 Hz. A reader that joins is served from the next answer."""
+
+    def __init__(self, publisher: Any, period_s: float = LISTENED_PERIOD_S,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self._publisher, self._period_s, self._clock = publisher, period_s, clock
+        self._next_s, self._value = -math.inf, False
+
+    def __call__(self) -> bool:
+        now = self._clock()
+        if now >= self._next_s:
+            self._next_s = now + self._period_s
+            self._value = self._publisher.get_subscription_count() > 0
+        return self._value
 
 
 def descriptor(name: str) -> ParameterDescriptor:
