@@ -38,6 +38,10 @@ CONFIG = REPO / "config"
 LAYOUTS = ("loop", "composed", "separate")
 
 
+#: The emulated drives' SCHED_FIFO priority (--drives-rt-priority): above the loop's (--rt-priority 50)
+DRIVES_RT_PRIORITY = 80
+
+
 def parse(argv: list[str]) -> argparse.Namespace:
     from hop_sim.composed import add_loop_arguments
 
@@ -62,6 +66,10 @@ def parse(argv: list[str]) -> argparse.Namespace:
     layout.add_argument("--separate", dest="layout", action="store_const", const="separate",
                         help="the same as --layout separate")
     add_loop_arguments(ap)   # --handoff, --rt-priority: for the loop and composed layouts
+    ap.add_argument("--drives-rt-priority", type=int, default=DRIVES_RT_PRIORITY, metavar="N",
+                    help="--emulate: the emulated drives' process at SCHED_FIFO N, whatever --rt-priority says: "
+                         f"they stand for hardware with its own real time (default {DRIVES_RT_PRIORITY}, above the "
+                         "loop's; normal scheduling with a warning where not allowed); 0: normal scheduling")
     ap.add_argument("--domain-id", type=int, default=None)
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
     add_record_arguments(ap)
@@ -102,12 +110,15 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         sock = str(Path(tempfile.gettempdir()) / f"hop-can-{os.getpid()}.sock")
         driver += ["-p", "emulate:=false", "-p", "can.interface:=hop_unix", "-p", f"can.channel:={sock}"]
         # stopped after the driver, so that its last frames (zero, disable) reach them
-        # the emulated drives stand for hardware with its own real time: with --rt-priority they get it too
-        rt = ["--rt-priority", str(args.rt_priority)] if args.rt_priority else []
+        # the emulated drives stand for hardware with its own real time: SCHED_FIFO by default. At
+        # normal priority this process took SYNCs 5-71 ms late (5-43 times in 40 s runs, one throw and
+        # fall at a 71 ms one) and so held the leg's set points itself, which real drives never do
+        drives_rt = args.drives_rt_priority
+        rt = ["--rt-priority", str(drives_rt)] if drives_rt else []
         rt += ["--sync-paced"] if args.sync_paced else []
         drives = [Proc("drives", executable("hop_driver", "hop-emulated-drives")
                        + ["--socket", sock, "--params", args.driver_params, "--physics", args.sim_params] + rt,
-                       stop_last=True, realtime=bool(args.rt_priority))]
+                       stop_last=True, realtime=bool(drives_rt))]
     common = ["--ros-args", *params_files(args.robot_params)]
     planner = list(common)
     # its phase changes switch the VMC's gains: below the loop's priority, but not starved behind

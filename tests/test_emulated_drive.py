@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import struct
+import time
 
 import can
 import canopen
@@ -294,3 +295,23 @@ def test_the_set_point_deadline_zeroes_the_current_by_itself_and_the_next_set_po
     rig.write(Obj.RPDO1_COMM, 5, "<H", 0)                   # 0: no deadline
     rig.drive.tick(0.0, rig.drive.last_rpdo_s + 10.0)
     assert rig.drive.current_a == pytest.approx(3.0)
+
+
+def test_a_drive_on_the_bus_clock_measures_how_late_it_took_a_sync():
+    """hop-emulated-drives prints a SYNC its process took late (LATE_LINE): the lag is the SYNC's
+    bus time to now, the longest since the reader last reset it."""
+    from hop_driver.drives_process import LATE_SYNC_S
+    from hop_driver.emulator import MotorModel, emulated_drives
+    from hop_driver.protocol import Cob, Nmt
+
+    sent: list = []
+    drive = emulated_drives([1], [MotorModel()], send=sent.append, clock="bus")[0]
+    drive.on_message_received(can.Message(arbitration_id=Cob.NMT, data=bytes([Nmt.START, 1]), is_extended_id=False))
+    now = time.time()
+    drive.on_message_received(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False, timestamp=now - 0.05))
+    assert drive.drive_time_s == now - 0.05   # sampled at the SYNC's time, however late it was taken
+    assert drive.max_sync_lag_s >= 0.05 > LATE_SYNC_S
+    drive.max_sync_lag_s = 0.0
+    drive.on_message_received(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False,
+                                          timestamp=time.time()))
+    assert drive.max_sync_lag_s < 0.05

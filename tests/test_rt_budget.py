@@ -48,9 +48,14 @@ def test_robot_py_marks_what_it_runs_at_real_time_priority(layout):
         import robot
         with_rt = robot.build(robot.parse(["--emulate", "--layout", layout, "--rt-priority", "50"]))
         without = robot.build(robot.parse(["--emulate", "--layout", layout]))
+        none = robot.build(robot.parse(["--emulate", "--layout", layout, "--drives-rt-priority", "0"]))
     finally:
         sys.path.remove(str(REPO / "launch"))
-    realtime = {p.name for p in with_rt if p.realtime}
-    prioritised = {p.name for p in with_rt if "--rt-priority" in p.argv}
-    assert realtime == prioritised and not any(p.realtime for p in without)
-    assert "drives" in realtime and "scenario" not in realtime
+    for procs in (with_rt, without, none):
+        assert {p.name for p in procs if p.realtime} == {p.name for p in procs if "--rt-priority" in p.argv}
+    assert "drives" in {p.name for p in with_rt if p.realtime} and not any(p.realtime for p in none)
+    assert not any(p.realtime for p in with_rt if p.name == "scenario")
+    # the stand-in for hardware at real time by default, above the loop's priority; the robot stack not
+    assert {p.name for p in without if p.realtime} == {"drives"}
+    drives = next(p for p in without if p.name == "drives").argv
+    assert drives[drives.index("--rt-priority") + 1] == str(robot.DRIVES_RT_PRIORITY) and robot.DRIVES_RT_PRIORITY > 50

@@ -47,6 +47,10 @@ TICK_S = 0.001   # the drives' clock
 RELEASE_MARGIN_S = 0.5   # the leg is let go this long after the driver's soft start is over
 #: No SYNC for this many periods: the leg moves on by the wall clock (the set points held)
 LEG_HOLD_PERIODS = 2.0
+#: A SYNC that waited longer than this for this process is printed (LATE_LINE): real drives take
+#: it as it arrives, so the leg's set points meanwhile were held by the stand-in, not by the master
+LATE_SYNC_S = 0.005
+LATE_LINE = "hop-emulated-drives: late: a SYNC taken {lag_ms:.1f} ms after it was on the bus (drives' clock {clock_s:.3f} s)"
 #: Each landing of the leg, as printed (the drives' clock is the bus's, as the joint states' stamps)
 LANDING_LINE = ("hop-emulated-drives: hop {n}: true rise {rise_m:.4f} m, landed at {t_s:.3f} s "
                 "(drives' clock {clock_s:.3f} s)")
@@ -100,7 +104,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             # hardware) that ran out meanwhile zeroes the current at its time, not when we got here
             tick_at_deadlines(drives, now, bus_now, leg.advance_to)
             leg.advance_to(bus_now)
+        lag_s = max(d.max_sync_lag_s for d in drives)
+        if lag_s > LATE_SYNC_S:   # the stand-in itself was late: what the leg did meanwhile is not the robot's
+            print(LATE_LINE.format(lag_ms=lag_s * 1000.0, clock_s=bus_now), flush=True)
         for i, d in enumerate(drives):
+            d.max_sync_lag_s = 0.0
             d.tick(now, bus_now if clock == "bus" else float("nan"))
             while d.events:
                 print(f"hop-emulated-drives: {d.events.pop(0)}", flush=True)

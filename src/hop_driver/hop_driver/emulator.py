@@ -376,6 +376,7 @@ class EmulatedDrive:
         self._master_heartbeat_s: float | None = None   # last heartbeat of the consumed node (monotonic)
         self._heartbeat_sent_s = time.monotonic()
         self.last_sync_read_s = 0.0   # when the last SYNC was read here (monotonic) [s]
+        self.max_sync_lag_s = 0.0     # the longest wait of a SYNC for this drive (clock "bus"); reset by its reader [s]
         self.events: list[str] = []   # what happened, for the drives' process to print
         self._boot()
 
@@ -776,6 +777,8 @@ class EmulatedDrive:
         # arrives, whenever that is); clock "sync", one interpolation period per SYNC
         if self.clock == "bus" and math.isfinite(bus_time_s):
             self.drive_time_s = bus_time_s
+            # how late this process took the SYNC: a real drive samples as the SYNC arrives
+            self.max_sync_lag_s = max(self.max_sync_lag_s, time.time() - bus_time_s)
         else:
             self.drive_time_s += period
         if self._rpdo_buffer:
