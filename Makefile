@@ -38,8 +38,9 @@ test: venv
 # drive's deadline within a second of enabling); the suite itself took 574 s one day and 872 s the
 # next. `make realtime` runs them (REALTIME_RUNS times, in a pytest process of their own, away from
 # the DDS participants the in-process node tests leave behind); `make stalls` measures the goals.
+# --durations: the slowest tests at the end of each run, to watch CI's 20-minute limit
 test-inner:
-	$(BIN)/python -m pytest tests -q -p no:cacheprovider --ignore=tests/test_e2e_robot.py
+	$(BIN)/python -m pytest tests -q -p no:cacheprovider --ignore=tests/test_e2e_robot.py --durations=15
 
 REALTIME_RUNS ?= 3
 realtime: venv
