@@ -116,9 +116,8 @@ class DriverNode(LifecycleNode):
         self._timing = LoopTiming() if self._timing_file else None
         self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
         # serialized for each sample on the bus thread (hop_vmc.cdr: rclpy's conversion of a message
-        # object cost ~40 µs a publish more here)
+        # object cost 40-90 µs a publish more here)
         self._js_cdr = JointStateCdr(self._p.config.joints)
-        self._joint_names = tuple(self._p.config.joints)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._cmd_sub: Any = self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command,
                                                        CONTROL_QOS)
@@ -479,7 +478,7 @@ class DriverNode(LifecycleNode):
         if self._local_controller is None:
             self._js_pub.publish(raw)
             return
-        msg = joint_state_of(sec, nanosec, self._joint_names, reading.q_rad, reading.qd_rad_s, effort)
+        msg = joint_state_of(sec, nanosec, self._js_cdr.names, reading.q_rad, reading.qd_rad_s, effort)
         # composed: the command first, then what others read (joint state, the VMC's topics)
         try:
             command, publish = self._local_controller(msg)

@@ -77,7 +77,7 @@ class JointStateCdr:
         self._buf = w.buf
         self._values = struct.Struct(f"<{n}d")
         self._stamp = struct.Struct("<iI")
-        self.count = n
+        self.names = tuple(names)
 
     def encode(self, sec: int, nanosec: int, position: Sequence[float], velocity: Sequence[float],
                effort: Sequence[float]) -> bytes:

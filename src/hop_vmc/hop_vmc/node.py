@@ -98,7 +98,7 @@ class VmcNode(Node):
         # one message each, filled again for every answer (published before the next: answer() is
         # called on one thread, the executor's or the driver's bus thread)
         self._cmd_out = CurrentCmdOut(2)
-        self._cmd_cdr = CurrentCmdCdr(2)   # and published as CDR bytes (hop_vmc.cdr: ~40 µs less a publish)
+        self._cmd_cdr = CurrentCmdCdr(2)   # and published as CDR bytes (hop_vmc.cdr: 40-90 µs less a publish)
         self._leg_out = JointStateOut(("leg_length", "leg_angle"))
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         # created first: when a target and a joint state are both waiting, the target is taken first
@@ -173,10 +173,8 @@ class VmcNode(Node):
         sec, nanosec = stamp.sec, stamp.nanosec
         command = self._cmd_out.fill(out.current_a, sec, nanosec)
 
-        current = out.current_a
-
         def publish() -> None:
-            self._cmd_pub.publish(self._cmd_cdr.encode(current, sec, nanosec))
+            self._cmd_pub.publish(self._cmd_cdr.encode(out.current_a, sec, nanosec))
             if self._leg_listened():   # an observation topic: no work when nobody listens
                 self._leg_pub.publish(self._leg_out.fill(
                     sec, nanosec, (out.leg.length_m, out.leg.angle_rad),
