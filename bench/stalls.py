@@ -17,7 +17,8 @@ or rt-hogs (--rt-priority 50 beside two busy-looping processes, which this tool 
 The truth is the emulated leg's: each landing's rise as the drives' process prints it, matched to
 the planner's report of the same landing by the drives' clock (the bus's time, as the stamps).
 Beside each run bench/hiccups.py counts the machine's own stalls (a SCHED_FIFO 90 thread waking
-more than 10 ms late: on a VM, the host taking the virtual CPU), which no priority of ours can help.
+more than 10 ms late: on a VM, the host taking the virtual CPU), which no priority of ours can help,
+and the share of the CPUs' time the hypervisor took (steal, /proc/stat).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from pathlib import Path
 
 from hop_driver.drives_process import landings_from_log
 from hop_height.report import hop_rows
+from hop_vmc.realtime import cpu_shares, cpu_ticks
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "build" / "stalls"
@@ -71,10 +73,12 @@ def run_one(kind: str, index: int, args: argparse.Namespace, params: Path, domai
     machine = out / f"hiccups_{index}_{kind}.json"
     probe = subprocess.Popen([sys.executable, str(REPO / "bench" / "hiccups.py"), "--out", str(machine),
                               "--gap-ms", str(HICCUP_MS)])
+    ticks0 = cpu_ticks()
     try:
         with log.open("w") as fh:
             code = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env).returncode
     finally:
+        cpus = cpu_shares(ticks0, cpu_ticks())
         for hog in hogs:   # ours, by PID
             hog.kill()
             hog.wait()
@@ -102,7 +106,8 @@ def run_one(kind: str, index: int, args: argparse.Namespace, params: Path, domai
             "beyond_3cm_flagged": sum(r["disturbed"] for r in beyond3), "beyond_3cm": len(beyond3),
             "flagged": sum(r["disturbed"] for r in rows), "falls": running.count("hop-emulated-drives: fall"),
             "stalls": text.count("launch/stall.py: stall"), "ended": ended["what"] if ended else "",
-            "machine_stalls": len(hiccups), "machine_worst_ms": max((g[1] for g in hiccups), default=0.0)}
+            "machine_stalls": len(hiccups), "machine_worst_ms": max((g[1] for g in hiccups), default=0.0),
+            "steal": cpus["steal"] if cpus else float("nan")}
 
 
 def main() -> int:
@@ -125,14 +130,15 @@ def main() -> int:
              f"{args.seed} + the run's index). Truth: the emulated leg's "
              f"rise of each landing; judged: hops from the {FROM_HOP}rd of each target.", "",
              "| run | stalls | hops | no landing within 30 ms | judged | within 3 cm | beyond 6 cm | worst [m] | "
-             "beyond 3 cm flagged | flagged | falls | ended early | machine stalls > 10 ms (worst) |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"]
+             "beyond 3 cm flagged | flagged | falls | ended early | machine stalls > 10 ms (worst) | steal |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---:|"]
     for r in results:
         share = f"{r['within_3cm']} ({100.0 * r['within_3cm'] / r['judged']:.0f} %)" if r["judged"] else "0"
         lines.append(f"| {r['kind']} | {r['stalls']} | {r['hops']} | {r['hops'] - r['matched']} | {r['judged']} | "
                      f"{share} | {r['beyond_6cm']} | "
                      f"{r['worst_m']:.3f} | {r['beyond_3cm_flagged']} of {r['beyond_3cm']} | {r['flagged']} | "
-                     f"{r['falls']} | {r['ended'] or 'no'} | {r['machine_stalls']} ({r['machine_worst_ms']:.0f} ms) |")
+                     f"{r['falls']} | {r['ended'] or 'no'} | {r['machine_stalls']} ({r['machine_worst_ms']:.0f} ms) | "
+                     f"{100.0 * r['steal']:.1f} % |")
     (out / "stalls.md").write_text("\n".join(lines) + "\n")
     (out / "stalls.json").write_text(json.dumps(results, indent=1))
     print("\n".join(lines))

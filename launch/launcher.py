@@ -34,6 +34,10 @@ QUIET_MAX_S = 20.0
 RT_MARGIN = 0.25
 #: ... measured from this long after the last process started (its imports and configure are not the loop)
 RT_WARMUP_S = 5.0
+#: the share of the CPUs' time a hypervisor may take (steal) before the launcher warns that the
+#: run's timing is the host's, not this machine's: on this project's 2-vCPU VM, 0.5 % idle and 18 %
+#: while the robot path ran, with SYNCs of the drives' SCHED_FIFO 80 process taken 5-13 ms late
+STEAL_WARN = 0.05
 
 
 @dataclass
@@ -128,6 +132,9 @@ class Launcher:
             print(f"launcher: started {p.name} (pid {p.popen.pid})", flush=True)
         code = 0
         start = time.monotonic()
+        from hop_vmc.realtime import cpu_ticks
+
+        ticks0 = cpu_ticks()
         rt = [p for p in self.procs if p.realtime and p.popen is not None]
         rt0: dict[str, float] | None = None   # their CPU at RT_WARMUP_S
         if rt:
@@ -162,6 +169,7 @@ class Launcher:
                     time.sleep(POLL_S)
             if rt0 is not None:
                 self._rt_report(rt0, time.monotonic() - rt_start)
+            self._machine_report(ticks0)
         finally:
             self.stop()
         return code
@@ -176,6 +184,22 @@ class Launcher:
         shares = {name: max(0.0, _cpu_or_zero_s(procs[name].popen.pid) - c0) / wall_s for name, c0 in cpu0.items()}
         fits, text = rt_budget_verdict(shares, rt_share_limit(), os.cpu_count() or 1, RT_MARGIN)
         print(f"launcher: {text}", file=sys.stdout if fits else sys.stderr, flush=True)
+
+    @staticmethod
+    def _machine_report(ticks0: tuple[int, ...] | None) -> None:
+        """What the machine's CPUs did over the run, and a warning when the hypervisor took them."""
+        from hop_vmc.realtime import cpu_shares, cpu_ticks
+
+        shares = cpu_shares(ticks0, cpu_ticks())
+        if shares is None:
+            return
+        text = (f"launcher: the {os.cpu_count()} CPUs over the run: {100.0 * shares['busy']:.0f} % busy, "
+                f"{100.0 * shares['steal']:.1f} % stolen by the hypervisor (/proc/stat steal)")
+        if shares["steal"] > STEAL_WARN:
+            print(f"{text}: above {100.0 * STEAL_WARN:.0f} %, the run's timing (late cycles, late SYNCs, and the hops "
+                  f"they spoil) is the host's, which no priority here gets back", file=sys.stderr, flush=True)
+        else:
+            print(text, flush=True)
 
     def stop(self) -> None:
         """SIGINT to every node still running (by PID), then SIGTERM, then SIGKILL."""

@@ -1,6 +1,6 @@
 """--rt-priority and the kernel's real-time budget: the share of each CPU that SCHED_FIFO threads may
 take (RT throttling), read from /proc, the launcher's verdict on what its real-time processes took,
-and which processes launch/robot.py runs at real-time priority."""
+which processes launch/robot.py runs at real-time priority, and the CPU time a hypervisor stole."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from hop_vmc.realtime import rt_budget_verdict, rt_share_limit
+from hop_vmc.realtime import cpu_shares, cpu_ticks, rt_budget_verdict, rt_share_limit
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -28,6 +28,40 @@ def test_a_runtime_of_minus_one_is_no_limit_and_unreadable_files_are_unknown(tmp
     assert rt_share_limit(*_files(tmp_path, "-1")) == 1.0
     assert rt_share_limit(str(tmp_path / "missing"), str(tmp_path / "missing")) is None
     assert rt_share_limit(*_files(tmp_path, "not a number")) is None
+
+
+def _stat(tmp_path: Path, name: str, user: int, system: int, idle: int, iowait: int, steal: int) -> str:
+    # proc(5): user nice system idle iowait irq softirq steal guest guest_nice, then one line per CPU
+    path = tmp_path / name
+    path.write_text(f"cpu  {user} 0 {system} {idle} {iowait} 0 0 {steal} 0 0\ncpu0 1 2 3 4 5 6 7 8 9 10\n")
+    return str(path)
+
+
+def test_the_cpu_shares_count_steal_apart_from_busy_and_idle(tmp_path):
+    before = cpu_ticks(_stat(tmp_path, "a", 1000, 200, 5000, 100, 50))
+    # 4000 ticks later: 1500 user, 300 system, 1400 idle, 100 iowait, 700 stolen
+    after = cpu_ticks(_stat(tmp_path, "b", 2500, 500, 6400, 200, 750))
+    shares = cpu_shares(before, after)
+    assert shares == pytest.approx({"busy": 1800 / 4000, "idle": 1500 / 4000, "steal": 700 / 4000})
+    assert sum(shares.values()) == pytest.approx(1.0)
+
+
+def test_the_cpu_shares_are_unknown_without_proc_stat_or_time(tmp_path):
+    assert cpu_ticks(str(tmp_path / "missing")) is None
+    (tmp_path / "odd").write_text("intr 1 2 3\n")
+    assert cpu_ticks(str(tmp_path / "odd")) is None
+    same = cpu_ticks(_stat(tmp_path, "a", 1, 1, 1, 1, 1))
+    assert cpu_shares(None, same) is None and cpu_shares(same, same) is None
+
+
+def test_this_machines_proc_stat_reads_as_shares():
+    before = cpu_ticks()
+    sum(range(2_000_000))   # some CPU time passes
+    after = cpu_ticks()
+    shares = cpu_shares(before, after)
+    if before is None or shares is None:   # no /proc (or no tick passed): nothing to read
+        pytest.skip("no /proc/stat here, or no clock tick passed")
+    assert all(0.0 <= v <= 1.0 for v in shares.values()) and sum(shares.values()) == pytest.approx(1.0)
 
 
 def test_the_verdict_keeps_a_margin_of_the_budget_in_total_and_per_process():

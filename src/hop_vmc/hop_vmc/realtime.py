@@ -77,3 +77,37 @@ def rt_budget_verdict(shares: dict[str, float], limit: float | None, cpus: int, 
         text += (f": less than {100.0 * margin:.0f} % of it left, the kernel may throttle them (a stall of the "
                  f"loop past the drives' heartbeat check); run fewer of them at real-time priority or free CPUs")
     return fits, text
+
+
+#: The kernel's CPU accounting: the first line sums every CPU's time by kind, in clock ticks
+PROC_STAT = "/proc/stat"
+_STEAL_FIELD = 7   # user nice system idle iowait irq softirq steal guest guest_nice
+
+
+def cpu_ticks(path: str = PROC_STAT) -> tuple[int, ...] | None:
+    """The machine's CPU time by kind (the `cpu` line of /proc/stat, clock ticks over all CPUs);
+    None where it cannot be read."""
+    try:
+        with open(path) as fh:
+            fields = fh.readline().split()
+    except OSError:
+        return None
+    if len(fields) < 1 + _STEAL_FIELD + 1 or fields[0] != "cpu":
+        return None
+    return tuple(int(f) for f in fields[1:])
+
+
+def cpu_shares(before: tuple[int, ...] | None, after: tuple[int, ...] | None) -> dict[str, float] | None:
+    """What the CPUs did between two `cpu_ticks`: the shares of their time that were busy (ours or
+    anyone's in this machine), idle, and stolen (steal: a virtual machine's CPU that the hypervisor
+    gave to another guest; no priority inside the machine gets that time back). guest time is in
+    user already (proc(5)) and not counted twice."""
+    if before is None or after is None:
+        return None
+    d = [a - b for a, b in zip(after[:_STEAL_FIELD + 1], before[:_STEAL_FIELD + 1])]
+    total = sum(d)
+    if total <= 0:
+        return None
+    idle = d[3] + d[4]
+    steal = d[_STEAL_FIELD]
+    return {"busy": (total - idle - steal) / total, "idle": idle / total, "steal": steal / total}
