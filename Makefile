@@ -7,7 +7,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.hop-installed
-PACKAGES := src/hop_vmc src/hop_height src/hop_sim src/hop_driver
+PACKAGES := src/hop_vmc src/hop_height src/hop_driver src/hop_sim
 
 # Fast DDS must not multicast out of this machine; a user's own setting wins.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
@@ -19,7 +19,9 @@ all: test
 $(STAMP): requirements.txt $(foreach p,$(PACKAGES),$(p)/setup.py $(p)/package.xml)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q -r requirements.txt
-	$(BIN)/pip install -q --no-deps --no-build-isolation $(foreach p,$(PACKAGES),-e $(p))
+	# one package at a time, lowest floor first: a command that moved between packages (hop-emulated-drives,
+	# hop_driver -> hop_sim) is removed with the old one's files before the new one writes it
+	for p in $(PACKAGES); do $(BIN)/pip install -q --no-deps --no-build-isolation -e $$p || exit 1; done
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -39,7 +41,9 @@ test: venv
 # next. `make realtime` runs them (REALTIME_RUNS times, in a pytest process of their own, away from
 # the DDS participants the in-process node tests leave behind); `make stalls` measures the goals.
 # --durations: the slowest tests at the end of each run, to watch CI's 20-minute limit
+# ruff first (ruff.toml: pyflakes, pycodestyle at 120 columns, sorted imports): a lint error fails the run
 test-inner:
+	$(BIN)/ruff check src tests launch bench
 	$(BIN)/python -m pytest tests -q -p no:cacheprovider --ignore=tests/test_e2e_robot.py --durations=15
 
 REALTIME_RUNS ?= 3

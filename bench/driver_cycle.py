@@ -10,8 +10,8 @@ import argparse
 import sys
 import time
 
-from hop_driver.emulator import in_process_drives
 from hop_driver.master import DriverConfig, ElmoMaster, enable_controlwords
+from hop_sim.emulated_bus import InProcessDrives
 
 
 def main() -> int:
@@ -19,7 +19,7 @@ def main() -> int:
     ap.add_argument("--cycles", type=int, default=5000)
     args = ap.parse_args()
     sys.setswitchinterval(0.0005)  # as the driver node does
-    master = ElmoMaster(DriverConfig(channel="bench"), in_process_drives)
+    master = ElmoMaster(DriverConfig(channel="bench"), InProcessDrives())
     master.open()
     master.configure()
     master.cycle([0.0, 0.0], [0, 0])

@@ -15,8 +15,8 @@ from dataclasses import astuple
 
 import numpy as np
 
-from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_sim.dynamics import SCALAR, GroundParams, ScalarDynamics, flight_state, step
+from hop_vmc.config import RobotModel, config_path, load_parameters
 
 
 def main() -> int:

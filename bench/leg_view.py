@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 from builtin_interfaces.msg import Time
 
-from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_height.analyze import phase_at, read_run
 from hop_height.leg_markers import leg_shapes
 from hop_height.leg_view import STANCE_PHASES, TrunkTracker, leg_measures_at, track, view_params
 from hop_height.node import markers_to_msg
+from hop_vmc.config import RobotModel, config_path, load_parameters
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -39,7 +39,8 @@ def main() -> None:
     m = 500
     per_msg = timeit.timeit(lambda: markers_to_msg(leg_shapes(model.geometry, q, est, "flight"), Time()), number=m) / m
     print(f"trunk estimate: {per_update * 1e6:.1f} us per joint state; one MarkerArray: {per_msg * 1e3:.3f} ms")
-    bags = sorted(p for p in (REPO / "build/demo/bags").glob("hop_*") if p.is_dir() and not p.name.endswith("-analysis"))
+    bags = sorted(p for p in (REPO / "build/demo/bags").glob("hop_*")
+                  if p.is_dir() and not p.name.endswith("-analysis"))
     bag = Path(sys.argv[1]) if len(sys.argv) > 1 else (bags[-1] if bags else None)
     if bag is None:
         print("no bag (run make demo first)")

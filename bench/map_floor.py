@@ -10,12 +10,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_height.contact import ContactParams
 from hop_height.height_map import load_height_map
-from hop_height.planner import planner_params_from_parameters
+from hop_height.planner_params import planner_params_from_parameters
 from hop_sim.calibrate import ground_from_parameters
 from hop_sim.closed_loop import run_closed_loop, true_rise_before
+from hop_vmc.config import RobotModel, config_path, load_parameters
 
 SCHEDULE = [(0.0, 0.5), (6.0, 0.3), (12.0, 0.7), (18.0, 0.4), (24.0, 0.6)]
 

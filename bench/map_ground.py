@@ -12,10 +12,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_height.height_map import load_height_map
-from hop_height.planner import planner_params_from_parameters
+from hop_height.planner_params import planner_params_from_parameters
 from hop_sim.calibrate import NODE, ground_from_parameters, run_grid, takeoff_setup_from_parameters
+from hop_vmc.config import RobotModel, config_path, load_parameters
 
 STIFFNESSES_N_PER_M = (1.0e4, 1.0e6)
 K_N_PER_M = np.linspace(850.0, 1800.0, 20)     # where the planner asks for 0.25-0.75 m

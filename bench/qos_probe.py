@@ -29,7 +29,8 @@ CANDIDATES = {
 def qos(name: str):
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     c = CANDIDATES[name]
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=c["depth"], reliability=getattr(ReliabilityPolicy, c["reliability"]))
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=c["depth"], reliability=getattr(ReliabilityPolicy,
+                                                                                             c["reliability"]))
 
 
 def echo(name: str) -> None:
@@ -121,7 +122,8 @@ def main() -> int:
     for name in CANDIDATES:
         peer = subprocess.Popen([sys.executable, __file__, "--role", "echo", "--qos", name])
         try:
-            out = subprocess.run([sys.executable, __file__, "--role", "ping", "--qos", name, "--seconds", str(args.seconds)],
+            out = subprocess.run([sys.executable, __file__, "--role", "ping", "--qos", name, "--seconds",
+                                  str(args.seconds)],
                                  capture_output=True, text=True, timeout=args.seconds + 60)
         finally:
             peer.send_signal(2)
@@ -131,7 +133,8 @@ def main() -> int:
                 peer.kill()
                 peer.wait()
         r = json.loads(out.stdout.strip().splitlines()[-1])
-        print(f"{name:<20} {r['sent']:>6} {r['lost_pct']:>7.2f} {r['rtt_p50_ms']:>10.2f} {r['rtt_p99_ms']:>10.2f} {r['late_pct']:>8.1f}")
+        print(f"{name:<20} {r['sent']:>6} {r['lost_pct']:>7.2f} {r['rtt_p50_ms']:>10.2f} {r['rtt_p99_ms']:>10.2f} "
+              f"{r['late_pct']:>8.1f}")
     return 0
 
 

@@ -41,6 +41,7 @@ sys.path.insert(0, str(REPO / "bench"))
 sys.path.insert(0, str(REPO / "launch"))
 from hop_vmc.config import load_parameters  # noqa: E402
 from hop_vmc.loop_timing import loop_stats  # noqa: E402
+
 from launcher import cpu_s  # noqa: E402
 
 OUT = REPO / "build" / "bench"
@@ -164,7 +165,8 @@ def bench_driver(seconds: float, env: dict[str, str]) -> dict[str, Any]:
                                 ["--layout", "loop", "--handoff", "direct", "--rt-priority", "50"])):
         timing = OUT / f"loop_driver_{tag}.npz"
         timing.unlink(missing_ok=True)
-        drv = params_file(REPO / "config" / "driver.yaml", OUT / f"driver_{tag}.yaml", {"bench.timing_file": str(timing)})
+        drv = params_file(REPO / "config" / "driver.yaml", OUT / f"driver_{tag}.yaml",
+                          {"bench.timing_file": str(timing)})
         print(f"bench: driver with emulated drives, {label}, {seconds:.0f} s ...", flush=True)
         results[label] = measured_loop("robot.py", ["--emulate", *layout, "--targets", "0.5@0", "--driver-params",
                                                     str(drv)], env, timing, seconds, f"loop_driver_{tag}")
@@ -189,7 +191,8 @@ def bench_lockstep(seconds: float, env: dict[str, str]) -> dict[str, Any]:
         timing.unlink(missing_ok=True)
         sim = params_file(REPO / "config" / "sim.yaml", OUT / f"sim_lockstep_{tag}.yaml",
                           {"bench.timing_file": str(timing)})
-        argv = ["--lockstep", "--targets", "0.5@0", "--sim-params", str(sim)] + (["--compose"] if compose else ["--separate"])
+        argv = ["--lockstep", "--targets", "0.5@0", "--sim-params",
+                str(sim)] + (["--compose"] if compose else ["--separate"])
         procs = sim_launcher.build(sim_launcher.parse(argv), scenario=False)
         print(f"bench: lockstep, {label}, {seconds:.0f} s ...", flush=True)
         log = (OUT / f"lockstep_{tag}.log").open("w")

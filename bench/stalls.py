@@ -2,7 +2,8 @@
 """make stalls: the robot path (launch/robot.py --emulate, wall-clock leg, offsets [0.3, -0.45])
 quiet and with stalls of the loop's process, then of the planner's (launch/stall.py: 10-40 ms every
 1-3 s, seeded), and at SCHED_FIFO 50 beside two CPU-bound processes (`rt-hogs`: the shipped
-timeouts; RT throttling or the kernel's fair server must not starve the loop). Writes build/stalls/stalls.md: per run the hops, how many are within 3 cm of their
+timeouts; RT throttling or the kernel's fair server must not starve the loop). Writes
+build/stalls/stalls.md: per run the hops, how many are within 3 cm of their
 target in truth from the 3rd hop of each target, the worst, how many beyond 3 cm the planner
 flagged (`disturbed`), falls, and whether the run ended early. A report with no true landing within
 30 ms of its landing time is a touchdown declared where the foot was not (in the air).
@@ -33,8 +34,8 @@ import sys
 import time
 from pathlib import Path
 
-from hop_driver.drives_process import landings_from_log
 from hop_height.report import hop_rows
+from hop_sim.drives_process import landings_from_log
 from hop_vmc.realtime import cpu_shares, cpu_ticks
 
 REPO = Path(__file__).resolve().parents[1]
@@ -69,7 +70,8 @@ def run_one(kind: str, index: int, args: argparse.Namespace, params: Path, domai
     if args.record:
         cmd += ["--record", str(out / "bags")]
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
-    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(HOGS if kind == "rt-hogs" else 0)]
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: "
+                                                    "pass"]) for _ in range(HOGS if kind == "rt-hogs" else 0)]
     machine = out / f"hiccups_{index}_{kind}.json"
     probe = subprocess.Popen([sys.executable, str(REPO / "bench" / "hiccups.py"), "--out", str(machine),
                               "--gap-ms", str(HICCUP_MS)])
@@ -123,7 +125,8 @@ def main() -> int:
     params = driver_params(out / "driver_offsets.yaml")
     results = [run_one(kind, i, args, params, 140 + i) for i, kind in enumerate(args.runs.split(","))]
     lines = ["# The robot path with stalls (make stalls)", "",
-             f"`bench/stalls.py --runs {args.runs}{' --record' if args.record else ''}`, {time.strftime('%Y-%m-%d %H:%M')}, "
+             f"`bench/stalls.py --runs {args.runs}{' --record' if args.record else ''}`, "
+             f"{time.strftime('%Y-%m-%d %H:%M')}, "
              f"{os.cpu_count()} CPUs.", "",
              f"`launch/robot.py --emulate`, wall-clock leg, zero offsets {OFFSETS}, targets {TARGETS}, "
              f"{args.duration:.0f} s{', recorded' if args.record else ''}, stalls 10-40 ms every 1-3 s (seed "

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """How much SYNC time each hop's stance lost, against how far the hop missed in truth: a bag of
 `launch/robot.py --emulate --record DIR` and that run's output (the emulated drives' landing
-lines, hop_driver.drives_process.LANDING_LINE).
+lines, hop_sim.drives_process.LANDING_LINE).
 
     bench/sync_slip.py BAG LOG [--targets 0.45,0.6,0.35,0.55]
 
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.highlevel import AnyReader
 
-from hop_driver.drives_process import landings_from_log
+from hop_sim.drives_process import landings_from_log
 from hop_vmc.cdr import joint_state_view
 
 PERIOD_S = 0.002
@@ -63,7 +63,8 @@ def main() -> int:
         print("fewer than three hops to judge", file=sys.stderr)
         return 2
     a = np.array(rows)
-    print(f"{len(a)} hops; corr(|true - target|, SYNC time lost in stance) = {np.corrcoef(a[:, 0], a[:, 1])[0, 1]:.2f}; "
+    print(f"{len(a)} hops; corr(|true - target|, SYNC time lost in stance) = "
+          f"{np.corrcoef(a[:, 0], a[:, 1])[0, 1]:.2f}; "
           f"lost per stance: median {np.median(a[:, 1]):.1f} ms, max {a[:, 1].max():.1f} ms")
     for err, lost, longest in sorted(rows, reverse=True)[:8]:
         print(f"  |true - target| {err:5.1f} mm   SYNC time lost {lost:5.1f} ms   longest interval {longest:5.1f} ms")

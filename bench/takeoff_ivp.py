@@ -22,11 +22,11 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from hop_vmc.config import RobotModel, config_path, load_parameters
-from hop_vmc.vmc import vmc_step
 from hop_sim.calibrate import ground_from_parameters, run_grid, takeoff_setup_from_parameters
 from hop_sim.dynamics import GroundParams, PlantState, accelerations, rest_state_on_ground
 from hop_sim.takeoff import TakeoffSetup, simulate_takeoff
+from hop_vmc.config import RobotModel, config_path, load_parameters
+from hop_vmc.vmc import vmc_step
 
 RTOL, ATOL = 1e-9, 1e-11
 

@@ -1,17 +1,17 @@
-# The CAN driver (hop_driver) for the two Elmo drives. On the robot: interface socketcan, channel
-# can0, emulate false (docs/driver.md, "Running on the robot").
+# The CAN driver (hop_driver) for the two Elmo drives, as on the robot: socketcan can0 (docs/driver.md,
+# "Running on the robot"). The emulated drives (hop_sim) read it for the robot's IDs, encoders,
+# polarity and zero offsets; what is behind them: emulated_drives.yaml.
 /**:
   ros__parameters:
     joints: ["joint1", "joint2"]
     control_period_s: 0.002            # SYNC period = communication cycle period 0x1006
-    emulate: true                      # true: two emulated drives on a virtual bus in this process
     autostart: false                   # configure at start, activate once the controller's commands arrive (the launcher sets it; on the robot, activate by hand)
     autostart_subscribers: 0           # with autostart: configure once /joint_states has this many readers (launch/robot.py counts them)
     autostart_subscriber_timeout_s: 10.0   # ... or after this long, with a warning
     autostart_settle_s: 0.5            # ... and this long after the last matched (a reader matching the 500 Hz stream held the loop ~335 ms)
     can:
-      interface: "virtual"             # python-can interface: socketcan, pcan, kvaser, virtual, ...
-      channel: "hop0"                  # can0 on the robot
+      interface: "socketcan"           # python-can interface: socketcan, pcan, kvaser, hop_unix (launch/robot.py --emulate), ...
+      channel: "can0"
       bitrate: 1000000.0
     drives:
       node_ids: [1, 2]                 # CANopen node IDs of joint1, joint2
@@ -50,15 +50,5 @@
       max_position_rad: [2.6, 0.3]
       max_velocity_rad_s: 40.0
       limit_damping_a_per_rad_s: 1.0   # outside a limit: i = -d q_dot
-    emulator:                          # the joint behind each emulated drive
-      inertia_kgm2: 0.05
-      viscous_nms_per_rad: 0.35
-      static_nm: 1.5
-      load_stiffness_nm_per_rad: 20.0  # a stance-like load pulling back to the start pose
-      rated_torque_nm: 0.0             # 0x6076 [N m, motor side]; 0: torque constant x rated current (1.5 N m)
-      max_torque_permille: 0.0         # 0x6072 [per mille of 0x6076]; 0: what max_current_a gives
-      enable_delay_s: 0.01             # enable operation -> operation enabled (an Elmo's commutation, brake)
-      fault_reaction_s: 0.004          # "fault reaction active" (motor off) before Fault
-    emulator_initial_rad: [0.7754, -0.7754]   # leg length 0.5 m, vertical
     bench:
       timing_file: ""                  # make bench: the loop's timing per cycle (.npz) at exit; empty: off

@@ -118,7 +118,8 @@ def main() -> int:
         hops = first_hops(result, args.targets)
         errors = [rise - target for _, target, rise in hops]
         worst = max(abs(e) for e in errors)
-        lines.append(f"| {label} | " + " | ".join(f"{1000 * e:+.0f} mm" for e in errors) + f" | {1000 * worst:.0f} mm |")
+        lines.append(f"| {label} | " + " | ".join(f"{1000 * e:+.0f} mm" for e in errors) + f" | {1000 * worst:.0f} mm "
+                                                                                           f"|")
         if label.startswith("identified"):
             met = worst <= TOLERANCE_M and len(hops) == len(args.targets.split(","))
             verdict = (f"Goal ({TOLERANCE_M * 100:.0f} cm on the first hop after every change, identified): "

@@ -54,7 +54,7 @@ class Proc:
 def params_files(spec: str) -> list[str]:
     """`--params-file` for each file of `base.yaml,overlay.yaml,...` (a ROS node takes several; the
     later wins), so a node of its own process gets what a composed one does."""
-    from hop_vmc.config import parameter_files   # the one parser of base.yaml,overlay.yaml (a ValueError)
+    from hop_vmc.config import parameter_files  # the one parser of base.yaml,overlay.yaml (a ValueError)
 
     return [arg for path in parameter_files(spec) for arg in ("--params-file", str(path))]
 

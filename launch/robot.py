@@ -13,9 +13,8 @@ their own clock and stop by themselves when the driver's heartbeat stops. Behind
 currents and read through their encoders: the robot stack hops through the real CAN path (driver,
 PDOs, VMC, planner) without the robot; the drives' process prints each hop's true rise. The leg
 moves on the wall clock (the drives sample at their SYNC's time on the bus; a late master is late
-for the leg too); --sync-paced counts one period per SYNC instead. Without it
-the driver uses config/driver.yaml as it is (socketcan can0 on the robot: set `emulate: false`,
-`can.interface: socketcan`, `can.channel: can0`). The driver configures and activates itself at
+for the leg too); --sync-paced counts one period per SYNC instead. Without it the driver uses
+config/driver.yaml as it is: socketcan can0, the robot's drives. The driver configures and activates itself at
 start (autostart); Ctrl-C stops everything and leaves the drives disabled. --rt-priority N runs
 the loop's process at SCHED_FIFO N, the planner's at N - 1 (its phase changes switch the VMC's
 gains), and with --emulate the emulated drives' at N (they stand for hardware with its own real
@@ -46,7 +45,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     from hop_sim.composed import add_loop_arguments
 
     ap = argparse.ArgumentParser(prog="launch/robot.py", description=__doc__.splitlines()[0])
-    ap.add_argument("--emulate", action="store_true", help="emulated drives and the leg in their own process (hop_unix bus)")
+    ap.add_argument("--emulate", action="store_true", help="emulated drives and the leg in their own process (hop_unix "
+                                                           "bus)")
     ap.add_argument("--sim-params", default=str(CONFIG / "sim.yaml"), help="the emulated leg's plant (with --emulate)")
     ap.add_argument("--sync-paced", action="store_true",
                     help="with --emulate: the leg's time is one period per SYNC (it waits for the master); default: "
@@ -108,7 +108,7 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
     drives = []
     if args.emulate:
         sock = str(Path(tempfile.gettempdir()) / f"hop-can-{os.getpid()}.sock")
-        driver += ["-p", "emulate:=false", "-p", "can.interface:=hop_unix", "-p", f"can.channel:={sock}"]
+        driver += ["-p", "can.interface:=hop_unix", "-p", f"can.channel:={sock}"]
         # stopped after the driver, so that its last frames (zero, disable) reach them
         # the emulated drives stand for hardware with its own real time: SCHED_FIFO by default. At
         # normal priority this process took SYNCs 5-71 ms late (5-43 times in 40 s runs, one throw and
@@ -116,7 +116,7 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         drives_rt = args.drives_rt_priority
         rt = ["--rt-priority", str(drives_rt)] if drives_rt else []
         rt += ["--sync-paced"] if args.sync_paced else []
-        drives = [Proc("drives", executable("hop_driver", "hop-emulated-drives")
+        drives = [Proc("drives", executable("hop_sim", "hop-emulated-drives")
                        + ["--socket", sock, "--params", args.driver_params, "--physics", args.sim_params] + rt,
                        stop_last=True, realtime=bool(drives_rt))]
     common = ["--ros-args", *params_files(args.robot_params)]

@@ -17,7 +17,16 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from launcher import (  # noqa: E402
-    RECORDER_NODE, REPO, SCENARIO_NODE, Proc, add_record_arguments, composed, executable, launch_main, params_files)
+    RECORDER_NODE,
+    REPO,
+    SCENARIO_NODE,
+    Proc,
+    add_record_arguments,
+    composed,
+    executable,
+    launch_main,
+    params_files,
+)
 
 CONFIG = REPO / "config"
 

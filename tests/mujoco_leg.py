@@ -64,7 +64,8 @@ def mjcf(model: RobotModel, timestep_s: float) -> str:
     </body>
   </worldbody>
   <equality>
-    <connect body1="coupler" body2="shank" anchor="0 0 {-g.l3_m}" solref="{4 * timestep_s} 1" solimp="0.9999 0.9999 0.001"/>
+    <connect body1="coupler" body2="shank" anchor="0 0 {-g.l3_m}" solref="{4 * timestep_s} 1"
+             solimp="0.9999 0.9999 0.001"/>
   </equality>
 </mujoco>"""
 
@@ -96,7 +97,8 @@ class MujocoLeg:
 
     def state(self) -> tuple[float, float, float, float, float, float]:
         d, j = self.d, self.dof
-        return (float(d.qpos[0]), float(d.qpos[self.m.joint("q1").qposadr[0]]), float(d.qpos[self.m.joint("q2").qposadr[0]]),
+        return (float(d.qpos[0]), float(d.qpos[self.m.joint("q1").qposadr[0]]),
+                float(d.qpos[self.m.joint("q2").qposadr[0]]),
                 float(d.qvel[j["z"]]), float(d.qvel[j["q1"]]), float(d.qvel[j["q2"]]))
 
     def loop_error_m(self) -> float:
@@ -114,7 +116,8 @@ class MujocoLeg:
         d.qfrc_applied[self.dof["q2"]] = torque_nm[1]
         if ground_force_n != (0.0, 0.0):
             force = np.array([ground_force_n[0], 0.0, ground_force_n[1]])
-            self.mj.mj_applyFT(self.m, d, force, np.zeros(3), d.site_xpos[self.toe_site].copy(), self.shank, d.qfrc_applied)
+            self.mj.mj_applyFT(self.m, d, force, np.zeros(3), d.site_xpos[self.toe_site].copy(), self.shank,
+                               d.qfrc_applied)
         self.mj.mj_step(self.m, d)
 
     def toe(self) -> tuple[float, float]:

@@ -11,7 +11,8 @@ timing as `make demo`): 0.5 m on a 0.48 m stool, the stool removed at 4 s, then 
 the simulator's toe was in the air, falls, the worst true error from the 3rd hop of each segment,
 and the worst |measured - true| summit (hops whose stance or flight saw the ground move excluded:
 there the estimate cannot know). "In the air": the toe more than 2 mm above the ground when the
-planner declares touchdown (hop_sim.dynamics.IN_AIR_CLEARANCE_M). Each run gets a ROS_DOMAIN_ID of its own and the loopback-only discovery.
+planner declares touchdown (hop_sim.dynamics.IN_AIR_CLEARANCE_M). Each run gets a ROS_DOMAIN_ID
+of its own and the loopback-only discovery.
 Exit code 0 only if every row meets the goal (no touchdown in the air, no fall, <= 2 cm from the
 3rd hop, estimate within 1 cm).
 
@@ -160,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(REPO / "docs" / "robustness.md"))
     ap.add_argument("--only", default="", help="comma-separated plant names (default: all)")
     ap.add_argument("--domain-base", type=int, default=int(os.environ.get("HOP_ROBUSTNESS_DOMAIN", "140")))
-    ap.add_argument("--adaptation", default=str(yaml.safe_load((CONFIG / "robot.yaml").read_text())["/**"]["ros__parameters"]
+    ap.add_argument("--adaptation",
+                    default=str(yaml.safe_load((CONFIG / "robot.yaml").read_text())["/**"]["ros__parameters"]
                                                 ["planner"]["adaptation"]),
                     help="planner.adaptation values, comma-separated (default: robot.yaml's)")
     ap.add_argument("--compare-out", default=str(REPO / "docs" / "adaptation.md"),
@@ -193,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
                     i, key = pending.pop(0)
                     name, adaptation = key
                     report, log = work / f"report{i}.json", work / f"log{i}.txt"
-                    cmd = [sys.executable, str(REPO / "launch" / "sim.py"), "--lockstep", "--duration", str(args.duration),
+                    cmd = [sys.executable, str(REPO / "launch" / "sim.py"), "--lockstep", "--duration",
+                           str(args.duration),
                            "--targets", TARGETS, "--grounds", GROUNDS, "--report", str(report),
                            "--sim-params", str(plant_file(name, work)), "--domain-id", str(args.domain_base + i % 60),
                            "--robot-params", f"{CONFIG / 'robot.yaml'},{overlays[adaptation]}", "--timeout", "900"]
@@ -225,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     lines = [f"Measured by `make robustness` ({len(names)} plants, {args.duration:.0f} s each, {wall:.0f} s wall): "
              f"targets {TARGETS}, ground {GROUNDS} (value@s). Goal: no touchdown in the air, no fall, within "
              f"{TOL_M * 100:.0f} cm from the 3rd hop, estimate within {EST_TOL_M * 100:.0f} cm of the true rise.", "",
-             "| plant | differs from robot.yaml | hops | touchdowns in the air | falls | worst true error from hop 3 [mm] "
+             "| plant | differs from robot.yaml | hops | touchdowns in the air | falls | worst true error from hop 3 "
+             "[mm] "
              "| worst estimate - true [mm] | goal |",
              "|---|---|---|---|---|---|---|---|"]
     ok = True

@@ -4,8 +4,14 @@ import numpy as np
 import pytest
 
 from hop_vmc.actuator import (
-    ActuatorParams, current_for_torque, current_for_torque_1, estimated_output_torque_1, estimated_output_torque_nm,
-    friction_torque_nm, motor_torque_nm)
+    ActuatorParams,
+    current_for_torque,
+    current_for_torque_1,
+    estimated_output_torque_1,
+    estimated_output_torque_nm,
+    friction_torque_nm,
+    motor_torque_nm,
+)
 from hop_vmc.kinematics import WorkspaceError, inverse_kinematics, leg_polar, polar_jacobian
 from hop_vmc.vmc import VmcLimits, VmcTarget, validate_target, vmc_step
 

@@ -83,12 +83,12 @@ def test_rls_ignores_what_is_not_a_number_and_refuses_bad_parameters():
 def test_in_the_closed_loop_rls_learns_the_mismatched_plant():
     """sim.yaml's plant (the map misses by ~80 mm) under planner.adaptation rls: from the 2nd hop at
     0.5 m the hops are within 2 cm, and the planner's state carries a scale above 1."""
-    from hop_vmc.config import RobotModel, config_path, load_parameters
     from hop_height.contact import ContactParams
     from hop_height.height_map import load_height_map
-    from hop_height.planner import planner_params_from_parameters
+    from hop_height.planner_params import planner_params_from_parameters
     from hop_sim.calibrate import ground_from_parameters
     from hop_sim.closed_loop import run_closed_loop, true_rise_before
+    from hop_vmc.config import RobotModel, config_path, load_parameters
 
     robot = load_parameters(config_path("robot.yaml"))
     sim = load_parameters(config_path("sim.yaml"))
@@ -104,9 +104,9 @@ def test_in_the_closed_loop_rls_learns_the_mismatched_plant():
 
 
 def test_an_unknown_adaptation_is_refused():
-    from hop_vmc.config import ConfigError, config_path, load_parameters
     from hop_height.height_map import load_height_map
-    from hop_height.planner import planner_params_from_parameters
+    from hop_height.planner_params import planner_params_from_parameters
+    from hop_vmc.config import ConfigError, config_path, load_parameters
 
     with pytest.raises(ConfigError, match="adaptation"):
         planner_params_from_parameters({**load_parameters(config_path("robot.yaml")), "planner.adaptation": "magic"},
@@ -119,7 +119,8 @@ def _touchdown_after(params, rise_by_flight_m: float, rise_by_speed_m: float, ad
     rise_by_speed_m (the foot lands as high as it took off). The planner's state afterwards."""
     from dataclasses import replace
 
-    from hop_height.planner import PlannerState, Sample, planner_step
+    from hop_height.planner import PlannerState, planner_step
+    from hop_height.sample import Sample
     from hop_height.state_machine import MachineState, Phase
 
     params = replace(params, adaptation=adaptation)
@@ -143,9 +144,9 @@ def test_a_flight_that_does_not_fit_its_liftoff_speed_is_not_learned_from(robot_
     """Off a stool or onto one the flight time lies about the summit; the liftoff speed does not.
     A hop 50 mm short that both agree on is learned from; the same flight after a liftoff far too
     fast for it (the ground went away) is reported but not learned from, with a note."""
-    from hop_vmc.config import config_path, load_parameters
     from hop_height.height_map import load_height_map
-    from hop_height.planner import planner_params_from_parameters
+    from hop_height.planner_params import planner_params_from_parameters
+    from hop_vmc.config import config_path, load_parameters
 
     params = planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())
     assert params.flight_check_ratio == pytest.approx(0.3)
@@ -174,9 +175,9 @@ def test_only_the_first_outlier_in_a_row_is_not_learned_from(robot_model, adapta
     a ground that moved and not learned from; the next one in a row is the plant, and is. (Before,
     rls skipped every outlier: after one bad hop had taught it wrong, a leg hopping 0.15 m short
     stayed there, seen on the emulated robot path.)"""
-    from hop_vmc.config import config_path, load_parameters
     from hop_height.height_map import load_height_map
-    from hop_height.planner import planner_params_from_parameters
+    from hop_height.planner_params import planner_params_from_parameters
+    from hop_vmc.config import config_path, load_parameters
 
     params = planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())
     assert params.outlier_m == pytest.approx(0.1)

@@ -14,7 +14,8 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from hop_height.analyze import analyze, main as analyze_main
+from hop_height.analyze import analyze
+from hop_height.analyze import main as analyze_main
 from hop_height.bag import BagError, DurableWriter, open_reader, repair, typestore
 from hop_height.record import TopicRecord
 
@@ -145,7 +146,8 @@ def _joint_state(t_s: float, q: tuple[float, float], qd: tuple[float, float]) ->
     ts = typestore()
     T = ts.types
     msg = T["sensor_msgs/msg/JointState"](
-        header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=int(t_s), nanosec=int(round((t_s % 1) * 1e9))),
+        header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=int(t_s),
+                                                                               nanosec=int(round((t_s % 1) * 1e9))),
                                         frame_id=""),
         name=["joint1", "joint2"], position=np.array(q), velocity=np.array(qd), effort=np.zeros(2))
     return bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
@@ -264,7 +266,8 @@ def test_a_bag_in_the_layout_of_ros2_bag_record_is_analysed(tmp_path):
     assert 0 < repaired.topics["/joint_states"] < 400
     with open_reader(repaired.out) as reader:
         conns = [c for c in reader.connections if c.topic == "/joint_states"]
-        stamps = [reader.deserialize(raw, c.msgtype).header.stamp.nanosec for c, _, raw in reader.messages(connections=conns)]
+        stamps = [reader.deserialize(raw, c.msgtype).header.stamp.nanosec for c, _,
+                  raw in reader.messages(connections=conns)]
     assert stamps == [i * 2_000_000 for i in range(len(stamps))]
 
 

@@ -12,8 +12,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from hop_vmc.cdr import CurrentCmdCdr, JointStateCdr, current_cmd_data, joint_state_view
-from hop_vmc.conversions import MessageError, command_stamp_ns, current_cmd_to_msg, joint_state_to_msg, joints_from_msg
-from hop_vmc.conversions import time_from_ns
+from hop_vmc.conversions import (
+    MessageError,
+    command_stamp_ns,
+    current_cmd_to_msg,
+    joint_state_to_msg,
+    joints_from_msg,
+    time_from_ns,
+)
 
 
 @pytest.mark.parametrize("names", [("hip", "knee"), ("a",), ("joint_one", "j2", "third_joint")])

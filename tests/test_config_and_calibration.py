@@ -9,11 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
-from hop_vmc.config import ConfigError, RobotModel, config_path, find_config_dir, load_parameters
-from hop_height.height_map import load_height_map
-
 from conftest import CONFIG, REPO
+
+from hop_height.height_map import load_height_map
+from hop_vmc.config import ConfigError, RobotModel, config_path, find_config_dir, load_parameters
 
 
 def test_config_is_found_in_the_repository(monkeypatch):
@@ -60,7 +59,8 @@ def test_committed_height_map_is_a_good_fit_in_the_papers_range():
     hm = load_height_map(CONFIG / "height_map.yaml")
     assert hm.form == "grid" and len(hm.heights_m) * len(hm.k_grid_n_per_m) == hm.samples >= 5000
     assert hm.grid_check_max_m < 0.005      # the grid between its nodes
-    assert hm.r_squared >= 0.996   # eq. 17 on k 800-2500, h_B 0.25-0.36 m (docs/model.md, "Height map"); the paper: 0.9997
+    # eq. 17 on k 800-2500, h_B 0.25-0.36 m (docs/model.md, "Height map"); the paper: 0.9997
+    assert hm.r_squared >= 0.996
     # the grid covers the planner's lowest stiffness: no extrapolation in k
     robot = load_parameters(CONFIG / "robot.yaml")
     assert hm.k_grid_n_per_m[0] <= float(robot["takeoff_vmc.min_k_n_per_m"])
@@ -124,7 +124,8 @@ def test_workspace_builds_with_colcon(tmp_path, venv_bin):
     assert Path(probe.stdout.strip()) == install / "hop_vmc/share/hop_vmc/config"
 
 
-@pytest.mark.parametrize("name,node", [("robot.yaml", None), ("sim.yaml", None)])
+@pytest.mark.parametrize("name,node", [("robot.yaml", None), ("sim.yaml", None), ("driver.yaml", None),
+                                       ("emulated_drives.yaml", None), ("record.yaml", None)])
 def test_every_parameter_in_config_has_a_descriptor(name, node):
     from hop_vmc.parameters import SPECS
 

@@ -24,9 +24,11 @@ def test_the_residual_gives_back_the_force_that_moved_the_leg(rigid_model):
     state = type(state)(*astuple(state)[:6], True, 0.01)
     current = (8.0, -6.0)
     zdd, q1dd, q2dd, fz = accelerations(rigid_model, ground, state, current, xp=SCALAR)
-    tau = estimated_output_torque_nm(rigid_model.actuator, np.array(current), np.array([state.qd1_rad_s, state.qd2_rad_s]))
+    tau = estimated_output_torque_nm(rigid_model.actuator, np.array(current), np.array([state.qd1_rad_s,
+                                                                                        state.qd2_rad_s]))
     zdd_est, fx, fz_est = toe_force_residual_n(rigid_model, np.array([state.q1_rad, state.q2_rad]),
-                                               np.array([state.qd1_rad_s, state.qd2_rad_s]), np.array([q1dd, q2dd]), tau)
+                                               np.array([state.qd1_rad_s, state.qd2_rad_s]), np.array([q1dd, q2dd]),
+                                               tau)
     assert fz > 10.0
     assert fz_est == pytest.approx(fz, rel=1e-9) and zdd_est == pytest.approx(zdd, rel=1e-9)
 
@@ -61,10 +63,10 @@ def test_flight_swing_reads_no_force_and_touchdown_reads_it_at_once(rigid_model)
 
 @pytest.fixture(scope="module")
 def loop_setup(rigid_model):
-    from hop_vmc.config import RobotModel, config_path, load_parameters
     from hop_height.height_map import load_height_map
-    from hop_height.planner import planner_params_from_parameters
+    from hop_height.planner_params import planner_params_from_parameters
     from hop_sim.calibrate import ground_from_parameters
+    from hop_vmc.config import RobotModel, config_path, load_parameters
 
     sim = load_parameters(config_path("sim.yaml"))
     params = planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())

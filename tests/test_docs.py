@@ -15,7 +15,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from conftest import REPO
 
 DOCS = REPO / "docs"
@@ -54,7 +53,7 @@ def test_the_parameter_tables_are_generated_and_not_stale():
 def test_the_generator_refuses_a_parameter_without_a_description(tmp_path):
     from hop_vmc.param_docs import parameters_markdown
 
-    for name in ("robot.yaml", "sim.yaml", "driver.yaml", "record.yaml"):
+    for name in ("robot.yaml", "sim.yaml", "driver.yaml", "emulated_drives.yaml", "record.yaml"):
         (tmp_path / name).write_text((REPO / "config" / name).read_text())
     (tmp_path / "record.yaml").write_text("/**:\n  ros__parameters:\n    record:\n      surprise: 1\n")
     with pytest.raises(ValueError, match="record.surprise"):

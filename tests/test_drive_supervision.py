@@ -14,8 +14,8 @@ from pathlib import Path
 
 import can
 import pytest
-
 from conftest import CONFIG
+
 from graph import call_until_answered, stop_process
 
 BIN = Path(sys.executable).parent
@@ -161,13 +161,14 @@ def test_drives_in_their_own_process_stop_by_themselves_when_the_driver_is_kille
     try:
         assert out.wait_for("on hop_unix", 1, 60), out.text()
         command = [str(BIN / "driver_node"), "--ros-args", "--params-file", str(CONFIG / "driver.yaml"),
-                   "-p", "emulate:=false", "-p", "can.interface:=hop_unix", "-p", f"can.channel:={sock}",
+                   "-p", "can.interface:=hop_unix", "-p", f"can.channel:={sock}",
                    "-p", "autostart:=true", "-p", "safety.soft_start_s:=0.0"]
         driver = subprocess.Popen(command, stdout=(tmp_path / "driver.txt").open("w"), stderr=subprocess.STDOUT)
         pub = node.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
         node.create_timer(0.002, lambda: pub.publish(Float64MultiArray(data=[0.5, 0.5])))
         spin = lambda: executor.spin_once(timeout_sec=0.01)   # noqa: E731
-        assert out.wait_for("operation enabled", 2, 90, spin), out.text() + (tmp_path / "driver.txt").read_text()[-3000:]
+        assert out.wait_for("operation enabled", 2, 90,
+                            spin), out.text() + (tmp_path / "driver.txt").read_text()[-3000:]
         for _ in range(20):
             spin()
         os.kill(driver.pid, signal.SIGKILL)   # the driver process dies: no frame goes out any more
@@ -212,18 +213,20 @@ class DrivesOnAHub:
     hop-emulated-drives runs them; `events` collects what they report."""
 
     def __init__(self, path: str, config, clock: str = "sync") -> None:
-        from hop_driver.emulator import drive_motors, emulated_drives
         from hop_driver.unixbus import Hub
+        from hop_sim.emulated_bus import drive_motors, emulator_defaults
+        from hop_sim.emulator import emulated_drives
 
         self.hub = Hub(path)
         self.clock = clock
-        self.drives = emulated_drives(config.node_ids, drive_motors(config), send=self.hub.send, clock=clock)
+        motors = drive_motors(config, emulator_defaults())
+        self.drives = emulated_drives(config.node_ids, motors, send=self.hub.send, clock=clock)
         self.events: list[str] = []
         self.hub.listeners = [d.on_message_received for d in self.drives]
         self.hub.idle_s, self.hub.on_idle = 0.001, self._tick
 
     def _tick(self) -> None:
-        from hop_driver.emulator import tick_at_deadlines
+        from hop_sim.emulator import tick_at_deadlines
 
         now, bus_now = time.monotonic(), time.time()
         if self.clock == "bus":   # a set point's deadline is the drive's hardware timer: at its time
@@ -251,7 +254,7 @@ def _hub_master(tmp_path, consumer_heartbeat_ms: int):
     from hop_vmc.config import load_parameters
 
     config = DriverConfig.from_parameters(load_parameters(str(CONFIG / "driver.yaml"), "hop_driver"))
-    config = replace(config, interface="hop_unix", channel=str(tmp_path / "bus.sock"), emulate=False,
+    config = replace(config, interface="hop_unix", channel=str(tmp_path / "bus.sock"),
                      consumer_heartbeat_ms=consumer_heartbeat_ms)
     return config, ElmoMaster(config)
 

@@ -20,9 +20,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from hop_driver.emulator import in_process_drives
 from hop_driver.master import DriverConfig, ElmoMaster
 from hop_driver.protocol import State
+from hop_sim.emulated_bus import EmulatorConfig, InProcessDrives, emulator_defaults
 from hop_vmc.ros_common import CONTROL_QOS
 
 from graph import call_until_answered
@@ -32,7 +32,7 @@ CHANNELS = itertools.count()
 
 def test_configuration_frames_byte_by_byte():
     channel = f"cfg{next(CHANNELS)}"
-    master = ElmoMaster(DriverConfig(channel=channel), in_process_drives)
+    master = ElmoMaster(DriverConfig(channel=channel), InProcessDrives())
     master.open()
     sniffer = can.Bus(interface="virtual", channel=channel)
     try:
@@ -65,7 +65,8 @@ def test_configuration_frames_byte_by_byte():
 
 
 class Rig:
-    """A driver node and a controller stand-in in one executor."""
+    """A driver node and a controller stand-in in one executor, the drives emulated on its bus
+    (hop_sim.emulated_bus: `emulator.*` overrides go to them, the others to the driver)."""
 
     def __init__(self, overrides: list[Parameter]) -> None:
         from hop_driver.node import DriverNode
@@ -73,7 +74,13 @@ class Rig:
         self.ctx = Context()
         rclpy.init(context=self.ctx)
         channel = Parameter("can.channel", value=f"node{next(CHANNELS)}")
-        self.node = DriverNode(context=self.ctx, parameter_overrides=[channel, *overrides])
+        emulator = emulator_defaults()
+        emulated = {p.name.removeprefix("emulator."): float(p.value) for p in overrides
+                    if p.name.startswith("emulator.")}
+        self.emulator = EmulatorConfig({**emulator.motor, **emulated}, emulator.initial_rad)
+        self.bus = InProcessDrives(self.emulator)
+        driver = [p for p in overrides if not p.name.startswith("emulator")]
+        self.node = DriverNode(bus=self.bus, context=self.ctx, parameter_overrides=[channel, *driver])
         self.client = rclpy.create_node("controller", context=self.ctx)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
@@ -82,7 +89,8 @@ class Rig:
         self.states: list[JointState] = []
         self.diag: list = []
         self.pub = pub = self.client.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
-        self.client.create_timer(0.002, lambda: self.command is not None and pub.publish(Float64MultiArray(data=self.command)))
+        self.client.create_timer(0.002,
+                                 lambda: self.command is not None and pub.publish(Float64MultiArray(data=self.command)))
         self.client.create_subscription(JointState, "/joint_states", self.states.append, CONTROL_QOS)
         self.log: list[tuple[float, list[float], list[int]]] = []
         self.used_qd: list[list[float]] = []   # per logged cycle: the joint rates its decision used
@@ -127,13 +135,14 @@ class Rig:
     def call(self, name: str) -> Trigger.Response:
         """One Trigger call, sent again every 5 s without an answer (graph.call_until_answered)."""
         cli = self.client.create_client(Trigger, f"/hop_driver/{name}")
-        answer, attempts = call_until_answered(cli, Trigger.Request(), lambda: self.executor.spin_once(timeout_sec=0.002),
+        answer, attempts = call_until_answered(cli, Trigger.Request(),
+                                               lambda: self.executor.spin_once(timeout_sec=0.002),
                                                45.0)
         assert answer is not None, f"/hop_driver/{name}: no answer to {attempts} requests"
         return answer
 
     def emulated_states(self) -> list[State]:
-        return [d.state for d in self.node._master.emulated]
+        return [d.state for d in self.bus.drives]
 
     def close(self) -> None:
         self.node.on_exit()
@@ -172,7 +181,7 @@ def test_commands_in_joint_states_out(rig):
     assert list(last.name) == ["joint1", "joint2"] and len(last.position) == 2
     assert r.log[-1][1] == [3.0, -3.0]
     # joint 2 has polarity -1: +3 A at joint 1 and -3 A at joint 2 drive both emulated motors alike
-    emu = r.node._master.emulated
+    emu = r.bus.drives
     assert emu[0].current_a == pytest.approx(3.0, abs=0.01) and emu[1].current_a == pytest.approx(3.0, abs=0.01)
     # effort = estimated torque from the measured current: N C i minus friction, sign per joint
     assert last.effort[0] > 5.0 and last.effort[1] < -5.0
@@ -213,10 +222,10 @@ def test_the_driver_starts_with_a_robots_zero_offsets_in_either_polarity(rig, po
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()), 10.0)
     assert r.spin_until(lambda: len(r.states) > 50, 10.0)
     assert r.node._safety.fault is None, r.node._safety.fault
-    start = r.node._p.config.emulator_initial_rad
+    start = r.emulator.initial_rad
     assert list(r.states[-1].position) == pytest.approx(list(start), abs=0.01)
     # the emulated encoders carry the offset and the polarity: what a drive sends is not the joint angle
-    emu = r.node._master.emulated
+    emu = r.bus.drives
     assert emu[1]._position_counts() * polarity[1] / r.node._master.config.counts_per_rad == pytest.approx(
         start[1] + offsets[1], abs=1e-4)
 
@@ -249,7 +258,7 @@ def test_drive_faults_disable_and_latch(rig, fault, expect):
     r.command = [2.0, 2.0]
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     t0 = time.monotonic()
-    r.node._master.emulated[1].inject(fault, count=40)
+    r.bus.drives[1].inject(fault, count=40)
     assert r.spin_until(lambda: r.node._safety.fault is not None)
     print(f"{fault}: latched after {(time.monotonic() - t0) * 1000:.1f} ms: {r.node._safety.fault}")
     assert expect in r.node._safety.fault
@@ -263,7 +272,7 @@ def test_a_short_tpdo_gap_is_tolerated(rig):
     r = rig(NO_SOFT_START)
     r.start()
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
-    r.node._master.emulated[0].inject("missing_tpdo", count=3)   # below tpdo_timeout_cycles = 10
+    r.bus.drives[0].inject("missing_tpdo", count=3)   # below tpdo_timeout_cycles = 10
     r.spin_for(0.2)
     assert r.node._safety.fault is None
 
@@ -303,7 +312,7 @@ def test_reset_fault_and_estop(rig):
     assert resp.success and r.node._safety.fault == "emergency stop requested"
     r.spin_for(0.05)
     assert r.log[-1][1] == [0.0, 0.0]
-    r.node._master.emulated[0].inject("emcy")
+    r.bus.drives[0].inject("emcy")
     # wait until the node has seen the fault itself (the EMCY comes before the statusword)
     assert r.spin_until(lambda: r.node._last_states and r.node._last_states[0] is State.FAULT)
     assert r.call("reset_fault").success
@@ -320,7 +329,7 @@ def test_a_reset_that_meets_a_present_cause_latches_again_and_a_second_reset_rec
     r.start()
     r.command = [1.0, 1.0]
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
-    drive = r.node._master.emulated[0]
+    drive = r.bus.drives[0]
     drive.inject("fault_cause")
     assert r.spin_until(lambda: r.node._safety.fault is not None)
     assert r.call("reset_fault").success
@@ -347,7 +356,7 @@ def test_emcy_by_class_a_warning_is_shown_an_error_reset_is_logged_an_error_stop
     r.start()
     r.command = [1.0, 1.0]
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
-    drive = r.node._master.emulated[0]
+    drive = r.bus.drives[0]
     drive._send(Cob.EMCY + drive.node_id, encode_emcy(Emcy(0x8120, 0x11, b"")))   # CAN error passive
     drive._send(Cob.EMCY + drive.node_id, encode_emcy(Emcy(0x0000, 0x00, b"")))   # error reset
     assert r.spin_until(lambda: r.node._counts["emcy_warnings"] == 1)
@@ -367,24 +376,15 @@ def test_configure_disables_a_drive_left_enabled_and_sets_up_what_it_does_not_us
     (COB-ID bit 30); 0x60C2 is the cycle."""
     from hop_driver.protocol import UNUSED_PDOS, Obj
 
-    from hop_driver import master as master_module
-
     r = rig(NO_SOFT_START)
-    node = r.node
 
-    real_open = master_module.ElmoMaster.open
-
-    def open_with_enabled_drives(self):
-        real_open(self)
-        for d in self.emulated:   # as an earlier run left them: enabled, 300 per mille
+    def as_an_earlier_run_left_them(drives):   # enabled, 300 per mille
+        for d in drives:
             d.state, d.target_permille = State.OPERATION_ENABLED, 300
 
-    master_module.ElmoMaster.open = open_with_enabled_drives
-    try:
-        r.start()
-    finally:
-        master_module.ElmoMaster.open = real_open
-    for d in node._master.emulated:
+    r.bus.prepare = as_an_earlier_run_left_them
+    r.start()
+    for d in r.bus.drives:
         assert d.state_at_start is State.SWITCH_ON_DISABLED and d.target_at_start == 0
         for comm, base in UNUSED_PDOS:   # disabled; a TPDO's with bit 30 (no RTR) too
             no_rtr = 0x4000_0000 if comm >= Obj.TPDO1_COMM else 0
@@ -407,29 +407,18 @@ def test_the_torque_set_point_is_per_mille_of_the_rated_torque_and_the_drive_lim
     assert r.node._master.drive_max_current_a == [pytest.approx(20.0)] * 2
     assert r.node._master.to_permille(0, 5.0) == 250   # 5 A x 0.1 N m/A / 2.0 N m
     r.command = [5.0, 0.0]
-    assert r.spin_until(lambda: abs(r.node._master.emulated[0].current_a - 5.0) < 1e-9)
+    assert r.spin_until(lambda: abs(r.bus.drives[0].current_a - 5.0) < 1e-9)
     r.command = [30.0, 0.0]
     assert r.spin_until(lambda: r.node._counts["drive_limit_cycles"] > 0 or
-                        abs(r.node._master.emulated[0].current_a - 20.0) < 1e-9)
-    assert abs(r.node._master.emulated[0].current_a) <= 20.0 + 1e-9
+                        abs(r.bus.drives[0].current_a - 20.0) < 1e-9)
+    assert abs(r.bus.drives[0].current_a) <= 20.0 + 1e-9
 
 
 def test_an_sdo_that_times_out_is_retried(rig):
     """A drive that does not answer its first SDOs (still booting) is configured on the retry."""
-    from hop_driver import master as master_module
-
-    real_open = master_module.ElmoMaster.open
-
-    def open_with_a_slow_drive(self):
-        real_open(self)
-        self.emulated[1].inject("sdo_timeout", count=2)
-
     r = rig(NO_SOFT_START, Parameter("drives.sdo_timeout_s", value=0.05))
-    master_module.ElmoMaster.open = open_with_a_slow_drive
-    try:
-        r.start()
-    finally:
-        master_module.ElmoMaster.open = real_open
+    r.bus.prepare = lambda drives: drives[1].inject("sdo_timeout", count=2)
+    r.start()
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
 
 
@@ -482,19 +471,44 @@ def test_lifecycle_invalid_transition_is_refused_and_deactivate_disables(rig):
     assert r.node._master is None
 
 
+@pytest.mark.parametrize("fault,count,error", [("sdo_abort", 1, "refused"), ("sdo_timeout", 99, "no answer")])
+def test_configure_tells_a_refused_sdo_from_one_without_an_answer(fault, count, error):
+    """A drive that aborts an SDO is there and says no (SdoRefusedError with its abort code, not
+    retried); one that does not answer timed out (DriveTimeoutError, after the retries)."""
+    from hop_driver.master import DriveTimeoutError, SdoRefusedError
+
+    drives = InProcessDrives()
+    drives.prepare = lambda ds: ds[1].inject(fault, count=count)
+    config = DriverConfig(channel=f"cfg{next(CHANNELS)}", sdo_timeout_s=0.02)
+    master = ElmoMaster(config, drives)
+    master.open()
+    try:
+        with pytest.raises((SdoRefusedError, DriveTimeoutError)) as raised:
+            master.configure()
+    finally:
+        master.close()
+    if error == "refused":
+        assert type(raised.value) is SdoRefusedError and raised.value.abort_code == 0x0800_0022
+        assert drives.drives[1].faults.get("sdo_abort", 0) == 0          # one abort, no retry
+    else:
+        assert type(raised.value) is DriveTimeoutError
+        assert "failed 3 times" in str(raised.value)
+
+
 def test_profile_torque_where_the_drive_has_no_cyclic_synchronous_torque():
     import struct
 
     from hop_driver.protocol import Obj
 
-    master = ElmoMaster(DriverConfig(channel=f"cfg{next(CHANNELS)}"), in_process_drives)
+    drives = InProcessDrives()
+    master = ElmoMaster(DriverConfig(channel=f"cfg{next(CHANNELS)}"), drives)
     master.open()
     try:
-        for drive in master.emulated:
+        for drive in drives.drives:
             drive.od[(Obj.SUPPORTED_MODES, 0)] = struct.pack("<I", 1 << 3)   # profile torque only
         master.configure()
         assert master.mode == 4
-        assert all(d.od[(Obj.MODES_OF_OPERATION, 0)] == bytes([4]) for d in master.emulated)
+        assert all(d.od[(Obj.MODES_OF_OPERATION, 0)] == bytes([4]) for d in drives.drives)
     finally:
         master.close()
 
@@ -592,7 +606,7 @@ def test_a_lost_tpdo1_is_detected(rig):
     r.start()
     r.command = [1.0, 1.0]
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
-    r.node._master.emulated[1].inject("missing_tpdo1", count=200)
+    r.bus.drives[1].inject("missing_tpdo1", count=200)
     assert r.spin_until(lambda: r.node._safety.fault is not None)
     assert "drive 2 silent" in r.node._safety.fault
     r.spin_for(0.05)

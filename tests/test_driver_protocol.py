@@ -6,12 +6,41 @@ import numpy as np
 import pytest
 
 from hop_driver.protocol import (
-    DRIVE_TRANSITIONS, ENABLE_PATH, STATUSWORD_OF, Cob, Control, Emcy, Obj, Rpdo1, State, Tpdo1, Tpdo2, command_of,
-    decode_emcy, decode_rpdo1, decode_tpdo1, decode_tpdo2, drive_next_state, encode_emcy, encode_rpdo1,
-    encode_tpdo1, encode_tpdo2, pdo_mapping_entry, state_from_statusword)
+    DRIVE_TRANSITIONS,
+    ENABLE_PATH,
+    STATUSWORD_OF,
+    Cob,
+    Control,
+    Emcy,
+    Obj,
+    Rpdo1,
+    State,
+    Tpdo1,
+    Tpdo2,
+    command_of,
+    decode_emcy,
+    decode_rpdo1,
+    decode_tpdo1,
+    decode_tpdo2,
+    drive_next_state,
+    encode_emcy,
+    encode_rpdo1,
+    encode_tpdo1,
+    encode_tpdo2,
+    pdo_mapping_entry,
+    state_from_statusword,
+)
 from hop_driver.safety import (
-    DAMP, CommandError, SafetyParams, SafetyState, accept_command, current_limit_a, latch, safe_output,
-    validate_command)
+    DAMP,
+    CommandError,
+    SafetyParams,
+    SafetyState,
+    accept_command,
+    current_limit_a,
+    latch,
+    safe_output,
+    validate_command,
+)
 
 
 def test_cob_ids_of_node_2():

@@ -6,12 +6,23 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from hop_sim.dynamics import (
+    SCALAR,
+    GroundParams,
+    ScalarDynamics,
+    _kinematics,
+    _mass,
+    flight_state,
+    ground_energy_j,
+    impact_velocity,
+    lossless,
+    mechanical_energy_j,
+    rest_state_on_ground,
+    step,
+)
 from hop_vmc.config import LinkParams
 from hop_vmc.kinematics import cartesian_jacobian, inverse_kinematics, leg_polar
 from hop_vmc.vmc import vmc_step
-from hop_sim.dynamics import (
-    SCALAR, GroundParams, ScalarDynamics, _kinematics, _mass, flight_state, ground_energy_j, impact_velocity, lossless,
-    mechanical_energy_j, rest_state_on_ground, step)
 
 STIFF = GroundParams(stiffness_n_per_m=1e5, damping_ns_per_m=0.0, tangential_damping_ns_per_m=0.0)
 

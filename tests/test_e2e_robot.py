@@ -19,13 +19,12 @@ import sys
 import numpy as np
 import pytest
 import yaml
-
-from hop_driver.drives_process import landings_from_log
-from hop_height.report import hop_rows
-
 from conftest import CONFIG
-from graph import Probe, alive, launched
 
+from hop_height.report import hop_rows
+from hop_sim.drives_process import landings_from_log
+
+from graph import Probe, alive, launched
 
 TARGET_M = 0.45
 HOPS = 14
@@ -103,7 +102,8 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
         driver: dict[str, str] = {}
         probe.node.create_subscription(
             DiagnosticArray, "/diagnostics",
-            lambda m: [driver.update({kv.key: kv.value for kv in s.values}) for s in m.status if s.name.endswith("hop_driver")],
+            lambda m: [driver.update({kv.key: kv.value for kv in s.values}) for s in m.status
+                       if s.name.endswith("hop_driver")],
             DIAGNOSTICS_QOS)
         try:
             assert probe.spin_until(lambda: len(rises_m(graph.output())) >= HOPS or "fall:" in graph.output()

@@ -87,8 +87,9 @@ def test_no_current_above_the_limit_and_no_nan(demo):
 def test_the_bag_holds_every_step_from_the_start(demo, demo_bag):
     """The recorder ran beside the four nodes; the sim waited for it, so the bag starts at t = 0
     and has every 2 ms step and every command, as the simulator counted them."""
-    from hop_height.bag import open_reader
     import numpy as np
+
+    from hop_height.bag import open_reader
     result, log = demo
     with open_reader(demo_bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
@@ -107,10 +108,11 @@ def test_the_bag_shows_the_leg_where_the_simulator_had_it(demo, demo_bag):
     """/hop/leg_markers went into the bag at markers.rate_hz of sim time (the recorder listened from
     the start), and the picture's trunk, estimated from the joint states alone, is where the sim's
     truth had it: within 5 cm, measured from the first ground (the stool) as the picture is."""
+    import numpy as np
+
     from hop_height.bag import open_reader
     from hop_height.report import TRUTH_FIELDS
     from hop_vmc.conversions import command_stamp_ns
-    import numpy as np
     result, _ = demo
     truth_at: dict[int, tuple[float, float]] = {}
     trunk_at: dict[int, float] = {}
@@ -133,7 +135,8 @@ def test_the_bag_shows_the_leg_where_the_simulator_had_it(demo, demo_bag):
     first_ground = truth_at[min(truth_at)][1]
     errors = [abs(z - (truth_at[t][0] - first_ground)) for t, z in trunk_at.items() if t in truth_at and t > 0.5e9]
     assert len(errors) >= 0.9 * len(trunk_at) - 20
-    print(f"the picture's trunk against the truth: median {1000 * np.median(errors):.1f} mm, worst {1000 * max(errors):.1f} mm")
+    print(f"the picture's trunk against the truth: median {1000 * np.median(errors):.1f} mm, worst "
+          f"{1000 * max(errors):.1f} mm")
     assert max(errors) < 0.05
 
 
@@ -246,7 +249,8 @@ def test_a_node_that_dies_stops_the_launcher_with_an_error(tmp_path):
     doc = yaml.safe_load((REPO / "config/sim.yaml").read_text())
     doc["/**"]["ros__parameters"]["sim"]["clock_mode"] = "sometimes"
     bad.write_text(yaml.safe_dump(doc))
-    with launched("sim.py", ["--separate", "--sim-params", str(bad)], tmp_path / "log.txt") as graph:  # no way out but the death
+    # no way out but the death
+    with launched("sim.py", ["--separate", "--sim-params", str(bad)], tmp_path / "log.txt") as graph:
         code = graph.wait(timeout_s=120)
         pids = graph.child_pids()
         log = graph.output()
@@ -295,7 +299,8 @@ def test_a_lockstep_recording_beside_a_cpu_hog_has_every_step(tmp_path):
 
     from hop_height.bag import open_reader
 
-    hog = subprocess.Popen([sys.executable, "-c", "import time\nend = time.time() + 300\nwhile time.time() < end: pass"])
+    hog = subprocess.Popen([sys.executable, "-c", "import time\nend = time.time() + 300\nwhile time.time() < end: "
+                                                  "pass"])
     try:
         args = ["--compose", "--lockstep", "--duration", "6", "--targets", "0.45@0", "--record", str(tmp_path / "bags"),
                 "--report", str(tmp_path / "report.json")]
@@ -321,7 +326,8 @@ def test_a_lockstep_recording_beside_a_cpu_hog_has_every_step(tmp_path):
                 from hop_vmc.conversions import command_stamp_ns
                 per_step[c.topic] = sorted({command_stamp_ns(reader.deserialize(raw, c.msgtype))
                                             for _, _, raw in reader.messages(connections=[c])} - {None})
-    assert set(per_step) == {"/joint_states", "/hop/leg_state", "/hop/planner/tick", "/hop/current_cmd", "/hop/sim/truth"}
+    assert set(per_step) == {"/joint_states", "/hop/leg_state", "/hop/planner/tick", "/hop/current_cmd",
+                             "/hop/sim/truth"}
     for topic, stamps in per_step.items():
         stamps = np.array(stamps)
         assert stamps[0] == 0 and np.all(np.diff(stamps) == 2_000_000), (topic, np.unique(np.diff(stamps)))

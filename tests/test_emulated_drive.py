@@ -1,6 +1,6 @@
 """The emulated drive is a strict CiA 301/402 device: what a real Elmo refuses, it refuses, with the
 abort code CiA 301 gives, so that the driver's tests can fail. Talked to with canopen's own SDO
-client (an implementation we did not write), on a virtual bus answered in bus order (PolledBus)."""
+client (an implementation we did not write), on a virtual bus answered in bus order (hop_sim.emulated_bus.PolledBus)."""
 
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ import can
 import canopen
 import pytest
 
-from hop_driver import emulator as emu
-from hop_driver.emulator import EmulatedDrive, MotorModel
-from hop_driver.master import PolledBus
-from hop_driver.protocol import Cob, Nmt, NmtState, Obj, State, STATUSWORD_OF
+from hop_driver.protocol import STATUSWORD_OF, Cob, Nmt, NmtState, Obj, State
+from hop_sim import emulator as emu
+from hop_sim.emulated_bus import PolledBus
+from hop_sim.emulator import EmulatedDrive, MotorModel
 
 CHANNELS = itertools.count()
 NODE = 1
@@ -240,16 +240,18 @@ def test_the_heartbeat_comes_by_time_without_any_sync(rig):
 def test_the_driver_configures_the_strict_drive_without_an_abort():
     """The driver's whole configure sequence against the strict drive: every SDO accepted, the
     mapping it wants in place, the unused PDOs invalid (the factory had them valid)."""
-    from hop_driver.emulator import in_process_drives
     from hop_driver.master import DriverConfig, ElmoMaster
     from hop_driver.protocol import RPDO1_MAP, TPDO1_MAP, TPDO2_MAP, UNUSED_PDOS
+    from hop_sim.emulated_bus import InProcessDrives
 
-    master = ElmoMaster(DriverConfig(channel=f"strict{next(CHANNELS)}"), in_process_drives)
+    drives = InProcessDrives()
+    master = ElmoMaster(DriverConfig(channel=f"strict{next(CHANNELS)}"), drives)
     master.open()
     try:
         master.configure()
-        for d in master.emulated:
-            for mapping, entries in ((Obj.RPDO1_MAP, RPDO1_MAP), (Obj.TPDO1_MAP, TPDO1_MAP), (Obj.TPDO2_MAP, TPDO2_MAP)):
+        for d in drives.drives:
+            for mapping, entries in ((Obj.RPDO1_MAP, RPDO1_MAP), (Obj.TPDO1_MAP, TPDO1_MAP), (Obj.TPDO2_MAP,
+                                                                                              TPDO2_MAP)):
                 assert d._mapped("rpdo" if mapping == Obj.RPDO1_MAP else "tpdo", mapping & 0xF) == \
                     [(int(i), s, b) for i, s, b in entries]
             for comm, _ in UNUSED_PDOS:
@@ -300,15 +302,16 @@ def test_the_set_point_deadline_zeroes_the_current_by_itself_and_the_next_set_po
 def test_a_drive_on_the_bus_clock_measures_how_late_it_took_a_sync():
     """hop-emulated-drives prints a SYNC its process took late (LATE_LINE): the lag is the SYNC's
     bus time to now, the longest since the reader last reset it."""
-    from hop_driver.drives_process import LATE_SYNC_S
-    from hop_driver.emulator import MotorModel, emulated_drives
     from hop_driver.protocol import Cob, Nmt
+    from hop_sim.drives_process import LATE_SYNC_S
+    from hop_sim.emulator import MotorModel, emulated_drives
 
     sent: list = []
     drive = emulated_drives([1], [MotorModel()], send=sent.append, clock="bus")[0]
     drive.on_message_received(can.Message(arbitration_id=Cob.NMT, data=bytes([Nmt.START, 1]), is_extended_id=False))
     now = time.time()
-    drive.on_message_received(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False, timestamp=now - 0.05))
+    drive.on_message_received(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False,
+                                          timestamp=now - 0.05))
     assert drive.drive_time_s == now - 0.05   # sampled at the SYNC's time, however late it was taken
     assert drive.max_sync_lag_s >= 0.05 > LATE_SYNC_S
     drive.max_sync_lag_s = 0.0

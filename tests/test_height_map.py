@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from hop_height.height_map import (
-    PAPER_COEFFICIENTS, HeightMap, design_matrix, fit_height_map, grid_height_map, solve_stiffness)
+    PAPER_COEFFICIENTS,
+    HeightMap,
+    design_matrix,
+    fit_height_map,
+    grid_height_map,
+    solve_stiffness,
+)
 
 PAPER = HeightMap(PAPER_COEFFICIENTS, k_range_n_per_m=(1000.0, 2500.0), h_b_range_m=(0.25, 0.4))
 

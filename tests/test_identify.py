@@ -7,20 +7,19 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import CONFIG
 
 from hop_height.identify import IdentificationError, identify, model_values
 
-from conftest import CONFIG
-
 
 def _hops(plant_params, robot_params, duration_s, sensing=None, ground=None):
-    from hop_vmc.config import RobotModel
     from hop_height.contact import ContactParams
     from hop_height.height_map import load_height_map
-    from hop_height.planner import planner_params_from_parameters
+    from hop_height.planner_params import planner_params_from_parameters
     from hop_sim.calibrate import ground_from_parameters
     from hop_sim.closed_loop import Sensing, run_closed_loop
     from hop_sim.identify_sim import recording_from_trace
+    from hop_vmc.config import RobotModel
 
     plant, controller = RobotModel.from_parameters(plant_params), RobotModel.from_parameters(robot_params)
     params = planner_params_from_parameters(robot_params, load_height_map())
@@ -68,7 +67,8 @@ def test_with_sensor_noise_the_motion_parameters_hold(parameters, noise_rad_s, r
 
     sim, robot = parameters
     stiff = dataclasses.replace(ground_from_parameters(sim), stiffness_n_per_m=1e6, damping_ns_per_m=950.0)
-    plant, controller, rec, _ = _hops(sim, robot, 12.0, Sensing(velocity_noise_rad_s=noise_rad_s, counts_per_rev=2 ** 19),
+    plant, controller, rec, _ = _hops(sim, robot, 12.0, Sensing(velocity_noise_rad_s=noise_rad_s,
+                                                                counts_per_rev=2 ** 19),
                                       stiff)
     result = identify(controller, [rec])
     errors = _errors(result, plant, controller)
@@ -91,11 +91,11 @@ def test_the_corrected_estimates_hold_within_their_standard_errors(parameters, n
     something (torque scale, joint friction under 1 %; rail and trunk, whose bias depends on the
     ground's unknown stiffness, under 15 %). The raw fit's statistical standard errors do not hold:
     some parameter is more than 3 of them off, which is why the correction exists."""
-    from hop_vmc.config import config_path, load_parameters
     from hop_height.identify import corrected_identify
     from hop_sim.calibrate import ground_from_parameters
     from hop_sim.closed_loop import Sensing
     from hop_sim.identify_sim import ClosedLoopSimulator, correction_settings
+    from hop_vmc.config import config_path, load_parameters
 
     sim, robot = parameters
     ground = (dataclasses.replace(ground_from_parameters(sim), stiffness_n_per_m=stiffness_n_per_m,
@@ -163,15 +163,15 @@ def test_hop_identify_writes_an_overlay_that_loads_over_robot_yaml(tmp_path, par
     """The tool (hop-identify, with its correction) on a synthetic bag (0.01 rad/s of velocity noise;
     joint states with effort, phases, hop reports as hop-record writes them): an overlay whose
     values are the corrected identification of what the bag holds, each within 3 of its standard
-    errors of sim.yaml's plant and within 3 %, that load_parameters lays over robot.yaml; a report with the table beside the truth and the standard error's parts;
+    errors of sim.yaml's plant and within 3 %, that load_parameters lays over robot.yaml; a report
+    with the table beside the truth and the standard error's parts;
     --no-correction writes the raw fit; a bag without phases is refused with exit code 2."""
-    from hop_vmc.config import load_parameters
-    from hop_height.identify import corrected_identify, recording_from_bag
-    from hop_sim.identify_sim import ClosedLoopSimulator, correction_settings, main
-
     from test_leg_view import _write_bag
 
+    from hop_height.identify import corrected_identify, recording_from_bag
     from hop_sim.closed_loop import Sensing
+    from hop_sim.identify_sim import ClosedLoopSimulator, correction_settings, main
+    from hop_vmc.config import load_parameters
 
     sim, robot = parameters
     plant, controller, rec, trace = _hops(sim, robot, 12.0, Sensing(velocity_noise_rad_s=0.01, counts_per_rev=2 ** 19,

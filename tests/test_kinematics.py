@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 
 from hop_vmc.kinematics import (
-    LegGeometry, WorkspaceError, cartesian_jacobian, forward_kinematics, inverse_kinematics,
-    leg_polar, leg_pose, polar_jacobian)
+    LegGeometry,
+    WorkspaceError,
+    cartesian_jacobian,
+    forward_kinematics,
+    inverse_kinematics,
+    leg_polar,
+    leg_pose,
+    polar_jacobian,
+)
 
 LENGTHS = [0.22, 0.3, 0.45, 0.5, 0.6, 0.66]
 ANGLES = [-0.6, -0.2, 0.0, 0.15, 0.6]
@@ -44,7 +51,8 @@ def _fd(fun, q, eps=1e-7):
 @pytest.mark.parametrize("length,angle", [(0.25, 0.1), (0.5, 0.0), (0.63, -0.4)])
 def test_jacobians_match_finite_differences(geometry, length, angle):
     q = inverse_kinematics(geometry, length, angle)
-    np.testing.assert_allclose(cartesian_jacobian(geometry, q), _fd(lambda x: forward_kinematics(geometry, x), q), atol=1e-7)
+    np.testing.assert_allclose(cartesian_jacobian(geometry, q), _fd(lambda x: forward_kinematics(geometry, x), q),
+                               atol=1e-7)
 
     def polar(x):
         leg = leg_polar(geometry, x, np.zeros(2))

@@ -6,8 +6,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from conftest import CONFIG
+
 from hop_sim.dynamics import ScalarDynamics
 from hop_sim.leg_load import LegLoad
 

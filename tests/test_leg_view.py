@@ -11,8 +11,17 @@ import pytest
 
 from hop_height.leg_markers import leg_shapes, spring_points
 from hop_height.leg_view import (
-    LINKS, LegMeasures, TrunkEstimate, TrunkTracker, ViewParams, hip_above_toe, leg_measures, leg_measures_at,
-    linkage_points, track)
+    LINKS,
+    LegMeasures,
+    TrunkEstimate,
+    TrunkTracker,
+    ViewParams,
+    hip_above_toe,
+    leg_measures,
+    leg_measures_at,
+    linkage_points,
+    track,
+)
 from hop_vmc.kinematics import cartesian_jacobian, forward_kinematics
 
 
@@ -145,13 +154,13 @@ def test_on_the_rigid_body_leg_the_estimated_trunk_follows_the_true_one(rigid_mo
     tracker uses), hopping off a 0.2 m stool taken away at 3 s. Live (the markers): the trunk within
     1 cm typically and 5 cm at worst (the first flight, before its error is learnt); the ground at
     every touchdown within 1 cm of the truth. A whole recording (the animation): within 1.5 cm."""
-    from hop_vmc.config import RobotModel, config_path, load_parameters
     from hop_height.contact import ContactParams
     from hop_height.height_map import load_height_map
     from hop_height.leg_view import STANCE_PHASES
-    from hop_height.planner import planner_params_from_parameters
+    from hop_height.planner_params import planner_params_from_parameters
     from hop_sim.calibrate import ground_from_parameters
     from hop_sim.closed_loop import run_closed_loop
+    from hop_vmc.config import RobotModel, config_path, load_parameters
 
     sim = load_parameters(config_path("sim.yaml"))
     params = planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())
@@ -194,7 +203,8 @@ def test_the_markers_show_every_part_and_the_phase(geometry):
     toe = forward_kinematics(geometry, q) + np.array([0.0, 0.9])
     assert by_ns["foot"][0].position == pytest.approx((toe[0], 0.0, toe[1]))
     spring = by_ns["spring"][0]
-    assert spring.points[0] == pytest.approx((0.0, 0.0, 0.9)) and spring.points[-1] == pytest.approx(by_ns["foot"][0].position)
+    assert spring.points[0] == pytest.approx((0.0, 0.0,
+                                              0.9)) and spring.points[-1] == pytest.approx(by_ns["foot"][0].position)
     assert spring.rgba != leg_shapes(geometry, q, est, "flight")[4].rgba   # coloured by phase
     ground = by_ns["ground"][0]
     assert ground.position[2] + 0.5 * ground.scale[2] == pytest.approx(0.2)   # the top is the ground
@@ -245,12 +255,12 @@ def _write_bag(bag, trace, phases=True, joint_states=True):
 
 def _hop_bag(tmp_path, rigid_model):
     """A bag of 3 s of the whole controller hopping (closed_loop.py) on sim.yaml's plant."""
-    from hop_vmc.config import RobotModel, config_path, load_parameters
     from hop_height.contact import ContactParams
     from hop_height.height_map import load_height_map
-    from hop_height.planner import planner_params_from_parameters
+    from hop_height.planner_params import planner_params_from_parameters
     from hop_sim.calibrate import ground_from_parameters
     from hop_sim.closed_loop import run_closed_loop
+    from hop_vmc.config import RobotModel, config_path, load_parameters
 
     sim = load_parameters(config_path("sim.yaml"))
     params = planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())
@@ -288,12 +298,12 @@ def test_hop_analyze_animates_a_window_of_a_bag(tmp_path, rigid_model):
 def test_the_markers_survive_a_bag(geometry):
     """/hop/leg_markers as hop-record writes it (the rclpy CDR bytes) reads back with rosbags'
     typestore (what hop-analyze and Foxglove read), every marker intact."""
+    from builtin_interfaces.msg import Time
     from rclpy.serialization import serialize_message
 
     from hop_height.bag import typestore
     from hop_height.node import markers_to_msg
     from hop_height.record import HOP_TOPICS
-    from builtin_interfaces.msg import Time
 
     assert HOP_TOPICS["/hop/leg_markers"][0] == "visualization_msgs/msg/MarkerArray"
     shapes = leg_shapes(geometry, np.array([0.77, -0.77]), TrunkEstimate(0.8, 0.0, True), "bottom")

@@ -1,4 +1,4 @@
-"""When the foot left the ground, settled after the liftoff decision (planner._LiftoffSearch).
+"""When the foot left the ground, settled after the liftoff decision (hop_height.liftoff.LiftoffSearch).
 
 Synthetic takeoffs sampled every 2 ms: the trunk decelerates by less than g' while the toe stands
 (the last stance force), the unfiltered force estimate ramps down, and once the foot is off the
@@ -14,8 +14,11 @@ import numpy as np
 import pytest
 
 from hop_height.height_map import load_height_map
-from hop_height.planner import Gains, PlannerState, Sample, planner_params_from_parameters, planner_step
+from hop_height.planner import PlannerState, planner_step
+from hop_height.planner_params import planner_params_from_parameters
+from hop_height.sample import Sample
 from hop_height.state_machine import MachineState, Phase
+from hop_vmc.vmc import VmcTarget
 
 DT_S = 0.002
 T0_S = 1.0
@@ -55,7 +58,8 @@ def _run(params, t_off_s, t_pull_s, rate_noise_m_s=0.0, seed=0, n=20):
     def force(t):
         return max(0.0, RAMP0_N - RAMP_N_PER_S * (t - T0_S)) if t < t_off_s else 0.0
 
-    state = PlannerState(machine=MachineState(Phase.TAKEOFF, T0_S - 0.1), gains=Gains(0.6, 0.0, 2000.0, 0.0, 100.0, 4.0),
+    state = PlannerState(machine=MachineState(Phase.TAKEOFF, T0_S - 0.1), gains=VmcTarget(0.6, 0.0, 2000.0, 0.0, 100.0,
+                                                                                      4.0),
                          prev=None)
     for i in range(n):
         t = T0_S + i * DT_S
@@ -126,14 +130,14 @@ def test_a_landing_that_taught_the_link_scale_dates_its_liftoff_again_with_it():
     (their links' part is -10 N, links that are not there): the force seems to run out 2 ms before
     the flight current cut the stance. With the scale the flight then taught (0), the ramp runs
     out after the cut, and the liftoff is the cut."""
-    from hop_height.planner import _date_liftoff, _LiftoffSearch
+    from hop_height.liftoff import LiftoffSearch, date_liftoff
 
     mids = [0.991, 0.993, 0.995, 0.997, 0.999]
     ramp = [RAMP_N_PER_S * (1.003 - t) for t in mids]            # true force: zero at 1.003
     window = tuple((t, f - 10.0, -10.0) for t, f in zip(mids, ramp))
     stance = tuple(Sample(t, 0.55, 0.55 + 3.4 * (t - 1.0), 3.4, 0.0) for t in (0.998, 1.000, 1.002))
-    search = _LiftoffSearch(1.000, window, 1.0, stance)
+    search = LiftoffSearch(1.000, window, 1.0, stance)
     t_cut = 1.0015
-    assert _date_liftoff(search, t_cut, 1.0).t_s == pytest.approx(1.001, abs=1e-9)   # 10 N low: 2 ms early
-    again = _date_liftoff(search, t_cut, 0.0)
+    assert date_liftoff(search, t_cut, 1.0).t_s == pytest.approx(1.001, abs=1e-9)   # 10 N low: 2 ms early
+    again = date_liftoff(search, t_cut, 0.0)
     assert again.t_s == pytest.approx(t_cut) and again.hip_m == pytest.approx(0.55 + 3.4 * 0.0015)

@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from conftest import CONFIG
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -16,12 +17,16 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from hop_vmc.config import load_robot_model
 from hop_vmc.conversions import (
-    STAMP_LABEL, current_cmd_from_msg, current_cmd_to_msg, joint_state_to_msg, labelled_to_msg, time_from_ns)
+    STAMP_LABEL,
+    current_cmd_from_msg,
+    current_cmd_to_msg,
+    joint_state_to_msg,
+    labelled_to_msg,
+    time_from_ns,
+)
 from hop_vmc.kinematics import inverse_kinematics
 from hop_vmc.ros_common import CONTROL_QOS, LATCHED_QOS, SETPOINT_QOS
 from hop_vmc.vmc import VMC_TARGET_FIELDS, vmc_step
-
-from conftest import CONFIG
 
 
 @pytest.fixture

@@ -16,8 +16,9 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from graph import Probe
 from hop_height.bag import open_reader
+
+from graph import Probe
 
 COUNT = 1500
 TOPIC = "/hop/test/counter"      # not in the hop interface: found by the recorder's discovery of /hop/
@@ -254,8 +255,10 @@ def test_lockstep_recorder_acks_a_step_only_when_all_its_messages_are_taken(tmp_
 
     def send(topic, t_ns):
         stamp = time_from_ns(t_ns)
-        msg = {"/joint_states": lambda: joint_state_to_msg(stamp, ["joint1", "joint2"], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]),
-               "/hop/leg_state": lambda: joint_state_to_msg(stamp, ["length", "angle"], [0.5, 0.0], [0.0, 0.0], [0.0, 0.0]),
+        msg = {"/joint_states": lambda: joint_state_to_msg(stamp, ["joint1", "joint2"], [0.0, 0.0], [0.0, 0.0], [0.0,
+                                                                                                                 0.0]),
+               "/hop/leg_state": lambda: joint_state_to_msg(stamp, ["length", "angle"], [0.5, 0.0], [0.0, 0.0], [0.0,
+                                                                                                                 0.0]),
                "/hop/planner/tick": lambda: Header(stamp=stamp),
                "/hop/current_cmd": lambda: current_cmd_to_msg([0.0, 0.0], stamp),
                "/hop/sim/truth": lambda: labelled_to_msg(TRUTH_FIELDS, [0.0] * len(TRUTH_FIELDS), stamp),

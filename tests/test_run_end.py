@@ -6,7 +6,9 @@ import math
 import pytest
 
 from hop_height.height_map import load_height_map
-from hop_height.planner import PlannerState, Sample, planner_params_from_parameters, planner_step, stop_planning
+from hop_height.planner import PlannerState, planner_step, stop_planning
+from hop_height.planner_params import planner_params_from_parameters
+from hop_height.sample import Sample
 from hop_height.state_machine import Phase
 
 DT_S = 0.002

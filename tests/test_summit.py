@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from hop_height.summit import summit_asymmetric, summit_from_flight_time
+from hop_sim.dynamics import GroundParams, rest_state_on_ground, step
 from hop_vmc.kinematics import forward_kinematics
 from hop_vmc.vmc import vmc_step
-from hop_sim.dynamics import GroundParams, rest_state_on_ground, step
 
 
 @pytest.mark.parametrize("h,drop", [(0.3, 0.0), (0.5, 0.1), (0.8, -0.05), (1.2, 0.1)])

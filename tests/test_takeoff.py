@@ -4,14 +4,14 @@ import dataclasses
 
 import numpy as np
 
-from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_height.contact import ContactParams
 from hop_height.height_map import load_height_map
-from hop_height.planner import planner_params_from_parameters
+from hop_height.planner_params import planner_params_from_parameters
 from hop_sim.calibrate import ground_from_parameters, takeoff_setup_from_parameters
 from hop_sim.closed_loop import run_closed_loop, true_rise_before
 from hop_sim.dynamics import GroundParams, rest_state_on_ground, step
 from hop_sim.takeoff import TakeoffSetup, bottom_penetration_m, simulate_takeoff
+from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_vmc.vmc import vmc_step
 
 

@@ -1,7 +1,7 @@
 """ament_python package hop_driver (colcon build, or pip install -e for a plain virtual environment)."""
 
-from glob import glob
 import os
+from glob import glob
 
 from setuptools import find_packages, setup
 
@@ -28,7 +28,6 @@ setup(
     entry_points={
         "console_scripts": [
             "driver_node = hop_driver.node:main",
-            "hop-emulated-drives = hop_driver.drives_process:main",
         ],
         # python-can finds the interface by this name: can.Bus(interface="hop_unix", channel=PATH)
         "can.interface": [

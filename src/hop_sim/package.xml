@@ -3,12 +3,13 @@
 <package format="3">
   <name>hop_sim</name>
   <version>0.1.0</version>
-  <description>Simulator of the leg on its rail (drop-in for the driver) and the height-map calibration.</description>
+  <description>The stand-ins for the robot (the simulator, the emulated CiA 402 drives, the composed nodes) and the height-map calibration.</description>
   <maintainer email="hop@example.org">hop developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>hop_vmc</exec_depend>
   <exec_depend>hop_height</exec_depend>
+  <exec_depend>hop_driver</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -17,6 +18,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-can</exec_depend>
+  <exec_depend>python3-canopen</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

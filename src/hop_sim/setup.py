@@ -1,7 +1,7 @@
 """ament_python package hop_sim (colcon build, or pip install -e for a plain virtual environment)."""
 
-from glob import glob
 import os
+from glob import glob
 
 from setuptools import find_packages, setup
 
@@ -23,7 +23,7 @@ setup(
     zip_safe=True,
     maintainer="hop developers",
     maintainer_email="hop@example.org",
-    description="Simulator of the leg on its rail (drop-in for the driver) and the height-map calibration.",
+    description="The stand-ins for the robot (simulator, emulated CiA 402 drives, composed nodes); calibration.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
@@ -32,6 +32,8 @@ setup(
             "hop-scenario = hop_sim.scenario:main",
             "hop-composed = hop_sim.composed:main",
             "hop-identify = hop_sim.identify_sim:main",
+            "hop-emulated-drives = hop_sim.drives_process:main",
+            "emulated_driver_node = hop_sim.emulated_driver:main",
         ],
     },
 )

@@ -1,7 +1,7 @@
 """ament_python package hop_vmc (colcon build, or pip install -e for a plain virtual environment)."""
 
-from glob import glob
 import os
+from glob import glob
 
 from setuptools import find_packages, setup
 

@@ -22,21 +22,46 @@ from __future__ import annotations
 
 import math
 import struct
-import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import can
 import canopen
 import numpy as np
 
-from hop_driver.receiver import Receiver
 from hop_driver.protocol import (
-    EMCY_HEARTBEAT, ENABLE_PATH, FAULT_STATES, INTERPOLATION_PERIOD_EXPONENT, PDO_DISABLED, RPDO1_MAP, TORQUE_SLOPE_STEP, TPDO1_MAP,
-    TPDO2_MAP, TPDO_NO_RTR, TRANSMISSION_SYNC, UNUSED_PDOS, Cob, Control, Mode, Nmt, NmtState, Obj, Rpdo1, State, decode_emcy,
-    decode_tpdo1, decode_tpdo2, encode_rpdo1, pdo_mapping_entry, state_from_statusword)
+    EMCY_HEARTBEAT,
+    ENABLE_PATH,
+    FAULT_STATES,
+    INTERPOLATION_PERIOD_EXPONENT,
+    PDO_DISABLED,
+    RPDO1_MAP,
+    TORQUE_SLOPE_STEP,
+    TPDO1_MAP,
+    TPDO2_MAP,
+    TPDO_NO_RTR,
+    TRANSMISSION_SYNC,
+    UNUSED_PDOS,
+    Cob,
+    Control,
+    Mode,
+    Nmt,
+    NmtState,
+    Obj,
+    Rpdo1,
+    State,
+    decode_emcy,
+    decode_tpdo1,
+    decode_tpdo2,
+    encode_rpdo1,
+    pdo_mapping_entry,
+    state_from_statusword,
+)
+from hop_driver.receiver import Receiver
 
+#: What a drive's 0x603F = 0x8130 (heartbeat event) at configure says
+LOST_MASTER = ", its master heartbeat was lost: the last driver died"
 #: Attempts of an SDO transfer that times out (a drive that boots late, a lost frame).
 SDO_ATTEMPTS = 3
 #: SYNC times kept (by the SYNC's number on the bus), for the sample time of a reading.
@@ -49,12 +74,21 @@ class DriveError(Exception):
     """Something went wrong with a drive or the bus."""
 
 
-class DriveFaultError(DriveError):
-    """A drive reported a fault (EMCY, fault bit)."""
-
-
 class DriveTimeoutError(DriveError):
-    """A drive did not answer in time (SDO, heartbeat, TPDO)."""
+    """A drive did not answer in time (SDO): booting, gone, or the bus lost the frames."""
+
+
+class SdoRefusedError(DriveError):
+    """A drive answered an SDO transfer with an abort (CiA 301 table 22): it is there and says no.
+    `abort_code`: what it said (0x06020000 no such object, 0x06090030 value out of range, ...)."""
+
+    def __init__(self, message: str, abort_code: int) -> None:
+        super().__init__(message)
+        self.abort_code = abort_code
+
+
+class SdoReplyError(DriveError):
+    """A drive's SDO upload that does not fit the object read (too few bytes)."""
 
 
 @dataclass(frozen=True)
@@ -75,24 +109,24 @@ class DriverConfig:
     heartbeat_ms: int = 20
     heartbeat_timeout_s: float = 0.1
     master_node_id: int = 100            # our heartbeat's node ID (COB 0x700 + it), every heartbeat_ms
-    consumer_heartbeat_ms: int = 100     # 0x1016 on the drives: our heartbeat missing this long is a heartbeat event; 0: off
+    # 0x1016 on the drives: our heartbeat missing this long is a heartbeat event; 0: off
+    consumer_heartbeat_ms: int = 100
     rpdo_timeout_ms: int = 20            # 0x1400:5 on the drives: no set point this long, zero current; 0: off
-    abort_connection_option: int = 1     # 0x6007 on the drives: the reaction to it (1 fault, 2 disable voltage, 3 quick stop)
+    # 0x6007 on the drives: the reaction to it (1 fault, 2 disable voltage, 3 quick stop)
+    abort_connection_option: int = 1
     tpdo_timeout_cycles: int = 10
     receive_lag_timeout_s: float = 0.1
     enable_timeout_s: float = 1.0
     fault_reset_timeout_s: float = 0.1
     sdo_timeout_s: float = 0.3
-    emulate: bool = True
-    emulator: Mapping[str, float] = field(default_factory=dict)   # emulator.* (hop_driver.emulator.MotorModel)
-    emulator_initial_rad: tuple[float, ...] = (0.6, -0.6)
 
     def __post_init__(self) -> None:
         n = len(self.node_ids)
         if n != 2 or len(set(self.node_ids)) != 2 or not all(1 <= i <= 127 for i in self.node_ids):
             raise ValueError(f"DriverConfig.node_ids must be two different IDs in 1..127, got {self.node_ids}")
         if not 1 <= self.master_node_id <= 127 or self.master_node_id in self.node_ids:
-            raise ValueError(f"DriverConfig.master_node_id must be in 1..127 and not a drive's, got {self.master_node_id}")
+            raise ValueError(f"DriverConfig.master_node_id must be in 1..127 and not a drive's, got "
+                             f"{self.master_node_id}")
         if not 0 <= self.rpdo_timeout_ms <= 0xFFFF:
             raise ValueError(f"DriverConfig.rpdo_timeout_ms must be 0..65535, got {self.rpdo_timeout_ms}")
         if self.abort_connection_option not in (0, 1, 2, 3):
@@ -100,7 +134,7 @@ class DriverConfig:
         if self.consumer_heartbeat_ms and self.consumer_heartbeat_ms <= self.heartbeat_ms:
             raise ValueError(f"DriverConfig.consumer_heartbeat_ms ({self.consumer_heartbeat_ms}) must exceed "
                              f"heartbeat_ms ({self.heartbeat_ms}), our heartbeat's period")
-        for name in ("joints", "polarity", "zero_offsets_rad", "emulator_initial_rad"):
+        for name in ("joints", "polarity", "zero_offsets_rad"):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"DriverConfig.{name} needs {n} entries, got {getattr(self, name)}")
         if any(p not in (1, -1) for p in self.polarity):
@@ -124,45 +158,19 @@ class DriverConfig:
             polarity=tuple(int(p) for p in v["drives.polarity"]),
             encoder_counts_per_rev=float(v["drives.encoder_counts_per_rev"]),
             zero_offsets_rad=tuple(float(o) for o in v["drives.zero_offsets_rad"]),
-            gear_ratio=float(v["actuator.gear_ratio"]), torque_constant_nm_per_a=float(v["actuator.torque_constant_nm_per_a"]),
+            gear_ratio=float(v["actuator.gear_ratio"]),
+            torque_constant_nm_per_a=float(v["actuator.torque_constant_nm_per_a"]),
             rated_current_a=float(v["actuator.rated_current_a"]), max_current_a=float(v["actuator.max_current_a"]),
             cycle_period_s=float(v["control_period_s"]), heartbeat_ms=int(v["drives.heartbeat_ms"]),
-            heartbeat_timeout_s=float(v["drives.heartbeat_timeout_s"]), tpdo_timeout_cycles=int(v["drives.tpdo_timeout_cycles"]),
+            heartbeat_timeout_s=float(v["drives.heartbeat_timeout_s"]),
+            tpdo_timeout_cycles=int(v["drives.tpdo_timeout_cycles"]),
             receive_lag_timeout_s=float(v["drives.receive_lag_timeout_s"]),
             enable_timeout_s=float(v["drives.enable_timeout_s"]), sdo_timeout_s=float(v["drives.sdo_timeout_s"]),
             fault_reset_timeout_s=float(v["drives.fault_reset_timeout_s"]),
-            master_node_id=int(v["drives.master_node_id"]), consumer_heartbeat_ms=int(v["drives.consumer_heartbeat_ms"]),
+            master_node_id=int(v["drives.master_node_id"]),
+            consumer_heartbeat_ms=int(v["drives.consumer_heartbeat_ms"]),
             rpdo_timeout_ms=int(v["drives.rpdo_timeout_ms"]),
-            abort_connection_option=int(v["drives.abort_connection_option"]),
-            emulate=bool(v["emulate"]),
-            emulator={k.removeprefix("emulator."): float(val) for k, val in v.items() if k.startswith("emulator.")},
-            emulator_initial_rad=tuple(float(x) for x in v["emulator_initial_rad"]))
-
-
-class PolledBus(can.BusABC):
-    """The master's bus with in-process devices on it (test doubles, hop_driver.emulator): after
-    each frame sent, every device takes and answers what is waiting for it (`poll()`), so that its
-    answers are on the bus before the master's next frame, as a real drive's are."""
-
-    def __init__(self, inner: can.BusABC, devices: Sequence[Any]) -> None:
-        self._inner = inner
-        self._devices = list(devices)
-        self._lock = threading.Lock()
-        super().__init__(channel=getattr(inner, "channel_info", "polled"))
-        self.channel_info = f"polled {getattr(inner, 'channel_info', '')}"
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        with self._lock:
-            self._inner.send(msg, timeout)
-            for device in self._devices:
-                device.poll()
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        return self._inner.recv(timeout), False
-
-    def shutdown(self) -> None:
-        self._inner.shutdown()
-        super().shutdown()
+            abort_connection_option=int(v["drives.abort_connection_option"]))
 
 
 class Reading(NamedTuple):
@@ -206,22 +214,26 @@ def cob_id_flags(comm: int) -> int:
 def receive_filters(node_ids: Sequence[int]) -> list[dict[str, Any]]:
     """python-can acceptance filters for what the master reads: the SYNC's echo (its time on the
     bus), and of each drive its TPDOs, EMCY, SDO answers and heartbeat; not our set points' echoes."""
-    ids = [Cob.SYNC] + [base + n for n in node_ids for base in (Cob.TPDO1, Cob.TPDO2, Cob.EMCY, Cob.SDO_TX, Cob.HEARTBEAT)]
+    ids = [Cob.SYNC] + [base + n for n in node_ids for base in (Cob.TPDO1, Cob.TPDO2, Cob.EMCY, Cob.SDO_TX,
+                                                                Cob.HEARTBEAT)]
     return [{"can_id": int(i), "can_mask": 0x7FF, "extended": False} for i in ids]
 
 
-class ElmoMaster:
-    """`devices`: where the drives are test doubles in this process (hop_driver.emulator
-    .in_process_drives), a factory of them, put on the bus at open() and answered through
-    PolledBus; None on the robot and with the drives in their own process."""
+#: What opens the master's bus from its configuration (ElmoMaster's `bus`)
+BusFactory = Callable[[DriverConfig], can.BusABC]
 
-    def __init__(self, config: DriverConfig, devices: Callable[[DriverConfig], Sequence[Any]] | None = None) -> None:
+
+class ElmoMaster:
+    """The CANopen master of the drives. Its bus is the one `can.interface` and `can.channel`
+    name, opened at open(); `bus`, where given, opens it instead: a composition that has the
+    drives in its own process hands in the bus they are on (with receive_own_messages)."""
+
+    def __init__(self, config: DriverConfig, bus: BusFactory | None = None) -> None:
         self.config = config
         self.bus: can.BusABC | None = None
         self.network: canopen.Network | None = None
         self.nodes: list[canopen.RemoteNode] = []
-        self._devices = devices
-        self.emulated: list[Any] = []
+        self._open_bus = bus
         self.bus_syncs = 0        # echoes of our SYNC seen by the receive thread: the bus's own count
         self.latest = [_Latest() for _ in config.node_ids]
         self.mode: Mode | None = None
@@ -248,15 +260,13 @@ class ElmoMaster:
     def open(self) -> None:
         c = self.config
         try:
-            if self._devices is not None:
-                if c.interface != "virtual":
-                    raise DriveError("emulated drives in this process need the 'virtual' interface")
-                self.emulated = list(self._devices(c))
-            kwargs: dict[str, Any] = {"interface": c.interface, "channel": c.channel, "receive_own_messages": True}
-            if c.interface not in ("virtual",):
-                kwargs["bitrate"] = c.bitrate
-            bus = can.Bus(**kwargs)
-            self.bus = PolledBus(bus, self.emulated) if self.emulated else bus
+            if self._open_bus is not None:
+                self.bus = self._open_bus(c)
+            else:
+                kwargs: dict[str, Any] = {"interface": c.interface, "channel": c.channel, "receive_own_messages": True}
+                if c.interface not in ("virtual",):
+                    kwargs["bitrate"] = c.bitrate
+                self.bus = can.Bus(**kwargs)
             # canopen's Network sends through the bus; frames come in through our Receiver, not
             # through Network.connect()'s Notifier (hop_driver.receiver: the 2 ms path's frames by
             # one dict lookup)
@@ -345,7 +355,7 @@ class ElmoMaster:
         try:
             return struct.unpack(fmt, raw[:struct.calcsize(fmt)])[0]
         except struct.error as err:
-            raise DriveTimeoutError(f"drive {node.id}: SDO read 0x{index:04X}:{sub}: {len(raw)} bytes: {err}") from err
+            raise SdoReplyError(f"drive {node.id}: SDO read 0x{index:04X}:{sub}: {len(raw)} bytes: {err}") from err
 
     def _sdo(self, node: canopen.RemoteNode, what: str, call: Any, attempts: int = SDO_ATTEMPTS) -> Any:
         """One SDO transfer; a time-out (a drive still booting, a lost frame) is retried up to
@@ -354,7 +364,7 @@ class ElmoMaster:
             try:
                 return call()
             except canopen.SdoAbortedError as err:
-                raise DriveTimeoutError(f"drive {node.id}: SDO {what} refused: {err}") from err
+                raise SdoRefusedError(f"drive {node.id}: SDO {what} refused: {err}", err.code) from err
             except canopen.SdoCommunicationError as err:
                 if attempt == attempts:
                     raise DriveTimeoutError(f"drive {node.id}: SDO {what} failed {attempts} times: {err}") from err
@@ -368,70 +378,94 @@ class ElmoMaster:
         modes = []
         self.notes = []
         for i, node in enumerate(self.nodes):
-            # a drive left enabled by an earlier run keeps acting on its old set point while we
-            # configure it: disable it and zero its set point first
-            self._sdo_write(node, Obj.CONTROLWORD, 0, "<H", int(Control.DISABLE_VOLTAGE))
-            self._sdo_write(node, Obj.TARGET_TORQUE, 0, "<h", 0)
-            statusword = self._sdo_read(node, Obj.STATUSWORD, 0, "<H")
-            if state_from_statusword(statusword) in FAULT_STATES:   # from before us: say why
-                code = self._sdo_read(node, Obj.ERROR_CODE, 0, "<H")
-                self.notes.append(f"drive {node.id} is in Fault from before this start (0x603F = 0x{code:04X}"
-                                  f"{', its master heartbeat was lost: the last driver died' if code == EMCY_HEARTBEAT else ''}"
-                                  f"): ~/reset_fault clears it once its cause is gone")
-            supported = self._sdo_read(node, Obj.SUPPORTED_MODES, 0, "<I")
-            mode = Mode.CYCLIC_SYNC_TORQUE if supported & (1 << (Mode.CYCLIC_SYNC_TORQUE - 1)) else Mode.PROFILE_TORQUE
-            if not supported & (1 << (mode - 1)):
-                raise DriveError(f"drive {node.id} supports neither cyclic synchronous nor profile torque")
-            modes.append(mode)
-            self._sdo_write(node, Obj.MODES_OF_OPERATION, 0, "<b", mode)
-            if mode == Mode.PROFILE_TORQUE:   # the set point ramps at this slope: make it a step
-                self._sdo_write(node, Obj.TORQUE_SLOPE, 0, "<I", TORQUE_SLOPE_STEP)
-            self._sdo_write(node, Obj.COMM_CYCLE_PERIOD, 0, "<I", int(round(c.cycle_period_s * 1e6)))
-            period_ms = int(round(c.cycle_period_s * 1e3))
-            self._sdo_write(node, Obj.INTERPOLATION_PERIOD, 1, "<B", period_ms)
-            self._sdo_write(node, Obj.INTERPOLATION_PERIOD, 2, "<b", INTERPOLATION_PERIOD_EXPONENT)
-            self._sdo_write(node, Obj.HEARTBEAT_PRODUCER, 0, "<H", c.heartbeat_ms)
-            # drive-side supervision: the drive watches our heartbeat and stops by itself when it
-            # stops (this process hung or died), whatever happens on this computer
-            self._sdo_write(node, Obj.CONSUMER_HEARTBEAT, 1, "<I",
-                            (c.master_node_id << 16) | c.consumer_heartbeat_ms if c.consumer_heartbeat_ms else 0)
-            if c.consumer_heartbeat_ms:
-                self._supervised.append(node)
-            self._sdo_write(node, Obj.ABORT_CONNECTION, 0, "<h", c.abort_connection_option)
-            self.rated_current_a[i] = self._sdo_read(node, Obj.MOTOR_RATED_CURRENT, 0, "<I") / 1000.0 or c.rated_current_a
-            rated_torque = self._sdo_read(node, Obj.MOTOR_RATED_TORQUE, 0, "<I") / 1000.0
-            self.rated_torque_nm[i] = rated_torque or c.torque_constant_nm_per_a * self.rated_current_a[i]
-            max_torque_a = (self._sdo_read(node, Obj.MAX_TORQUE, 0, "<H") / 1000.0 * self.rated_torque_nm[i]
-                            / c.torque_constant_nm_per_a)
-            max_current_a = self._sdo_read(node, Obj.MAX_CURRENT, 0, "<H") / 1000.0 * self.rated_current_a[i]
-            self.drive_max_current_a[i] = min(max_torque_a, max_current_a)
-            if self.drive_max_current_a[i] < c.max_current_a - 1e-6:
-                self.notes.append(f"drive {node.id} limits the current to {self.drive_max_current_a[i]:.1f} A "
-                                  f"(0x6072 torque {max_torque_a:.1f} A, 0x6073 current {max_current_a:.1f} A), below "
-                                  f"actuator.max_current_a {c.max_current_a:.1f} A: commands are clamped to it")
-            for comm, cob in UNUSED_PDOS:
-                self._sdo_write(node, comm, 1, "<I", PDO_DISABLED | cob_id_flags(comm) | (cob + node.id))
-            for comm, mapping, entries, cob in ((Obj.RPDO1_COMM, Obj.RPDO1_MAP, RPDO1_MAP, Cob.RPDO1),
-                                                (Obj.TPDO1_COMM, Obj.TPDO1_MAP, TPDO1_MAP, Cob.TPDO1),
-                                                (Obj.TPDO2_COMM, Obj.TPDO2_MAP, TPDO2_MAP, Cob.TPDO2)):
-                self._sdo_write(node, comm, 1, "<I", PDO_DISABLED | cob_id_flags(comm) | (cob + node.id))
-                self._sdo_write(node, mapping, 0, "<B", 0)
-                for k, (index, sub, bits) in enumerate(entries, 1):
-                    self._sdo_write(node, mapping, k, "<I", pdo_mapping_entry(index, sub, bits))
-                self._sdo_write(node, mapping, 0, "<B", len(entries))
-                self._sdo_write(node, comm, 2, "<B", TRANSMISSION_SYNC)
-                if comm == Obj.RPDO1_COMM:
-                    self._rpdo_deadline(node)
-                self._sdo_write(node, comm, 1, "<I", cob_id_flags(comm) | (cob + node.id))
+            self._quiet(node)
+            modes.append(self._set_mode(node))
+            self._set_timing_and_supervision(node)
+            self._read_limits(i, node)
+            self._map_pdos(node)
         self.mode = modes[0]
         # no heartbeat of ours yet: a consumer starts watching at the first one it gets (CiA 301),
         # and ours come with the cycle (cycle 0 sends one). Sent here, the drives would count the
         # time until the first cycle: in a composed process the executor spins only once the
         # other nodes are built, seconds on a loaded machine, and the drives faulted (0x8130)
         self.network.send_message(Cob.NMT, bytes([Nmt.START, 0]))
-        if c.interface == "socketcan":  # kernel-timed SYNC
-            self._sync_task = self.bus.send_periodic(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False),
+        if c.interface == "socketcan" and self._open_bus is None:  # kernel-timed SYNC (a bus handed in: ours)
+            self._sync_task = self.bus.send_periodic(can.Message(arbitration_id=Cob.SYNC, data=b"",
+                                                                 is_extended_id=False),
                                                      c.cycle_period_s)
+
+    def _quiet(self, node: canopen.RemoteNode) -> None:
+        """Disabled, its set point zero, and a fault from before us said."""
+        # a drive left enabled by an earlier run keeps acting on its old set point while we
+        # configure it: disable it and zero its set point first
+        self._sdo_write(node, Obj.CONTROLWORD, 0, "<H", int(Control.DISABLE_VOLTAGE))
+        self._sdo_write(node, Obj.TARGET_TORQUE, 0, "<h", 0)
+        statusword = self._sdo_read(node, Obj.STATUSWORD, 0, "<H")
+        if state_from_statusword(statusword) in FAULT_STATES:   # from before us: say why
+            code = self._sdo_read(node, Obj.ERROR_CODE, 0, "<H")
+            self.notes.append(f"drive {node.id} is in Fault from before this start (0x603F = 0x{code:04X}"
+                              f"{LOST_MASTER if code == EMCY_HEARTBEAT else ''}"
+                              f"): ~/reset_fault clears it once its cause is gone")
+
+    def _set_mode(self, node: canopen.RemoteNode) -> Mode:
+        """Cyclic synchronous torque where the drive has it, else profile torque (0x6502, 0x6060)."""
+        supported = self._sdo_read(node, Obj.SUPPORTED_MODES, 0, "<I")
+        mode = Mode.CYCLIC_SYNC_TORQUE if supported & (1 << (Mode.CYCLIC_SYNC_TORQUE - 1)) else Mode.PROFILE_TORQUE
+        if not supported & (1 << (mode - 1)):
+            raise DriveError(f"drive {node.id} supports neither cyclic synchronous nor profile torque")
+        self._sdo_write(node, Obj.MODES_OF_OPERATION, 0, "<b", mode)
+        if mode == Mode.PROFILE_TORQUE:   # the set point ramps at this slope: make it a step
+            self._sdo_write(node, Obj.TORQUE_SLOPE, 0, "<I", TORQUE_SLOPE_STEP)
+        return mode
+
+    def _set_timing_and_supervision(self, node: canopen.RemoteNode) -> None:
+        """The cycle (0x1006, 0x60C2), the heartbeats (0x1017, 0x1016) and the reaction to ours lost (0x6007)."""
+        c = self.config
+        self._sdo_write(node, Obj.COMM_CYCLE_PERIOD, 0, "<I", int(round(c.cycle_period_s * 1e6)))
+        period_ms = int(round(c.cycle_period_s * 1e3))
+        self._sdo_write(node, Obj.INTERPOLATION_PERIOD, 1, "<B", period_ms)
+        self._sdo_write(node, Obj.INTERPOLATION_PERIOD, 2, "<b", INTERPOLATION_PERIOD_EXPONENT)
+        self._sdo_write(node, Obj.HEARTBEAT_PRODUCER, 0, "<H", c.heartbeat_ms)
+        # drive-side supervision: the drive watches our heartbeat and stops by itself when it
+        # stops (this process hung or died), whatever happens on this computer
+        self._sdo_write(node, Obj.CONSUMER_HEARTBEAT, 1, "<I",
+                        (c.master_node_id << 16) | c.consumer_heartbeat_ms if c.consumer_heartbeat_ms else 0)
+        if c.consumer_heartbeat_ms:
+            self._supervised.append(node)
+        self._sdo_write(node, Obj.ABORT_CONNECTION, 0, "<h", c.abort_connection_option)
+
+    def _read_limits(self, i: int, node: canopen.RemoteNode) -> None:
+        """The drive's rated current and torque (the set point's units) and its current limit."""
+        c = self.config
+        rated_current = self._sdo_read(node, Obj.MOTOR_RATED_CURRENT, 0, "<I") / 1000.0
+        self.rated_current_a[i] = rated_current or c.rated_current_a
+        rated_torque = self._sdo_read(node, Obj.MOTOR_RATED_TORQUE, 0, "<I") / 1000.0
+        self.rated_torque_nm[i] = rated_torque or c.torque_constant_nm_per_a * self.rated_current_a[i]
+        max_torque_a = (self._sdo_read(node, Obj.MAX_TORQUE, 0, "<H") / 1000.0 * self.rated_torque_nm[i]
+                        / c.torque_constant_nm_per_a)
+        max_current_a = self._sdo_read(node, Obj.MAX_CURRENT, 0, "<H") / 1000.0 * self.rated_current_a[i]
+        self.drive_max_current_a[i] = min(max_torque_a, max_current_a)
+        if self.drive_max_current_a[i] < c.max_current_a - 1e-6:
+            self.notes.append(f"drive {node.id} limits the current to {self.drive_max_current_a[i]:.1f} A "
+                              f"(0x6072 torque {max_torque_a:.1f} A, 0x6073 current {max_current_a:.1f} A), below "
+                              f"actuator.max_current_a {c.max_current_a:.1f} A: commands are clamped to it")
+
+    def _map_pdos(self, node: canopen.RemoteNode) -> None:
+        """Our PDOs mapped and SYNC-triggered, the others disabled."""
+        for comm, cob in UNUSED_PDOS:
+            self._sdo_write(node, comm, 1, "<I", PDO_DISABLED | cob_id_flags(comm) | (cob + node.id))
+        for comm, mapping, entries, cob in ((Obj.RPDO1_COMM, Obj.RPDO1_MAP, RPDO1_MAP, Cob.RPDO1),
+                                            (Obj.TPDO1_COMM, Obj.TPDO1_MAP, TPDO1_MAP, Cob.TPDO1),
+                                            (Obj.TPDO2_COMM, Obj.TPDO2_MAP, TPDO2_MAP, Cob.TPDO2)):
+            self._sdo_write(node, comm, 1, "<I", PDO_DISABLED | cob_id_flags(comm) | (cob + node.id))
+            self._sdo_write(node, mapping, 0, "<B", 0)
+            for k, (index, sub, bits) in enumerate(entries, 1):
+                self._sdo_write(node, mapping, k, "<I", pdo_mapping_entry(index, sub, bits))
+            self._sdo_write(node, mapping, 0, "<B", len(entries))
+            self._sdo_write(node, comm, 2, "<B", TRANSMISSION_SYNC)
+            if comm == Obj.RPDO1_COMM:
+                self._rpdo_deadline(node)
+            self._sdo_write(node, comm, 1, "<I", cob_id_flags(comm) | (cob + node.id))
 
     def _rpdo_deadline(self, node: canopen.RemoteNode) -> None:
         """The set point's deadline on the drive: RPDO1's event timer 0x1400:5 [ms] (CiA 301 v4.2).
@@ -472,9 +506,6 @@ class ElmoMaster:
         elif self.bus is not None:
             self.bus.shutdown()
         self.bus = None
-        for drive in self.emulated:
-            drive.close()
-        self.emulated = []
         self.nodes = []
 
     # --- the cycle
@@ -515,8 +546,10 @@ class ElmoMaster:
             age.append(self.bus_syncs - latest.tpdo_sync if latest.tpdo_sync >= 0 else self.bus_syncs)
         # the values are from the SYNC of the oldest TPDO: the drives sampled them when it was on the bus
         sync = min(latest.tpdo_sync for latest in self.latest)
-        sampled = self._sync_time_s[sync % SYNC_TIMES] if 0 < sync and self.bus_syncs - sync < SYNC_TIMES - 1 else math.nan
-        return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(age), sampled, max(sync, 0))
+        known = 0 < sync and self.bus_syncs - sync < SYNC_TIMES - 1
+        sampled = self._sync_time_s[sync % SYNC_TIMES] if known else math.nan
+        return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(age), sampled, max(sync,
+                                                                                                                0))
 
     def receive_lag_cycles(self) -> int:
         """SYNCs sent that the receive thread has not yet seen on the bus: how old the readings are."""

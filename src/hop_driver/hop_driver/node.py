@@ -18,7 +18,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -27,17 +27,35 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from hop_vmc.actuator import ActuatorParams, estimated_output_torque_1
-from hop_vmc.config import config_path, load_parameters
-from hop_vmc.cdr import JointStateCdr, joint_state_of
-from hop_vmc.conversions import command_stamp_ns
-from hop_vmc.loop_timing import LoopTiming
-from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, OK, WARN, declare_all, run, status
 from hop_driver.cycle_thread import CycleThread
 from hop_driver.master import (
-    DriveError, DriverConfig, ElmoMaster, Reading, disable_controlwords, enable_controlwords, fault_reset_controlwords)
+    BusFactory,
+    DriveError,
+    DriverConfig,
+    ElmoMaster,
+    Reading,
+    disable_controlwords,
+    enable_controlwords,
+    fault_reset_controlwords,
+)
 from hop_driver.protocol import EMCY_WARNINGS, FAULT_STATES, STATUSWORD_LIMIT_ACTIVE, State, emcy_class
 from hop_driver.safety import DISABLE, SafetyParams, SafetyState, accept_command, latch, safe_output
+from hop_vmc.actuator import ActuatorParams, estimated_output_torque_1
+from hop_vmc.cdr import JointStateCdr, joint_state_of
+from hop_vmc.config import config_path, load_parameters
+from hop_vmc.conversions import command_stamp_ns
+from hop_vmc.loop_timing import LoopTiming
+from hop_vmc.ros_common import (
+    CONTROL_QOS,
+    DIAGNOSTICS_PERIOD_S,
+    DIAGNOSTICS_QOS,
+    ERROR,
+    OK,
+    WARN,
+    declare_all,
+    run,
+    status,
+)
 
 NODE_NAME = "hop_driver"
 LOG_THROTTLE_S = 1.0
@@ -49,6 +67,15 @@ STARTUP_CYCLES = 250  # a drive must send its first TPDO within this many cycles
 #: The watchdogs count in bus order (master.py) and so do not fault on that; the readings are
 #: fresher with a shorter interval.
 GIL_SWITCH_INTERVAL_S = 0.0005
+
+
+class Mail(NamedTuple):
+    """The composed VMC's answer to one sample, from the bus's receive thread to the cycle: its
+    number (the cycle takes each once), the joint currents [A] and when it came (monotonic [s])."""
+
+    number: int
+    currents_a: list[float]
+    received_s: float
 
 
 @dataclass(frozen=True)
@@ -80,7 +107,11 @@ def driver_defaults() -> dict[str, Any]:
 
 
 class DriverNode(LifecycleNode):
-    def __init__(self, **kwargs: Any) -> None:
+    """`bus`: opens the bus at configure instead of `can.interface`/`can.channel` (a composition
+    that has the drives in its own process hands it in, ElmoMaster's `bus`)."""
+
+    def __init__(self, bus: BusFactory | None = None, **kwargs: Any) -> None:
+        self._open_bus = bus
         self._p: DriverParams | None = None
         self._master: ElmoMaster | None = None
         self._safety = SafetyState()
@@ -98,10 +129,10 @@ class DriverNode(LifecycleNode):
         self._fault_code: dict[str, str] = {}
         self._counts = {"cycles": 0, "rejected_commands": 0, "faults": 0, "emcy_warnings": 0,
                         "drive_limit_cycles": 0, "stale_readings": 0, "controller_errors": 0}
-        # composed with the VMC (use_local_controller): its answer to each sample, (number, currents,
-        # monotonic time), written by the bus's receive thread only, taken by the cycle
+        # composed with the VMC (use_local_controller): its answer to each sample (Mail), written by
+        # the bus's receive thread only, taken by the cycle
         self._local_controller: Callable[[JointState], tuple[Float64MultiArray, Callable[[], None]]] | None = None
-        self._mail: tuple[int, Any, float] | None = None
+        self._mail: Mail | None = None
         self._mail_taken = 0
         self._cycle_sync = 0       # the bus's number of the SYNC of the newest sample the last cycle saw
         self._last_current = np.zeros(2)
@@ -208,11 +239,7 @@ class DriverNode(LifecycleNode):
     # --- lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         assert self._p is not None
-        devices = None
-        if self._p.config.emulate:   # test doubles: imported only where asked for
-            from hop_driver.emulator import in_process_drives
-            devices = in_process_drives
-        master = ElmoMaster(self._p.config, devices)
+        master = ElmoMaster(self._p.config, self._open_bus)
         try:
             master.open()
             master.configure()
@@ -226,8 +253,9 @@ class DriverNode(LifecycleNode):
         self._safety = SafetyState()
         self._cycle_thread = CycleThread(self._p.config.cycle_period_s, self._cycle, self._cycle_failed)
         self._cycle_thread.start()
-        self.get_logger().info(f"drives {list(self._p.config.node_ids)} on {self._p.config.interface}:"
-                               f"{self._p.config.channel} configured, mode {int(master.mode or 0)}")
+        c = self._p.config
+        where = f"{c.interface}:{c.channel}" if self._open_bus is None else getattr(master.bus, "channel_info", "")
+        self.get_logger().info(f"drives {list(c.node_ids)} on {where} configured, mode {int(master.mode or 0)}")
         for note in master.notes:
             self.get_logger().warning(note)
         return TransitionCallbackReturn.SUCCESS
@@ -295,7 +323,8 @@ class DriverNode(LifecycleNode):
                 self._master = None
                 self.get_logger().info("drives disabled, bus closed")
 
-    def use_local_controller(self, answer: Callable[[JointState], tuple[Float64MultiArray, Callable[[], None]]]) -> None:
+    def use_local_controller(self, answer: Callable[[JointState], tuple[Float64MultiArray, Callable[[],
+                                                                                                    None]]]) -> None:
         """Composed with the VMC in one process (hop-composed): each complete sample goes to
         `answer` (VmcNode.answer) on the bus's receive thread, and the command it returns is taken
         by the next cycle, without the round trip through DDS and the executor; then the joint
@@ -405,9 +434,9 @@ class DriverNode(LifecycleNode):
             return
         cpu0 = time.process_time()
         mail = self._mail   # one read: the receive thread replaces it, never changes it
-        if mail is not None and mail[0] != self._mail_taken:
-            self._mail_taken = mail[0]
-            self._take_command(mail[1], mail[2])
+        if mail is not None and mail.number != self._mail_taken:
+            self._mail_taken = mail.number
+            self._take_command(mail.currents_a, mail.received_s)
         now = time.monotonic()
         self.cycle_time_s = now  # the time this cycle's safety decision used
         # no limit is judged on a drive that has not sampled yet: its position reads 0 counts,
@@ -440,11 +469,13 @@ class DriverNode(LifecycleNode):
             controlwords = enable_controlwords(reading.states)
             if (not all(s is State.OPERATION_ENABLED for s in reading.states)
                     and now - self._enable_started > p.config.enable_timeout_s):
-                self._latch(f"drives not enabled within {p.config.enable_timeout_s} s: {[s.value for s in reading.states]}",
+                self._latch(f"drives not enabled within {p.config.enable_timeout_s} s: "
+                            f"{[s.value for s in reading.states]}",
                             DISABLE)
         else:
             controlwords = disable_controlwords(2)
-        current = verdict.current_a if enabled and all(s is State.OPERATION_ENABLED for s in reading.states) else np.zeros(2)
+        operating = enabled and all(s is State.OPERATION_ENABLED for s in reading.states)
+        current = verdict.current_a if operating else np.zeros(2)
         try:
             master.cycle(current, controlwords)
         except DriveError as err:
@@ -485,11 +516,12 @@ class DriverNode(LifecycleNode):
         except Exception as err:   # noqa: BLE001 - a controller's bug must not end the bus thread
             # no command: the command timeout zeroes the current, the disable timeout disables
             self._counts["controller_errors"] += 1
-            self.get_logger().error(f"the composed VMC failed on a sample: {err!r}", throttle_duration_sec=LOG_THROTTLE_S)
+            self.get_logger().error(f"the composed VMC failed on a sample: "
+                                    f"{err!r}", throttle_duration_sec=LOG_THROTTLE_S)
             self._js_pub.publish(raw)
             return
-        number = self._mail[0] + 1 if self._mail is not None else 1
-        self._mail = (number, list(command.data), time.monotonic())
+        number = self._mail.number + 1 if self._mail is not None else 1
+        self._mail = Mail(number, list(command.data), time.monotonic())
         if self._timing is not None:
             self._timing.answered(command_stamp_ns(command))
         self._js_pub.publish(raw)

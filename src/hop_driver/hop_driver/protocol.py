@@ -1,4 +1,4 @@
-"""CANopen (CiA 301) and CiA 402 as the driver and the emulated drive use them. Pure Python.
+"""CANopen (CiA 301) and CiA 402 as data, both sides of the bus: the master's and a drive's. Pure Python.
 
 Objects as IntEnum, frames as pure encode/decode functions returning NamedTuples. PDO layout
 (CAN 2.0 frames carry at most 8 bytes, so the drive's four cyclic values take two TPDOs):
@@ -195,7 +195,7 @@ DRIVE_TRANSITIONS: dict[tuple[State, Control], State] = {
 
 
 def drive_next_state(state: State, controlword: int) -> State:
-    """The emulated drive's reaction to a controlword."""
+    """A CiA 402 drive's reaction to a controlword (the device side of the power state machine)."""
     command = command_of(controlword)
     if command is None:
         return state

@@ -7,7 +7,8 @@ This thread takes the frames from the bus itself: a SYNC echo or TPDO goes strai
 handler, the echoes of our own set points (nobody reads them) are dropped, and every other frame
 (SDO answers, EMCY, heartbeats, NMT) goes to canopen's `Network.notify` as its MessageListener
 would pass it on. As with the Notifier, a handler's exception is logged and counted and the thread
-goes on (logged at its 1st, 10th, 100th ... time); a failing bus ends it (`exception`), and the master's receive-lag watchdog sees that.
+goes on (logged at its 1st, 10th, 100th ... time); a failing bus ends it (`exception`), and the
+master's receive-lag watchdog sees that.
 """
 
 from __future__ import annotations

@@ -55,7 +55,8 @@ class SafetyParams:
         if self.disable_timeout_s < self.command_timeout_s:
             raise ValueError("SafetyParams.disable_timeout_s must be >= command_timeout_s")
         if any(lo >= hi for lo, hi in zip(self.min_position_rad, self.max_position_rad)):
-            raise ValueError(f"SafetyParams position limits must increase: {self.min_position_rad} / {self.max_position_rad}")
+            raise ValueError(f"SafetyParams position limits must increase: {self.min_position_rad} / "
+                             f"{self.max_position_rad}")
 
 
 @dataclass(frozen=True)

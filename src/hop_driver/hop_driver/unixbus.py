@@ -69,12 +69,14 @@ def stamped(raw: bytes, bus_time_s: float) -> bytes:
 
 def decode(raw: bytes, channel: str) -> can.Message:
     arbitration_id, flags, dlc, data, bus_time_s = FRAME.unpack(raw)
-    return can.Message(timestamp=bus_time_s or time.time(), arbitration_id=arbitration_id, is_extended_id=bool(flags & _EXTENDED),
+    return can.Message(timestamp=bus_time_s or time.time(), arbitration_id=arbitration_id,
+                       is_extended_id=bool(flags & _EXTENDED),
                        is_remote_frame=bool(flags & _REMOTE), is_error_frame=bool(flags & _ERROR), dlc=dlc,
                        data=data[:dlc], channel=channel)
 
 
-def _acceptance(pairs: list[tuple[int, int]]) -> tuple[frozenset[tuple[int, bool]], tuple[tuple[int, int, bool | None], ...]]:
+def _acceptance(pairs: list[tuple[int, int]]) -> tuple[frozenset[tuple[int, bool]], tuple[tuple[int, int, bool | None],
+                                                                                          ...]]:
     """A client's filters as the hub checks them for every frame: the exact ones (a full mask and
     a given frame type) as a set of (id, extended), the others as (id, mask, extended or None)."""
     exact, general = set(), []
@@ -103,7 +105,8 @@ class Hub:
         self._clients: list[socket.socket] = []
         self._echo: set[socket.socket] = set()   # clients that receive their own frames
         # clients' acceptance filters: (id, mask, extended) triples; a client not here takes every frame
-        self._filters: dict[socket.socket, tuple[frozenset[tuple[int, bool]], tuple[tuple[int, int, bool | None], ...]]] = {}
+        self._filters: dict[socket.socket, tuple[frozenset[tuple[int, bool]], tuple[tuple[int, int, bool | None],
+                                                                                    ...]]] = {}
         self._pending: dict[socket.socket, collections.deque[bytes]] = {}   # frames waiting for a slow client
         self.dropped = 0   # frames a client lost because it did not read (its queue was full)
         self._lock = threading.RLock()

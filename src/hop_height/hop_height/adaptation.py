@@ -37,7 +37,8 @@ ADAPTATIONS = ("relative", "rls")
 @dataclass(frozen=True)
 class RlsParams:
     forgetting: float = 0.95
-    scale_std: float = 0.1          # the prior's standard deviation of a (P0 = diag(scale_std, offset_std, slope_std)^2)
+    # the prior's standard deviation of a (P0 = diag(scale_std, offset_std, slope_std)^2)
+    scale_std: float = 0.1
     offset_std_m: float = 0.05      # ... of b [m]
     h_b_slope_std: float = 0.5      # ... of c [m/m]; 0: no slope (a f + b)
     h_b_ref_m: float = 0.31         # h_ref [m]: a bottom height where the robot usually is
@@ -49,7 +50,8 @@ class RlsParams:
         if not 0.0 < self.forgetting <= 1.0:
             raise ValueError(f"RlsParams.forgetting must be in (0, 1], got {self.forgetting}")
         if not (self.scale_std > 0.0 and self.offset_std_m > 0.0 and self.noise_m > 0.0):
-            raise ValueError("RlsParams: the prior's standard deviations of scale and offset and the noise must be positive")
+            raise ValueError("RlsParams: the prior's standard deviations of scale and offset and the noise must be "
+                             "positive")
         if not (math.isfinite(self.h_b_slope_std) and self.h_b_slope_std >= 0.0 and math.isfinite(self.h_b_ref_m)):
             raise ValueError("RlsParams: h_b_slope_std must be finite and >= 0, h_b_ref_m finite")
         if not 0.0 < self.min_scale < 1.0 < self.max_scale:

@@ -6,7 +6,8 @@ Reads bags written by hop-record and by `ros2 bag record` (MCAP or sqlite3). Wri
 (default: BAG-analysis beside the bag):
 - hops.csv: one row per hop (target, predicted, measured, true where the simulator recorded it,
   error, k, h_B, peak current), and the settling summary printed;
-- summit.png (paper Fig. 10 and 13), leg.png (Fig. 8 and 11: leg length, motor currents, the estimated ground force and toe
+- summit.png (paper Fig. 10 and 13), leg.png (Fig. 8 and 11: leg length, motor currents, the
+  estimated ground force and toe
   velocity with the phases shaded), timing.png (joint-state period and joint-state-to-command
   latency, as the recorder received them);
 - with --animate, leg.gif (leg.mp4 where ffmpeg is installed): the leg moving over the window in
@@ -32,17 +33,26 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from hop_vmc.config import RobotModel, config_path, load_parameters
-from hop_vmc.conversions import MessageError, command_stamp_ns, current_cmd_from_msg, labelled_from_msg
-from hop_vmc.kinematics import cartesian_jacobian, leg_polar
 from hop_height.bag import BagError, open_reader
 from hop_height.contact import CONTACT_FORCE_FIELDS
 from hop_height.leg_markers import Shape, leg_shapes
 from hop_height.leg_view import STANCE_PHASES, TrunkEstimate, ViewParams, track, view_params
 from hop_height.planner import HOP_REPORT_ADDED, HOP_REPORT_FIELDS
 from hop_height.report import (
-    SETTLE_HOP, TOLERANCE_M, TRUTH_FIELDS, HopRow, Segment, format_summary, format_table, hop_rows,
-    landings_from_truth, segments)
+    SETTLE_HOP,
+    TOLERANCE_M,
+    TRUTH_FIELDS,
+    HopRow,
+    Segment,
+    format_summary,
+    format_table,
+    hop_rows,
+    landings_from_truth,
+    segments,
+)
+from hop_vmc.config import RobotModel, config_path, load_parameters
+from hop_vmc.conversions import MessageError, command_stamp_ns, current_cmd_from_msg, labelled_from_msg
+from hop_vmc.kinematics import cartesian_jacobian, leg_polar
 
 PHASE_COLOURS = {"flight": "#ffffff", "touchdown": "#cfe3ff", "bottom": "#ffd9a8", "takeoff": "#ffb3b3",
                  "liftoff": "#e3f5d0"}
@@ -75,7 +85,8 @@ class RunData:
     targets: list[tuple[int, float]] = field(default_factory=list)
     grounds: list[tuple[int, float]] = field(default_factory=list)
     force_stamp_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    force_n: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))   # /hop/contact_force fx, fz, fz raw, link scale
+    # /hop/contact_force fx, fz, fz raw, link scale
+    force_n: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     notes: list[str] = field(default_factory=list)
 
     def sim_time(self, recv_ns: Sequence[int] | np.ndarray) -> np.ndarray:
@@ -86,93 +97,119 @@ class RunData:
         return np.interp(recv, self.js_recv_ns.astype(float), self.js_t)
 
 
+class _Rows:
+    """What read_run collects from a bag, topic by topic, before it becomes RunData's arrays."""
+
+    def __init__(self, joints: Sequence[str]) -> None:
+        self.joints = joints
+        self.js_t: list[float] = []
+        self.js_recv: list[int] = []
+        self.js_stamp: list[int] = []
+        self.q: list[list[float]] = []
+        self.qd: list[list[float]] = []
+        self.eff: list[list[float]] = []
+        self.cmd_recv: list[int] = []
+        self.cmd_stamp: list[int] = []
+        self.cur: list[Any] = []
+        self.force_stamp: list[int] = []
+        self.force: list[list[float]] = []
+        self.bad = {"joint_states": 0, "current_cmd": 0, "hop_report": 0, "truth": 0, "contact_force": 0}
+        self._index: tuple[int, ...] = ()
+        self._names: tuple[str, ...] | None = None
+
+    def joint_state(self, d: RunData, msg: Any, recv: int) -> None:
+        try:
+            if tuple(msg.name) != self._names:
+                self._index = tuple(list(msg.name).index(j) for j in self.joints)
+                self._names = tuple(msg.name)
+            index = self._index
+            qq = [msg.position[i] for i in index]
+            vv = [msg.velocity[i] for i in index]
+            ee = ([msg.effort[i] for i in index] if len(msg.effort) == len(msg.position)
+                  else [math.nan] * len(index))
+        except (ValueError, IndexError):
+            self.bad["joint_states"] += 1
+            return
+        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        self.js_stamp.append(stamp)
+        self.js_t.append(stamp * 1e-9)
+        self.js_recv.append(recv)
+        self.q.append(qq)
+        self.qd.append(vv)
+        self.eff.append(ee)
+
+    def current_cmd(self, d: RunData, msg: Any, recv: int) -> None:
+        try:
+            current, stamp = current_cmd_from_msg(msg, 2)
+        except MessageError:
+            self.bad["current_cmd"] += 1
+            return
+        self.cmd_recv.append(recv)
+        self.cmd_stamp.append(-1 if stamp is None else stamp)
+        self.cur.append(current)
+
+    def hop_report(self, d: RunData, msg: Any, recv: int) -> None:
+        try:
+            d.reports.append(labelled_from_msg(msg, HOP_REPORT_FIELDS, HOP_REPORT_ADDED))
+        except MessageError:
+            self.bad["hop_report"] += 1
+
+    def truth(self, d: RunData, msg: Any, recv: int) -> None:
+        try:
+            d.truths.append(labelled_from_msg(msg, TRUTH_FIELDS))
+            d.truth_recv_ns.append(recv)
+        except MessageError:
+            self.bad["truth"] += 1
+
+    def contact_force(self, d: RunData, msg: Any, recv: int) -> None:
+        try:
+            try:
+                row = labelled_from_msg(msg, CONTACT_FORCE_FIELDS)
+            except MessageError:   # a bag from before the link scale was published
+                row = {**labelled_from_msg(msg, CONTACT_FORCE_FIELDS[:3]), "link_scale": math.nan}
+            stamp = command_stamp_ns(msg)
+            if stamp is None:
+                raise MessageError("contact force without its joint-state stamp")
+            self.force_stamp.append(stamp)
+            self.force.append([row[name] for name in CONTACT_FORCE_FIELDS])
+        except MessageError:
+            self.bad["contact_force"] += 1
+
+    def into(self, d: RunData) -> None:
+        if self.js_t:
+            d.js_t, d.js_recv_ns = np.array(self.js_t), np.array(self.js_recv, dtype=np.int64)
+            d.js_stamp_ns = np.array(self.js_stamp)
+            d.q, d.qd = np.array(self.q, dtype=float), np.array(self.qd, dtype=float)
+            d.effort = np.array(self.eff, dtype=float)
+        if self.cur:
+            d.cmd_recv_ns, d.cmd_stamp_ns = np.array(self.cmd_recv, dtype=np.int64), np.array(self.cmd_stamp,
+                                                                                                dtype=np.int64)
+            d.current_a = np.array(self.cur, dtype=float)
+        if self.force:
+            d.force_stamp_ns, d.force_n = np.array(self.force_stamp, dtype=np.int64), np.array(self.force, dtype=float)
+        for name, count in self.bad.items():
+            if count:
+                d.notes.append(f"{count} malformed {name} messages were skipped")
+
+
 def read_run(bag: Path, joints: Sequence[str]) -> RunData:
     """Every topic the analysis uses, from a rosbag2 bag."""
     d = RunData()
-    js_t, js_recv, js_stamp, q, qd, eff = [], [], [], [], [], []
-    cmd_recv, cmd_stamp, cur = [], [], []
-    force_stamp, force = [], []
-    bad = {"joint_states": 0, "current_cmd": 0, "hop_report": 0, "truth": 0, "contact_force": 0}
-    wanted = {"/joint_states", "/hop/current_cmd", "/hop/hop_report", "/hop/sim/truth", "/hop/phase",
-              "/hop/target_height", "/hop/sim/ground_height", "/hop/contact_force"}
+    rows = _Rows(joints)
+    handlers = {
+        "/joint_states": rows.joint_state, "/hop/current_cmd": rows.current_cmd, "/hop/hop_report": rows.hop_report,
+        "/hop/sim/truth": rows.truth, "/hop/contact_force": rows.contact_force,
+        "/hop/phase": lambda d, msg, recv: d.phases.append((recv, str(msg.data))),
+        "/hop/target_height": lambda d, msg, recv: d.targets.append((recv, float(msg.data))),
+        "/hop/sim/ground_height": lambda d, msg, recv: d.grounds.append((recv, float(msg.data))),
+    }
     with open_reader(bag) as reader:
         for conn in reader.connections:
             d.topics[conn.topic] = d.topics.get(conn.topic, 0) + conn.msgcount
-        conns = [c for c in reader.connections if c.topic in wanted]
-        index: tuple[int, ...] = ()
-        names: tuple[str, ...] | None = None
+        conns = [c for c in reader.connections if c.topic in handlers]
         for conn, recv, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
-            topic = conn.topic
-            if topic == "/joint_states":
-                try:
-                    if tuple(msg.name) != names:
-                        index = tuple(list(msg.name).index(j) for j in joints)
-                        names = tuple(msg.name)
-                    qq = [msg.position[i] for i in index]
-                    vv = [msg.velocity[i] for i in index]
-                    ee = ([msg.effort[i] for i in index] if len(msg.effort) == len(msg.position)
-                          else [math.nan] * len(index))
-                except (ValueError, IndexError):
-                    bad["joint_states"] += 1
-                    continue
-                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-                js_stamp.append(stamp)
-                js_t.append(stamp * 1e-9)
-                js_recv.append(recv)
-                q.append(qq)
-                qd.append(vv)
-                eff.append(ee)
-            elif topic == "/hop/current_cmd":
-                try:
-                    current, stamp = current_cmd_from_msg(msg, 2)
-                except MessageError:
-                    bad["current_cmd"] += 1
-                    continue
-                cmd_recv.append(recv)
-                cmd_stamp.append(-1 if stamp is None else stamp)
-                cur.append(current)
-            elif topic == "/hop/hop_report":
-                try:
-                    d.reports.append(labelled_from_msg(msg, HOP_REPORT_FIELDS, HOP_REPORT_ADDED))
-                except MessageError:
-                    bad["hop_report"] += 1
-            elif topic == "/hop/sim/truth":
-                try:
-                    d.truths.append(labelled_from_msg(msg, TRUTH_FIELDS))
-                    d.truth_recv_ns.append(recv)
-                except MessageError:
-                    bad["truth"] += 1
-            elif topic == "/hop/contact_force":
-                try:
-                    try:
-                        row = labelled_from_msg(msg, CONTACT_FORCE_FIELDS)
-                    except MessageError:   # a bag from before the link scale was published
-                        row = {**labelled_from_msg(msg, CONTACT_FORCE_FIELDS[:3]), "link_scale": math.nan}
-                    stamp = command_stamp_ns(msg)
-                    if stamp is None:
-                        raise MessageError("contact force without its joint-state stamp")
-                    force_stamp.append(stamp)
-                    force.append([row[name] for name in CONTACT_FORCE_FIELDS])
-                except MessageError:
-                    bad["contact_force"] += 1
-            elif topic == "/hop/phase":
-                d.phases.append((recv, str(msg.data)))
-            elif topic == "/hop/target_height":
-                d.targets.append((recv, float(msg.data)))
-            elif topic == "/hop/sim/ground_height":
-                d.grounds.append((recv, float(msg.data)))
-    if js_t:
-        d.js_t, d.js_recv_ns, d.js_stamp_ns = np.array(js_t), np.array(js_recv, dtype=np.int64), np.array(js_stamp)
-        d.q, d.qd, d.effort = np.array(q, dtype=float), np.array(qd, dtype=float), np.array(eff, dtype=float)
-    if cur:
-        d.cmd_recv_ns, d.cmd_stamp_ns = np.array(cmd_recv, dtype=np.int64), np.array(cmd_stamp, dtype=np.int64)
-        d.current_a = np.array(cur, dtype=float)
-    if force:
-        d.force_stamp_ns, d.force_n = np.array(force_stamp, dtype=np.int64), np.array(force, dtype=float)
-    for name, count in bad.items():
-        if count:
-            d.notes.append(f"{count} malformed {name} messages were skipped")
+            handlers[conn.topic](d, reader.deserialize(raw, conn.msgtype), recv)
+    rows.into(d)
     return d
 
 
@@ -369,14 +406,8 @@ def draw_shapes(ax: Any, shapes: Sequence[Shape]) -> None:
             ax.text(x - 0.3, z, s.text, color=s.rgba[:3], fontsize=9, va="center")
 
 
-def animate(out: Path, d: RunData, model: RobotModel, view: ViewParams, window: tuple[float, float],
-            fps: int = ANIMATION_FPS) -> Path:
-    """leg.gif (leg.mp4 with ffmpeg) of the window; see the module docstring."""
-    import shutil
-
-    import matplotlib.pyplot as plt
-    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
-
+def _animation_frames(d: RunData, window: tuple[float, float], fps: int) -> tuple[float, float, int]:
+    """The window's start and end within the joint states, and its frames (a ValueError says why none)."""
     if len(d.js_t) < 2:
         raise ValueError("--animate needs /joint_states in the bag")
     t0, t1 = max(window[0], float(d.js_t[0])), min(window[1], float(d.js_t[-1]))
@@ -387,6 +418,18 @@ def animate(out: Path, d: RunData, model: RobotModel, view: ViewParams, window: 
     if frames > MAX_FRAMES:
         raise ValueError(f"--animate: a window of {t1 - t0:.1f} s is {frames} frames, more than {MAX_FRAMES}; "
                          "choose a shorter --window")
+    return t0, t1, frames
+
+
+def animate(out: Path, d: RunData, model: RobotModel, view: ViewParams, window: tuple[float, float],
+            fps: int = ANIMATION_FPS) -> Path:
+    """leg.gif (leg.mp4 with ffmpeg) of the window; see the module docstring."""
+    import shutil
+
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+
+    t0, t1, frames = _animation_frames(d, window, fps)
     phases = phase_at(d, d.js_t)
     stance = np.array([p in STANCE_PHASES for p in phases])
     hip, ground = track(view, model, d.js_t, d.q, d.qd, stance)
@@ -470,7 +513,8 @@ def analyze(bag: Path | str, out: Path | str | None = None, robot_params: Path |
     out.mkdir(parents=True, exist_ok=True)
     notes = list(d.notes)
     figures: list[str] = []
-    for topic, need in (("/joint_states", "leg figure and timing"), ("/hop/hop_report", "per-hop table and summit figure"),
+    for topic, need in (("/joint_states", "leg figure and timing"), ("/hop/hop_report", "per-hop table and summit "
+                                                                                        "figure"),
                         ("/hop/current_cmd", "motor currents and command latency"), ("/hop/phase", "phase shading"),
                         ("/hop/sim/truth", "true summit heights (only the simulator has them)")):
         if not d.topics.get(topic):
@@ -500,11 +544,13 @@ def analyze(bag: Path | str, out: Path | str | None = None, robot_params: Path |
 def markdown(bag: Path, a: Analysis, d: RunData) -> str:
     lines = [f"# Hop run: `{bag.name}`", ""]
     span = f"{d.js_t[0]:.2f}-{d.js_t[-1]:.2f} s" if len(d.js_t) else "no joint states"
-    lines += [f"Bag: `{bag}`; joint-state time {span}; {sum(d.topics.values())} messages on {len(d.topics)} topics.", ""]
+    lines += [f"Bag: `{bag}`; joint-state time {span}; {sum(d.topics.values())} messages on {len(d.topics)} "
+              f"topics.", ""]
     if a.notes:
         lines += ["## Missing", ""] + [f"- {n}" for n in a.notes] + [""]
     if a.rows:
-        lines += ["## Hops", "", f"{len(a.rows)} hops; per hop in [hops.csv](hops.csv). Settled: every hop from then on "
+        lines += ["## Hops", "", f"{len(a.rows)} hops; per hop in [hops.csv](hops.csv). Settled: every hop from then "
+                                 f"on "
                   f"within {TOLERANCE_M * 100:.0f} cm of the target (measured, and true where known).", "",
                   "| from [s] | change | hops | settled at hop | max abs error from hop "
                   f"{SETTLE_HOP}, measured / true [m] |", "|---:|---|---:|---:|---|"]

@@ -369,7 +369,8 @@ def repair(bag: Path | str, out: Path | str | None = None) -> RepairResult:
 
 @contextmanager
 def open_reader(bag: Path | str) -> Iterator[AnyReader]:
-    """`with open_reader(bag) as reader:` an opened rosbags AnyReader for a rosbag2 bag (MCAP or sqlite3, from hop-record or
+    """`with open_reader(bag) as reader:` an opened rosbags AnyReader for a rosbag2 bag (MCAP or
+    sqlite3, from hop-record or
     `ros2 bag record`); a clear BagError for anything else."""
     bag = Path(bag)
     if not bag.exists():

@@ -23,7 +23,7 @@ effort (the simulator and the drive report the current of the set point they app
 The links' masses and inertias come from CAD estimates, and the estimate is only as right as they
 are. It is therefore the blend F = F_0 + s (F_1 - F_0) of the residual with massless links (F_0)
 and with robot.yaml's links (F_1), at a link scale s (1: robot.yaml's links). In flight F must be
-zero, so each flight tells s (the planner identifies it: planner.link_scale_*); F_1 - F_0, the
+zero, so each flight tells s (LinkScaleFit, which the planner keeps); F_1 - F_0, the
 links' part of the estimate, is reported with it.
 """
 
@@ -39,9 +39,18 @@ from hop_vmc.config import RobotModel
 from hop_vmc.leg_dynamics import bias_terms, mass_entries
 
 
-#: Labels of /hop/contact_force (with a joint_state_stamp dimension after them): F_x and F_z
-#: low-passed, F_z of the last sample interval unfiltered, and the link scale it was estimated with.
-CONTACT_FORCE_FIELDS: tuple[str, ...] = ("fx_n", "fz_n", "fz_raw_n", "link_scale")
+class ContactForce(NamedTuple):
+    """One sample of /hop/contact_force: F_x and F_z low-passed, F_z of the last sample interval
+    unfiltered [N], and the link scale it was estimated with."""
+
+    fx_n: float = math.nan
+    fz_n: float = math.nan
+    fz_raw_n: float = math.nan
+    link_scale: float = 1.0
+
+
+#: Labels of /hop/contact_force (with a joint_state_stamp dimension after them)
+CONTACT_FORCE_FIELDS: tuple[str, ...] = ContactForce._fields
 
 
 @dataclass(frozen=True)
@@ -117,3 +126,54 @@ def estimate_step(model: RobotModel, params: ContactParams, est: ForceEstimate, 
     alpha = dt / (dt + 1.0 / (2.0 * math.pi * params.filter_hz)) if est.valid else 1.0
     return ForceEstimate(t_s, qd, tau, est.fx_n + alpha * (fx - est.fx_n), est.fz_n + alpha * (fz - est.fz_n), True, fz,
                          fz1 - fz0)
+
+
+class LinkScaleRule(NamedTuple):
+    """How the planner learns the link scale from the flights (PlannerParams.link_scale_*)."""
+
+    prior_weight_n2: float = 1.0e4   # how much the scale's prior (1: robot.yaml's links) weighs [N^2]
+    forgetting: float = 0.9          # per flight
+    max_scale: float = 3.0           # the scale is kept in [0, this]
+    guard_s: float = 0.02            # flight samples this close before the touchdown decision are not used
+    min_links_force_n: float = 10.0  # flight samples whose links' part is smaller are not used
+
+
+class LinkScaleFit(NamedTuple):
+    """The link scale s learnt over the flights: in flight the ground force is zero, so
+    F_0 + s D should be, for each sample's massless-links residual F_0 and links' part D."""
+
+    scale: float = 1.0
+    sums: tuple[float, float] = (0.0, 0.0)          # over the flights, forgotten per flight: (sum D^2, sum F_0 D) [N^2]
+    flight_sums: tuple[float, float] = (0.0, 0.0)   # the same for this flight so far
+    flight_recent: tuple[tuple[float, float, float], ...] = ()   # (t, D^2, F_0 D) of the guard time, not yet summed
+
+
+def link_scale_flight_sample(rule: LinkScaleRule, fit: LinkScaleFit, t_s: float, raw_n: float,
+                             links_raw_n: float) -> LinkScaleFit:
+    """One flight sample (unfiltered F_z at the fit's scale, its links' part D). A sample waits
+    guard_s before it counts (the landing's impact comes before the touchdown decision). A sample
+    whose D is small teaches nothing but noise: the velocity noise, differentiated, enters F_0 and
+    D alike, and their correlation biases the scale low (0.91 instead of 1.0 under 0.05 rad/s
+    without this floor)."""
+    d = links_raw_n
+    f0 = raw_n - fit.scale * d
+    recent = fit.flight_recent
+    if abs(d) >= rule.min_links_force_n:
+        recent += ((t_s, d * d, f0 * d),)
+    dd, fd = fit.flight_sums
+    while recent and recent[0][0] < t_s - rule.guard_s:
+        dd, fd = dd + recent[0][1], fd + recent[0][2]
+        recent = recent[1:]
+    return fit._replace(flight_sums=(dd, fd), flight_recent=recent)
+
+
+def link_scale_at_touchdown(rule: LinkScaleRule, fit: LinkScaleFit) -> LinkScaleFit:
+    """At touchdown: the scale that makes the flights' force estimate zero in the least-squares
+    sense, min W (s - 1)^2 + sum (F_0 + s D)^2 over the flights (older ones forgotten), i.e.
+    s = (W - sum F_0 D) / (W + sum D^2)."""
+    lam = rule.forgetting
+    dd = lam * fit.sums[0] + fit.flight_sums[0]
+    fd = lam * fit.sums[1] + fit.flight_sums[1]
+    w = rule.prior_weight_n2
+    scale = min(max((w - fd) / (w + dd), 0.0), rule.max_scale)
+    return LinkScaleFit(scale, (dd, fd))

@@ -91,7 +91,8 @@ class HeightMap:
             k_nodes, h_nodes = np.asarray(self.k_grid_n_per_m, float), np.asarray(self.h_b_grid_m, float)
             heights = np.asarray(self.heights_m, dtype=float)
             for name, nodes in (("k_grid_n_per_m", k_nodes), ("h_b_grid_m", h_nodes)):
-                if nodes.ndim != 1 or nodes.size < 2 or not np.all(np.isfinite(nodes)) or not np.all(np.diff(nodes) > 0):
+                if (nodes.ndim != 1 or nodes.size < 2 or not np.all(np.isfinite(nodes))
+                        or not np.all(np.diff(nodes) > 0)):
                     raise ValueError(f"HeightMap.{name} must be at least 2 increasing finite numbers")
             if heights.shape != (h_nodes.size, k_nodes.size) or not np.all(np.isfinite(heights)):
                 raise ValueError(f"HeightMap.heights_m must be {h_nodes.size} rows of {k_nodes.size} finite "

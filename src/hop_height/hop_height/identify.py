@@ -51,9 +51,9 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from hop_height.leg_view import STANCE_PHASES, leg_measures
 from hop_vmc.actuator import friction_torque_nm
 from hop_vmc.config import RobotModel
-from hop_height.leg_view import STANCE_PHASES, leg_measures
 
 #: The unknowns of the flight equations (step 1), in their order, then the trunk mass (step 2).
 FLIGHT_PARAMETERS = ("torque_scale", "viscous_friction_nms_per_rad", "static_friction_nm", "rail_up_n", "rail_down_n")
@@ -181,7 +181,8 @@ def overlay_values(values: Mapping[str, float], model: RobotModel) -> dict[str, 
             "rail.friction_n": 0.5 * (float(values["rail_up_n"]) + float(values["rail_down_n"])),
             "actuator.viscous_friction_nms_per_rad": float(values["viscous_friction_nms_per_rad"]),
             "actuator.static_friction_nm": float(values["static_friction_nm"]),
-            "actuator.torque_constant_nm_per_a": model.actuator.torque_constant_nm_per_a * float(values["torque_scale"])}
+            "actuator.torque_constant_nm_per_a":
+                model.actuator.torque_constant_nm_per_a * float(values["torque_scale"])}
 
 
 def _least_squares(a: np.ndarray, b: np.ndarray, theta0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -580,7 +581,8 @@ def overlay_text(result: Identification, model: RobotModel, sources: Sequence[st
              f"# model: {base}; torque of an interval: the effort of the sample that {result.alignment}s it",
              f"# fit: {result.rows_flight} flight rows (spread {result.spread_flight_nm:.4f} N m), "
              f"{result.rows_stance} stance rows (spread {result.spread_stance_n:.4f} N); flight-time check over "
-             f"{len(result.flight_time_s)} hops: rms {1000 * _rms(result.flight_time_s - result.flight_time_predicted_s):.1f} ms",
+             f"{len(result.flight_time_s)} hops: rms "
+             f"{1000 * _rms(result.flight_time_s - result.flight_time_predicted_s):.1f} ms",
              ("# estimates (corrected by simulation; standard errors: noise, correction, ground; raw fit beside):"
               if result.uncertainty else "# estimates (raw fit; statistical standard errors):")]
     lines += [f"#   {e.name}: {e.value:.5g} +- {e.std_error:.2g}"
@@ -629,7 +631,8 @@ def report_markdown(result: Identification, model: RobotModel, truth: RobotModel
         lines += ["", f"Corrected by simulation ({c.iterations} iterations of {c.replicates} simulated runs like the "
                   "recorded ones, of a plant with the corrected values: estimate = raw fit - bias). The standard "
                   "error combines, per parameter [in its unit]:", "",
-                  "| parameter | regression | simulated runs | last iteration | ground x/" f"{c.ground_stiffness_factor:g} |",
+                  "| parameter | regression | simulated runs | last iteration | ground "
+                  "x/" f"{c.ground_stiffness_factor:g} |",
                   "|---|---:|---:|---:|---:|"]
         lines += [f"| {name} | {x.regression:.2g} | {x.replicates:.2g} | {x.iteration:.2g} | {x.ground:.2g} |"
                   for name, x in u.items()]
@@ -638,12 +641,13 @@ def report_markdown(result: Identification, model: RobotModel, truth: RobotModel
     else:
         lines += ["", "The standard errors are statistical (the raw fit, no correction): they assume the model's "
                   "structure and white residuals, so systematic errors are not in them."]
+    errors_s = result.flight_time_predicted_s - result.flight_time_s
+    mean_error_ms = 1000 * float(np.mean(errors_s)) if len(result.flight_time_s) else math.nan
     lines += ["", f"g_up = {result.g_up_m_s2:.3f} m/s^2, g_down = {result.g_down_m_s2:.3f} m/s^2 (total mass "
               f"{result.total_mass_kg:.3f} kg).", "",
               f"Check (no fitted equation in it): {len(result.flight_time_s)} flight times predicted from the "
               f"liftoff speed with g_up, g_down: error mean "
-              f"{1000 * float(np.mean(result.flight_time_predicted_s - result.flight_time_s)) if len(result.flight_time_s) else math.nan:+.1f} ms, "
-              f"rms {1000 * _rms(result.flight_time_predicted_s - result.flight_time_s):.1f} ms.", "",
+              f"{mean_error_ms:+.1f} ms, rms {1000 * _rms(errors_s):.1f} ms.", "",
               f"![residuals]({figure})", ""]
     return "\n".join(lines)
 
@@ -680,8 +684,8 @@ def main(argv: Sequence[str] | None = None, corrector: Corrector | None = None) 
     import sys
     import time
 
-    from hop_vmc.config import config_path, load_parameters
     from hop_height.bag import BagError
+    from hop_vmc.config import config_path, load_parameters
 
     ap = argparse.ArgumentParser(prog="hop-identify", description="identify the plant from recorded hops: a fit "
                                  "report and a robot.yaml overlay")

@@ -10,8 +10,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hop_vmc.kinematics import FloatArray, LegGeometry
 from hop_height.leg_view import LINKS, TrunkEstimate, linkage_points
+from hop_vmc.kinematics import FloatArray, LegGeometry
 
 FRAME_ID = "world"
 #: The spring's colour in each phase (RGBA, 0-1); the trunk shows the same colour.

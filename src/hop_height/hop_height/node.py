@@ -20,30 +20,44 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Point
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA, Float64, Float64MultiArray, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from hop_vmc.config import config_path, load_parameters
-from hop_vmc.cdr import JointStateView, current_cmd_data, joint_state_view
-from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, labelled_to_msg, stamp_ns, time_from_ns
-from hop_vmc.kinematics import LegGeometry
-from hop_vmc.config import RobotModel
-from hop_vmc.realtime import take_rt_priority
-from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, ERROR_LEVEL, LATCHED_QOS, OK, REPORT_QOS, SAMPLE_QUEUE_QOS,
-    SETPOINT_QOS, WARN, Listened, declare_all, live_update_callback, run, status)
-from hop_vmc.vmc import VMC_TARGET_FIELDS
-from hop_height.contact import CONTACT_FORCE_FIELDS, ContactParams, ForceEstimate, estimate_step
+from hop_height.contact import CONTACT_FORCE_FIELDS, ContactForce, ContactParams, ForceEstimate, estimate_step
 from hop_height.height_map import HeightMap, load_height_map
 from hop_height.leg_markers import FRAME_ID, Shape, leg_shapes
 from hop_height.leg_view import STANCE_PHASES, TrunkTracker, leg_measures_at, view_params
-from hop_height.planner import (
-    HOP_REPORT_FIELDS, PlannerParams, PlannerState, TargetRejected, check_target, planner_params_from_parameters,
-    planner_step, sample_from_joints, stop_planning)
+from hop_height.planner import HOP_REPORT_FIELDS, PlannerOutput, PlannerState, planner_step, stop_planning
+from hop_height.planner_params import PlannerParams, TargetRejected, check_target, planner_params_from_parameters
+from hop_height.sample import sample_from_joints
 from hop_height.state_machine import Phase
+from hop_vmc.cdr import JointStateView, current_cmd_data, joint_state_view
+from hop_vmc.config import RobotModel, config_path, load_parameters
+from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, labelled_to_msg, stamp_ns, time_from_ns
+from hop_vmc.kinematics import LegGeometry
+from hop_vmc.realtime import take_rt_priority
+from hop_vmc.ros_common import (
+    CONTROL_QOS,
+    DIAGNOSTICS_PERIOD_S,
+    DIAGNOSTICS_QOS,
+    ERROR,
+    ERROR_LEVEL,
+    LATCHED_QOS,
+    OK,
+    REPORT_QOS,
+    SAMPLE_QUEUE_QOS,
+    SETPOINT_QOS,
+    WARN,
+    Listened,
+    declare_all,
+    live_update_callback,
+    run,
+    status,
+)
+from hop_vmc.vmc import VMC_TARGET_FIELDS
 
 NODE_NAME = "hop_planner"
 DRIVER_NODE = "hop_driver"          # whose latched fault (/diagnostics, level ERROR) ends the run
@@ -88,7 +102,7 @@ class PlannerNode(Node):
         self._counts = {"joint_states": 0, "hops": 0, "rejected_targets": 0, "bad_joint_states": 0, "notes": 0,
                         "stale_joint_states": 0}
         self._last_t_s = -math.inf   # the stamp of the last joint state used [s]
-        self._last_force = (math.nan, math.nan, math.nan, 1.0)   # its contact force estimate (fx, fz, fz raw [N], link scale)
+        self._last_force = ContactForce()   # its contact force estimate
         self._last = {"summit_m": math.nan, "error_m": math.nan, "k_n_per_m": math.nan, "note": ""}
         self._height_map: HeightMap | None = None
         self._model: RobotModel | None = None
@@ -186,15 +200,32 @@ class PlannerNode(Node):
                 self._peak_a = max(self._peak_a, peak)
 
     def _on_joint_state(self, raw: bytes) -> None:
+        """decode -> estimate the ground force -> plan -> publish."""
         params, geometry = self._params, self._geometry
         assert params is not None and geometry is not None
         self._counts["joint_states"] += 1
+        decoded = self._decode(raw)
+        if decoded is None:
+            return
+        msg, t_s, q, qd = decoded
+        force, links_raw_n = self._estimate_force(msg, t_s, q, qd)
+        self._publish_force(force, msg)
+        sample = sample_from_joints(geometry, q, qd, t_s, self._peak_a, force.fz_n, force.fz_raw_n, links_raw_n)
+        self._peak_a = 0.0
+        self._state, out = planner_step(params, self._state, sample)
+        self._publish_plan(out, t_s)
+        self._publish_markers(t_s, q, qd, msg)
+        self._tick(msg)
+
+    def _decode(self, raw: bytes) -> tuple[JointStateView, float, np.ndarray, np.ndarray] | None:
+        """The joint state, its stamp [s] and the joints in our order; None (counted, logged, the
+        per-step outputs still answered) for a bad or a stale one."""
         try:
             msg = joint_state_view(raw)
         except MessageError as err:
             self._counts["bad_joint_states"] += 1
             self.get_logger().warning(f"bad joint state ignored: {err}", throttle_duration_sec=LOG_THROTTLE_S)
-            return
+            return None
         try:
             names = msg.name
             if names != self._index_names:
@@ -204,7 +235,7 @@ class PlannerNode(Node):
             self._counts["bad_joint_states"] += 1
             self.get_logger().warning(f"bad joint state ignored: {err}", throttle_duration_sec=LOG_THROTTLE_S)
             self._tick(msg)
-            return
+            return None
         t_s = stamp_ns(msg.header.stamp) * 1e-9
         if t_s <= self._last_t_s:
             # not newer than the last (the sim offering its first state again, a driver's repeat):
@@ -213,8 +244,14 @@ class PlannerNode(Node):
             self._counts["stale_joint_states"] += 1
             self._publish_force(self._last_force, msg)
             self._tick(msg)
-            return
+            return None
         self._last_t_s = t_s
+        return msg, t_s, q, qd
+
+    def _estimate_force(self, msg: JointStateView, t_s: float, q: np.ndarray,
+                        qd: np.ndarray) -> tuple[ContactForce, float]:
+        """The toe's ground force from this joint state and the effort it reports (contact.py),
+        and the links' part of the unfiltered value; NaN without efforts."""
         force_n = force_raw_n = links_raw_n = math.nan
         scale = self._state.link_scale
         if self._use_force and len(msg.effort) == len(msg.position):
@@ -222,11 +259,10 @@ class PlannerNode(Node):
             self._force = estimate_step(self._model, self._contact, self._force, t_s, q, qd, tau, scale)
             force_n = self._force.fz_n if self._force.valid else math.nan
             force_raw_n, links_raw_n = self._force.fz_raw_n, self._force.fz_links_raw_n
-        self._last_force = (self._force.fx_n if self._use_force else math.nan, force_n, force_raw_n, scale)
-        self._publish_force(self._last_force, msg)
-        sample = sample_from_joints(geometry, q, qd, t_s, self._peak_a, force_n, force_raw_n, links_raw_n)
-        self._peak_a = 0.0
-        self._state, out = planner_step(params, self._state, sample)
+        self._last_force = ContactForce(self._force.fx_n if self._use_force else math.nan, force_n, force_raw_n, scale)
+        return self._last_force, links_raw_n
+
+    def _publish_plan(self, out: PlannerOutput, t_s: float) -> None:
         if out.gains is not None:
             self._target_pub.publish(labelled_to_msg(VMC_TARGET_FIELDS, out.gains.as_tuple()))
         if out.phase is not None:
@@ -239,16 +275,14 @@ class PlannerNode(Node):
         if out.report is not None:
             self._report_pub.publish(labelled_to_msg(HOP_REPORT_FIELDS, out.report))
             self._counts["hops"] += 1
-            self._last["error_m"] = out.report[2] - out.report[0]
-            self._last["k_n_per_m"] = out.report[3]
-        self._publish_markers(t_s, q, qd, msg)
+            self._last["error_m"] = out.report.measured_m - out.report.target_m
+            self._last["k_n_per_m"] = out.report.k_n_per_m
         for note in out.notes:
             self._counts["notes"] += 1
             self._last["note"] = note
             self.get_logger().warning(note, throttle_duration_sec=LOG_THROTTLE_S)
-        self._tick(msg)
 
-    def _publish_force(self, values: tuple[float, float, float, float], msg: JointStateView) -> None:
+    def _publish_force(self, values: ContactForce, msg: JointStateView) -> None:
         if self._force_listened():   # an observation topic: built only when listened to
             self._force_pub.publish(labelled_to_msg(CONTACT_FORCE_FIELDS, values, msg.header.stamp))
 

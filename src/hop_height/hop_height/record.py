@@ -41,16 +41,27 @@ from typing import Any, Callable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from std_msgs.msg import Header
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from std_msgs.msg import Header
 
+from hop_height.bag import STORAGES, BackgroundWriter, BagError
 from hop_vmc.config import config_path, load_parameters
 from hop_vmc.conversions import STAMP_LABEL, time_from_ns
 from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, LATCHED_QOS, OK, RECORD_ACK_TOPIC, REPORT_QOS, SETPOINT_QOS, WARN, declare_all,
-    run, status)
-from hop_height.bag import STORAGES, BackgroundWriter, BagError
+    CONTROL_QOS,
+    DIAGNOSTICS_PERIOD_S,
+    DIAGNOSTICS_QOS,
+    LATCHED_QOS,
+    OK,
+    RECORD_ACK_TOPIC,
+    REPORT_QOS,
+    SETPOINT_QOS,
+    WARN,
+    declare_all,
+    run,
+    status,
+)
 
 NODE_NAME = "hop_record"
 

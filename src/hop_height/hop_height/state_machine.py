@@ -23,11 +23,10 @@ at ~25 m/s^2 of stance acceleration happens more often than a 0.01 m/s window is
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields, replace
 from enum import Enum
 from typing import Callable
-
-import math
 
 
 class Phase(str, Enum):

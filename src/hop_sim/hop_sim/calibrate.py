@@ -22,10 +22,10 @@ import numpy as np
 import yaml
 
 from hop_height.height_map import HEIGHT_MAP_SECTION, PAPER_COEFFICIENTS, HeightMap, fit_height_map, grid_height_map
-from hop_height.planner import vmc_settings_from_parameters
-from hop_vmc.config import ConfigError, RobotModel, config_path, load_parameters, parameter_files
+from hop_height.planner_params import vmc_settings_from_parameters
 from hop_sim.dynamics import GroundParams
 from hop_sim.takeoff import TakeoffResult, TakeoffSetup, simulate_takeoff
+from hop_vmc.config import ConfigError, RobotModel, config_path, load_parameters, parameter_files
 
 NODE = "hop_calibrate"
 
@@ -52,7 +52,8 @@ def ground_from_parameters(flat: Mapping[str, Any], prefix: str = "ground.") -> 
 
 
 def run_grid(model: RobotModel, ground: GroundParams, setup: TakeoffSetup, k_values: np.ndarray,
-             h_b_values: np.ndarray, chunk: int = 1000, progress: bool = True) -> tuple[np.ndarray, np.ndarray, TakeoffResult]:
+             h_b_values: np.ndarray, chunk: int = 1000, progress: bool = True) -> tuple[np.ndarray, np.ndarray,
+                                                                                        TakeoffResult]:
     """Simulate the full grid in vectorised chunks (chunks only to show progress)."""
     k_grid, h_grid = np.meshgrid(k_values, h_b_values)
     k_flat, h_flat = k_grid.ravel(), h_grid.ravel()
@@ -72,7 +73,8 @@ def write_height_map(path: Path, height_map: HeightMap, provenance: Mapping[str,
     document = {HEIGHT_MAP_SECTION: {"ros__parameters": {"height_map": height_map.to_dict()}},
                 "provenance": dict(provenance)}
     header = ("# Written by hop-calibrate; do not edit by hand, run `make calibrate`.\n"
-              "# form quadratic: h = p0 + p1 k + p2 h_B + p3 k^2 + p4 k h_B + p5 h_B^2  (paper eq. 17), k [N/m], h_B, h [m]\n"
+              "# form quadratic: h = p0 + p1 k + p2 h_B + p3 k^2 + p4 k h_B + p5 h_B^2  (paper eq. 17), k [N/m], h_B, "
+              "h [m]\n"
               "# form grid: heights_m row by row (one row per h_b_grid_m node, one column per k_grid_n_per_m node),\n"
               "# bilinear between nodes; planner.height_map_form chooses (hop_height/height_map.py)\n")
     # Lists of numbers in flow style: the grid is 5000 heights.
@@ -98,11 +100,13 @@ def plot(path: Path, k: np.ndarray, h_b: np.ndarray, h: np.ndarray, height_map: 
     ax1.legend(fontsize=8)
     ax1.grid(alpha=0.3)
     residual = (h - height_map.predict(k, h_b)) * 1000.0
-    sc = ax2.scatter(k, h_b, c=residual, s=6, cmap="coolwarm", vmin=-np.abs(residual).max(), vmax=np.abs(residual).max())
+    sc = ax2.scatter(k, h_b, c=residual, s=6, cmap="coolwarm", vmin=-np.abs(residual).max(),
+                     vmax=np.abs(residual).max())
     fig.colorbar(sc, ax=ax2, label="residual [mm]")
     ax2.set_xlabel("takeoff stiffness k [N/m]")
     ax2.set_ylabel("bottom height h_B [m]")
-    ax2.set_title(f"residuals: RMS {height_map.rms_residual_m * 1000:.1f} mm, max {height_map.max_residual_m * 1000:.1f} mm")
+    ax2.set_title(f"residuals: RMS {height_map.rms_residual_m * 1000:.1f} mm, max "
+                  f"{height_map.max_residual_m * 1000:.1f} mm")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -122,6 +126,55 @@ def _args(argv: Sequence[str] | None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
+def _provenance(robot_path: Any, cal_path: Any, n: int, failed: int, wall: float, k_values: np.ndarray,
+                h_values: np.ndarray, model: RobotModel, setup: Any, ground: Any) -> dict[str, Any]:
+    """What height_map.yaml was made from."""
+    return {
+        "tool": "hop-calibrate", "written_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "robot_file": str(robot_path), "calibration_file": str(cal_path), "simulations": n,
+        "failed_takeoffs": failed, "wall_time_s": round(wall, 2),
+        "grid": {"k_n_per_m": [float(k_values[0]), float(k_values[-1]), int(k_values.size)],
+                 "h_b_m": [float(h_values[0]), float(h_values[-1]), int(h_values.size)]},
+        "model": {"trunk_mass_kg": model.trunk_mass_kg, "foot_mass_kg": model.foot_mass_kg,
+                  "gravity_m_s2": model.gravity_m_s2, "rail_friction_n": model.rail_friction_n,
+                  "control_period_s": model.control_period_s,
+                  "leg": asdict(model.geometry), "links": asdict(model.links), "actuator": asdict(model.actuator)},
+        "takeoff": asdict(setup), "ground": asdict(ground),
+    }
+
+
+def _print_fit(height_map: HeightMap, result: Any, model: RobotModel) -> None:
+    """The fit's quality and coefficients beside the paper's."""
+    print(f"  quadratic (eq. 17): R^2 = {height_map.r_squared:.5f}, RMS residual "
+          f"{height_map.rms_residual_m * 1000:.1f} mm, "
+          f"max {height_map.max_residual_m * 1000:.1f} mm")
+    print(f"  grid: interpolation error on left-out nodes of a half-density grid: RMS "
+          f"{height_map.grid_check_rms_m * 1000:.2f} mm, max {height_map.grid_check_max_m * 1000:.2f} mm")
+    names = ("p0", "p1", "p2", "p3", "p4", "p5")
+    print("  coefficient      ours          paper")
+    for name, ours, paper in zip(names, height_map.coefficients, PAPER_COEFFICIENTS):
+        print(f"  {name:<10} {ours:>12.5g} {paper:>12.5g}")
+    print(f"  summit heights: {np.nanmin(result.rise_m):.3f}-{np.nanmax(result.rise_m):.3f} m, "
+          f"peak current {result.peak_current_a.max():.1f} A (limit {model.actuator.current_limit_a:.1f} A)")
+
+
+def _paper_domain(model: RobotModel, ground: Any, setup: Any, cal: Mapping[str, Any]) -> dict[str, Any]:
+    """Our takeoffs over the paper's domain against the paper's map, printed and for the provenance."""
+    pk = np.linspace(float(cal["paper_domain.k_min_n_per_m"]), float(cal["paper_domain.k_max_n_per_m"]), 16)
+    ph = np.linspace(float(cal["paper_domain.h_b_min_m"]), float(cal["paper_domain.h_b_max_m"]), 16)
+    k2, h2, r2 = run_grid(model, ground, setup, pk, ph, progress=False)
+    paper = HeightMap(PAPER_COEFFICIENTS).predict(k2, h2)
+    wide = fit_height_map(k2, h2, r2.rise_m)
+    out = {
+        "ours_m": [float(np.nanmin(r2.rise_m)), float(np.nanmax(r2.rise_m))],
+        "paper_map_m": [float(paper.min()), float(paper.max())], "quadratic_r_squared": float(wide.r_squared)}
+    print(f"  paper domain (k {pk[0]:.0f}-{pk[-1]:.0f}, h_B {ph[0]:.2f}-{ph[-1]:.2f}): ours "
+          f"{np.nanmin(r2.rise_m):.3f}-{np.nanmax(r2.rise_m):.3f} m, paper's map "
+          f"{paper.min():.3f}-{paper.max():.3f} m, "
+          f"quadratic fit there R^2 = {wide.r_squared:.5f}")
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _args(argv)
     try:
@@ -130,7 +183,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         robot = load_parameters(robot_path)
         cal = load_parameters(cal_path, NODE)
         model = RobotModel.from_parameters(robot)
-        setup = takeoff_setup_from_parameters(robot, float(cal["integration.dt_s"]), float(cal["integration.max_time_s"]))
+        setup = takeoff_setup_from_parameters(robot, float(cal["integration.dt_s"]),
+                                              float(cal["integration.max_time_s"]))
         ground = ground_from_parameters(cal)
         k_values = np.linspace(float(cal["grid.k_min_n_per_m"]), float(cal["grid.k_max_n_per_m"]),
                                args.k_count or int(cal["grid.k_count"]))
@@ -147,18 +201,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     k, h_b, result = run_grid(model, ground, setup, k_values, h_values)
     wall = time.perf_counter() - t0
     failed = int((~result.lifted).sum())
-    provenance = {
-        "tool": "hop-calibrate", "written_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "robot_file": str(robot_path), "calibration_file": str(cal_path), "simulations": n,
-        "failed_takeoffs": failed, "wall_time_s": round(wall, 2),
-        "grid": {"k_n_per_m": [float(k_values[0]), float(k_values[-1]), int(k_values.size)],
-                 "h_b_m": [float(h_values[0]), float(h_values[-1]), int(h_values.size)]},
-        "model": {"trunk_mass_kg": model.trunk_mass_kg, "foot_mass_kg": model.foot_mass_kg,
-                  "gravity_m_s2": model.gravity_m_s2, "rail_friction_n": model.rail_friction_n,
-                  "control_period_s": model.control_period_s,
-                  "leg": asdict(model.geometry), "links": asdict(model.links), "actuator": asdict(model.actuator)},
-        "takeoff": asdict(setup), "ground": asdict(ground),
-    }
+    provenance = _provenance(robot_path, cal_path, n, failed, wall, k_values, h_values, model, setup, ground)
     try:
         height_map = grid_height_map(k_values, h_values, result.rise_m.reshape(h_values.size, k_values.size),
                                      provenance)
@@ -166,28 +209,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hop-calibrate: {err}", file=sys.stderr)
         return 1
     print(f"  {n - failed} takeoffs lifted off ({failed} did not) in {wall:.1f} s")
-    print(f"  quadratic (eq. 17): R^2 = {height_map.r_squared:.5f}, RMS residual {height_map.rms_residual_m * 1000:.1f} mm, "
-          f"max {height_map.max_residual_m * 1000:.1f} mm")
-    print(f"  grid: interpolation error on left-out nodes of a half-density grid: RMS "
-          f"{height_map.grid_check_rms_m * 1000:.2f} mm, max {height_map.grid_check_max_m * 1000:.2f} mm")
-    names = ("p0", "p1", "p2", "p3", "p4", "p5")
-    print("  coefficient      ours          paper")
-    for name, ours, paper in zip(names, height_map.coefficients, PAPER_COEFFICIENTS):
-        print(f"  {name:<10} {ours:>12.5g} {paper:>12.5g}")
-    print(f"  summit heights: {np.nanmin(result.rise_m):.3f}-{np.nanmax(result.rise_m):.3f} m, "
-          f"peak current {result.peak_current_a.max():.1f} A (limit {model.actuator.current_limit_a:.1f} A)")
+    _print_fit(height_map, result, model)
     if not args.no_paper_domain:
-        pk = np.linspace(float(cal["paper_domain.k_min_n_per_m"]), float(cal["paper_domain.k_max_n_per_m"]), 16)
-        ph = np.linspace(float(cal["paper_domain.h_b_min_m"]), float(cal["paper_domain.h_b_max_m"]), 16)
-        k2, h2, r2 = run_grid(model, ground, setup, pk, ph, progress=False)
-        paper = HeightMap(PAPER_COEFFICIENTS).predict(k2, h2)
-        wide = fit_height_map(k2, h2, r2.rise_m)
-        provenance["paper_domain"] = {
-            "ours_m": [float(np.nanmin(r2.rise_m)), float(np.nanmax(r2.rise_m))],
-            "paper_map_m": [float(paper.min()), float(paper.max())], "quadratic_r_squared": float(wide.r_squared)}
-        print(f"  paper domain (k {pk[0]:.0f}-{pk[-1]:.0f}, h_B {ph[0]:.2f}-{ph[-1]:.2f}): ours "
-              f"{np.nanmin(r2.rise_m):.3f}-{np.nanmax(r2.rise_m):.3f} m, paper's map {paper.min():.3f}-{paper.max():.3f} m, "
-              f"quadratic fit there R^2 = {wide.r_squared:.5f}")
+        provenance["paper_domain"] = _paper_domain(model, ground, setup, cal)
     write_height_map(output, height_map, provenance)
     print(f"  wrote {output}")
     if args.plot:

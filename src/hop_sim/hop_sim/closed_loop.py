@@ -18,13 +18,15 @@ from typing import Sequence
 
 import numpy as np
 
+from hop_height.contact import ContactParams, ForceEstimate, estimate_step
+from hop_height.planner import PlannerOutput, PlannerState, planner_step
+from hop_height.planner_params import PlannerParams
+from hop_height.sample import sample_from_joints
+from hop_height.state_machine import Phase
+from hop_sim.dynamics import IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, ScalarDynamics, Sensing, flight_state
 from hop_vmc.actuator import estimated_output_torque_nm
 from hop_vmc.config import RobotModel
 from hop_vmc.vmc import vmc_step
-from hop_height.contact import ContactParams, ForceEstimate, estimate_step
-from hop_height.planner import PlannerParams, PlannerState, planner_step, sample_from_joints
-from hop_height.state_machine import Phase
-from hop_sim.dynamics import IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, ScalarDynamics, Sensing, flight_state
 
 __all__ = ["Sensing", "Trace", "run_closed_loop", "true_rise_before"]
 
@@ -54,6 +56,63 @@ class Trace:
     max_current_a: float = 0.0
 
 
+class _Plant:
+    """The plant on its own clock: `advance` moves it one control period with the currents held,
+    noting each true liftoff and each landing's true rise in the trace."""
+
+    def __init__(self, plant: RobotModel, ground: GroundParams, x: tuple, dt_s: float, trace: Trace) -> None:
+        self.plant, self.x, self.trace, self.t = plant, x, trace, 0.0
+        self.substeps = max(1, int(round(plant.control_period_s / dt_s)))
+        self.dt = plant.control_period_s / self.substeps
+        self.truth = FlightTruth()
+        self.set_ground(ground)
+
+    def set_ground(self, ground: GroundParams) -> None:
+        self.ground, self.dyn = ground, ScalarDynamics(self.plant, ground)
+
+    def advance(self, current: np.ndarray) -> None:
+        i1, i2 = float(current[0]), float(current[1])
+        dyn, truth, trace, dt = self.dyn, self.truth, self.trace, self.dt
+        x, t = self.x, self.t
+        for _ in range(self.substeps):
+            x, liftoff, touchdown = dyn.step(x, i1, i2, dt)
+            t += dt
+            truth.update(t, x[0], x[6], dyn.normal_force_n, liftoff, touchdown)
+            if liftoff:
+                trace.liftoffs_s.append(truth.liftoff_s)
+            if touchdown and math.isfinite(truth.rise_m) and truth.touchdown_s == t:
+                trace.apexes.append((t, truth.rise_m))
+        self.x, self.t = x, t
+
+
+def _outputs(trace: Trace, t: float, planner: PlannerState, out: PlannerOutput) -> None:
+    """The planner's summit and hop report of this sample, with the link scale and the map's correction."""
+    if out.summit_m is not None:
+        trace.summits.append((t, out.summit_m))
+    if out.report is not None:
+        trace.reports.append(out.report)
+        trace.report_t_s.append(t)
+        trace.link_scales.append(planner.link_scale)
+        trace.adaptations.append((planner.rls.a, planner.rls.b, planner.rls.c, planner.correction_ratio))
+
+
+def _record(trace: Trace, t: float, x: tuple, ground_m: float, q: np.ndarray, qd: np.ndarray, effort: np.ndarray,
+            toe_clearance: float, planner: PlannerState, force: float, force_raw: float) -> None:
+    """One control period of the trace: the plant's truth and what the controller saw and decided."""
+    trace.t_s.append(t)
+    trace.hip_m.append(float(x[0] - ground_m))
+    trace.hip_world_m.append(float(x[0]))
+    trace.ground_m.append(float(ground_m))
+    trace.q_rad.append(q)
+    trace.qd_rad_s.append(qd)
+    trace.effort_nm.append(effort)
+    trace.toe_m.append(float(toe_clearance))
+    trace.contact.append(bool(x[6]))
+    trace.phase.append(planner.machine.phase.value)
+    trace.force_n.append(force)
+    trace.force_raw_n.append(force_raw)
+
+
 def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerParams,
                     ground: GroundParams, duration_s: float, dt_s: float = 1e-4,
                     target_schedule: Sequence[tuple[float, float]] = (),
@@ -66,45 +125,28 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
     loop): the plant goes on with the last set point held, as a drive holds it.
     `contact` None: the kinematic touchdown and liftoff rules (robot.yaml contact.estimate false)."""
     s0 = flight_state(plant, np.array([initial_hip_m]), params.machine.flight_length_m).floats()
-    x = (s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s, s0.contact, s0.anchor_x_m)
-    dyn = ScalarDynamics(plant, ground)
+    trace = Trace()
+    leg = _Plant(plant, ground, (s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s, s0.contact,
+                                 s0.anchor_x_m), dt_s, trace)
     rng = np.random.default_rng(sensing.seed)
     planner = PlannerState(target_m=initial_target_m)
     estimate = ForceEstimate()
-    substeps = max(1, int(round(plant.control_period_s / dt_s)))
-    dt = plant.control_period_s / substeps
     targets, grounds = list(target_schedule), list(ground_schedule)
     pipe: deque[np.ndarray] = deque(np.zeros(2) for _ in range(1 + extra_delay_periods))
-    trace = Trace()
-    t = 0.0
-    truth = FlightTruth()
     l1, l2 = plant.geometry.l1_m, plant.geometry.l2_m
-
-    def advance(current: np.ndarray) -> None:
-        nonlocal x, t
-        i1, i2 = float(current[0]), float(current[1])
-        for _ in range(substeps):
-            x, liftoff, touchdown = dyn.step(x, i1, i2, dt)
-            t += dt
-            truth.update(t, x[0], x[6], dyn.normal_force_n, liftoff, touchdown)
-            if liftoff:
-                trace.liftoffs_s.append(truth.liftoff_s)
-            if touchdown and math.isfinite(truth.rise_m) and truth.touchdown_s == t:
-                trace.apexes.append((t, truth.rise_m))
-
     for _ in range(int(round(duration_s / plant.control_period_s))):
+        t = leg.t
         if any(t0 <= t + 1e-9 < t0 + length for t0, length in stalls):
-            advance(pipe[0])   # no sample, no new set point: the drives hold the last one
+            leg.advance(pipe[0])   # no sample, no new set point: the drives hold the last one
             continue
         while targets and targets[0][0] <= t + 1e-9:
             planner = replace(planner, target_m=targets.pop(0)[1])
         while grounds and grounds[0][0] <= t + 1e-9:
-            ground = replace(ground, height_m=grounds.pop(0)[1])
-            dyn = ScalarDynamics(plant, ground)
-        applied = pipe[0]
+            leg.set_ground(replace(leg.ground, height_m=grounds.pop(0)[1]))
+        x, ground, applied = leg.x, leg.ground, pipe[0]
         q, qd = sensing.measure(rng, np.array([x[2], x[3]]), np.array([x[4], x[5]]))
-        force = force_raw = links_raw = math.nan
         effort = estimated_output_torque_nm(controller.actuator, applied, qd)
+        force = force_raw = links_raw = math.nan
         if contact is not None:
             estimate = estimate_step(controller, contact, estimate, t, q, qd, effort, planner.link_scale)
             force = estimate.fz_n if estimate.valid else math.nan
@@ -116,28 +158,11 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         toe_clearance = x[0] - l1 * math.cos(x[2]) - l2 * math.cos(x[3]) - ground.height_m
         if planner.machine.phase is Phase.TOUCHDOWN and before is Phase.FLIGHT and toe_clearance > IN_AIR_CLEARANCE_M:
             trace.touchdowns_in_air += 1
-        if out.summit_m is not None:
-            trace.summits.append((t, out.summit_m))
-        if out.report is not None:
-            trace.reports.append(out.report)
-            trace.report_t_s.append(t)
-            trace.link_scales.append(planner.link_scale)
-            trace.adaptations.append((planner.rls.a, planner.rls.b, planner.rls.c, planner.correction_ratio))
+        _outputs(trace, t, planner, out)
         gains = np.array(planner.gains.as_tuple())
         command = vmc_step(controller.geometry, controller.actuator, q, qd, gains).current_a
-        trace.t_s.append(t)
-        trace.hip_m.append(float(x[0] - ground.height_m))
-        trace.hip_world_m.append(float(x[0]))
-        trace.ground_m.append(float(ground.height_m))
-        trace.q_rad.append(q)
-        trace.qd_rad_s.append(qd)
-        trace.effort_nm.append(effort)
-        trace.toe_m.append(float(toe_clearance))
-        trace.contact.append(bool(x[6]))
-        trace.phase.append(planner.machine.phase.value)
-        trace.force_n.append(force)
-        trace.force_raw_n.append(force_raw)
-        advance(applied)
+        _record(trace, t, x, ground.height_m, q, qd, effort, toe_clearance, planner, force, force_raw)
+        leg.advance(applied)
         pipe.popleft()
         pipe.append(command)
         trace.max_current_a = max(trace.max_current_a, float(np.abs(command).max()))

@@ -452,18 +452,25 @@ class ScalarDynamics:
         touchdown = bool((not contact) and (depth > 0.0 and ztd < 0.0))
         contact = bool((contact and not liftoff) or touchdown)
         if touchdown:
-            ux0, ux1, ux2 = self._solve(s1, c1, s2, c2, 0.0, jx1, jx2)
-            uz0, uz1, uz2 = self._solve(s1, c1, s2, c2, 1.0, jz1, jz2)
-            a_xx = jx1 * ux1 + jx2 * ux2
-            a_xz = jx1 * uz1 + jx2 * uz2
-            a_zz = uz0 + jz1 * uz1 + jz2 * uz2
-            inv_det = 1.0 / (a_xx * a_zz - a_xz * a_xz)
-            lam_x = (a_zz * xd - a_xz * ztd) * inv_det
-            lam_z = (a_xx * ztd - a_xz * xd) * inv_det
-            zd, qd1, qd2 = (zd - ux0 * lam_x - uz0 * lam_z, qd1 - ux1 * lam_x - uz1 * lam_z,
-                            qd2 - ux2 * lam_x - uz2 * lam_z)
+            zd, qd1, qd2 = self._impact((s1, c1, s2, c2), (jx1, jx2, jz1, jz2), xd, ztd, zd, qd1, qd2)
             anchor = x
         return (z, zd, q1, q2, qd1, qd2, contact, anchor), liftoff, touchdown
+
+    def _impact(self, trig: tuple[float, float, float, float], jac: tuple[float, float, float, float], xd: float,
+                ztd: float, zd: float, qd1: float, qd2: float) -> tuple[float, float, float]:
+        """The velocities after a plastic impact of the foot (impact_velocity() written out)."""
+        s1, c1, s2, c2 = trig
+        jx1, jx2, jz1, jz2 = jac
+        ux0, ux1, ux2 = self._solve(s1, c1, s2, c2, 0.0, jx1, jx2)
+        uz0, uz1, uz2 = self._solve(s1, c1, s2, c2, 1.0, jz1, jz2)
+        a_xx = jx1 * ux1 + jx2 * ux2
+        a_xz = jx1 * uz1 + jx2 * uz2
+        a_zz = uz0 + jz1 * uz1 + jz2 * uz2
+        inv_det = 1.0 / (a_xx * a_zz - a_xz * a_xz)
+        lam_x = (a_zz * xd - a_xz * ztd) * inv_det
+        lam_z = (a_xx * ztd - a_xz * xd) * inv_det
+        return (zd - ux0 * lam_x - uz0 * lam_z, qd1 - ux1 * lam_x - uz1 * lam_z,
+                qd2 - ux2 * lam_x - uz2 * lam_z)
 
     def _solve(self, s1: float, c1: float, s2: float, c2: float,
                r0: float, r1: float, r2: float) -> tuple[float, float, float]:
@@ -486,7 +493,8 @@ class Sensing:
     counts_per_rev: float = 0.0    # 0: no quantisation
     seed: int = 1
 
-    def measure(self, rng: np.random.Generator, q_rad: FloatArray, qd_rad_s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def measure(self, rng: np.random.Generator, q_rad: FloatArray, qd_rad_s: FloatArray) -> tuple[FloatArray,
+                                                                                                  FloatArray]:
         """(q, q_d) as measured: white noise on both, then q quantised to the encoder's counts."""
         q, qd = np.asarray(q_rad, dtype=float), np.asarray(qd_rad_s, dtype=float)
         if self.angle_noise_rad > 0.0:

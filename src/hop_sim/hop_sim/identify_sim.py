@@ -6,7 +6,8 @@ the hop-identify command, which lives here because it needs them.
 A run "like" a recording has its length, its targets (each hop report's target from its
 touchdown), the noise and encoder step that hop_height.identify.sensor_noise finds in it, and the
 model's ground (config/calibration.yaml's, the one the height map assumes) with its stiffness
-scaled (and its damping by the square root, the same damping ratio). It starts as closed_loop does (a drop onto the ground), not as the recording did.
+scaled (and its damping by the square root, the same damping ratio). It starts as closed_loop
+does (a drop onto the ground), not as the recording did.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ class ClosedLoopSimulator:
     def __init__(self, params: Mapping[str, Any], ground_params: Mapping[str, Any]) -> None:
         from hop_height.contact import ContactParams
         from hop_height.height_map import load_height_map
-        from hop_height.planner import planner_params_from_parameters
+        from hop_height.planner_params import planner_params_from_parameters
         from hop_sim.calibrate import ground_from_parameters
 
         self._params = dict(params)

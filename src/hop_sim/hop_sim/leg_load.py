@@ -3,13 +3,12 @@ the plant of config/sim.yaml) turned by both drives' motor currents and read bac
 encoders, so that `launch/robot.py --emulate` hops through the real CAN path (driver, PDOs, VMC,
 planner) as on the robot. No ROS.
 
-It is a `JointLoad` of hop_driver.emulator (joint i = drive i): at each SYNC a drive advances the
+It is a `JointLoad` of hop_sim.emulator (joint i = drive i): at each SYNC a drive advances the
 leg to its time with the currents held, reads its joint there and applies its new current, as real
 drives sample their encoders at the SYNC and act on the set point until the next. The time is the
-drives': one interpolation period per SYNC, a perfect SYNC clock like socketcan's kernel-timed SYNC
-on the robot, on which the master stamps its samples too. So neither the master's jitter nor a
-drives' process that runs late reaches the leg; a command that comes too late for its SYNC does.
-Without SYNCs the leg waits.
+drives': the SYNC's time on the bus (by default; without SYNCs hop-emulated-drives moves the leg on
+by the wall clock, `advance_to`), or one interpolation period per SYNC (--sync-paced: the leg
+waits for the master).
 
 The drives' motor current is in the motor's sense; the leg's joint current is polarity x it, the
 joint angle is the leg's (the driver's joint frame). The trunk is held on the rail at
@@ -24,9 +23,9 @@ import math
 from pathlib import Path
 from typing import Sequence
 
-from hop_vmc.config import RobotModel, load_parameters
 from hop_sim.calibrate import ground_from_parameters
 from hop_sim.dynamics import FlightTruth, PlantState, ScalarDynamics, flight_state
+from hop_vmc.config import RobotModel, load_parameters
 
 NODE_NAME = "hop_sim"
 

@@ -41,18 +41,44 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, Header, String
 
-from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
-from hop_vmc.config import RobotModel, config_path, load_parameters
-from hop_vmc.loop_timing import LoopTiming
-from hop_vmc.conversions import (
-    MessageError, current_cmd_from_msg, joint_state_to_msg, labelled_to_msg, stamp_ns, time_from_ns)
-from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, LATCHED_QOS, OK, RECORD_ACK_TOPIC, SETPOINT_QOS, WARN,
-    declare_all, run, status)
 from hop_height.report import TRUTH_FIELDS
 from hop_sim.calibrate import ground_from_parameters
 from hop_sim.dynamics import (
-    IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, PlantState, ScalarDynamics, Sensing, flight_state, step, toe_world)
+    IN_AIR_CLEARANCE_M,
+    FlightTruth,
+    GroundParams,
+    PlantState,
+    ScalarDynamics,
+    Sensing,
+    flight_state,
+    step,
+    toe_world,
+)
+from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
+from hop_vmc.config import RobotModel, config_path, load_parameters
+from hop_vmc.conversions import (
+    MessageError,
+    current_cmd_from_msg,
+    joint_state_to_msg,
+    labelled_to_msg,
+    stamp_ns,
+    time_from_ns,
+)
+from hop_vmc.loop_timing import LoopTiming
+from hop_vmc.ros_common import (
+    CONTROL_QOS,
+    DIAGNOSTICS_PERIOD_S,
+    DIAGNOSTICS_QOS,
+    ERROR,
+    LATCHED_QOS,
+    OK,
+    RECORD_ACK_TOPIC,
+    SETPOINT_QOS,
+    WARN,
+    declare_all,
+    run,
+    status,
+)
 
 NODE_NAME = "hop_sim"
 STALE_STEPS = 10          # steps without a fresh command before the current drops to zero
@@ -105,7 +131,8 @@ class SimParams:
                 float(v["sim.fall_height_m"]),
                 tuple(n.strip() for n in str(v["sim.start_after_nodes"]).split(",") if n.strip()),
                 bool(v["sim.lockstep_wait_for_recorder"]), int(v["sim.command_delay_periods"]),
-                replace(plant.actuator, viscous_friction_nms_per_rad=float(v["sim.effort_viscous_friction_nms_per_rad"]),
+                replace(plant.actuator,
+                        viscous_friction_nms_per_rad=float(v["sim.effort_viscous_friction_nms_per_rad"]),
                         static_friction_nm=float(v["sim.effort_static_friction_nm"])))
         if p.initial_hip_m <= p.initial_leg_m:
             raise ValueError(f"sim.initial_hip_height_m ({p.initial_hip_m} m above the ground) must exceed "
@@ -165,7 +192,8 @@ class SimNode(Node):
         self._rng = np.random.default_rng(p.seed)
         self._sensing = Sensing(p.angle_noise_rad, p.velocity_noise_rad_s, p.counts_per_rev, p.seed)
         self._delay: deque[np.ndarray] = deque(np.zeros(2) for _ in range(p.command_delay_periods))
-        self._state = flight_state(p.plant, np.array([self._ground.height_m + p.initial_hip_m]), p.initial_leg_m).floats()
+        self._state = flight_state(p.plant, np.array([self._ground.height_m + p.initial_hip_m]),
+                                   p.initial_leg_m).floats()
         self._period_ns = int(round(p.plant.control_period_s * 1e9))
         self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
         self._truth_pub = self.create_publisher(Float64MultiArray, "/hop/sim/truth", CONTROL_QOS)

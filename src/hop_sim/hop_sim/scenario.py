@@ -24,12 +24,19 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray, String
 
+from hop_height.planner import HOP_REPORT_ADDED, HOP_REPORT_FIELDS
+from hop_height.report import (
+    TRUTH_FIELDS,
+    HopRow,
+    format_summary,
+    format_table,
+    hop_rows,
+    landings_from_truth,
+    segments,
+)
+from hop_sim.schedule import parse_schedule
 from hop_vmc.conversions import MessageError, labelled_from_msg
 from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS, ERROR_LEVEL, LATCHED_QOS, REPORT_QOS, SETPOINT_QOS, run
-from hop_height.planner import HOP_REPORT_ADDED, HOP_REPORT_FIELDS
-from hop_height.report import (TRUTH_FIELDS, HopRow, format_summary, format_table, hop_rows, landings_from_truth,
-                               segments)
-from hop_sim.schedule import parse_schedule
 
 POLL_S = 0.005
 ENDED_EXIT_CODE = 3

@@ -23,9 +23,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from hop_sim.dynamics import GroundParams, PlantState, rest_state_on_ground, step
 from hop_vmc.config import RobotModel
 from hop_vmc.vmc import vmc_step
-from hop_sim.dynamics import GroundParams, rest_state_on_ground, step
 
 FloatArray = NDArray[np.float64]
 
@@ -75,37 +75,40 @@ def bottom_penetration_m(model: RobotModel, ground: GroundParams, setup: Takeoff
     return (push_n + model.foot_mass_kg * model.gravity_m_s2) / ground.stiffness_n_per_m
 
 
+def _at_the_bottom(model: RobotModel, ground: GroundParams, setup: TakeoffSetup, k_arr: np.ndarray,
+                   hb_arr: np.ndarray) -> tuple[PlantState, np.ndarray, np.ndarray, np.ndarray]:
+    """The batch at rest at its bottom heights, the takeoff and flight VMC set points, and the
+    currents in the pipe: at the bottom the flight VMC was still on, so its command is the one applied."""
+    n = k_arr.size
+    state = rest_state_on_ground(model, ground, hb_arr, penetration_m=bottom_penetration_m(model, ground, setup,
+                                                                                           hb_arr))
+    takeoff_gains = np.stack((np.full(n, setup.takeoff_length_m), np.zeros(n), k_arr,
+                              np.full(n, setup.takeoff_damping_ns_per_m),
+                              np.full(n, setup.angle_k_nm_per_rad), np.full(n, setup.angle_c_nms_per_rad)), -1)
+    flight_gains = np.array([setup.flight_length_m, 0.0, setup.flight_k_n_per_m, setup.flight_c_ns_per_m,
+                             setup.angle_k_nm_per_rad, setup.angle_c_nms_per_rad])
+    applied = vmc_step(model.geometry, model.actuator, state.q_rad, state.qd_rad_s,
+                       np.broadcast_to(flight_gains, (n, 6))).current_a
+    return state, takeoff_gains, flight_gains, applied
+
+
 def simulate_takeoff(model: RobotModel, ground: GroundParams, setup: TakeoffSetup,
                      k_n_per_m: FloatArray, h_b_m: FloatArray) -> TakeoffResult:
     """Simulate len(k) takeoffs at once (k and h_B broadcast to one flat batch)."""
     k_arr, hb_arr = np.broadcast_arrays(np.asarray(k_n_per_m, float), np.asarray(h_b_m, float))
     k_arr, hb_arr = k_arr.ravel(), hb_arr.ravel()
     n = k_arr.size
-    state = rest_state_on_ground(model, ground, hb_arr, penetration_m=bottom_penetration_m(model, ground, setup, hb_arr))
-    takeoff_gains = np.stack((np.full(n, setup.takeoff_length_m), np.zeros(n), k_arr,
-                              np.full(n, setup.takeoff_damping_ns_per_m),
-                              np.full(n, setup.angle_k_nm_per_rad), np.full(n, setup.angle_c_nms_per_rad)), -1)
-    flight_gains = np.array([setup.flight_length_m, 0.0, setup.flight_k_n_per_m, setup.flight_c_ns_per_m,
-                             setup.angle_k_nm_per_rad, setup.angle_c_nms_per_rad])
+    state, takeoff_gains, flight_gains, applied = _at_the_bottom(model, ground, setup, k_arr, hb_arr)
     substeps = max(1, int(round(model.control_period_s / setup.dt_s)))
     dt = model.control_period_s / substeps
-    nan = np.full(n, np.nan)
-    lo_speed, lo_time, lo_height, apex = nan.copy(), nan.copy(), nan.copy(), nan.copy()
+    lo_speed, lo_time, lo_height, apex = (np.full(n, np.nan) for _ in range(4))
     peak = np.zeros(n)
-    lifted_all = np.zeros(n, dtype=bool)
-    done_all = np.zeros(n, dtype=bool)
+    lifted_all, done_all, switched, lifted = (np.zeros(n, dtype=bool) for _ in range(4))
     # Work on the unfinished samples only: `idx` maps the working batch to the full one.
     idx = np.arange(n)
-    switched = np.zeros(n, dtype=bool)
-    lifted = np.zeros(n, dtype=bool)
-    # At the bottom the flight VMC was still on: that command is the one in the pipe.
-    applied = vmc_step(model.geometry, model.actuator, state.q_rad, state.qd_rad_s,
-                       np.broadcast_to(flight_gains, (n, 6))).current_a
-    periods = int(np.ceil(setup.max_time_s / model.control_period_s))
-    t = 0.0
-    mean_force = np.full(n, np.inf)
+    t, mean_force = 0.0, np.full(n, np.inf)
     loaded_t, loaded_z, loaded_zd = np.full(n, np.nan), state.z_m.copy(), state.zd_m_s.copy()
-    for _ in range(periods):
+    for _ in range(int(np.ceil(setup.max_time_s / model.control_period_s))):
         gains = np.where(switched[:, None], flight_gains, takeoff_gains[idx])
         out = vmc_step(model.geometry, model.actuator, state.q_rad, state.qd_rad_s, gains)
         switched |= out.leg.length_m >= setup.liftoff_length_m
@@ -139,13 +142,12 @@ def simulate_takeoff(model: RobotModel, ground: GroundParams, setup: TakeoffSetu
             done_all[idx[done]] = True
             lifted_all[idx[done]] = lifted[done]
             keep = ~done
-            idx, switched, lifted, applied = idx[keep], switched[keep], lifted[keep], applied[keep]
-            mean_force, loaded_t, loaded_z, loaded_zd = mean_force[keep], loaded_t[keep], loaded_z[keep], loaded_zd[keep]
+            idx, switched, lifted, applied, mean_force, loaded_t, loaded_z, loaded_zd = (
+                a[keep] for a in (idx, switched, lifted, applied, mean_force, loaded_t, loaded_z, loaded_zd))
             state = state.take(keep)
             if idx.size == 0:
                 break
-    done, lifted = done_all, lifted_all
-    ok = done & lifted
-    rise = np.where(ok, apex - lo_height, np.nan)
-    return TakeoffResult(rise, np.where(ok, lo_speed, np.nan), np.where(ok, lo_time, np.nan),
-                         np.where(ok, lo_height, np.nan), np.where(ok, apex, np.nan), peak, ok)
+    ok = done_all & lifted_all
+    return TakeoffResult(np.where(ok, apex - lo_height, np.nan), np.where(ok, lo_speed, np.nan),
+                         np.where(ok, lo_time, np.nan), np.where(ok, lo_height, np.nan), np.where(ok, apex, np.nan),
+                         peak, ok)

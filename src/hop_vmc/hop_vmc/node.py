@@ -21,17 +21,42 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from hop_vmc.actuator import ActuatorParams
-from hop_vmc.config import RobotModel, config_path, load_parameters, vmc_limits_from_parameters
 from hop_vmc.cdr import CurrentCmdCdr, JointStateView, joint_state_view
+from hop_vmc.config import RobotModel, config_path, load_parameters, vmc_limits_from_parameters
 from hop_vmc.conversions import (
-    CurrentCmdOut, JointStateOut, MessageError, current_cmd_to_msg, joint_indices, joints_from_msg, labelled_from_msg,
-    stamp_ns)
+    CurrentCmdOut,
+    JointStateOut,
+    MessageError,
+    current_cmd_to_msg,
+    joint_indices,
+    joints_from_msg,
+    labelled_from_msg,
+    stamp_ns,
+)
 from hop_vmc.kinematics import LegGeometry
 from hop_vmc.ros_common import (
-    CONTROL_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, ERROR, LATCHED_QOS, OK, WARN, Listened, declare_all,
-    live_update_callback, run, status)
+    CONTROL_QOS,
+    DIAGNOSTICS_PERIOD_S,
+    DIAGNOSTICS_QOS,
+    ERROR,
+    LATCHED_QOS,
+    OK,
+    WARN,
+    Listened,
+    declare_all,
+    live_update_callback,
+    run,
+    status,
+)
 from hop_vmc.vmc import (
-    VMC_TARGET_FIELDS, VmcLimits, VmcTarget, command_lead_s, predicted_joints, validate_target, vmc_step)
+    VMC_TARGET_FIELDS,
+    VmcLimits,
+    VmcTarget,
+    command_lead_s,
+    predicted_joints,
+    validate_target,
+    vmc_step,
+)
 
 NODE_NAME = "hop_vmc"
 LOG_THROTTLE_S = 1.0

@@ -23,7 +23,8 @@ from hop_vmc.parameters import SPECS
 FILES = (("robot.yaml", "the VMC and planner nodes (what the controller believes); `sim.yaml` repeats its robot keys "
                         "for the plant"),
          ("sim.yaml", "the simulator (`hop_sim`), beyond the robot keys of robot.yaml"),
-         ("driver.yaml", "the CAN driver (`hop_driver`) and the emulated drives"),
+         ("driver.yaml", "the CAN driver (`hop_driver`); the emulated drives read its drives and actuator too"),
+         ("emulated_drives.yaml", "the emulated drives (`hop_sim`): the joint behind each without a leg"),
          ("record.yaml", "the recorder, `hop-record`"))
 HEADER = """# Parameters
 

@@ -9,9 +9,9 @@ import gc
 import math
 import os
 import signal
-import time
 import sys
 import threading
+import time
 from typing import Any, Callable, Mapping, Sequence
 
 import rclpy
@@ -21,8 +21,8 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParam
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from hop_vmc.parameters import SPECS
 
@@ -84,7 +84,8 @@ def descriptor(name: str) -> ParameterDescriptor:
         raise KeyError(f"parameter {name!r} has no row in hop_vmc.parameters.SPECS")
     desc = ParameterDescriptor(name=name, description=spec.description, read_only=not spec.live)
     if spec.low is not None and spec.high is not None:
-        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high),
+                                                        step=0.0)]
         # `-p x:=0` or `524288` in a file arrive as integers: accept them, the frozen dataclasses
         # that every value goes through convert with float() and validate the range themselves
         desc.dynamic_typing = True
@@ -101,7 +102,8 @@ def _typed(value: Any) -> Any:
 def declare_all(node: Node, defaults: Mapping[str, Any]) -> dict[str, Any]:
     """Declare every parameter in `defaults` (flat names) with its descriptor; return the values
     in effect (defaults overridden by --params-file / -p / parameter_overrides)."""
-    declared = node.declare_parameters("", [(name, _typed(value), descriptor(name)) for name, value in defaults.items()])
+    declared = node.declare_parameters("", [(name, _typed(value), descriptor(name)) for name,
+                                            value in defaults.items()])
     return {p.name: p.value for p in declared}
 
 
@@ -168,7 +170,8 @@ def run(node_factory: Callable[[], Any], args: list[str] | None = None, executor
     could no longer publish its zero currents; so the node takes SIGINT and SIGTERM itself: the
     handler only sets a flag, which the spin loop checks between callbacks (a signal never cuts a
     control step in half), and `on_exit` runs with the context still up. A node ends itself
-    by setting its `finished` attribute, and makes the process exit non-zero with `exit_code`. `executor` "single" or "events" overrides HOP_EXECUTOR.
+    by setting its `finished` attribute, and makes the process exit non-zero with `exit_code`.
+    `executor` "single" or "events" overrides HOP_EXECUTOR.
     """
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

@@ -1,10 +1,11 @@
 """hop-emulated-drives: the two emulated drives in a process of their own, on a `hop_unix` bus.
 
-    hop-emulated-drives --socket /tmp/hop-can.sock [--params config/driver.yaml] [--physics config/sim.yaml]
+    hop-emulated-drives --socket /tmp/hop-can.sock [--params config/driver.yaml]
+                        [--emulator-params config/emulated_drives.yaml] [--physics config/sim.yaml]
                         [--rt-priority N] [--sync-paced]
 
-As real drives are: the driver's process (can.interface hop_unix, can.channel the socket, emulate
-false) does only the master's work, and the drives keep their own clock. They produce their
+As real drives are: the driver's process (can.interface hop_unix, can.channel the socket) does
+only the master's work, and the drives keep their own clock. They produce their
 heartbeat by time and consume the master's (0x1016, set by the driver at configure); when the
 master's heartbeat stops (the driver hangs or is killed) they raise EMCY 0x8130 and react as
 0x6007 says (fault: motors off). Events go to stdout, a line each. SIGINT or SIGTERM ends it.
@@ -12,8 +13,9 @@ master's heartbeat stops (the driver hangs or is killed) they raise EMCY 0x8130 
 --physics: behind the drives is the leg itself (hop_sim.leg_load, the simulator's rigid-body
 dynamics with the plant of that sim.yaml), turned by both drives' currents and read through their
 encoders; each hop's true rise is printed ("hop N: true rise ... m"). The trunk hangs at
-sim.initial_hip_height_m until the drives have been enabled for safety.soft_start_s + 0.5 s. Without it each drive turns
-a joint of its own (emulator.* of driver.yaml).
+sim.initial_hip_height_m until the drives have been enabled for safety.soft_start_s + 0.5 s.
+Without it each drive turns a joint of its own (emulator.* of emulated_drives.yaml). The
+encoders read with driver.yaml's polarity and zero offsets, as the robot's drives do.
 
 The leg runs on the wall clock: each drive samples at its SYNC's time on the bus and holds its set
 point until the next, and when no SYNC comes (the master stalled or died) the leg goes on moving
@@ -37,11 +39,13 @@ import time
 from dataclasses import replace
 from typing import Sequence
 
-from hop_driver.emulator import drive_motors, emulated_drives, tick_at_deadlines
 from hop_driver.master import DriverConfig
-from hop_vmc.realtime import real_time
 from hop_driver.unixbus import Hub
+from hop_sim.emulated_bus import EMULATOR_FILE, drive_motors, emulator_defaults
+from hop_sim.emulator import EmulatedDrive, emulated_drives, tick_at_deadlines
+from hop_sim.leg_load import LegLoad
 from hop_vmc.config import config_path, load_parameters
+from hop_vmc.realtime import real_time
 
 TICK_S = 0.001   # the drives' clock
 RELEASE_MARGIN_S = 0.5   # the leg is let go this long after the driver's soft start is over
@@ -50,7 +54,8 @@ LEG_HOLD_PERIODS = 2.0
 #: A SYNC that waited longer than this for this process is printed (LATE_LINE): real drives take
 #: it as it arrives, so the leg's set points meanwhile were held by the stand-in, not by the master
 LATE_SYNC_S = 0.005
-LATE_LINE = "hop-emulated-drives: late: a SYNC taken {lag_ms:.1f} ms after it was on the bus (drives' clock {clock_s:.3f} s)"
+LATE_LINE = ("hop-emulated-drives: late: a SYNC taken {lag_ms:.1f} ms after it was on the bus "
+             "(drives' clock {clock_s:.3f} s)")
 #: Each landing of the leg, as printed (the drives' clock is the bus's, as the joint states' stamps)
 LANDING_LINE = ("hop-emulated-drives: hop {n}: true rise {rise_m:.4f} m, landed at {t_s:.3f} s "
                 "(drives' clock {clock_s:.3f} s)")
@@ -63,43 +68,24 @@ def landings_from_log(text: str) -> list[tuple[float, float]]:
     return [(float(clock), float(rise)) for rise, clock in _LANDING.findall(text)]
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hop-emulated-drives", description=__doc__.splitlines()[0])
-    ap.add_argument("--socket", required=True, help="path of the hop_unix bus socket (created here)")
-    ap.add_argument("--params", default=str(config_path("driver.yaml")), help="driver.yaml (node IDs, motor model)")
-    ap.add_argument("--physics", default="", help="sim.yaml: the leg's dynamics behind the drives")
-    ap.add_argument("--sync-paced", action="store_true",
-                    help="the drives' time is one period per SYNC (the leg waits for the master); default: the wall clock")
-    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
-                    help="SCHED_FIFO priority N (1-99) for this process; 0: normal scheduling, the default")
-    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
-    if args.rt_priority:
-        real_time(args.rt_priority, "hop-emulated-drives")
-    config = DriverConfig.from_parameters(load_parameters(args.params, "hop_driver"))
-    motors = drive_motors(config)
-    leg = None
-    if args.physics:
-        from hop_sim.leg_load import LegLoad   # the simulator's dynamics: only where asked for
+class DrivesClock:
+    """The drives' own clock, on the hub's thread after every frame that had arrived was handed on
+    (`tick`): their supervision, the leg moved on by the wall clock when no SYNC comes, and what
+    they report printed, a line each."""
 
-        # the operator lets go of the leg once the driver's soft start is over (the current limit
-        # ramps up over safety.soft_start_s after enabling), and a little later
-        values = load_parameters(args.params, "hop_driver")
-        leg = LegLoad(args.physics, config.polarity, float(values["safety.soft_start_s"]) + RELEASE_MARGIN_S)
-        motors = [replace(m, initial_position_rad=q) for m, q in zip(motors, leg.initial_q_rad)]
-    hub = Hub(args.socket)
-    clock = "sync" if args.sync_paced else "bus"
-    drives = emulated_drives(config.node_ids, motors, send=hub.send, load=leg, clock=clock)
-    hold_s = LEG_HOLD_PERIODS * config.cycle_period_s
-    states = [d.state for d in drives]
-    reported = [0, 0]   # hops and falls printed
-    last_tick_s = [-math.inf]
+    def __init__(self, drives: list[EmulatedDrive], leg: LegLoad | None, clock: str, hold_s: float) -> None:
+        self.drives, self.leg, self.clock, self.hold_s = drives, leg, clock, hold_s
+        self._states = [d.state for d in drives]
+        self._reported = [0, 0]   # hops and falls printed
+        self._last_tick_s = -math.inf
 
-    def tick() -> None:   # on the hub's thread, after every frame that had arrived was handed on
+    def tick(self) -> None:
         now, bus_now = time.monotonic(), time.time()
-        if now - last_tick_s[0] < TICK_S:   # the drives' clock ticks at TICK_S, not at every frame
+        if now - self._last_tick_s < TICK_S:   # the drives' clock ticks at TICK_S, not at every frame
             return
-        last_tick_s[0] = now
-        if leg is not None and clock == "bus" and bus_now - max(d.drive_time_s for d in drives) > hold_s:
+        self._last_tick_s = now
+        drives, leg = self.drives, self.leg
+        if leg is not None and self.clock == "bus" and bus_now - max(d.drive_time_s for d in drives) > self.hold_s:
             # no SYNC: the leg does not wait for one. A set point's deadline (a timer in the drive's
             # hardware) that ran out meanwhile zeroes the current at its time, not when we got here
             tick_at_deadlines(drives, now, bus_now, leg.advance_to)
@@ -109,22 +95,58 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(LATE_LINE.format(lag_ms=lag_s * 1000.0, clock_s=bus_now), flush=True)
         for i, d in enumerate(drives):
             d.max_sync_lag_s = 0.0
-            d.tick(now, bus_now if clock == "bus" else float("nan"))
+            d.tick(now, bus_now if self.clock == "bus" else float("nan"))
             while d.events:
                 print(f"hop-emulated-drives: {d.events.pop(0)}", flush=True)
-            if d.state is not states[i]:
-                states[i] = d.state
+            if d.state is not self._states[i]:
+                self._states[i] = d.state
                 print(f"hop-emulated-drives: drive {d.node_id}: {d.state.value}", flush=True)
         if leg is not None:
-            for t_s, rise_m, clock_s in leg.rises[reported[0]:]:
-                reported[0] += 1
-                print(LANDING_LINE.format(n=reported[0], rise_m=rise_m, t_s=t_s, clock_s=clock_s), flush=True)
-            if leg.falls > reported[1]:
-                reported[1] = leg.falls
-                print(f"hop-emulated-drives: fall: hip {leg.hip_m():.3f} m above the ground", flush=True)
+            self._report_leg(leg)
 
+    def _report_leg(self, leg: LegLoad) -> None:
+        for t_s, rise_m, clock_s in leg.rises[self._reported[0]:]:
+            self._reported[0] += 1
+            print(LANDING_LINE.format(n=self._reported[0], rise_m=rise_m, t_s=t_s, clock_s=clock_s), flush=True)
+        if leg.falls > self._reported[1]:
+            self._reported[1] = leg.falls
+            print(f"hop-emulated-drives: fall: hip {leg.hip_m():.3f} m above the ground", flush=True)
+
+
+def _arguments(argv: Sequence[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="hop-emulated-drives", description=__doc__.splitlines()[0])
+    ap.add_argument("--socket", required=True, help="path of the hop_unix bus socket (created here)")
+    ap.add_argument("--params", default=str(config_path("driver.yaml")),
+                    help="driver.yaml: the robot's drives (node IDs, actuator, encoders, polarity, zero offsets)")
+    ap.add_argument("--emulator-params", default=str(config_path(EMULATOR_FILE)),
+                    help="emulated_drives.yaml: the joint behind each drive without --physics")
+    ap.add_argument("--physics", default="", help="sim.yaml: the leg's dynamics behind the drives")
+    ap.add_argument("--sync-paced", action="store_true",
+                    help="the drives' time is one period per SYNC (the leg waits for the master); default: the wall "
+                         "clock")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                    help="SCHED_FIFO priority N (1-99) for this process; 0: normal scheduling, the default")
+    return ap.parse_args(sys.argv[1:] if argv is None else argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _arguments(argv)
+    if args.rt_priority:
+        real_time(args.rt_priority, "hop-emulated-drives")
+    config = DriverConfig.from_parameters(load_parameters(args.params, "hop_driver"))
+    motors = drive_motors(config, emulator_defaults(args.emulator_params))
+    leg = None
+    if args.physics:
+        # the operator lets go of the leg once the driver's soft start is over (the current limit
+        # ramps up over safety.soft_start_s after enabling), and a little later
+        values = load_parameters(args.params, "hop_driver")
+        leg = LegLoad(args.physics, config.polarity, float(values["safety.soft_start_s"]) + RELEASE_MARGIN_S)
+        motors = [replace(m, initial_position_rad=q) for m, q in zip(motors, leg.initial_q_rad)]
+    hub = Hub(args.socket)
+    clock = "sync" if args.sync_paced else "bus"
+    drives = emulated_drives(config.node_ids, motors, send=hub.send, load=leg, clock=clock)
     hub.listeners = [d.on_message_received for d in drives]
-    hub.idle_s, hub.on_idle = TICK_S, tick
+    hub.idle_s, hub.on_idle = TICK_S, DrivesClock(drives, leg, clock, LEG_HOLD_PERIODS * config.cycle_period_s).tick
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

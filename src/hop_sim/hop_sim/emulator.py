@@ -31,7 +31,7 @@ enforces:
 
 Behind the drive is a load (`JointLoad`): by default its own motor (current -> torque -> joint
 inertia with friction and a spring-like load, `MotorModel`); in the drives' own process it can be
-the whole leg (hop_driver.leg_load: the simulator's rigid-body dynamics driven by both drives'
+the whole leg (hop_sim.leg_load: the simulator's rigid-body dynamics driven by both drives'
 currents and read back through their encoders).
 
 Faults on request (`inject`): "emcy" (EMCY 0x2310 and fault), "fault_bit" (fault, no EMCY),
@@ -39,14 +39,15 @@ Faults on request (`inject`): "emcy" (EMCY 0x2310 and fault), "fault_bit" (fault
 "missing_tpdo1" (sends TPDO2 but not TPDO1 for the next n SYNCs), "late_tpdo" (sends each TPDO
 pair one SYNC late), "no_heartbeat" (everything but the heartbeat), "fault_cause" (fault with EMCY
 0x2310, and the cause stays until clear("fault_cause"): a reset edge while it lasts leaves the
-drive in fault), "sdo_timeout" (leaves the next n SDO downloads unanswered, as a drive still
+drive in fault), "sdo_abort" (refuses the next n SDO downloads with 0x08000022), "sdo_timeout"
+(leaves the next n SDO downloads unanswered, as a drive still
 booting).
 
 Timing as on a real bus: a real drive answers a SYNC within microseconds, before the master's next
 frame, whatever the master's computer is doing. A thread of our own process cannot promise that
 (a busy 2-core machine starves it for tens of milliseconds, and the drive then looks silent). So
 the drive has no thread: `poll()` takes every frame waiting on its bus and answers it, and the
-master's bus (`PolledBus`) calls it right after each frame it sends. In the drives' own process
+master's bus (hop_sim.emulated_bus.PolledBus) calls it right after each frame it sends. In the drives' own process
 (hop-emulated-drives) the Hub hands each frame over in bus order and `tick()` keeps the drive's
 own clock (heartbeats, supervision). The drive's time for its load, the enable delay and the fault
 reaction is one interpolation period (0x60C2, the time base of the cyclic synchronous modes) per
@@ -60,7 +61,7 @@ import math
 import struct
 import threading
 import time
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 from typing import Any, Callable, Protocol, Sequence
 
 import can
@@ -70,8 +71,21 @@ from canopen.objectdictionary import datatypes as dt
 from canopen.sdo import SdoAbortedError
 
 from hop_driver.protocol import (
-    EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT, STATUSWORD_LIMIT_ACTIVE, STATUSWORD_OF, TPDO_NO_RTR, Cob, Emcy, Mode, Nmt, NmtState, Obj, State,
-    drive_next_state, encode_emcy)
+    EMCY_HEARTBEAT,
+    EMCY_RPDO_TIMEOUT,
+    STATUSWORD_LIMIT_ACTIVE,
+    STATUSWORD_OF,
+    TPDO_NO_RTR,
+    Cob,
+    Emcy,
+    Mode,
+    Nmt,
+    NmtState,
+    Obj,
+    State,
+    drive_next_state,
+    encode_emcy,
+)
 
 # SDO abort codes (CiA 301 table 22)
 ABORT_UNSUPPORTED_ACCESS = 0x0601_0000
@@ -250,8 +264,14 @@ def build_object_dictionary(node_id: int, motor: MotorModel) -> ObjectDictionary
         _var("Interpolation time period value", Obj.INTERPOLATION_PERIOD, 1, u8, "rw", 1, lo=1),
         _var("Interpolation time index", Obj.INTERPOLATION_PERIOD, 2, i8, "rw", -3,
              lo=INTERPOLATION_EXPONENT_RANGE[0], hi=INTERPOLATION_EXPONENT_RANGE[1])]))
-    # PDOs: as an Elmo ships (RPDO1: controlword, TPDO1: statusword + position, TPDO2: statusword,
-    # asynchronous), every one valid: the master must remap and disable what it does not use
+    _add_pdos(od, node_id)
+    return od
+
+
+def _add_pdos(od: ObjectDictionary, node_id: int) -> None:
+    """The PDOs as an Elmo ships them (RPDO1: controlword, TPDO1: statusword + position, TPDO2:
+    statusword, asynchronous), every one valid: the master must remap and disable what it does not use."""
+    u8, u16, u32 = dt.UNSIGNED8, dt.UNSIGNED16, dt.UNSIGNED32
     rpdo_defaults = {0: [(Obj.CONTROLWORD, 0, 16)], 1: [(Obj.CONTROLWORD, 0, 16), (Obj.TARGET_TORQUE, 0, 16)]}
     tpdo_defaults = {0: [(Obj.STATUSWORD, 0, 16), (Obj.POSITION_ACTUAL, 0, 32)], 1: [(Obj.STATUSWORD, 0, 16)]}
     for n in range(PDO_COUNT):
@@ -272,7 +292,6 @@ def build_object_dictionary(node_id: int, motor: MotorModel) -> ObjectDictionary
                 _var(f"Mapped object {k}", mapping, k, u32, "rw",
                      (entries[k - 1][0] << 16 | entries[k - 1][1] << 8 | entries[k - 1][2]) if k <= len(entries) else 0)
                 for k in range(1, MAPPING_ENTRIES + 1)]))
-    return od
 
 
 def _is_comm(index: int) -> bool:
@@ -372,7 +391,8 @@ class EmulatedDrive:
         self._lock = threading.RLock()
         self.timed = send is not None          # keeps its own clock (tick)
         self._send_fn = send
-        self.bus = None if send is not None else can.Bus(interface=interface, channel=channel, receive_own_messages=False)
+        self.bus = None if send is not None else can.Bus(interface=interface, channel=channel,
+                                                         receive_own_messages=False)
         self._master_heartbeat_s: float | None = None   # last heartbeat of the consumed node (monotonic)
         self._heartbeat_sent_s = time.monotonic()
         self.last_sync_read_s = 0.0   # when the last SYNC was read here (monotonic) [s]
@@ -609,6 +629,9 @@ class EmulatedDrive:
 
     def _on_sdo_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
         """Every SDO download, before it is stored: raise SdoAbortedError to refuse it."""
+        if self.faults.get("sdo_abort", 0) > 0:   # on request: refused, as in a state that does not allow it
+            self.faults["sdo_abort"] -= 1
+            raise SdoAbortedError(ABORT_DEVICE_STATE)
         value = od.decode_raw(data) if od.data_type in dt.NUMBER_TYPES else None
         if value is not None:
             if od.min is not None and value < od.min:
@@ -835,7 +858,8 @@ class EmulatedDrive:
             self._emcy(EMCY_RPDO_TIMEOUT, ERROR_REGISTER_COMMUNICATION | ERROR_REGISTER_GENERIC)
             was_a, self.current_a = self.current_a, 0.0
             self.load.apply(self.joint, 0.0, True)
-            self.events.append(f"drive {self.node_id}: no set point for {(bus_now_s - self.last_rpdo_s) * 1000:.1f} ms: "
+            self.events.append(f"drive {self.node_id}: no set point for {(bus_now_s - self.last_rpdo_s) * 1000:.1f} "
+                               f"ms: "
                                f"EMCY 0x8250, zero current (was {was_a:.1f} A)")
 
     def _apply_set_point(self) -> None:
@@ -889,20 +913,3 @@ def tick_at_deadlines(drives: Sequence[EmulatedDrive], now_s: float, bus_now_s: 
             advance(due)
         for d in drives:
             d.tick(now_s, due)
-
-
-def drive_motors(config: Any) -> list[MotorModel]:
-    """Each drive's MotorModel from a hop_driver.master.DriverConfig: the actuator and encoder as
-    the driver has them, emulator.* for the rest, the joint's polarity, zero and start angle."""
-    names = {f.name for f in fields(MotorModel)}
-    base = MotorModel(**{k: float(v) for k, v in config.emulator.items() if k in names})
-    base = replace(base, gear_ratio=config.gear_ratio, torque_constant_nm_per_a=config.torque_constant_nm_per_a,
-                   rated_current_a=config.rated_current_a, max_current_a=config.max_current_a,
-                   encoder_counts_per_rev=config.encoder_counts_per_rev)
-    return [replace(base, polarity=pol, zero_offset_rad=off, initial_position_rad=start)
-            for pol, off, start in zip(config.polarity, config.zero_offsets_rad, config.emulator_initial_rad)]
-
-
-def in_process_drives(config: Any) -> list[EmulatedDrive]:
-    """The drives on the driver's own virtual bus (emulate: true): for ElmoMaster(devices=...)."""
-    return emulated_drives(config.node_ids, drive_motors(config), channel=config.channel)
