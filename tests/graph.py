@@ -1,6 +1,7 @@
-"""Running the launcher from tests, so that every process a test starts is stopped, by PID, also
-when the test fails (the launcher forwards SIGINT to its nodes; any it reported and left behind
-are killed here)."""
+"""The tests' helpers: `until` (every wait of the tests: a condition polled with a step between,
+within a generous bound), running the launcher so that every process a test starts is stopped, by
+PID, also when the test fails (the launcher forwards SIGINT to its nodes; any it reported and left
+behind are killed here), a probe node, and a service call that is repeated until answered."""
 
 from __future__ import annotations
 
@@ -18,6 +19,20 @@ REPO = Path(__file__).resolve().parents[1]
 PID_LINE = re.compile(r"launcher: started (\S+) \(pid (\d+)\)")
 
 
+def until(cond: Callable[[], Any], timeout_s: float, step: Callable[[], Any] | None = None,
+          alive: Callable[[], bool] | None = None) -> bool:
+    """Whether cond() holds within timeout_s: checked, then step() (an executor's spin_once; by
+    default a 10 ms sleep), again and again; given `alive`, the wait also ends once alive() is false
+    (the process it waits for has ended). cond() is asked once more at the end."""
+    deadline = time.monotonic() + timeout_s
+    while not cond() and time.monotonic() < deadline and (alive is None or alive()):
+        if step is None:
+            time.sleep(0.01)
+        else:
+            step()
+    return bool(cond())
+
+
 class Graph:
     def __init__(self, popen: subprocess.Popen, log: Path) -> None:
         self.popen = popen
@@ -33,14 +48,8 @@ class Graph:
         return self.popen.wait(timeout=timeout_s)
 
     def wait_for(self, text: str, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if text in self.output():
-                return True
-            if self.popen.poll() is not None:
-                return text in self.output()
-            time.sleep(0.1)
-        return False
+        return until(lambda: text in self.output(), timeout_s, lambda: time.sleep(0.1),
+                     alive=lambda: self.popen.poll() is None)
 
 
 def alive(pid: int) -> bool:
@@ -111,16 +120,11 @@ class Probe:
 
     def spin_until(self, cond, timeout_s: float, graph: Graph) -> bool:
         """Spin until cond() holds, the graph ends, or timeout_s (a generous bound) passes."""
-        deadline = time.monotonic() + timeout_s
-        while not cond() and time.monotonic() < deadline and graph.popen.poll() is None:
-            self.executor.spin_once(timeout_sec=0.05)
-        return bool(cond())
+        return until(cond, timeout_s, lambda: self.executor.spin_once(timeout_sec=0.05),
+                     alive=lambda: graph.popen.poll() is None)
 
     def wait_for_liftoffs(self, count: int, timeout_s: float, graph: Graph) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while self.phases.count("liftoff") < count and time.monotonic() < deadline and graph.popen.poll() is None:
-            self.executor.spin_once(timeout_sec=0.05)
-        return self.phases.count("liftoff") >= count
+        return self.spin_until(lambda: self.phases.count("liftoff") >= count, timeout_s, graph)
 
     def close(self) -> None:
         import rclpy

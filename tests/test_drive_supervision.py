@@ -16,7 +16,7 @@ import can
 import pytest
 from conftest import CONFIG
 
-from graph import call_until_answered, stop_process
+from graph import call_until_answered, stop_process, until
 
 BIN = Path(sys.executable).parent
 
@@ -69,25 +69,14 @@ class Lines:
         return sum(text in line for line in list(self.lines))
 
     def wait_for(self, text: str, n: int, timeout_s: float, spin=None) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while self.count(text) < n and time.monotonic() < deadline:
-            if spin is not None:
-                spin()
-            else:
-                time.sleep(0.01)
-        return self.count(text) >= n
+        return until(lambda: self.count(text) >= n, timeout_s, spin)
 
     def text(self) -> str:
         return "".join(self.lines)
 
 
 def _file_says(path: Path, text: str, timeout_s: float, spin) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if path.exists() and text in path.read_text():
-            return True
-        spin()
-    return False
+    return until(lambda: path.exists() and text in path.read_text(), timeout_s, spin)
 
 
 def test_a_client_that_does_not_read_blocks_no_sender_and_loses_what_its_queue_cannot_hold(tmp_path, monkeypatch):
@@ -238,10 +227,7 @@ class DrivesOnAHub:
 
     def wait_for(self, text: str, n: int, timeout_s: float) -> bool:
         """Whether `n` events containing `text` came within timeout_s (the drives' own clock reports them)."""
-        deadline = time.monotonic() + timeout_s
-        while sum(text in e for e in self.events) < n and time.monotonic() < deadline:
-            time.sleep(0.01)
-        return sum(text in e for e in self.events) >= n
+        return until(lambda: sum(text in e for e in list(self.events)) >= n, timeout_s)
 
     def close(self) -> None:
         self.hub.close()

@@ -25,7 +25,7 @@ from hop_driver.protocol import State
 from hop_sim.emulated_bus import EmulatorConfig, InProcessDrives, emulator_defaults
 from hop_vmc.ros_common import CONTROL_QOS
 
-from graph import call_until_answered
+from graph import call_until_answered, until
 
 CHANNELS = itertools.count()
 
@@ -127,10 +127,7 @@ class Rig:
             self.executor.spin_once(timeout_sec=0.002)
 
     def spin_until(self, cond, timeout_s: float = 3.0) -> bool:
-        end = time.monotonic() + timeout_s
-        while not cond() and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.002)
-        return cond()
+        return until(cond, timeout_s, lambda: self.executor.spin_once(timeout_sec=0.002))
 
     def call(self, name: str) -> Trigger.Response:
         """One Trigger call, sent again every 5 s without an answer (graph.call_until_answered)."""
@@ -548,9 +545,9 @@ class ReceiveStall:
         self._handler(can_id, data, timestamp)
 
 
-def _stall_receive(r, cycles: int, until=lambda: False) -> int:
+def _stall_receive(r, cycles: int, done=lambda: False) -> int:
     """Stall the receive thread while the node cycles, until it lags `cycles` SYNCs (counted, not
-    timed: a loaded machine runs fewer cycles in a given time) or `until()` holds; the most SYNCs
+    timed: a loaded machine runs fewer cycles in a given time) or `done()` holds; the most SYNCs
     it lagged."""
     stall = ReceiveStall(r.node._master)
     stall.armed = True
@@ -558,7 +555,7 @@ def _stall_receive(r, cycles: int, until=lambda: False) -> int:
     most = 0
     end = time.monotonic() + 30.0   # a generous bound only
     try:
-        while most < cycles and not until() and time.monotonic() < end:
+        while most < cycles and not done() and time.monotonic() < end:
             r.executor.spin_once(timeout_sec=0.002)
             most = max(most, r.node._master.receive_lag_cycles())
     finally:
@@ -592,7 +589,7 @@ def test_a_receive_thread_stalled_too_long_latches(rig):
     r.start()
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     r.command = [1.0, 1.0]
-    _stall_receive(r, 1000, until=lambda: r.node._safety.fault is not None)
+    _stall_receive(r, 1000, done=lambda: r.node._safety.fault is not None)
     assert r.spin_until(lambda: r.node._safety.fault is not None)
     assert "receive path" in r.node._safety.fault
     r.spin_for(0.05)

@@ -28,6 +28,8 @@ from hop_vmc.kinematics import inverse_kinematics
 from hop_vmc.ros_common import CONTROL_QOS, LATCHED_QOS, SETPOINT_QOS
 from hop_vmc.vmc import VMC_TARGET_FIELDS, vmc_step
 
+from graph import until
+
 
 @pytest.fixture
 def ros():
@@ -42,10 +44,7 @@ def ros():
         return node
 
     def spin_until(cond, timeout_s=10.0):
-        deadline = time.monotonic() + timeout_s
-        while not cond() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
-        return cond()
+        return until(cond, timeout_s, lambda: executor.spin_once(timeout_sec=0.02))
 
     yield ctx, add, spin_until
     executor.shutdown()

@@ -18,7 +18,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from hop_height.bag import open_reader
 
-from graph import Probe
+from graph import Probe, until
 
 COUNT = 1500
 TOPIC = "/hop/test/counter"      # not in the hop interface: found by the recorder's discovery of /hop/
@@ -248,10 +248,7 @@ def test_lockstep_recorder_acks_a_step_only_when_all_its_messages_are_taken(tmp_
         ("/hop/contact_force", Float64MultiArray))}
 
     def spin(cond, timeout_s=10.0):
-        end = time.monotonic() + timeout_s
-        while not cond() and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.02)
-        return cond()
+        return until(cond, timeout_s, lambda: executor.spin_once(timeout_sec=0.02))
 
     def send(topic, t_ns):
         stamp = time_from_ns(t_ns)

@@ -9,13 +9,7 @@ Each sample is stamped with the time its SYNC was on the bus: the receive time s
 SYNC's echo (socketcan: the kernel's; hop_unix and virtual: the sender's clock when it went out),
 never a count of periods, so a SYNC that comes late is measured (`late_syncs`), not assumed.
 
-Watchdogs count in bus order, not in our threads' time: the bus echoes every frame we send
-(receive_own_messages), and the receive thread counts the echoes of our SYNCs. A drive's TPDO
-age is the number of SYNCs seen on the bus since its last TPDO1 and TPDO2; its heartbeat age
-likewise. A receive thread that the machine starves for a while (seen here: TPDOs on time on the
-bus reached the callback 24-61 ms late) then delays the count and the TPDOs alike, and no drive
-looks silent that was not; how far the receive thread lags behind the cycle is watched on its own
-(`receive_lag_cycles`), since joint states that old must not drive the motors.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

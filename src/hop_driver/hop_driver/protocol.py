@@ -130,9 +130,7 @@ STATUSWORD_STATES: tuple[tuple[int, int, State], ...] = (
     (0x4F, 0x0F, State.FAULT_REACTION_ACTIVE),
     (0x4F, 0x08, State.FAULT),
 )
-STATUS_FAULT_BIT = 0x0008
 STATUS_VOLTAGE_ENABLED = 0x0010
-STATUS_REMOTE = 0x0200
 
 #: Statusword a drive reports in each state (bits 0-6, plus voltage enabled and remote).
 STATUSWORD_OF: dict[State, int] = {

@@ -2,16 +2,7 @@
 
     safe_output(params, state, t, q, qd) -> Verdict(current, enable, new fault)
 
-Rules, in order:
-0. Before every drive has sampled once (its first TPDOs after configure) there is no joint state:
-   zero current, drives disabled, nothing judged (an encoder reads 0 counts, q = -zero offset).
-1. A latched fault stays until reset: a "damp" fault (joint limit) commands damping only,
-   i = -d q_dot clamped; any other fault commands zero current and disables the drives.
-2. A joint outside its position or velocity limit: damping only, and a "damp" fault is latched.
-3. No valid command for disable_timeout_s (or never one): zero, disable, latched fault.
-4. No valid command for command_timeout_s: zero current (the last command is not repeated).
-5. Otherwise the newest command, clamped to the current limit, which after activation ramps from
-   0 to max_current_a over soft_start_s.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

@@ -3,29 +3,7 @@
 
     can.Bus(interface="hop_unix", channel="/tmp/hop-can.sock", receive_own_messages=True)
 
-A `Hub` owns the socket (the process that plays the bus and the drives: hop-emulated-drives) and
-hands every frame a client sends to every other client, in the order it receives them, and to
-the hub's own listeners (the emulated drives in its process), in the order it reads them. A
-client that asks for its own messages gets them back from the hub in that same order (bus
-order): the hub hands a SYNC to the drives in its process, which answer at once, before it reads
-the master's next frame, so the master sees SYNC, the drives' TPDOs, the next SYNC, as on a real
-bus, however late either process runs.
-
-The hub never blocks a sender, as a CAN bus does not: a client that does not read (its socket
-holds ~10 frames) gets the frames queued for it, up to PENDING_FRAMES (a socketcan socket's
-receive queue), and loses the rest, counted in `dropped`; every other client goes on at once.
-
-A client's `set_filters` (python-can's can_filters: id and mask) goes to the hub, which then hands
-it only the frames that match, its own echoes included, as a CAN controller's acceptance filter
-or socketcan's CAN_RAW_FILTER does in the kernel: a frame the reader would drop costs it no
-wake-up. No filters: every frame.
-
-Frames are SOCK_SEQPACKET datagrams of FRAME: arbitration id, flags (extended, remote, error),
-DLC, 8 data bytes and the frame's time on the bus (time.time()): when its sender sent it, since a
-real bus carries a frame within microseconds. Every client, and the drives in the hub's process,
-get the same time stamp for a frame, as a CAN controller's would be, however late their process
-reads it (a drives' process that the machine starves for 100 ms then still sees each SYNC at its
-time, and its leg moves as the real one would between them).
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

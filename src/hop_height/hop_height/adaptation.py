@@ -5,22 +5,7 @@ The map f(k, h_B) was fitted for the model; the robot's hops come out as
 
     h_measured = a f(k, h_B) + b + c (h_B - h_ref)
 
-with a scale a, an offset b and a slope c in the bottom height that RLS learns from each hop's
-(f(k, h_B) as the planner predicted it, its h_B, h_measured), with forgetting factor lambda (older
-hops count lambda^n). The planner then asks the map for (h_d - b - c (h_B - h_ref)) / a. The slope
-is what a ground of another stiffness than the calibration's does: the foot sinks in more or less
-at the bottom, and the map's error grows with the leg's compression (on a 1e4 N/m floor against the
-map's 1e5, a f + b leaves 12 mm RMS and 24 mm at worst over the grid, a f + b + c (h_B - h_ref)
-2.4 mm and 8.3 mm; docs/identification.md). Against the per-hop relative correction
-(planner.adaptation "relative": the map is asked for h_d (1 + r), r += gain (h_d - h) / h_d), the
-offset b carries over a change of target where a scale alone would not, and the scale where an
-offset would not.
-
-Anti-windup: with forgetting, the directions that a run of hops at one target does not excite grow
-in P by 1/lambda per hop; P is held within its prior P0 (in P0's own coordinates no eigenvalue
-above 1, so P <= P0) so that a change of target does not meet an exploded gain. A hop that misses
-by more than outlier_m at an unchanged target, or whose flight time does not fit its liftoff speed
-(the ground moved), is not learned from (planner.py).
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

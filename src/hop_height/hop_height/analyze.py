@@ -2,23 +2,7 @@
 
     hop-analyze BAG [--out DIR] [--robot-params FILE] [--window T0,T1] [--animate [--fps N]]
 
-Reads bags written by hop-record and by `ros2 bag record` (MCAP or sqlite3). Writes into DIR
-(default: BAG-analysis beside the bag):
-- hops.csv: one row per hop (target, predicted, measured, true where the simulator recorded it,
-  error, k, h_B, peak current), and the settling summary printed;
-- summit.png (paper Fig. 10 and 13), leg.png (Fig. 8 and 11: leg length, motor currents, the
-  estimated ground force and toe
-  velocity with the phases shaded), timing.png (joint-state period and joint-state-to-command
-  latency, as the recorder received them);
-- with --animate, leg.gif (leg.mp4 where ffmpeg is installed): the leg moving over the window in
-  real time, drawn from the joint states and the planner's phases with the same shapes as
-  /hop/leg_markers (hop_height/leg_view.py estimates the trunk's height on the rail), the ground,
-  the phase, and each hop's target and measured summit;
-- report.md, which embeds the figures.
-A topic that is missing leaves out what needs it, with a line that says so.
-
-Times on the figures are the joint states' stamps (sim time in lockstep, the driver's clock on the
-robot); other topics are placed on that time line by their receive time.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

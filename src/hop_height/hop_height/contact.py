@@ -9,22 +9,7 @@ with s = (z, q1, q2),
 The trunk's height z is not measured, but its acceleration is one more unknown of the same three
 equations: given q, q_d, the joint acceleration q_dd (the backward difference of q_d) and tau,
 
-    [M[:, 0]  -J_f^T] (z_dd, F_x, F_z) = (0, tau) - h - G - M[:, 1:] q_dd
-
-is three linear equations in the three unknowns. The force is then low-passed (first order,
-`filter_hz`). In flight it stays near zero whatever the leg does (the swing of the links' inertia is
-in the model), which is what the kinematic rule could not tell apart; at impact the joints'
-velocities jump and the estimate with them (the current spike of the paper's Fig. 8). Not in the
-model: the rail friction (a few N on F_z) and friction the actuator model does not know.
-
-tau is the torque over the sample interval that ended at this sample: the previous joint state's
-effort (the simulator and the drive report the current of the set point they apply next).
-
-The links' masses and inertias come from CAD estimates, and the estimate is only as right as they
-are. It is therefore the blend F = F_0 + s (F_1 - F_0) of the residual with massless links (F_0)
-and with robot.yaml's links (F_1), at a link scale s (1: robot.yaml's links). In flight F must be
-zero, so each flight tells s (LinkScaleFit, which the planner keeps); F_1 - F_0, the
-links' part of the estimate, is reported with it.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

@@ -6,16 +6,7 @@ Two forms of the same simulated takeoffs:
 
       h = p0 + p1 k + p2 h_B + p3 k^2 + p4 k h_B + p5 h_B^2
 
-  For a target h_d the stiffness is the root of
-  p3 k^2 + (p1 + p4 h_B) k + (p0 + p2 h_B + p5 h_B^2 - h_d) = 0 on the branch where dh/dk > 0
-  (more stiffness, higher hop), clamped to the stiffness limits.
-- ``grid``: the simulated summit heights themselves on the calibration grid, bilinear between its
-  nodes (linear extrapolation from the edge cells outside it). The torque limit bends h(k) where the
-  peak current saturates, which a quadratic cannot follow (docs/model.md, "Height map"). At a given
-  h_B the map is piecewise linear in k, so the stiffness for a target is found exactly on the first
-  rising segment that reaches it.
-
-A map file carries both; ``form`` says which one predicts.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations
@@ -34,10 +25,6 @@ FORMS = ("quadratic", "grid")
 
 #: The paper's coefficients p0..p5 (section 5.1), for comparison.
 PAPER_COEFFICIENTS: tuple[float, ...] = (0.426, 0.00156, -5.341, 2.2e-8, -0.00356, 10.68)
-
-
-class UnreachableHeightError(ValueError):
-    """A target height that no stiffness within the limits reaches from this bottom height."""
 
 
 def design_matrix(k: FloatArray, h_b: FloatArray) -> FloatArray:

@@ -9,36 +9,7 @@ held in the interval: the effort of the sample that starts or ends it (which, de
 measured the current: both are fitted and the better kept) plus the friction the driver's model
 took off when it reported the effort. The equations of motion are those of hop_sim/dynamics.py:
 
-1. **Flight** (the leg swinging while the trunk flies): the trunk's acceleration is eliminated with
-   its own equation, which leaves two joint equations per interval, linear in
-   theta_f = (kappa, B, S, f_up, f_down). The rail friction enters through the trunk's
-   acceleration, rising before the centre of mass's apex and falling after (intervals near the
-   apex are left out); the total mass it is divided by comes from step 2 (iterated).
-2. **Stance** (the toe on the ground): the trunk's height follows from the joint angles; projecting
-   the three equations onto the one free direction n (J_f n = 0) removes the unknown ground force,
-   and with theta_f known one equation per interval is linear in m_t. (Fitting all unknowns to the
-   stance alone is biased: the kinematic trunk acceleration misses the toe moving in a ground of
-   finite stiffness, ~1 m/s^2 on sim.yaml's 1e5 N/m; its effect on m_t is 1 %, on the others far
-   more.)
-
-Each step is least squares with standard errors sigma^2 (A^T A)^-1 (sigma^2 from the residuals),
-after dropping intervals whose residual is more than OUTLIER_MADS robust deviations off (a current
-that steps within the interval, a joint reversing: the friction's tanh is not its interval's mean
-there). A check that uses none of the fitted equations: each hop's flight time, predicted from the
-liftoff speed of the centre of mass (from the joint angles and rates) with the identified
-decelerations g_up = g + f_up / M and g_down = g - f_down / M, against the measured one.
-
-The raw fit is biased (the smoothing, the friction's tanh under noise, the kinematic stance on a
-compliant ground: B 2 % low, the rail friction up to 22 % under 0.05 rad/s of velocity noise), and
-sigma^2 (A^T A)^-1 is far smaller than that bias. corrected_identify() removes the bias by
-simulation (theta = theta_raw - bias(theta): what the method does to simulated runs like the
-recorded ones, of a plant with theta) and gives standard errors that hold: the regression's or the
-simulated runs' spread, what the last iteration still moved, and the bias's change over the
-ground's uncertain stiffness. hop_sim/identify_sim.py provides the simulated runs (the closed-loop
-core) and the hop-identify command.
-
-The result goes into a robot.yaml overlay (trunk mass, rail friction = the mean of f_up and f_down,
-joint friction, torque constant x kappa) with its provenance.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

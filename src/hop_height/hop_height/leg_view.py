@@ -4,29 +4,7 @@ robot measures (joint angles and rates) and the planner's phase. Pure numpy, no 
 Used by the planner node for /hop/leg_markers (visualization_msgs/MarkerArray) and by
 `hop-analyze --animate`; the same code draws the leg live and from a bag.
 
-World frame `world`: x forward, z up, the rail along z at x = 0; the leg moves in the x-z plane
-(y = 0). The robot has no sensor of its height on the rail, so the trunk's height is estimated
-(TrunkTracker):
-- in stance (phases touchdown, bottom, takeoff) the toe stands on the ground: hip = ground + (-p_z);
-- in flight the centre of mass of trunk, links and foot is ballistic from the last stance sample
-  (or an earlier one of the last LIFTOFF_SAMPLES when the speed jumped faster than
-  max_liftoff_accel_m_s2 allows: the planner may declare liftoff a sample after the toe left, and
-  a leg pushing into the air then reads a trunk speed it does not have, as when a stool is taken
-  away under the foot),
-  with the rail friction's two decelerations of the summit estimator (g_up rising, g_down
-  falling, paper eq. 9, 13), and the trunk is where the joint angles put it relative to that
-  centre of mass (the links swinging in flight move the trunk; ballistic trunk would be 3-5 cm
-  off after one flight of the rigid-body leg);
-- at touchdown the toe is where the ground is. The flight's estimate errs by a few cm, the same
-  way from hop to hop (the plant's rail friction is not the model's): a reading within
-  ground_step_m of the ground is that error, learnt as a bias, and the ground stays (so the
-  picture does not drift); a larger change (a stool put down or taken away) is a new ground,
-  the reading less the bias.
-- `track` (a whole recording, for the animation) also knows where each flight ended, and spreads
-  the landing's mismatch over the flight (proportional to the time since liftoff).
-The linkage (kinematics.py): hip A, knee B = A + L1 u(q1), crank end C = A - L4 u(q2), the
-coupler C-D parallel to the thigh, D = B - L4 u(q2) on the shank's extension behind the knee,
-toe = B + L2 u(q2).
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

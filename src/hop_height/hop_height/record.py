@@ -3,29 +3,7 @@
     hop-record [--out BAG] [--storage mcap|sqlite3] [--topics /joint_states,/hop/,/diagnostics]
                [--ros-args -p record.flush_period_s:=0.5 ...]
 
-Subscribes raw (the serialized CDR bytes are written as they arrive, no conversion) to the topics
-of `record.topics`: exact names, and prefixes ending in "/" matched against the graph as topics
-appear. The topics of the hop interface are subscribed at start with their known types and QoS;
-others take the QoS their publishers offer. Writes MCAP (default) or sqlite3 with rosbags, with the
-message definitions and RIHS01 type hashes, flushed to the disk every `record.flush_period_s`.
-Ctrl-C and SIGTERM close the bag with every message received; after a SIGKILL, `hop-bag repair`.
-
-Lockstep (`record.lockstep`, set by the launchers with --lockstep): the recorder joins the
-simulator's lockstep. For each of `record.lockstep_topics` (the messages every step publishes) it
-reads the joint-state stamp from the CDR bytes, and once every one of them has arrived for a step
-it publishes that stamp on /hop/record/ack (std_msgs/Header); the simulator does not step before
-that ack. Each of those topics publishes at most one message per step with a reliable writer, so
-no message can be overwritten before the recorder has it: at any speed and load the bag has
-every step. (The other topics, low rate and reliable, are covered by the gap count below.)
-
-Counts per topic, and for a topic with one publisher the messages missed (gaps in the DDS
-publication sequence numbers), go to the log at the end and to /diagnostics every second. This
-node uses rclpy's SingleThreadedExecutor: the EventsExecutor of Jazzy does not hand over the
-message info that holds the sequence numbers. `--executor events` takes that one instead, at a
-fifth of the CPU (measured on the robot path here: 152 against 743 ms per s; with the default the
-loop beside it starved), and then counts the messages but not the missed ones, and stamps each with its
-time of taking; launch/robot.py --record uses it. A thread of its own writes the bag and fsyncs it,
-so a slow disk never holds up taking messages.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

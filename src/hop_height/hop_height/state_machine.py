@@ -1,24 +1,6 @@
 """The hopping state machine (paper section 4.2, Fig. 6) as data. Pure Python.
 
-    FLIGHT --the toe's force estimate above touchdown_force_n (contact.py)--> TOUCHDOWN
-           (without an estimate: the leg compressed below flight length - threshold)
-    TOUCHDOWN --|trunk rate| < v_bottom for the dwell time, or the trunk rising again--> BOTTOM
-    TOUCHDOWN --no bottom within touchdown_timeout_s--> BOTTOM
-    BOTTOM --next sample (the planner picks k here)--> TAKEOFF
-    TAKEOFF --the unfiltered force estimate of the last sample interval below liftoff_force_n
-              (the physical liftoff), or the leg extended to liftoff_length_m--> LIFTOFF
-    TAKEOFF --no liftoff within takeoff_timeout_s--> TOUCHDOWN (thrust abandoned, flight VMC holds)
-    LIFTOFF --next sample--> FLIGHT
-    any phase --the driver latched a fault, or the leg is down (planner.py)--> STOPPED, for good
-
-Only what the robot measures enters: the leg length and the trunk's rate relative to the toe
-(-p_z_dot in the hip frame, equal to the trunk's velocity while the toe stands on the ground), and
-the vertical ground force estimated from the joints and the motor currents (contact.py). The
-kinematic touchdown rule fires in mid-air on a leg whose links have inertia (its swing overshoots
-the flight length); the force does not. `step` is pure:
-step(state, inputs, params) -> state. The dwell on a slow trunk is the paper's bottom rule; the
-"rising again" guard catches the turning point when it is crossed between two 2 ms samples, which
-at ~25 m/s^2 of stance acceleration happens more often than a 0.01 m/s window is sampled.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

@@ -8,9 +8,7 @@ With one deceleration g' up and down, the rise h above the liftoff point satisfi
 
 whose first-order solution is the paper's eq. 13:  h = g'/2 (dT/2 - dh / (g' dT))^2.
 
-On the rail the trunk decelerates by g_up = g + f/M rising and accelerates by g_down = g - f/M
-falling. With a = sqrt(2/g_up), b = sqrt(2/g_down) and x = sqrt(h):  a x + b sqrt(x^2 + dh) = dT,
-i.e. (b^2 - a^2) x^2 + 2 dT a x + (b^2 dh - dT^2) = 0, solved in closed form below.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

@@ -9,12 +9,7 @@ real time on this 2-core machine, and what takes two process switches out of the
 (joint state -> VMC -> command back at the driver). launch/sim.py --compose and launch/robot.py
 (its default layout, loop: driver and VMC, --no-planner; and --layout composed) use it.
 
-With the driver, `--handoff direct` (the default) hands each joint state from the driver to the
-VMC by a function call on the bus's receive thread and the command straight back
-(DriverNode.use_local_controller, VmcNode.answer), as C++ nodes composed with intra-process
-communication would: the VMC still publishes /hop/current_cmd (bags, the planner), and the driver
-still publishes /joint_states; only the driver's and the VMC's subscriptions of each other's topic
-go. `--handoff topics` keeps the round trip through DDS (make bench compares both).
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations
@@ -25,8 +20,6 @@ from typing import Any, Sequence
 
 from hop_vmc.realtime import real_time
 from hop_vmc.ros_common import composed_overrides, run
-
-NODES = ("sim", "driver", "vmc", "planner")
 
 
 def add_loop_arguments(ap: argparse.ArgumentParser) -> None:

@@ -4,27 +4,7 @@
                         [--emulator-params config/emulated_drives.yaml] [--physics config/sim.yaml]
                         [--rt-priority N] [--sync-paced]
 
-As real drives are: the driver's process (can.interface hop_unix, can.channel the socket) does
-only the master's work, and the drives keep their own clock. They produce their
-heartbeat by time and consume the master's (0x1016, set by the driver at configure); when the
-master's heartbeat stops (the driver hangs or is killed) they raise EMCY 0x8130 and react as
-0x6007 says (fault: motors off). Events go to stdout, a line each. SIGINT or SIGTERM ends it.
-
---physics: behind the drives is the leg itself (hop_sim.leg_load, the simulator's rigid-body
-dynamics with the plant of that sim.yaml), turned by both drives' currents and read through their
-encoders; each hop's true rise is printed ("hop N: true rise ... m"). The trunk hangs at
-sim.initial_hip_height_m until the drives have been enabled for safety.soft_start_s + 0.5 s.
-Without it each drive turns a joint of its own (emulator.* of emulated_drives.yaml). The
-encoders read with driver.yaml's polarity and zero offsets, as the robot's drives do.
-
-The leg runs on the wall clock: each drive samples at its SYNC's time on the bus and holds its set
-point until the next, and when no SYNC comes (the master stalled or died) the leg goes on moving
-by the clock all the same. --sync-paced instead counts one period per SYNC: the leg waits for the
-master, which hides what a late master does to a real leg.
-
---rt-priority N: this process at SCHED_FIFO priority N, as real drives have their own real time
-(a busy test machine then does not starve them; normal scheduling with a warning where the system
-does not allow it).
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

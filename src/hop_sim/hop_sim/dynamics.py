@@ -9,43 +9,7 @@ centre of mass is). Every body's centre of mass is at (0, z) + a1 u(q1) + a2 u(q
 -cos q), so with the constants of RobotModel.mass_terms() (total m, first moments A1, A2, second
 moments B11, B22, B12, inertias included) the kinetic energy T = 1/2 s_d^T M(q) s_d has
 
-    M(q) = [[m,        A1 s1,      A2 s2     ],        s_i = sin q_i, c_i = cos q_i,
-            [A1 s1,    B11,        B12 c12   ],        c12 = cos(q1 - q2), s12 = sin(q1 - q2)
-            [A2 s2,    B12 c12,    B22       ]]
-
-and V = g (m z - A1 c1 - A2 c2). Lagrange's equations give
-
-    M(q) s_dd = Q - h - dV/ds,    h = (A1 c1 q1_d^2 + A2 c2 q2_d^2,  B12 s12 q2_d^2,  -B12 s12 q1_d^2)
-    Q = (-f_rail tanh(z_d / eps),  tau - B q_d - S tanh(q_d / eps)) + J_f^T F_ground
-
-with J_f = d(X, Z)/ds = [[0, L1 c1, L2 c2], [1, L1 s1, L2 s2]] the toe's Jacobian. With massless
-links and a foot of mass m_f this is the point-mass model (A_i = m_f L_i, B12 = m_f L1 L2).
-The rail friction f_rail opposes the motion, so the trunk decelerates by about g + f/m rising
-and g - f/m falling (eq. 9). The joint friction B, seen at the hip in stance, is the paper's
-B_eq(l) = (B1 + B2) / (4 L1^2 - z^2) of eq. 8. The ground is a spring-damper of finite stiffness
-under the foot, with a tangential spring to the touchdown point capped by Coulomb friction.
-tests/test_mujoco.py checks these equations against MuJoCo's model of the closed chain (hinges and
-an equality constraint that closes the loop).
-
-Hybrid events, checked after every step:
-- touchdown: the foot below the ground and moving down; a completely inelastic impact stops the
-  foot (eq. 10): s_d+ = (1 - M^-1 J_f^T (J_f M^-1 J_f^T)^-1 J_f) s_d-;
-- liftoff: the foot is back above the ground surface. The normal force max(0, k d - c Z_dot)
-  has vanished by then (the damper cannot pull); waiting for the surface avoids declaring
-  liftoff, and then a second inelastic impact, when the force only dips to zero in a vibration
-  of the foot on the ground spring. The *physical* liftoff, from which the flight is ballistic
-  and the true rise is counted, is the end of the last step with a normal force before that
-  (the unloaded toe can take a millisecond or more to leave a soft ground's surface, while the
-  trunk rises by centimetres per 10 ms): StepInfo.grf_z_n and ScalarDynamics.normal_force_n.
-
-Integration is semi-implicit (symplectic) Euler at a fixed step; the motor current is an input
-held over the step, saturated by the actuator model.
-
-Everything is written column-wise with elementwise operations only, against a math namespace
-`xp`, so one implementation serves both a batch (xp = numpy, every field an (n,) array, for the
-calibration) and a single robot (xp = SCALAR, every field a Python float or bool, for the
-simulator node). On one robot numpy's per-call overhead is most of the cost; ScalarDynamics below
-is the simulator's faster form of the same step (bench/dynamics_step.py measures all three).
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations
@@ -63,7 +27,6 @@ from hop_vmc.kinematics import inverse_kinematics
 from hop_vmc.leg_dynamics import bias_terms, mass_entries
 
 FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 #: A touchdown declared with the toe this far above the ground counts as declared in the air (a
 #: bounce off a stiff ground, a fraction of a millimetre, does not): the simulator's check of the

@@ -4,55 +4,8 @@ without CAN hardware.
 A test double is only worth what it refuses. The object dictionary is a `canopen`
 ObjectDictionary (data types, access, value ranges, PDO-mappability), served by canopen's
 LocalNode and SdoServer (expedited and segmented transfers); on top of it the rules a real drive
-enforces:
-
-- **SDO** (CiA 301 table 22): unknown object 0x06020000, unknown sub-index 0x06090011, write to a
-  read-only object 0x06010002, read of a write-only one 0x06010001, wrong length 0x06070010, value
-  out of range 0x06090031/0x06090032 (0x06090030 for a mode the drive does not support).
-- **NMT**: boot-up message, then pre-operational. PDOs only in operational; no SDO in stopped.
-  Reset node restores the whole object dictionary to its power-on values, reset communication
-  0x1000-0x1FFF; both send a boot-up message.
-- **PDOs** as configured, not as assumed: the drive receives an RPDO on the COB-ID of 0x140x:1,
-  sends a TPDO on that of 0x180x:1, packs and unpacks them by the mapping 0x160x/0x1A0x, honours
-  the transmission type (RPDO 0-240: applied at the next SYNC, 254/255: at once; TPDO 1-240: every
-  n-th SYNC, 0: at a SYNC when its data changed), and ignores PDOs whose COB-ID has bit 31 set.
-  The mapping can be changed only in pre-operational, only while its PDO is invalid (0x08000022
-  otherwise), and its entries only while sub-index 0 is 0 (0x06010000); writing sub-index 0 checks
-  every entry (0x06040041 not mappable, 0x06040042 over 64 bits). A COB-ID cannot change while
-  the PDO is valid (0x06090030). An RPDO shorter than its mapping is not processed and answered
-  with EMCY 0x8210, a longer one with EMCY 0x8220.
-- **CiA 402**: the power state machine driven by the controlword, enable delay
-  (`enable_delay_s`: switched on until the motor is ready, as an Elmo's commutation and brake
-  take), fault reaction (`fault_reaction_s` in "fault reaction active" with the motor off, then
-  Fault), fault reset on the rising edge of bit 7 only, announced with EMCY 0x0000. The set point
-  0x6071 is per mille of the rated torque 0x6076, clamped to 0x6072/0x6073 with statusword bit 11.
-- **Supervision**: heartbeat producer 0x1017, heartbeat consumer 0x1016 with the reaction 0x6007
-  (EMCY 0x8130).
-
-Behind the drive is a load (`JointLoad`): by default its own motor (current -> torque -> joint
-inertia with friction and a spring-like load, `MotorModel`); in the drives' own process it can be
-the whole leg (hop_sim.leg_load: the simulator's rigid-body dynamics driven by both drives'
-currents and read back through their encoders).
-
-Faults on request (`inject`): "emcy" (EMCY 0x2310 and fault), "fault_bit" (fault, no EMCY),
-"silent" (answers nothing, no heartbeat), "missing_tpdo" (skips the next n TPDO pairs),
-"missing_tpdo1" (sends TPDO2 but not TPDO1 for the next n SYNCs), "late_tpdo" (sends each TPDO
-pair one SYNC late), "no_heartbeat" (everything but the heartbeat), "fault_cause" (fault with EMCY
-0x2310, and the cause stays until clear("fault_cause"): a reset edge while it lasts leaves the
-drive in fault), "sdo_abort" (refuses the next n SDO downloads with 0x08000022), "sdo_timeout"
-(leaves the next n SDO downloads unanswered, as a drive still
-booting).
-
-Timing as on a real bus: a real drive answers a SYNC within microseconds, before the master's next
-frame, whatever the master's computer is doing. A thread of our own process cannot promise that
-(a busy 2-core machine starves it for tens of milliseconds, and the drive then looks silent). So
-the drive has no thread: `poll()` takes every frame waiting on its bus and answers it, and the
-master's bus (hop_sim.emulated_bus.PolledBus) calls it right after each frame it sends. In the drives' own process
-(hop-emulated-drives) the Hub hands each frame over in bus order and `tick()` keeps the drive's
-own clock (heartbeats, supervision). The drive's time for its load, the enable delay and the fault
-reaction is one interpolation period (0x60C2, the time base of the cyclic synchronous modes) per
-SYNC: the emulated bus has a perfect SYNC clock, as socketcan's kernel-timed SYNC on the robot, so
-the master's own jitter does not reach the leg (its commands that come late still do).
+enforces (SDO aborts, NMT, PDOs as configured, CiA 402, supervision) and faults on request
+(`inject`). docs/driver.md, "The emulated drives"; more in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations
@@ -89,7 +42,6 @@ from hop_driver.protocol import (
 
 # SDO abort codes (CiA 301 table 22)
 ABORT_UNSUPPORTED_ACCESS = 0x0601_0000
-ABORT_WRITE_ONLY = 0x0601_0001
 ABORT_READ_ONLY = 0x0601_0002
 ABORT_NOT_IN_OD = 0x0602_0000
 ABORT_NOT_MAPPABLE = 0x0604_0041
@@ -114,7 +66,6 @@ PDO_COUNT = 4
 PDO_MAX_BITS = 64
 MAPPING_ENTRIES = 8
 TRANSMISSION_SYNC_MAX = 240
-TRANSMISSION_ACYCLIC = 0
 TRANSMISSION_EVENT = (254, 255)
 INTERPOLATION_EXPONENT_RANGE = (-6, 0)
 MODEL_SUBSTEPS = 10

@@ -3,18 +3,7 @@ the plant of config/sim.yaml) turned by both drives' motor currents and read bac
 encoders, so that `launch/robot.py --emulate` hops through the real CAN path (driver, PDOs, VMC,
 planner) as on the robot. No ROS.
 
-It is a `JointLoad` of hop_sim.emulator (joint i = drive i): at each SYNC a drive advances the
-leg to its time with the currents held, reads its joint there and applies its new current, as real
-drives sample their encoders at the SYNC and act on the set point until the next. The time is the
-drives': the SYNC's time on the bus (by default; without SYNCs hop-emulated-drives moves the leg on
-by the wall clock, `advance_to`), or one interpolation period per SYNC (--sync-paced: the leg
-waits for the master).
-
-The drives' motor current is in the motor's sense; the leg's joint current is polarity x it, the
-joint angle is the leg's (the driver's joint frame). The trunk is held on the rail at
-sim.initial_hip_height_m until both drives have been in operation enabled for release_delay_s (the
-operator holds the leg until the motors have it: hop-emulated-drives lets go after the driver's
-soft start), as the simulator node holds it until the first command.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

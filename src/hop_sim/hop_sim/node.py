@@ -5,24 +5,7 @@ command one control period after the joint state it answers (as the driver does 
 and publishes /joint_states (with optional encoder quantisation and noise), /hop/sim/truth and
 /diagnostics. /hop/sim/ground_height moves the ground.
 
-Clock modes (`sim.clock_mode`):
-- realtime: a wall timer steps every control period.
-- lockstep: the node publishes /clock, steps when the command answering the last joint state has
-  arrived (matched by the stamp the VMC copies into the command) and, if asked, the planner's tick
-  of that step and the recorder's ack of it (/hop/record/ack: every message of the step is in the
-  bag's queue); deterministic and as fast as the graph answers. What does not come within
-  `sim.lockstep_timeout_s` of wall time is not waited for: the step goes on with the last command
-  (counted as a miss), and late or stale commands are recognised by their stamp, so the loop never
-  stalls or slips a step.
-In both modes the trunk is held until the first command arrives (the graph is still coming up)
-and until every node of `sim.start_after_nodes` (the recorder, the scenario that reports each
-hop) subscribes to /hop/sim/truth; after `STALE_STEPS` steps without a fresh command the current
-is zero.
-
-The ground (/hop/sim/ground_height) moves as a stool or platform would: lowered, it leaves the foot
-(in stance the robot falls onto the new surface, as when the paper's stool is pulled away); raised
-under a foot that is in the air above it, the foot lands on it later; raised into the foot (the
-foot would end up inside it), it lifts the robot by as much, so that the foot stands on its top.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

@@ -1,18 +1,6 @@
 """Simulated takeoffs, from the bottom at rest to the apex, vectorised (paper section 5.1, Fig. 7).
 
-Each sample starts at the bottom of a landing: the leg vertical and at rest, h_B long (what the
-planner measures, from the joint angles), the foot pressed into the ground by what the flight VMC
-still pushes there (bottom_penetration_m; with the unloaded contact instead, the summits of a 1e5 N/m
-floor came out 7-11 mm below the closed loop's, bench/map_floor.py). It then switches to the
-takeoff VMC (stiffness k, damping c_takeoff, rest length l0_takeoff) and is simulated with the
-full dynamics of dynamics.py until the apex of the flight that follows. The controller runs as it
-does on the robot: it samples the joints every control period, and its current is applied one
-period later (zero-order hold). The flight VMC takes over when the planner would switch to it:
-when the sampled leg length passes the planner's liftoff length, or, with the force estimate on
-(liftoff_force_n > 0), at the first sample after a control period whose mean ground force was
-below liftoff_force_n (the planner's unfiltered estimate is that mean, contact.py). The summit
-height is the rise of the trunk from the physical liftoff (the end of the last step with a normal
-force, dynamics.FlightTruth) to the apex.
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

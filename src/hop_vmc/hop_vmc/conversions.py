@@ -1,16 +1,6 @@
 """Conversions between ROS messages and the core's numbers. Message types only, no rclpy.
 
-Float64MultiArray conventions of hop:
-- /hop/current_cmd: data = motor currents [A] in the order of the `joints` parameter (the
-  forward-command convention of ros2_controllers). layout.dim[0] is labelled `current_a`; a
-  second dimension labelled `joint_state_stamp` carries the stamp of the joint state that the
-  command answers (size = sec, stride = nanosec), so that a lockstep simulator can match
-  commands to steps and anyone can measure the loop's latency. Readers that only look at data
-  (ForwardCommandController) are not affected.
-- labelled arrays (/hop/vmc_target, /hop/hop_report, /hop/sim/truth): one dimension per value,
-  labelled with the value's name, size 1, stride 1. /hop/sim/truth has one more dimension after
-  those, labelled `joint_state_stamp` as above: the stamp of the joint state it belongs to (the
-  lockstep recorder matches it to the step).
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

@@ -9,12 +9,7 @@ closes the parallelogram, so the shank (L2) is always parallel to the crank. The
 
     p(q) = L1 u(q1) + L2 u(q2)
 
-and only L1, L2 enter the toe kinematics; L3 = L1 is the parallelogram condition (checked).
-Polar leg coordinates: leg length l = |p|, leg angle theta = atan2(p_x, -p_z) (0 = straight down).
-With L1 = L2 a vertical leg has q1 = -q2 = acos(l / 2 L1).
-
-Every function takes arrays with any leading shape: q is (..., 2); `leg_pose` is the same for one
-sample in floats (the 2 ms loop: numpy costs ~1 us per operation on arrays of two).
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

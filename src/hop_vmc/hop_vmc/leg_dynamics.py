@@ -7,10 +7,7 @@ RobotModel.mass_terms() (t):
 
     M(q) s_dd + h(q, q_d) + G(q) = Q
 
-    M = [[t.total, t.a1 s1, t.a2 s2], [t.a1 s1, t.b11, t.b12 c12], [t.a2 s2, t.b12 c12, t.b22]]
-    h + G = (t.total g + t.a1 c1 w1 + t.a2 c2 w2,  t.a1 g s1 + t.b12 s12 w2,  t.a2 g s2 - t.b12 s12 w1)
-
-with c12 = cos(q1 - q2), s12 = sin(q1 - q2) (hop_sim/dynamics.py derives them from the Lagrangian).
+More in docs/architecture.md, "Notes by module".
 """
 
 from __future__ import annotations

@@ -16,8 +16,6 @@ class ParamSpec(NamedTuple):
     live: bool = False            # may change while the node runs (validated by the node)
 
 
-INF = 1.0e9
-
 #: Where each link's centre of mass is measured from (hop_vmc.config.LinkParams).
 _LINK_COM = {"thigh": "from the hip along the thigh",
              "shank": "from the knee towards the toe (negative: behind the knee)",
