@@ -101,7 +101,7 @@ bench: venv
 	$(BIN)/python bench/run.py
 
 # The robot path (emulated drives, wall-clock leg) quiet and with stalls of the loop's process and of
-# the planner's (launch/stall.py, SIGSTOP/SIGCONT by PID): build/stalls/stalls.md (~4 minutes)
+# the planner's (launch/stall.py, SIGSTOP/SIGCONT by PID): docs/stalls.md, the runs' logs in build/stalls (~5 minutes)
 stalls: venv
 	@$(call in_loopback,$(BIN)/python bench/stalls.py)
 

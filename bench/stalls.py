@@ -3,7 +3,7 @@
 quiet and with stalls of the loop's process, then of the planner's (launch/stall.py: 10-40 ms every
 1-3 s, seeded), and at SCHED_FIFO 50 beside two CPU-bound processes (`rt-hogs`: the shipped
 timeouts; RT throttling or the kernel's fair server must not starve the loop). Writes
-build/stalls/stalls.md: per run the hops, how many are within 3 cm of their
+docs/stalls.md (the runs' logs in build/stalls): per run the hops, how many are within 3 cm of their
 target in truth from the 3rd hop of each target, the worst, how many beyond 3 cm the planner
 flagged (`disturbed`), falls, and whether the run ended early. A report with no true landing within
 30 ms of its landing time is a touchdown declared where the foot was not (in the air).
@@ -118,7 +118,8 @@ def main() -> int:
     ap.add_argument("--runs", default="none,loop,planner,rt-hogs")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--record", action="store_true", help="record a bag of each run (launch/robot.py --record)")
-    ap.add_argument("--out", default=str(OUT))
+    ap.add_argument("--out", default=str(OUT), help="the runs' logs, reports and bags")
+    ap.add_argument("--table", default=str(REPO / "docs" / "stalls.md"), help="the table (make stalls: docs/stalls.md)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -142,10 +143,10 @@ def main() -> int:
                      f"{r['worst_m']:.3f} | {r['beyond_3cm_flagged']} of {r['beyond_3cm']} | {r['flagged']} | "
                      f"{r['falls']} | {r['ended'] or 'no'} | {r['machine_stalls']} ({r['machine_worst_ms']:.0f} ms) | "
                      f"{100.0 * r['steal']:.1f} % |")
-    (out / "stalls.md").write_text("\n".join(lines) + "\n")
+    Path(args.table).write_text("\n".join(lines) + "\n")
     (out / "stalls.json").write_text(json.dumps(results, indent=1))
     print("\n".join(lines))
-    print(f"\nwritten: {out / 'stalls.md'}")
+    print(f"\nwritten: {args.table}")
     return 0
 
 

@@ -79,6 +79,58 @@ def _file_says(path: Path, text: str, timeout_s: float, spin) -> bool:
     return until(lambda: path.exists() and text in path.read_text(), timeout_s, spin)
 
 
+def test_a_sender_never_waits_for_a_hub_that_does_not_read(tmp_path, monkeypatch):
+    """A CAN controller's transmit never waits for the bus's readers: with the hub's process
+    stopped (here: a socket that accepts and does not read), a client's sends return at once, the
+    frames the socket has no room for are queued in the client, stamped when they were sent, and
+    reach the hub in order once it reads; beyond TX_QUEUE_FRAMES they are lost, counted."""
+    import socket as socketlib
+
+    from hop_driver import unixbus
+
+    monkeypatch.setattr(unixbus, "TX_QUEUE_FRAMES", 200)
+    path = str(tmp_path / "stopped.sock")
+    server = socketlib.socket(socketlib.AF_UNIX, socketlib.SOCK_SEQPACKET)
+    server.bind(path)
+    server.listen(1)
+    sender = can.Bus(interface="hop_unix", channel=path)
+    peer, _ = server.accept()
+    count = 3000   # more than the socket (~280 small datagrams here) and the queue hold
+    sent_s: list[float] = []
+    done = threading.Event()
+
+    def send_all() -> None:
+        for i in range(count):
+            sent_s.append(time.time())
+            sender.send(can.Message(arbitration_id=0x080, data=bytes([i % 256]), is_extended_id=False))
+        done.set()
+
+    thread = threading.Thread(target=send_all, daemon=True)
+    try:
+        thread.start()
+        assert done.wait(30.0), f"a send waited for the stopped hub ({len(sent_s)} of {count} returned)"
+        queued, lost = sender.tx_queued, sender.tx_dropped
+        assert queued == 200 and lost > 0, (queued, lost)          # the socket took what it holds, the queue 200
+        frames = []
+        peer.settimeout(2.0)
+        while len(frames) < count - lost:
+            sender.recv(0.0)   # the client's receive (its driver's thread) sends what waits
+            try:
+                raw = peer.recv(unixbus.FRAME.size + 64)
+            except socketlib.timeout:
+                break
+            if len(raw) == unixbus.FRAME.size:   # not the client's filter datagram (python-can sets none)
+                frames.append(unixbus.FRAME.unpack(raw))
+        assert len(frames) == count - lost and sender.tx_queued == 0
+        data = [f[3][0] for f in frames]
+        assert data == [i % 256 for i in range(len(frames))]     # in order, the lost ones the newest
+        assert all(abs(f[4] - sent_s[i]) < 0.05 for i, f in enumerate(frames))   # stamped when sent, not when taken
+    finally:
+        sender.shutdown()
+        peer.close()
+        server.close()
+
+
 def test_a_client_that_does_not_read_blocks_no_sender_and_loses_what_its_queue_cannot_hold(tmp_path, monkeypatch):
     """A CAN bus never waits for a slow reader: the hub queues frames for a client whose socket is
     full (up to PENDING_FRAMES) and loses the rest, counted; every other client gets every frame."""

@@ -97,8 +97,8 @@ class Rig:
         self.sent_s: list[float] = []          # per logged cycle: when it was sent (monotonic)
 
     def start(self) -> None:
-        assert self.node.trigger_configure().value == 1 or self.node._master is not None
-        master = self.node._master
+        assert self.node.trigger_configure().value == 1 or self.node.master is not None
+        master = self.node.master
         original, original_reading = master.cycle, master.reading
         last = []
 
@@ -190,7 +190,7 @@ def test_joint_states_are_the_drives_samples_each_once_stamped_with_their_syncs_
     bus saw it), not with a count of periods and not when it was published: the planner works in
     these times, and a SYNC that went out late must show as a longer interval."""
     r = rig(NO_SOFT_START)
-    sniffer = can.Bus(interface="virtual", channel=r.node._p.config.channel)
+    sniffer = can.Bus(interface="virtual", channel=r.node.config.channel)
     try:
         r.start()
         assert r.spin_until(lambda: len(r.states) > 300, 20.0)
@@ -218,12 +218,12 @@ def test_the_driver_starts_with_a_robots_zero_offsets_in_either_polarity(rig, po
     r.start()
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()), 10.0)
     assert r.spin_until(lambda: len(r.states) > 50, 10.0)
-    assert r.node._safety.fault is None, r.node._safety.fault
+    assert r.node.fault is None, r.node.fault
     start = r.emulator.initial_rad
     assert list(r.states[-1].position) == pytest.approx(list(start), abs=0.01)
     # the emulated encoders carry the offset and the polarity: what a drive sends is not the joint angle
     emu = r.bus.drives
-    assert emu[1]._position_counts() * polarity[1] / r.node._master.config.counts_per_rad == pytest.approx(
+    assert emu[1]._position_counts() * polarity[1] / r.node.master.config.counts_per_rad == pytest.approx(
         start[1] + offsets[1], abs=1e-4)
 
 
@@ -235,14 +235,14 @@ def test_watchdog_zero_current_after_command_timeout_then_disable(rig):
     r.spin_for(0.2)
     r.command = None
     r.spin_for(0.5)
-    stopped = r.node._safety.command_t_s   # the last command received (one may still have been in flight)
+    stopped = r.node.safety.command_t_s   # the last command received (one may still have been in flight)
     after = [(t - stopped, c) for t, c, _ in r.log if t > stopped]
     first_zero = next(dt for dt, c in after if c == [0.0, 0.0])
     assert all(c == [2.0, 2.0] for dt, c in after if dt <= 0.02)   # nothing cut before the deadline
     assert all(c == [0.0, 0.0] for dt, c in after if dt > 0.02)   # nothing repeated after it
     print(f"zero current {first_zero * 1000:.1f} ms after the last command (timeout 20 ms)")
     assert first_zero < 0.02 + 0.25   # a generous bound: the reaction time is measured, not asserted
-    assert "no valid command" in (r.node._safety.fault or "")
+    assert "no valid command" in (r.node.fault or "")
     assert all(s is not State.OPERATION_ENABLED for s in r.emulated_states())
 
 
@@ -256,13 +256,13 @@ def test_drive_faults_disable_and_latch(rig, fault, expect):
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     t0 = time.monotonic()
     r.bus.drives[1].inject(fault, count=40)
-    assert r.spin_until(lambda: r.node._safety.fault is not None)
-    print(f"{fault}: latched after {(time.monotonic() - t0) * 1000:.1f} ms: {r.node._safety.fault}")
-    assert expect in r.node._safety.fault
+    assert r.spin_until(lambda: r.node.fault is not None)
+    print(f"{fault}: latched after {(time.monotonic() - t0) * 1000:.1f} ms: {r.node.fault}")
+    assert expect in r.node.fault
     r.spin_for(0.05)
     assert r.log[-1][1] == [0.0, 0.0] and r.log[-1][2] == [0, 0]   # zero current, disable voltage
     if fault == "emcy":
-        assert r.node._fault_code["error_code"] == "0x2310"
+        assert r.node.status_values()["error_code"] == "0x2310"
 
 
 def test_a_short_tpdo_gap_is_tolerated(rig):
@@ -271,7 +271,7 @@ def test_a_short_tpdo_gap_is_tolerated(rig):
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     r.bus.drives[0].inject("missing_tpdo", count=3)   # below tpdo_timeout_cycles = 10
     r.spin_for(0.2)
-    assert r.node._safety.fault is None
+    assert r.node.fault is None
 
 
 def test_bus_error_latches(rig):
@@ -282,17 +282,17 @@ def test_bus_error_latches(rig):
     def bus_off(msg, timeout=None):
         raise can.CanOperationError("bus-off")
 
-    r.node._master.bus.send = bus_off
-    assert r.spin_until(lambda: r.node._safety.fault is not None)
-    assert "CAN error" in r.node._safety.fault and "bus-off" in r.node._safety.fault
+    r.node.master.bus.send = bus_off
+    assert r.spin_until(lambda: r.node.fault is not None)
+    assert "CAN error" in r.node.fault and "bus-off" in r.node.fault
 
 
 def test_joint_limit_gives_damping_only_and_latches(rig):
     r = rig(NO_SOFT_START, Parameter("safety.max_position_rad", value=[0.9, 0.3]))
     r.start()
     r.command = [15.0, 0.0]   # drives joint 1 up past its 0.9 rad limit (start 0.775)
-    assert r.spin_until(lambda: r.node._safety.fault is not None, 5)
-    assert r.node._safety.fault.startswith("joint 1 position")
+    assert r.spin_until(lambda: r.node.fault is not None, 5)
+    assert r.node.fault.startswith("joint 1 position")
     r.spin_for(0.05)
     t, current, _ = r.log[-1]
     qd = r.used_qd[-1]   # the rates this very cycle's decision read (a later joint state may differ)
@@ -306,16 +306,16 @@ def test_reset_fault_and_estop(rig):
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     assert not r.call("reset_fault").success          # nothing to reset
     resp = r.call("estop")
-    assert resp.success and r.node._safety.fault == "emergency stop requested"
+    assert resp.success and r.node.fault == "emergency stop requested"
     r.spin_for(0.05)
     assert r.log[-1][1] == [0.0, 0.0]
     r.bus.drives[0].inject("emcy")
     # wait until the node has seen the fault itself (the EMCY comes before the statusword)
-    assert r.spin_until(lambda: r.node._last_states and r.node._last_states[0] is State.FAULT)
+    assert r.spin_until(lambda: r.node.status_values()["drive_states"][:1] == [State.FAULT.value])
     assert r.call("reset_fault").success
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     assert r.spin_until(lambda: r.log[-1][1] == [1.0, 1.0])
-    assert r.node._safety.fault is None
+    assert r.node.fault is None
 
 
 def test_a_reset_that_meets_a_present_cause_latches_again_and_a_second_reset_recovers(rig):
@@ -328,10 +328,10 @@ def test_a_reset_that_meets_a_present_cause_latches_again_and_a_second_reset_rec
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     drive = r.bus.drives[0]
     drive.inject("fault_cause")
-    assert r.spin_until(lambda: r.node._safety.fault is not None)
+    assert r.spin_until(lambda: r.node.fault is not None)
     assert r.call("reset_fault").success
-    assert r.spin_until(lambda: r.node._safety.fault is not None and "did not clear" in r.node._safety.fault, 3.0), \
-        r.node._safety.fault
+    assert r.spin_until(lambda: r.node.fault is not None and "did not clear" in r.node.fault, 3.0), \
+        r.node.fault
     assert r.emulated_states()[0] is State.FAULT
     drive.clear("fault_cause")
     r.spin_for(0.05)
@@ -339,7 +339,7 @@ def test_a_reset_that_meets_a_present_cause_latches_again_and_a_second_reset_rec
     assert r.call("reset_fault").success
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     assert r.spin_until(lambda: r.log[-1][1] == [1.0, 1.0])
-    assert r.node._safety.fault is None
+    assert r.node.fault is None
     # the reset went out as an edge: bit 7 low in a cycle before each cycle it was high
     words = [cw[0] for _, _, cw in r.log]
     rises = [i for i in range(1, len(words)) if words[i] & 0x80 and not words[i - 1] & 0x80]
@@ -356,15 +356,15 @@ def test_emcy_by_class_a_warning_is_shown_an_error_reset_is_logged_an_error_stop
     drive = r.bus.drives[0]
     drive._send(Cob.EMCY + drive.node_id, encode_emcy(Emcy(0x8120, 0x11, b"")))   # CAN error passive
     drive._send(Cob.EMCY + drive.node_id, encode_emcy(Emcy(0x0000, 0x00, b"")))   # error reset
-    assert r.spin_until(lambda: r.node._counts["emcy_warnings"] == 1)
+    assert r.spin_until(lambda: r.node.status_values()["emcy_warnings"] == 1)
     # the commands still go through (waited for: a cycle more than command_timeout_s after the last
     # command it got, on a loaded machine, rightly sends zero)
     assert r.spin_until(lambda: r.log[-1][1] == [1.0, 1.0])
-    assert r.node._safety.fault is None
-    assert "error passive" in r.node._last_warning
+    assert r.node.fault is None
+    assert "error passive" in r.node.status_values()["last_warning"]
     drive._send(Cob.EMCY + drive.node_id, encode_emcy(Emcy(0x4310, 0x09, b"")))   # drive temperature
-    assert r.spin_until(lambda: r.node._safety.fault is not None)
-    assert "EMCY 0x4310" in r.node._safety.fault
+    assert r.spin_until(lambda: r.node.fault is not None)
+    assert "EMCY 0x4310" in r.node.fault
 
 
 def test_configure_disables_a_drive_left_enabled_and_sets_up_what_it_does_not_use(rig):
@@ -400,13 +400,13 @@ def test_the_torque_set_point_is_per_mille_of_the_rated_torque_and_the_drive_lim
     r = rig(NO_SOFT_START, Parameter("emulator.rated_torque_nm", value=2.0),
             Parameter("emulator.max_torque_permille", value=1000.0))   # 2.0 N m = 20 A
     r.start()
-    assert r.node._master.rated_torque_nm == [2.0, 2.0]
-    assert r.node._master.drive_max_current_a == [pytest.approx(20.0)] * 2
-    assert r.node._master.to_permille(0, 5.0) == 250   # 5 A x 0.1 N m/A / 2.0 N m
+    assert r.node.master.rated_torque_nm == [2.0, 2.0]
+    assert r.node.master.drive_max_current_a == [pytest.approx(20.0)] * 2
+    assert r.node.master.to_permille(0, 5.0) == 250   # 5 A x 0.1 N m/A / 2.0 N m
     r.command = [5.0, 0.0]
     assert r.spin_until(lambda: abs(r.bus.drives[0].current_a - 5.0) < 1e-9)
     r.command = [30.0, 0.0]
-    assert r.spin_until(lambda: r.node._counts["drive_limit_cycles"] > 0 or
+    assert r.spin_until(lambda: r.node.status_values()["drive_limit_cycles"] > 0 or
                         abs(r.bus.drives[0].current_a - 20.0) < 1e-9)
     assert abs(r.bus.drives[0].current_a) <= 20.0 + 1e-9
 
@@ -425,11 +425,11 @@ def test_the_shutdown_disables_with_syncs_one_cycle_apart(rig):
     r.command = [1.0, 1.0]
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     before = len(r.log)
-    r.node._close()
+    r.node.on_exit()
     last = r.log[before:]
     assert len(last) >= 3 and all(cw == [0, 0] and cur == [0.0, 0.0] for _, cur, cw in last[-3:])
     gaps = np.diff(r.sent_s[-3:])
-    assert np.all(gaps >= 0.9 * r.node._p.config.cycle_period_s), gaps
+    assert np.all(gaps >= 0.9 * r.node.config.cycle_period_s), gaps
 
 
 def test_soft_start_ramps_the_current(rig):
@@ -443,8 +443,8 @@ def test_soft_start_ramps_the_current(rig):
     # until the command got through once (not "the last cycle": on a loaded machine a late
     # command is zeroed by the command timeout now and then, while the joints keep moving)
     assert r.spin_until(lambda: any(c == [5.0, 5.0] for _, c, _ in r.log), 10.0)
-    activated = r.node._safety.activated_t_s
-    assert r.node._safety.fault is None, r.node._safety.fault
+    activated = r.node.safety.activated_t_s
+    assert r.node.fault is None, r.node.fault
     ramping = [c[0] for t, c, _ in r.log if 0.0 < c[0] < 5.0]
     assert ramping   # it ramped, then reached the command
     for t, current, _ in r.log:
@@ -465,7 +465,7 @@ def test_lifecycle_invalid_transition_is_refused_and_deactivate_disables(rig):
     assert r.log[-1][1] == [0.0, 0.0]
     assert all(s is State.SWITCH_ON_DISABLED for s in r.emulated_states())
     r.node.trigger_cleanup()
-    assert r.node._master is None
+    assert r.node.master is None
 
 
 @pytest.mark.parametrize("fault,count,error", [("sdo_abort", 1, "refused"), ("sdo_timeout", 99, "no answer")])
@@ -517,7 +517,7 @@ def test_bad_commands_are_rejected_counted_and_not_applied(rig):
     assert r.spin_until(lambda: r.log and r.log[-1][1] == [2.0, 2.0])
     for k, bad in enumerate(([5.0], [5.0, 5.0, 5.0], [float("nan"), 5.0], [float("inf"), 5.0]), 1):
         r.command = bad   # until the driver has rejected it (counted, not timed: a busy machine delivers late)
-        assert r.spin_until(lambda: r.node._counts["rejected_commands"] >= k)
+        assert r.spin_until(lambda: r.node.status_values()["rejected_commands"] >= k)
     r.command = None
     assert all(abs(c) <= 2.0 for _, cur, _ in r.log for c in cur)
 
@@ -549,7 +549,7 @@ def _stall_receive(r, cycles: int, done=lambda: False) -> int:
     """Stall the receive thread while the node cycles, until it lags `cycles` SYNCs (counted, not
     timed: a loaded machine runs fewer cycles in a given time) or `done()` holds; the most SYNCs
     it lagged."""
-    stall = ReceiveStall(r.node._master)
+    stall = ReceiveStall(r.node.master)
     stall.armed = True
     assert r.spin_until(stall.entered.is_set)
     most = 0
@@ -557,7 +557,7 @@ def _stall_receive(r, cycles: int, done=lambda: False) -> int:
     try:
         while most < cycles and not done() and time.monotonic() < end:
             r.executor.spin_once(timeout_sec=0.002)
-            most = max(most, r.node._master.receive_lag_cycles())
+            most = max(most, r.node.master.receive_lag_cycles())
     finally:
         stall.release.set()
     return most
@@ -572,15 +572,15 @@ def test_a_stalled_receive_thread_is_not_a_silent_drive(rig):
     r.start()
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     r.command = [1.0, 1.0]
-    lagged = _stall_receive(r, r.node._p.config.tpdo_timeout_cycles + 10)   # 40 ms < receive_lag_timeout_s
+    lagged = _stall_receive(r, r.node.config.tpdo_timeout_cycles + 10)   # 40 ms < receive_lag_timeout_s
     r.spin_for(0.3)
-    assert lagged >= r.node._p.config.tpdo_timeout_cycles + 10, lagged
-    assert r.node._safety.fault is None, r.node._safety.fault
+    assert lagged >= r.node.config.tpdo_timeout_cycles + 10, lagged
+    assert r.node.fault is None, r.node.fault
     assert all(s is State.OPERATION_ENABLED for s in r.emulated_states())
     # the commands go through again (waited for: a cycle more than command_timeout_s after the last
     # command it got, on a loaded machine, rightly sends zero; seen in CI)
     assert r.spin_until(lambda: r.log[-1][1] == [1.0, 1.0])
-    assert r.node._safety.fault is None
+    assert r.node.fault is None
 
 
 def test_a_receive_thread_stalled_too_long_latches(rig):
@@ -589,9 +589,9 @@ def test_a_receive_thread_stalled_too_long_latches(rig):
     r.start()
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     r.command = [1.0, 1.0]
-    _stall_receive(r, 1000, done=lambda: r.node._safety.fault is not None)
-    assert r.spin_until(lambda: r.node._safety.fault is not None)
-    assert "receive path" in r.node._safety.fault
+    _stall_receive(r, 1000, done=lambda: r.node.fault is not None)
+    assert r.spin_until(lambda: r.node.fault is not None)
+    assert "receive path" in r.node.fault
     r.spin_for(0.05)
     assert r.log[-1][1] == [0.0, 0.0] and r.log[-1][2] == [0, 0]
 
@@ -604,8 +604,8 @@ def test_a_lost_tpdo1_is_detected(rig):
     r.command = [1.0, 1.0]
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     r.bus.drives[1].inject("missing_tpdo1", count=200)
-    assert r.spin_until(lambda: r.node._safety.fault is not None)
-    assert "drive 2 silent" in r.node._safety.fault
+    assert r.spin_until(lambda: r.node.fault is not None)
+    assert "drive 2 silent" in r.node.fault
     r.spin_for(0.05)
     assert r.log[-1][1] == [0.0, 0.0]
 
@@ -648,20 +648,20 @@ def test_composed_with_the_vmc_the_command_comes_by_direct_hand_off(rig):
         assert all(max(abs(v) for v in c) < 7.0 for c in sent)          # the topic's 7 A never went out
         assert all(c in set(handed) for c in sent), (sent[:5], handed[:5])
         assert r.spin_until(lambda: any(c != [7.0, 7.0] for c in published), 5.0)   # the VMC publishes
-        assert r.node._counts["controller_errors"] == 0
+        assert r.node.status_values()["controller_errors"] == 0
 
         def broken(msg):
             raise RuntimeError("controller bug")
 
         r.node.use_local_controller(broken)
-        assert r.spin_until(lambda: r.node._counts["controller_errors"] > 50, 10.0)
+        assert r.spin_until(lambda: r.node.status_values()["controller_errors"] > 50, 10.0)
         assert r.spin_until(lambda: r.log[-1][1] == [0.0, 0.0], 5.0)    # the command timeout zeroes it
-        assert r.spin_until(lambda: r.node._safety.fault is not None, 10.0), r.node._counts
-        assert "command" in r.node._safety.fault
+        assert r.spin_until(lambda: r.node.fault is not None, 10.0), r.node.status_values()
+        assert "command" in r.node.fault
         n = len(r.states)
         assert r.spin_until(lambda: len(r.states) > n + 20, 5.0)          # the bus thread still publishes
     finally:
-        r.node._close()                      # the bus thread first: it calls into the VMC
+        r.node.on_exit()                      # the bus thread first: it calls into the VMC
         r.executor.remove_node(vmc)
         vmc.destroy_node()
 
@@ -672,13 +672,13 @@ def test_autostart_configures_once_the_expected_readers_of_the_joint_states_have
     have matched and settled, not while a reader joins the 500 Hz stream. One reader of two: not
     configured; the second: configured, then activated as the commands arrive."""
     r = rig(Parameter("autostart", value=True), Parameter("autostart_subscribers", value=2), NO_SOFT_START)
-    assert r.spin_until(lambda: r.node._js_pub.get_subscription_count() >= 1, 30.0)
+    assert r.spin_until(lambda: r.node.count_subscribers("/joint_states") >= 1, 30.0)
     r.spin_for(1.0)   # well inside the shipped 10 s timeout and past the 0.5 s settle
-    assert r.node._master is None
+    assert r.node.master is None
     second: list[JointState] = []
     r.client.create_subscription(JointState, "/joint_states", second.append, CONTROL_QOS)
-    assert r.spin_until(lambda: r.node._master is not None, 30.0)
-    assert r.spin_until(lambda: r.node._want_enabled and len(second) > 0, 30.0)
+    assert r.spin_until(lambda: r.node.master is not None, 30.0)
+    assert r.spin_until(lambda: r.node.status_values()["enabled"] and len(second) > 0, 30.0)
 
 
 def test_autostart_configures_after_its_timeout_with_fewer_readers(rig):
@@ -687,4 +687,4 @@ def test_autostart_configures_after_its_timeout_with_fewer_readers(rig):
     the test is short)."""
     r = rig(Parameter("autostart", value=True), Parameter("autostart_subscribers", value=5),
             Parameter("autostart_subscriber_timeout_s", value=0.5), NO_SOFT_START)
-    assert r.spin_until(lambda: r.node._master is not None, 30.0)
+    assert r.spin_until(lambda: r.node.master is not None, 30.0)

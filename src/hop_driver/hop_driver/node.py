@@ -541,17 +541,45 @@ class DriverNode(LifecycleNode):
             level, message = WARN, "commands rejected"
         elif self._last_warning:
             level, message = WARN, self._last_warning
-        cycles = max(self._counts["cycles"], 1)
-        values = {**self._counts, **self._fault_code, "fault": s.fault or "", "enabled": self._want_enabled,
-                  "fault_reset": "in progress" if self._reset_started_s is not None else "",
-                  "last_warning": self._last_warning,
-                  "drive_states": [st.value for st in self._last_states],
-                  "current_a": list(np.round(self._last_current, 3)),
-                  "cycle_cpu_us": f"{self._cycle_cpu_s / cycles * 1e6:.0f}",
-                  "late_syncs": self._master.late_syncs if self._master is not None else 0,
-                  "skipped_cycles": self._cycle_thread.skipped if self._cycle_thread is not None else 0}
-        return status(self, level, message, values)
+        return status(self, level, message, self._status_values())
 
+    def _status_values(self) -> dict[str, Any]:
+        s = self._safety
+        cycles = max(self._counts["cycles"], 1)
+        return {**self._counts, **self._fault_code, "fault": s.fault or "", "enabled": self._want_enabled,
+                "fault_reset": "in progress" if self._reset_started_s is not None else "",
+                "last_warning": self._last_warning,
+                "drive_states": [st.value for st in self._last_states],
+                "current_a": list(np.round(self._last_current, 3)),
+                "cycle_cpu_us": f"{self._cycle_cpu_s / cycles * 1e6:.0f}",
+                "late_syncs": self._master.late_syncs if self._master is not None else 0,
+                "skipped_cycles": self._cycle_thread.skipped if self._cycle_thread is not None else 0}
+
+    # --- what tests and tools read (documented hooks; /diagnostics publishes the same values)
+    def status_values(self) -> dict[str, Any]:
+        """The values of the driver's /diagnostics status, now: counts, fault, error code, drive states."""
+        with self._lock:
+            return self._status_values()
+
+    @property
+    def fault(self) -> str | None:
+        """The latched fault (None: none)."""
+        return self._safety.fault
+
+    @property
+    def safety(self) -> SafetyState:
+        """The safety layer's state (the last command's and the activation's times, the fault)."""
+        return self._safety
+
+    @property
+    def config(self) -> DriverConfig | None:
+        """The driver's configuration from its parameters."""
+        return self._p.config if self._p is not None else None
+
+    @property
+    def master(self) -> ElmoMaster | None:
+        """The CANopen master while configured (its drives' rated values and limits, its bus)."""
+        return self._master
 
 def main(args: list[str] | None = None) -> int:
     return run(DriverNode, args)

@@ -28,6 +28,11 @@ MAX_FILTERS = 64
 _ID_MASK = 0x1FFF_FFFF   # the 29 bits of an extended identifier
 _DATAGRAM = max(FRAME.size, 1 + MAX_FILTERS * FILTER.size)   # the longest datagram a client sends
 PENDING_FRAMES = 4096   # frames queued for a client that does not read; beyond: lost (counted)
+#: A client's frames that the hub has not taken yet (its socket holds ~10), queued in the client as
+#: a CAN controller's transmit queue holds them; beyond: lost, counted in `tx_dropped` (socketcan: ENOBUFS)
+TX_QUEUE_FRAMES = 4096
+#: At shutdown the client's queued frames (the driver's last zero and disable) get this long to go out
+TX_FLUSH_AT_SHUTDOWN_S = 0.5
 _EXTENDED, _REMOTE, _ERROR = 0x01, 0x02, 0x04
 
 
@@ -258,6 +263,10 @@ class UnixSocketBus(can.BusABC):
                  **kwargs: Any) -> None:
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self._timeout: float | None = -1.0   # what settimeout was last given (-1: never)
+        # frames the hub's socket had no room for, oldest first: sent before any newer one
+        self._tx_queue: collections.deque[bytes] = collections.deque()
+        self._tx_lock = threading.Lock()
+        self.tx_dropped = 0
         self._hub_filters = False            # the hub filters for us (set_filters)
         deadline = time.monotonic() + connect_timeout_s
         while True:   # the hub's process may still be starting
@@ -276,11 +285,38 @@ class UnixSocketBus(can.BusABC):
         super().__init__(channel=channel, **kwargs)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        raw = encode(msg, time.time())
+        """Never waits for the hub, as a CAN controller's transmit never waits for a reader: a frame
+        the hub's socket has no room for is queued here, stamped with the time it was sent, and
+        goes out before any newer one (at the next send or receive)."""
+        self._transmit(encode(msg, time.time()))
+
+    def _transmit(self, raw: bytes) -> None:
+        with self._tx_lock:
+            if self._tx_queue or not self._send_now(raw):
+                if len(self._tx_queue) >= TX_QUEUE_FRAMES:
+                    self.tx_dropped += 1
+                else:
+                    self._tx_queue.append(raw)
+                self._flush_locked()
+
+    def _send_now(self, raw: bytes) -> bool:
         try:
-            self._sock.send(raw)
+            self._sock.send(raw, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            return False
         except OSError as err:
             raise can.CanOperationError(f"hop_unix send failed: {err}") from err
+        return True
+
+    def _flush_locked(self) -> None:
+        queue = self._tx_queue
+        while queue and self._send_now(queue[0]):
+            queue.popleft()
+
+    @property
+    def tx_queued(self) -> int:
+        """Frames waiting for room in the hub's socket."""
+        return len(self._tx_queue)
 
     def _apply_filters(self, filters: Any) -> None:
         """python-can's set_filters: to the hub, which filters for us (none: every frame)."""
@@ -290,18 +326,21 @@ class UnixSocketBus(can.BusABC):
                                      | (_EXTENDED_GIVEN if "extended" in f else 0), f["can_mask"] & _ID_MASK)
                          for f in (filters or []))
         try:
-            self._sock.send(FILTERS + pairs)
-        except OSError as err:
+            self._transmit(FILTERS + pairs)   # in order with the frames before it
+        except can.CanOperationError as err:
             raise can.CanOperationError(f"hop_unix filters not set: {err}") from err
         self._hub_filters = bool(filters)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if self._tx_queue:   # the hub reads again: what waits goes out
+            with self._tx_lock:
+                self._flush_locked()
         if timeout != self._timeout:   # settimeout costs a system call: only when it changes
             self._sock.settimeout(timeout)
             self._timeout = timeout
         try:
             raw = self._sock.recv(FRAME.size)
-        except socket.timeout:
+        except (socket.timeout, BlockingIOError):   # timeout 0: the socket does not wait at all
             return None, False
         except OSError as err:
             raise can.CanOperationError(f"hop_unix receive failed: {err}") from err
@@ -310,5 +349,11 @@ class UnixSocketBus(can.BusABC):
         return decode(raw, self._channel), self._hub_filters
 
     def shutdown(self) -> None:
+        deadline = time.monotonic() + TX_FLUSH_AT_SHUTDOWN_S
+        while self._tx_queue and time.monotonic() < deadline:
+            with self._tx_lock:
+                self._flush_locked()
+            if self._tx_queue:
+                time.sleep(0.001)
         super().shutdown()
         self._sock.close()
