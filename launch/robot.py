@@ -18,7 +18,8 @@ config/driver.yaml as it is: socketcan can0, the robot's drives. The driver conf
 start (autostart); Ctrl-C stops everything and leaves the drives disabled. --rt-priority N runs
 the loop's process at SCHED_FIFO N, the planner's at N - 1 (its phase changes switch the VMC's
 gains), and with --emulate the emulated drives' at N (they stand for hardware with its own real
-time). --stall stops the loop's process, the planner's or both for 10-40 ms every 1-3 s
+time). --record DIR also logs every frame on the driver's bus beside the bag
+(DIR/hop_<time>_can.log, hop-can-log). --stall stops the loop's process, the planner's or both for 10-40 ms every 1-3 s
 (launch/stall.py, SIGSTOP/SIGCONT by PID, seeded), as a machine that takes the CPU from them does.
 """
 
@@ -119,6 +120,8 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         drives = [Proc("drives", executable("hop_sim", "hop-emulated-drives")
                        + ["--socket", sock, "--params", args.driver_params, "--physics", args.sim_params] + rt,
                        stop_last=True, realtime=bool(drives_rt))]
+    if recorder is not None:   # every frame on the bus beside the bag, from a reader of its own
+        drives += [can_logger(args, recorder, sock if args.emulate else None)]
     common = ["--ros-args", *params_files(args.robot_params)]
     planner = list(common)
     # its phase changes switch the VMC's gains: below the loop's priority, but not starved behind
@@ -152,6 +155,21 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         scenario_proc,
         Proc("driver", executable("hop_driver", "driver_node") + driver, after_quiet=True),
     ]
+
+
+def can_logger(args: argparse.Namespace, recorder: Proc, hop_unix_socket: str | None) -> Proc:
+    """hop-can-log on the driver's bus (the emulated drives' hop_unix socket, or driver.yaml's
+    interface and channel), writing BAG_can.log beside the recorder's bag (candump format)."""
+    from hop_vmc.config import load_parameters
+
+    bag = Path(recorder.argv[recorder.argv.index("--out") + 1])
+    if hop_unix_socket is not None:
+        bus = ["--interface", "hop_unix", "--channel", hop_unix_socket]
+    else:
+        values = load_parameters(args.driver_params, "hop_driver")
+        bus = ["--interface", str(values["can.interface"]), "--channel", str(values["can.channel"])]
+    return Proc("canlog", executable("hop_driver", "hop-can-log") + bus + ["--out", f"{bag}_can.log"],
+                stop_last=True)
 
 
 def with_stalls(args: argparse.Namespace, procs: list[Proc]) -> list[Proc]:

@@ -21,7 +21,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from hop_driver.master import DriverConfig, ElmoMaster
-from hop_driver.protocol import State
+from hop_driver.protocol import NmtState, State
 from hop_sim.emulated_bus import EmulatorConfig, InProcessDrives, emulator_defaults
 from hop_vmc.ros_common import CONTROL_QOS
 
@@ -315,6 +315,47 @@ def test_reset_fault_and_estop(rig):
     assert r.call("reset_fault").success
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     assert r.spin_until(lambda: r.log[-1][1] == [1.0, 1.0])
+    assert r.node.fault is None
+
+
+@pytest.mark.parametrize("comes_back", [True, False])
+def test_a_drive_that_reboots_is_configured_again_by_the_fault_reset(rig, comes_back):
+    """A drive that reboots mid-run (NMT reset node: a power glitch, its own watchdog) comes back
+    at its power-on values, pre-operational, its PDOs unmapped: its boot-up latches a fault, and
+    ~/reset_fault configures that drive again (the SDOs, its PDOs, 0x1016, NMT start) before it
+    enables. One that does not answer after its reboot keeps the fault, and the answer says so."""
+    # drives.sdo_timeout_s 0.05 s, not the shipped 0.3: a drive that does not come back is asked three
+    # times per SDO, which only makes that case slower
+    r = rig(NO_SOFT_START, Parameter("drives.sdo_timeout_s", value=0.05))
+    r.start()
+    r.command = [1.0, 1.0]
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
+    nmt = can.Bus(interface="virtual", channel=r.node.config.channel)
+    try:
+        nmt.send(can.Message(arbitration_id=0x000, data=bytes([0x81, 2]), is_extended_id=False))   # reset node 2
+        assert r.spin_until(lambda: r.node.fault is not None and "rebooted" in r.node.fault), r.node.fault
+    finally:
+        nmt.shutdown()
+    assert "drive 2 rebooted" in r.node.fault
+    drive = r.bus.drives[1]
+    assert drive.nmt is NmtState.PRE_OPERATIONAL and r.bus.drives[0].nmt is NmtState.OPERATIONAL
+    if not comes_back:
+        drive.inject("silent")
+        resp = r.call("reset_fault")
+        assert not resp.success and "drive 2 did not come back" in resp.message
+        assert "rebooted" in (r.node.fault or "")
+        return
+    t0 = time.monotonic()
+    resp = r.call("reset_fault")
+    assert resp.success and "configured drive 2 again after a reboot" in resp.message, resp.message
+    assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()), 10.0)
+    print(f"rebooted drive back in operation enabled {(time.monotonic() - t0) * 1000:.0f} ms after the reset request")
+    assert drive.nmt is NmtState.OPERATIONAL
+    # it acts on the set points again, as drive 1 does (polarity -1: joint +1 A is motor -1 A; the
+    # set point in per mille of the rated torque rounds 1 A to 1.005 A)
+    other = r.bus.drives[0]
+    assert r.spin_until(lambda: r.log[-1][1] == [1.0, 1.0] and abs(drive.current_a) > 0.9
+                        and abs(abs(drive.current_a) - abs(other.current_a)) < 1e-9, 5.0), drive.current_a
     assert r.node.fault is None
 
 

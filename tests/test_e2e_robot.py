@@ -16,11 +16,13 @@ import signal
 import subprocess
 import sys
 
+import can
 import numpy as np
 import pytest
 import yaml
 from conftest import CONFIG
 
+from hop_driver.canlog import summary_lines
 from hop_height.report import hop_rows
 from hop_sim.drives_process import landings_from_log
 
@@ -132,8 +134,15 @@ def test_the_robot_stack_hops_to_the_commanded_height_through_the_can_path(tmp_p
     assert np.abs(calm - TARGET_M).max() < 0.02 and np.abs(rises - TARGET_M).max() < 0.06, hops
     assert driver["fault"] == "" and "operation enabled" in driver["drive_states"], driver
     assert "drives disabled, bus closed" in log
-    bags = list((tmp_path / "bags").glob("hop_*"))
+    bags = [p for p in (tmp_path / "bags").glob("hop_*") if p.is_dir()]
     assert len(bags) == 1 and (bags[0] / "metadata.yaml").exists(), log[-2000:]
+    # the CAN log beside the bag: every frame the drives' bus carried (the last few, sent while
+    # both stop, may be missing), with the drives' states in it
+    carried = int(re.search(r"hop-emulated-drives: (\d+) frames on the bus", log).group(1))
+    can_log = bags[0].with_name(bags[0].name + "_can.log")
+    logged = sum(1 for _ in can_log.open())
+    assert carried - 20 <= logged <= carried, (logged, carried)
+    assert any("operation enabled" in line for line in summary_lines(can.LogReader(str(can_log))))
     assert not any(alive(pid) for pid in pids.values())
     assert "drives" in pids and len(pids) >= 4   # the drives in a process of their own, the recorder
 

@@ -28,6 +28,7 @@ setup(
     entry_points={
         "console_scripts": [
             "driver_node = hop_driver.node:main",
+            "hop-can-log = hop_driver.canlog:main",
         ],
         # python-can finds the interface by this name: can.Bus(interface="hop_unix", channel=PATH)
         "can.interface": [

@@ -192,6 +192,7 @@ class _Latest:
         self.tpdo2_sync = -1      # ... and TPDO2 (statusword, current)
         self.heartbeat_sync = 0
         self.emcy: list[tuple[int, int]] = []   # every EMCY since the last pop_emcy, oldest first
+        self.boot_ups = 0         # boot-up messages (heartbeat COB, state 0) since the last pop_boot_ups
 
     @property
     def tpdo_sync(self) -> int:
@@ -330,7 +331,10 @@ class ElmoMaster:
 
     def _heartbeat_callback(self, i: int):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
-            self.latest[i].heartbeat_sync = self.bus_syncs
+            latest = self.latest[i]
+            latest.heartbeat_sync = self.bus_syncs
+            if data[:1] == bytes([NmtState.BOOTUP]):   # the drive (re)started: its configuration is gone
+                latest.boot_ups += 1
         return cb
 
     def _send_heartbeat(self) -> None:
@@ -369,6 +373,8 @@ class ElmoMaster:
         c = self.config
         assert self.network is not None
         self.network.send_message(Cob.NMT, bytes([Nmt.PRE_OPERATIONAL, 0]))
+        for latest in self.latest:   # a drive that booted before this configuration lost nothing of it
+            latest.boot_ups = 0
         modes = []
         self.notes = []
         for i, node in enumerate(self.nodes):
@@ -425,7 +431,8 @@ class ElmoMaster:
         self._sdo_write(node, Obj.CONSUMER_HEARTBEAT, 1, "<I",
                         (c.master_node_id << 16) | c.consumer_heartbeat_ms if c.consumer_heartbeat_ms else 0)
         if c.consumer_heartbeat_ms:
-            self._supervised.append(node)
+            if node not in self._supervised:
+                self._supervised.append(node)
         self._sdo_write(node, Obj.ABORT_CONNECTION, 0, "<h", c.abort_connection_option)
 
     def _read_limits(self, i: int, node: canopen.RemoteNode) -> None:
@@ -554,6 +561,27 @@ class ElmoMaster:
         our own process (seen here: 100 ms on a loaded 2-core machine) is not a drive's fault."""
         period = self.config.cycle_period_s
         return [(self.bus_syncs - latest.heartbeat_sync) * period for latest in self.latest]
+
+    def pop_boot_ups(self) -> list[int]:
+        """The node IDs of the drives that sent a boot-up message since the last call."""
+        out = [self.config.node_ids[i] for i, latest in enumerate(self.latest) if latest.boot_ups]
+        for latest in self.latest:
+            latest.boot_ups = 0
+        return out
+
+    def reconfigure(self, node_id: int) -> None:
+        """Configure one drive again (a drive that rebooted is back at its power-on values): the
+        same SDOs as configure(), then NMT start for it alone. The cycle goes on meanwhile (the
+        other drive keeps its SYNCs and our heartbeat). Raises DriveError when it does not answer."""
+        assert self.network is not None
+        i = self.config.node_ids.index(node_id)
+        node = self.nodes[i]
+        self._quiet(node)
+        self._set_mode(node)
+        self._set_timing_and_supervision(node)
+        self._read_limits(i, node)
+        self._map_pdos(node)
+        self.network.send_message(Cob.NMT, bytes([Nmt.START, node_id]))
 
     def pop_emcy(self) -> list[tuple[int, int, int]]:
         """(node id, error code, register) of EMCY frames since the last call."""

@@ -127,6 +127,7 @@ class DriverNode(LifecycleNode):
         self.finished = False   # ros_common.run ends the process when the cycle thread failed
         self.exit_code = 0
         self._fault_code: dict[str, str] = {}
+        self._rebooted: set[int] = set()   # drives that sent a boot-up while configured: ~/reset_fault configures them
         self._counts = {"cycles": 0, "rejected_commands": 0, "faults": 0, "emcy_warnings": 0,
                         "drive_limit_cycles": 0, "stale_readings": 0, "controller_errors": 0}
         # composed with the VMC (use_local_controller): its answer to each sample (Mail), written by
@@ -361,7 +362,28 @@ class DriverNode(LifecycleNode):
 
     def _on_reset_fault(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         with self._lock:
-            return self._reset_fault(resp)
+            rebooted, master = sorted(self._rebooted), self._master
+        done = []
+        if rebooted and master is not None and self._safety.fault is not None:
+            # not under the lock: the cycle goes on (SYNCs and our heartbeat for the other drive)
+            # while the SDOs of a whole configuration go to the drive that rebooted
+            for node_id in rebooted:
+                try:
+                    master.reconfigure(node_id)
+                except DriveError as err:
+                    resp.success = False
+                    resp.message = f"drive {node_id} did not come back after its reboot: {err}; fault kept"
+                    self.get_logger().error(resp.message)
+                    return resp
+                done.append(node_id)
+            self.get_logger().info(f"drives {done} configured again after their reboot")
+        with self._lock:
+            self._rebooted.difference_update(done)
+            resp = self._reset_fault(resp)
+        if done and resp.success:
+            resp.message = f"configured drive{'s' if len(done) > 1 else ''} {', '.join(map(str, done))} again " \
+                           f"after a reboot; {resp.message}"
+        return resp
 
     def _reset_fault(self, resp: Trigger.Response) -> Trigger.Response:
         if self._safety.fault is None:
@@ -400,6 +422,10 @@ class DriverNode(LifecycleNode):
                 self.get_logger().warning(self._last_warning)
             else:
                 self.get_logger().info(f"{text}: error reset")
+        for node_id in master.pop_boot_ups():
+            self._rebooted.add(node_id)
+            self._latch(f"drive {node_id} rebooted (boot-up on the bus): its configuration is gone; "
+                        f"~/reset_fault configures it again", DISABLE)
         for i, state in enumerate(reading.states):
             if state in FAULT_STATES and self._reset_started_s is None:
                 self._latch(f"drive {p.config.node_ids[i]} reports a fault (statusword 0x{reading.statusword[i]:04X})",

@@ -92,6 +92,7 @@ class Hub:
                                                                                     ...]]] = {}
         self._pending: dict[socket.socket, collections.deque[bytes]] = {}   # frames waiting for a slow client
         self.dropped = 0   # frames a client lost because it did not read (its queue was full)
+        self.frames = 0    # frames on the bus: every one a client sent, and the hub's own
         self._lock = threading.RLock()
         self.listeners: list[Callable[[can.Message], None]] = []
         # called on the hub's thread after every round in which all waiting frames were handed
@@ -109,8 +110,15 @@ class Hub:
         self._thread = threading.Thread(target=self._run, name="hop-can-hub", daemon=True)
         self._thread.start()
 
+    @property
+    def client_count(self) -> int:
+        """Clients connected and accepted: each gets the frames sent from now on."""
+        with self._lock:
+            return len(self._clients)
+
     def send(self, msg: can.Message) -> None:
         """A frame from the hub's side (a drive in this process) to every client."""
+        self.frames += 1
         self._broadcast(encode(msg, time.time()), None)
 
     def _broadcast(self, raw: bytes, source: socket.socket | None) -> None:
@@ -238,6 +246,7 @@ class Hub:
                 return
             if not FRAME.unpack(raw)[4]:   # a sender that gave no time: now
                 raw = stamped(raw, time.time())
+            self.frames += 1
             self._broadcast(raw, sock)
             msg = decode(raw, self.path)
             for listener in self.listeners:
