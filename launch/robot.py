@@ -74,6 +74,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--domain-id", type=int, default=None)
     ap.add_argument("--timeout", type=float, default=None, help="stop everything after this many wall seconds")
     add_record_arguments(ap)
+    ap.add_argument("--no-can-log", action="store_true", help="with --record: no CAN log beside the bag")
     ap.add_argument("--stall", choices=("loop", "planner", "both"), default="",
                     help="stop that process (the loop's: driver and VMC; the planner's) for a while, again and again "
                          "(launch/stall.py)")
@@ -120,7 +121,7 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         drives = [Proc("drives", executable("hop_sim", "hop-emulated-drives")
                        + ["--socket", sock, "--params", args.driver_params, "--physics", args.sim_params] + rt,
                        stop_last=True, realtime=bool(drives_rt))]
-    if recorder is not None:   # every frame on the bus beside the bag, from a reader of its own
+    if recorder is not None and not args.no_can_log:   # every frame on the bus beside the bag, from a reader of its own
         drives += [can_logger(args, recorder, sock if args.emulate else None)]
     common = ["--ros-args", *params_files(args.robot_params)]
     planner = list(common)

@@ -91,15 +91,12 @@ def test_the_summary_says_what_the_drives_did_in_a_window():
 @pytest.mark.parametrize("emulate", [True, False])
 def test_robot_py_records_the_can_bus_beside_the_bag(tmp_path, emulate):
     sys.path.insert(0, str(REPO / "launch"))
-    try:
-        import robot
-        from launcher import recorder
+    import robot
+    from launcher import recorder
 
-        args = robot.parse((["--emulate"] if emulate else []) + ["--record", str(tmp_path)])
-        rec, bag = recorder(args)
-        procs = robot.build(args, rec)
-    finally:
-        sys.path.remove(str(REPO / "launch"))
+    args = robot.parse((["--emulate"] if emulate else []) + ["--record", str(tmp_path)])
+    rec, bag = recorder(args)
+    procs = robot.build(args, rec)
     logs = [p for p in procs if p.name == "canlog"]
     assert len(logs) == 1 and logs[0].stop_last
     argv = logs[0].argv
@@ -112,3 +109,5 @@ def test_robot_py_records_the_can_bus_beside_the_bag(tmp_path, emulate):
         assert (interface, channel) == ("socketcan", "can0")
     without = robot.build(robot.parse(["--emulate"] if emulate else []))
     assert not [p for p in without if p.name == "canlog"]
+    args = robot.parse((["--emulate"] if emulate else []) + ["--record", str(tmp_path), "--no-can-log"])
+    assert not [p for p in robot.build(args, recorder(args)[0]) if p.name == "canlog"]

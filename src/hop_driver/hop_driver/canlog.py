@@ -28,8 +28,9 @@ from hop_driver.protocol import Cob, decode_emcy, state_from_statusword
 READY_LINE = "hop-can-log: logging {channel} into {out}"
 DONE_LINE = "hop-can-log: {count} frames in {out}"
 RECV_TIMEOUT_S = 0.1
-#: Its niceness: it took 14 % of a CPU at 500 Hz beside the robot path (2 cores, 168 % busy), and a
-#: log that falls behind loses nothing its socket's queue holds, while a loop that does loses the leg
+#: It runs at SCHED_IDLE (only on a CPU nobody else wants; where not allowed, at niceness LOG_NICE):
+#: it takes 13-14 % of a CPU at the robot path's ~3500 frames/s, and a log that falls behind loses
+#: nothing its socket's queue holds, while a loop that does loses the leg
 LOG_NICE = 10
 #: After the stop: frames still on their way are written until the bus is quiet this long, at most DRAIN_MAX_S
 DRAIN_QUIET_S = 0.2
@@ -93,6 +94,14 @@ def summary_lines(messages: Iterable[can.Message], window: tuple[float, float] |
     return lines
 
 
+def _run_idle() -> None:
+    """This process at SCHED_IDLE, or at niceness LOG_NICE where the system does not allow it."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (OSError, AttributeError):
+        os.nice(LOG_NICE)
+
+
 def _window(text: str) -> tuple[float, float]:
     lo, _, hi = text.partition("-")
     return float(lo), float(hi)
@@ -104,9 +113,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--channel", default="can0")
     ap.add_argument("--bitrate", type=int, default=0, help="set the bitrate (interfaces that take one); 0: as it is")
     ap.add_argument("--out", default="", help="the log: .log (candump), .asc, .blf, .csv, .trc")
-    ap.add_argument("--nice", type=int, default=LOG_NICE,
-                    help=f"run at this niceness (default {LOG_NICE}): the loop's processes come first, the log "
-                         "catches up from its socket's queue")
+    ap.add_argument("--scheduling", choices=("idle", "normal"), default="idle",
+                    help="idle (default): SCHED_IDLE, the loop's processes first, the log catching up from its "
+                         f"socket's queue (niceness {LOG_NICE} where SCHED_IDLE is not allowed); normal: as started")
     ap.add_argument("--summary", metavar="LOG", default="", help="print what a log says about the drives")
     ap.add_argument("--window", default="", help="with --summary: s0-s1 from the log's first frame")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
@@ -123,8 +132,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if not args.out:
         ap.error("--out LOG or --summary LOG")
-    if args.nice:
-        os.nice(args.nice)
+    if args.scheduling == "idle":
+        _run_idle()
     kwargs = {"bitrate": args.bitrate} if args.bitrate else {}
     try:
         bus = can.Bus(interface=args.interface, channel=args.channel, **kwargs)
