@@ -27,7 +27,6 @@ def main() -> int:
     args = ap.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
-    rows = []
     for pair in range(args.pairs):
         for label, extra in (("without the CAN log", ["--no-can-log"]), ("with the CAN log", [])):
             tag = f"canlog_{pair}_{'on' if not extra else 'off'}"
@@ -45,7 +44,6 @@ def main() -> int:
                 print(f"{label}: ended early, not measured ({err}; see {OUT / (tag + '.log')})", flush=True)
                 continue
             steal = (cpu_shares(ticks0, cpu_ticks()) or {}).get("steal", float("nan"))
-            rows.append((label, stats, steal))
             print(f"{label}: sample to command p50 {stats['latency_p50_ms']:.2f} ms, p99 "
                   f"{stats['latency_p99_ms']:.2f} ms, misses {stats['deadline_miss_pct']:.2f} %, steal "
                   f"{100 * steal:.1f} %, CPU "

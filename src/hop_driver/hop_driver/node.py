@@ -362,9 +362,9 @@ class DriverNode(LifecycleNode):
 
     def _on_reset_fault(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         with self._lock:
-            rebooted, master = sorted(self._rebooted), self._master
+            rebooted, master, fault = sorted(self._rebooted), self._master, self._safety.fault
         done = []
-        if rebooted and master is not None and self._safety.fault is not None:
+        if rebooted and master is not None and fault is not None:
             # not under the lock: the cycle goes on (SYNCs and our heartbeat for the other drive)
             # while the SDOs of a whole configuration go to the drive that rebooted
             for node_id in rebooted:

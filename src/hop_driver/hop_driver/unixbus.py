@@ -33,6 +33,7 @@ PENDING_FRAMES = 4096   # frames queued for a client that does not read; beyond:
 TX_QUEUE_FRAMES = 4096
 #: At shutdown the client's queued frames (the driver's last zero and disable) get this long to go out
 TX_FLUSH_AT_SHUTDOWN_S = 0.5
+TX_FLUSH_POLL_S = 0.001   # ... tried again this often
 _EXTENDED, _REMOTE, _ERROR = 0x01, 0x02, 0x04
 
 
@@ -363,6 +364,6 @@ class UnixSocketBus(can.BusABC):
             with self._tx_lock:
                 self._flush_locked()
             if self._tx_queue:
-                time.sleep(0.001)
+                time.sleep(TX_FLUSH_POLL_S)
         super().shutdown()
         self._sock.close()

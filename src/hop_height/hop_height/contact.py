@@ -114,13 +114,14 @@ def estimate_step(model: RobotModel, params: ContactParams, est: ForceEstimate, 
 
 
 class LinkScaleRule(NamedTuple):
-    """How the planner learns the link scale from the flights (PlannerParams.link_scale_*)."""
+    """How the planner learns the link scale from the flights: PlannerParams.link_scale_* (its
+    link_scale_rule), which hold the defaults."""
 
-    prior_weight_n2: float = 1.0e4   # how much the scale's prior (1: robot.yaml's links) weighs [N^2]
-    forgetting: float = 0.9          # per flight
-    max_scale: float = 3.0           # the scale is kept in [0, this]
-    guard_s: float = 0.02            # flight samples this close before the touchdown decision are not used
-    min_links_force_n: float = 10.0  # flight samples whose links' part is smaller are not used
+    prior_weight_n2: float     # how much the scale's prior (1: robot.yaml's links) weighs [N^2]
+    forgetting: float          # per flight
+    max_scale: float           # the scale is kept in [0, this]
+    guard_s: float             # flight samples this close before the touchdown decision are not used
+    min_links_force_n: float   # flight samples whose links' part is smaller are not used
 
 
 class LinkScaleFit(NamedTuple):
