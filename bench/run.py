@@ -183,16 +183,17 @@ def bench_lockstep(seconds: float, env: dict[str, str]) -> dict[str, Any]:
     sys.path.insert(0, str(REPO / "launch"))
     import sim as sim_launcher
     results = {}
-    for label, compose, extra_env in (("separate processes, before", False, BEFORE),
-                                      ("separate processes, after", False, AFTER),
-                                      ("composed, before", True, BEFORE), ("composed, after", True, AFTER)):
+    for label, layout, extra_env in (("separate processes, before", ["--separate"], BEFORE),
+                                     ("separate processes, after", ["--separate"], AFTER),
+                                     ("composed, before", ["--compose", "--handoff", "topics"], BEFORE),
+                                     ("composed, through DDS", ["--compose", "--handoff", "topics"], AFTER),
+                                     ("composed, direct hand-off", ["--compose"], AFTER)):
         tag = re.sub(r"\W+", "_", label)
         timing = OUT / f"lockstep_{tag}.npz"
         timing.unlink(missing_ok=True)
         sim = params_file(REPO / "config" / "sim.yaml", OUT / f"sim_lockstep_{tag}.yaml",
                           {"bench.timing_file": str(timing)})
-        argv = ["--lockstep", "--targets", "0.5@0", "--sim-params",
-                str(sim)] + (["--compose"] if compose else ["--separate"])
+        argv = ["--lockstep", "--targets", "0.5@0", "--sim-params", str(sim), *layout]
         procs = sim_launcher.build(sim_launcher.parse(argv), scenario=False)
         print(f"bench: lockstep, {label}, {seconds:.0f} s ...", flush=True)
         log = (OUT / f"lockstep_{tag}.log").open("w")

@@ -5,8 +5,10 @@ quiet and with stalls of the loop's process, then of the planner's (launch/stall
 timeouts; RT throttling or the kernel's fair server must not starve the loop). Writes
 docs/stalls.md (the runs' logs in build/stalls): per run the hops, how many are within 3 cm of their
 target in truth from the 3rd hop of each target, the worst, how many beyond 3 cm the planner
-flagged (`disturbed`), falls, and whether the run ended early. A report with no true landing within
-30 ms of its landing time is a touchdown declared where the foot was not (in the air).
+flagged (`disturbed`), how many of them followed the drives' own stop (their set-point deadline
+took a stance or takeoff current of 10 A or more to zero: a stall past 20 ms, which issue 26 item 6
+asks them to end within 25 ms), falls, and whether the run ended early. A report with no true
+landing within 30 ms of its landing time is a touchdown declared where the foot was not (in the air).
 
     bench/stalls.py [--duration 60] [--runs none,loop,planner,rt-hogs] [--seed 1] [--record] [--out DIR]
 
@@ -35,7 +37,7 @@ import time
 from pathlib import Path
 
 from hop_height.report import hop_rows
-from hop_sim.drives_process import landings_from_log
+from hop_sim.drives_process import cut_landings_from_log, landings_from_log
 from hop_vmc.realtime import cpu_shares, cpu_ticks
 
 REPO = Path(__file__).resolve().parents[1]
@@ -46,6 +48,7 @@ MATCH_S = 0.03   # a report and a landing this close are the same hop
 WITHIN_M, BEYOND_M, FROM_HOP = 0.03, 0.06, 3
 RT_PRIORITY, HOGS = 50, 2   # the README's --rt-priority; the issue's "beside 2 CPU-bound processes"
 HICCUP_MS = 10.0            # bench/hiccups.py: a wake-up this late at SCHED_FIFO 90 is the machine's stall
+CUT_A = 10.0                # a stance or takeoff current the drives' set-point deadline took to zero [A]
 
 
 def driver_params(dst: Path) -> Path:
@@ -95,10 +98,12 @@ def run_one(kind: str, index: int, args: argparse.Namespace, params: Path, domai
     hops = json.loads(report.read_text())["hops"] if report.exists() else []
     ended = json.loads(report.read_text()).get("ended") if report.exists() else None
     rows, target, count = [], None, 0
+    cuts = cut_landings_from_log(running, CUT_A)
     for h in hop_rows(hops, landings_from_log(text), MATCH_S):
         count = count + 1 if h.target_m == target else 1
         target = h.target_m
-        rows.append({"n": count, "target": target, "true": h.true_m, "disturbed": h.disturbed})
+        rows.append({"n": count, "target": target, "true": h.true_m, "disturbed": h.disturbed,
+                     "cut": any(abs(c - h.t_landing_s) <= MATCH_S for c in cuts)})
     judged = [r for r in rows if r["n"] >= FROM_HOP and r["true"] == r["true"]]
     errors = [abs(r["true"] - r["target"]) for r in judged]
     beyond3 = [r for r, e in zip(judged, errors) if e > WITHIN_M]
@@ -106,6 +111,7 @@ def run_one(kind: str, index: int, args: argparse.Namespace, params: Path, domai
             "judged": len(judged), "within_3cm": sum(e <= WITHIN_M for e in errors),
             "beyond_6cm": sum(e > BEYOND_M for e in errors), "worst_m": max(errors) if errors else float("nan"),
             "beyond_3cm_flagged": sum(r["disturbed"] for r in beyond3), "beyond_3cm": len(beyond3),
+            "beyond_3cm_cut": sum(r["cut"] for r in beyond3),
             "flagged": sum(r["disturbed"] for r in rows), "falls": running.count("hop-emulated-drives: fall"),
             "stalls": text.count("launch/stall.py: stall"), "ended": ended["what"] if ended else "",
             "machine_stalls": len(hiccups), "machine_worst_ms": max((g[1] for g in hiccups), default=0.0),
@@ -134,13 +140,15 @@ def main() -> int:
              f"{args.seed} + the run's index). Truth: the emulated leg's "
              f"rise of each landing; judged: hops from the {FROM_HOP}rd of each target.", "",
              "| run | stalls | hops | no landing within 30 ms | judged | within 3 cm | beyond 6 cm | worst [m] | "
-             "beyond 3 cm flagged | flagged | falls | ended early | machine stalls > 10 ms (worst) | steal |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---:|"]
+             "beyond 3 cm flagged | beyond 3 cm after the drives' stop | flagged | falls | ended early | "
+             "machine stalls > 10 ms (worst) | steal |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---:|"]
     for r in results:
         share = f"{r['within_3cm']} ({100.0 * r['within_3cm'] / r['judged']:.0f} %)" if r["judged"] else "0"
         lines.append(f"| {r['kind']} | {r['stalls']} | {r['hops']} | {r['hops'] - r['matched']} | {r['judged']} | "
                      f"{share} | {r['beyond_6cm']} | "
-                     f"{r['worst_m']:.3f} | {r['beyond_3cm_flagged']} of {r['beyond_3cm']} | {r['flagged']} | "
+                     f"{r['worst_m']:.3f} | {r['beyond_3cm_flagged']} of {r['beyond_3cm']} | "
+                     f"{r['beyond_3cm_cut']} of {r['beyond_3cm']} | {r['flagged']} | "
                      f"{r['falls']} | {r['ended'] or 'no'} | {r['machine_stalls']} ({r['machine_worst_ms']:.0f} ms) | "
                      f"{100.0 * r['steal']:.1f} % |")
     Path(args.table).write_text("\n".join(lines) + "\n")

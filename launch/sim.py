@@ -3,6 +3,7 @@
 
     launch/sim.py [--lockstep | --realtime] [--duration S] [--targets 0.5@0,0.3@8] [--grounds 0.48@0,0@3]
                   [--report FILE] [--sim-params FILE] [--robot-params FILE] [--compose | --separate]
+                  [--handoff direct|topics]
                   [--record DIR [--record-storage mcap|sqlite3] [--analyze [--animate]]]
 
 Target and ground schedules are value@seconds lists in sim time; entries at 0 s become the planner's
@@ -53,6 +54,9 @@ def parse(argv: list[str]) -> argparse.Namespace:
                              "topics; make bench: the fastest lockstep and the only layout within 2 ms at p99)")
     layout.add_argument("--separate", dest="compose", action="store_false",
                         help="each node in its own process")
+    ap.add_argument("--handoff", choices=("direct", "topics"), default="direct",
+                    help="composed: the joint state to the VMC and the planner and the command back by function "
+                         "calls (direct, the default) or through DDS (topics)")
     add_record_arguments(ap)
     return ap.parse_args(argv)
 
@@ -99,7 +103,8 @@ def build(args: argparse.Namespace, recorder: Proc | None = None, scenario: bool
     tail = [Proc("scenario", executable("hop_sim", "hop-scenario") + scenario_args, main=True)] if scenario else []
     if args.compose:
         command = executable("hop_sim", "hop-composed") + ["--sim-params", args.sim_params,
-                                                          "--robot-params", args.robot_params]
+                                                          "--robot-params", args.robot_params,
+                                                          "--handoff", args.handoff]
         return [composed(command, [("sim", sim_args), ("vmc", common), ("planner", planner_args)]), *tail]
     return [
         Proc("vmc", executable("hop_vmc", "vmc_node") + common),

@@ -172,7 +172,7 @@ def test_bad_input_is_rejected_and_the_robot_keeps_hopping(tmp_path):
     from std_msgs.msg import Float64, Float64MultiArray
 
     from hop_vmc.conversions import labelled_to_msg
-    from hop_vmc.ros_common import CONTROL_QOS, LATCHED_QOS, SETPOINT_QOS
+    from hop_vmc.ros_common import LATCHED_QOS, SETPOINT_QOS
     from hop_vmc.vmc import VMC_TARGET_FIELDS
 
     report = tmp_path / "report.json"
@@ -183,7 +183,6 @@ def test_bad_input_is_rejected_and_the_robot_keeps_hopping(tmp_path):
         try:
             target = node.create_publisher(Float64, "/hop/target_height", SETPOINT_QOS)
             vmc = node.create_publisher(Float64MultiArray, "/hop/vmc_target", LATCHED_QOS)
-            cmd = node.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
             assert probe.wait_for_liftoffs(3, 60, graph), "the robot must be hopping before the bad input"
             for bad in (math.nan, -0.2, 5.0):
                 target.publish(Float64(data=bad))
@@ -192,13 +191,8 @@ def test_bad_input_is_rejected_and_the_robot_keeps_hopping(tmp_path):
             vmc.publish(bad_vmc)
             probe.spin_for(0.5)  # depth 1: let the first bad target be taken before the next
             vmc.publish(labelled_to_msg(VMC_TARGET_FIELDS, [math.nan, 0.0, 1000.0, 30.0, 100.0, 4.0]))
-            # the VMC publishes on this topic at every step and the reader keeps only the newest
-            # (depth 1): inject for a while so that the simulator gets to see some bad ones
-            for _ in range(25):
-                cmd.publish(Float64MultiArray(data=[1.0, 2.0, 3.0]))
-                probe.spin_for(0.02)
-                cmd.publish(Float64MultiArray(data=[math.nan, 0.0]))
-                probe.spin_for(0.02)
+            # (no current commands: the composed sim takes its VMC's by a call, none from outside, as
+            # the driver composed; a bad one to the sim apart: test_nodes, test_e2e_robot)
             probe.spin_for(1.0)
         finally:
             probe.close()
@@ -209,7 +203,6 @@ def test_bad_input_is_rejected_and_the_robot_keeps_hopping(tmp_path):
     assert "target height -0.200 m outside the reachable range" in log
     assert "target height 5.000 m outside the reachable range" in log
     assert "VMC target rejected" in log and "expected 6 values" in log and "must be finite" in log
-    assert "current command rejected" in log
     result = json.loads(report.read_text())
     last = result["hops"][-4:]
     assert len(result["hops"]) >= 10
@@ -270,16 +263,19 @@ def test_bad_schedules_are_refused(tmp_path):
     assert proc.returncode == 2 and "not value@seconds" in proc.stderr
 
 
-def test_composed_lockstep_repeats_bit_for_bit(tmp_path):
+def test_composed_lockstep_repeats_bit_for_bit_through_dds_and_by_function_calls(tmp_path):
     """Two lockstep runs with the loop's nodes composed in one process give the same hops to the
-    last digit. (With each node in its own process the planner's new VMC target and the next joint
-    state reach the VMC on different topics, which DDS does not order, so a gain switch can land a
-    step later: seen up to 7 mm apart on a loaded machine. Inputs from outside the loop, targets
-    and ground, take effect in the step in which they arrive; so this run has none after the start.)"""
+    last digit: one through DDS (--handoff topics), one with the direct hand-off (the default: the
+    sim calls the VMC and the planner, make bench's faster lockstep). (With each node in its own
+    process the planner's new VMC target and the next joint state reach the VMC on different
+    topics, which DDS does not order, so a gain switch can land a step later: seen up to 7 mm apart
+    on a loaded machine. Inputs from outside the loop, targets and ground, take effect in the step
+    in which they arrive; so this run has none after the start.)"""
     runs = []
-    for i in range(2):
+    for i, handoff in enumerate(("topics", "direct")):
         report = tmp_path / f"report{i}.json"
-        args = ["--compose", "--lockstep", "--duration", "8", "--targets", "0.35@0", "--report", str(report)]
+        args = ["--compose", "--handoff", handoff, "--lockstep", "--duration", "8", "--targets", "0.35@0",
+                "--report", str(report)]
         with launched("sim.py", args, tmp_path / f"log{i}.txt") as graph:
             assert graph.wait(timeout_s=300) == 0, graph.output()[-3000:]
         result = json.loads(report.read_text())

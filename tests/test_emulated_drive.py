@@ -287,6 +287,13 @@ def test_the_set_point_deadline_zeroes_the_current_by_itself_and_the_next_set_po
     assert rig.drive.current_a == 0.0 and rig.drive.state is State.OPERATION_ENABLED
     emcy = [struct.unpack_from("<H", d)[0] for cob, d in rig.frames() if cob == Cob.EMCY + NODE]
     assert emcy == [0x8250]
+    # make stalls (bench/stalls.py) reads the stop from the drives' output: the hop that lands next
+    # after a stop of at least its current is the one the stop spoiled
+    from hop_sim.drives_process import LANDING_LINE, cut_landings_from_log
+    landing = [LANDING_LINE.format(n=n, rise_m=0.45, t_s=n, clock_s=100.0 + n) for n in range(3)]
+    log = "\n".join([landing[0], rig.drive.events[-1], landing[1], landing[2]])
+    assert cut_landings_from_log(log, 7.0) == [101.0]
+    assert cut_landings_from_log(log, 8.0) == []              # 7.5 A was cut
     rig.sync()
     assert rig.drive.current_a == 0.0                       # a SYNC alone brings nothing back
     rig.send(0x201, struct.pack("<Hh", 0x000F, 200))

@@ -22,6 +22,7 @@ from hop_vmc.conversions import (
     current_cmd_to_msg,
     joint_state_to_msg,
     labelled_to_msg,
+    stamp_ns,
     time_from_ns,
 )
 from hop_vmc.kinematics import inverse_kinematics
@@ -332,3 +333,65 @@ def test_a_node_takes_rt_priority_before_its_ros_arguments(monkeypatch):
     assert rt.take_rt_priority(["planner_node"], "x") == ["planner_node"] and len(asked) == 1
     with pytest.raises(SystemExit, match="integer"):
         rt.take_rt_priority(["planner_node", "--rt-priority", "high"], "x")
+
+
+def test_composed_lockstep_hands_each_step_on_by_function_calls(ros):
+    """hop-composed's direct hand-off with the sim (SimNode.use_local_loop): the sim steps in
+    spin_work() with no command or tick through DDS, sets the composed nodes' clocks to its time,
+    the planner's VMC targets reach the VMC by VmcNode.set_target (which refuses one outside the
+    limits), and everything is still published for the processes outside."""
+    from hop_height.node import PlannerNode
+    from hop_sim.node import SimNode
+    from hop_vmc.node import VmcNode
+    from hop_vmc.vmc import VmcTarget
+
+    ctx, add, spin_until = ros
+    vmc = add(VmcNode(context=ctx, joint_states_topic=False))
+    planner = add(PlannerNode(context=ctx, samples_topic=False))
+    sim = add(SimNode(context=ctx, parameter_overrides=[Parameter("sim.clock_mode", value="lockstep")]))
+    planner.use_local_vmc(vmc.take_local_target)
+    sim.use_local_loop(vmc.answer, [planner.take_sample], [vmc.get_clock(), planner.get_clock()])
+    client = add(_client(ctx))
+    stamps: list[int] = []
+    commands: list[Float64MultiArray] = []
+    phases: list[str] = []
+    client.create_subscription(JointState, "/joint_states", lambda m: stamps.append(stamp_ns(m.header.stamp)),
+                               CONTROL_QOS)
+    client.create_subscription(Float64MultiArray, "/hop/current_cmd", commands.append, CONTROL_QOS)
+    client.create_subscription(String, "/hop/phase", lambda m: phases.append(m.data), LATCHED_QOS)
+    # nobody in the process takes the loop's commands or ticks through DDS: they came by the calls
+    assert sim.count_publishers("/hop/planner/tick") == 0
+    assert {i.node_name for i in sim.get_subscriptions_info_by_topic("/hop/current_cmd")} <= {"tester"}
+    assert not vmc.set_target(VmcTarget(0.5, 0.0, 1e7, 30.0, 100.0, 4.0))   # stiffer than vmc_limits allow
+
+    # the executor's turns between the sim's batches of steps, as hop_vmc.ros_common.run has them
+    assert until(lambda: bool(stamps) and stamps[-1] >= 1_000_000_000, 120.0,
+                 lambda: (sim.spin_work(), spin_until(lambda: False, 0.001)))
+    # each step once, in order (a reader of depth 1 may miss some), the composed clocks at the sim's
+    assert stamps == sorted(set(stamps)) and all(t % 2_000_000 == 0 for t in stamps)
+    assert vmc.get_clock().now().nanoseconds == planner.get_clock().now().nanoseconds >= stamps[-1]
+    # the drop landed: the planner saw it and its stance target reached the VMC
+    assert "touchdown" in phases, phases
+    assert any(max(abs(v) for v in m.data) > 1.0 for m in commands)
+
+
+
+def test_a_composed_planners_target_copies_are_told_from_anyone_elses_targets():
+    """VmcNode's LocalTargets: the copy of a target the composed planner handed over is not applied
+    again (it may come after a newer one), a lost copy is passed, anyone else's target is taken."""
+    from hop_vmc.node import LocalTargets
+
+    a, b, c = (0.55, 0.0, 1500.0, 0.0, 100.0, 4.0), (0.5, 0.0, 1000.0, 30.0, 100.0, 4.0), (0.6,) * 6
+    local = LocalTargets(size=4)
+    local.handed(a)
+    local.handed(b)
+    assert local.is_copy(a)          # a's copy after b was set: not applied again
+    assert not local.is_copy(c)      # someone else's
+    assert not local.is_copy(a)      # a's copy was had: a second a is someone else's
+    local.handed(a)
+    local.handed(c)
+    assert local.is_copy(c)          # b's and a's copies lost (depth 1): passed
+    assert not local.is_copy(b) and not local.is_copy(a)
+    for _ in range(10):              # bounded: copies that never come are forgotten
+        local.handed(c)
+    assert local.is_copy(c) and not local.is_copy(b)

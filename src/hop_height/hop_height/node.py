@@ -16,7 +16,7 @@ import math
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -57,7 +57,7 @@ from hop_vmc.ros_common import (
     run,
     status,
 )
-from hop_vmc.vmc import VMC_TARGET_FIELDS
+from hop_vmc.vmc import VMC_TARGET_FIELDS, VmcTarget
 
 NODE_NAME = "hop_planner"
 DRIVER_NODE = "hop_driver"          # whose latched fault (/diagnostics, level ERROR) ends the run
@@ -91,7 +91,12 @@ def planner_defaults() -> dict[str, Any]:
 
 
 class PlannerNode(Node):
-    def __init__(self, **kwargs: Any) -> None:
+    """samples_topic=False: no /joint_states or /hop/current_cmd subscription; the sim composed
+    with it hands each joint state and the command answering it to take_sample() (hop-composed's
+    direct hand-off), and use_local_vmc() hands each new VMC target straight to the VMC."""
+
+    def __init__(self, samples_topic: bool = True, **kwargs: Any) -> None:
+        self._local_vmc: Callable[[VmcTarget], Any] | None = None
         self._params: PlannerParams | None = None
         self._geometry: LegGeometry | None = None
         self._joints: tuple[str, ...] = ()
@@ -133,11 +138,12 @@ class PlannerNode(Node):
         self.create_subscription(Float64, "/hop/target_height", self._on_target, SETPOINT_QOS)
         # the two 500 Hz topics taken as their CDR bytes (hop_vmc.cdr): rclpy's conversion to
         # message objects cost ~100 µs a message here
-        self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_current, CONTROL_QOS, raw=True)
-        # a queue, not the latest sample only: the planner works in the samples' own time, so a
-        # backlog after a stall is caught up on, while an overwritten sample is a hole in the force
-        # estimate and the liftoff's dating
-        self.create_subscription(JointState, "/joint_states", self._on_joint_state, SAMPLE_QUEUE_QOS, raw=True)
+        if samples_topic:
+            self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_current, CONTROL_QOS, raw=True)
+            # a queue, not the latest sample only: the planner works in the samples' own time, so a
+            # backlog after a stall is caught up on, while an overwritten sample is a hole in the
+            # force estimate and the liftoff's dating
+            self.create_subscription(JointState, "/joint_states", self._on_joint_state, SAMPLE_QUEUE_QOS, raw=True)
         # the run ends when the driver latches a fault: no more planning on a leg without motors
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, DIAGNOSTICS_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
@@ -188,18 +194,31 @@ class PlannerNode(Node):
     def _log_stopped(self, t_s: float) -> None:
         self.get_logger().error(f"planning stopped at t = {t_s:.3f} s: {self._state.stopped_reason}")
 
+    def use_local_vmc(self, set_target: Callable[[VmcTarget], Any]) -> None:
+        """Composed: each new VMC target also goes to set_target (the VMC's) by a function call."""
+        self._local_vmc = set_target
+
+    def take_sample(self, msg: JointStateView, current_a: Sequence[float]) -> None:
+        """Composed: one joint state (as /joint_states carries it), then the current command that
+        answered it (as /hop/current_cmd would bring it)."""
+        self._on_joint_state(msg)
+        self._note_current(current_a)
+
     def _on_current(self, raw: bytes) -> None:
         try:
             data, _ = current_cmd_data(raw)
         except MessageError as err:
             self.get_logger().warning(f"bad current command ignored: {err}", throttle_duration_sec=LOG_THROTTLE_S)
             return
-        if data:
+        self._note_current(data)
+
+    def _note_current(self, data: Sequence[float]) -> None:
+        if len(data):
             peak = max(abs(v) for v in data)
             if math.isfinite(peak):
                 self._peak_a = max(self._peak_a, peak)
 
-    def _on_joint_state(self, raw: bytes) -> None:
+    def _on_joint_state(self, raw: bytes | JointStateView) -> None:
         """decode -> estimate the ground force -> plan -> publish."""
         params, geometry = self._params, self._geometry
         assert params is not None and geometry is not None
@@ -217,11 +236,12 @@ class PlannerNode(Node):
         self._publish_markers(t_s, q, qd, msg)
         self._tick(msg)
 
-    def _decode(self, raw: bytes) -> tuple[JointStateView, float, np.ndarray, np.ndarray] | None:
-        """The joint state, its stamp [s] and the joints in our order; None (counted, logged, the
-        per-step outputs still answered) for a bad or a stale one."""
+    def _decode(self, raw: bytes | JointStateView) -> tuple[JointStateView, float, np.ndarray, np.ndarray] | None:
+        """The joint state (CDR bytes, or decoded by the sim composed with us), its stamp [s] and
+        the joints in our order; None (counted, logged, the per-step outputs still answered) for a
+        bad or a stale one."""
         try:
-            msg = joint_state_view(raw)
+            msg = raw if isinstance(raw, JointStateView) else joint_state_view(raw)
         except MessageError as err:
             self._counts["bad_joint_states"] += 1
             self.get_logger().warning(f"bad joint state ignored: {err}", throttle_duration_sec=LOG_THROTTLE_S)
@@ -264,6 +284,8 @@ class PlannerNode(Node):
 
     def _publish_plan(self, out: PlannerOutput, t_s: float) -> None:
         if out.gains is not None:
+            if self._local_vmc is not None:
+                self._local_vmc(out.gains)
             self._target_pub.publish(labelled_to_msg(VMC_TARGET_FIELDS, out.gains.as_tuple()))
         if out.phase is not None:
             self._phase_pub.publish(String(data=out.phase.value))

@@ -25,8 +25,9 @@ from hop_vmc.ros_common import composed_overrides, run
 def add_loop_arguments(ap: argparse.ArgumentParser) -> None:
     """--handoff and --rt-priority, here and in launch/robot.py, which passes them on."""
     ap.add_argument("--handoff", choices=("direct", "topics"), default="direct",
-                    help="with the driver: the joint state to the VMC and its command back by a function call "
-                         "(direct, the default) or through DDS (topics)")
+                    help="the joint state from the driver or the sim to the VMC and its command back by a "
+                         "function call (direct, the default; with the sim also to the planner composed with "
+                         "it) or through DDS (topics)")
     ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
                     help="the loop's process at SCHED_FIFO priority N (1-99; needs root, CAP_SYS_NICE or an rtprio "
                          "limit; 0: normal scheduling, the default). Threads made later (the CAN bus's, DDS's) "
@@ -53,13 +54,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         from hop_vmc.node import VmcNode
 
         common = {"use_global_arguments": False}
-        direct = bool(args.driver_params) and args.handoff == "direct"
-        vmc = VmcNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "vmc"),
-                      joint_states_topic=not direct, **common)
-        nodes = [vmc]
-        if not args.no_planner:
-            nodes.append(PlannerNode(parameter_overrides=composed_overrides(args.robot_params, args.params, "planner"),
-                                     **common))
+        direct = args.handoff == "direct"
+        local_sim = bool(args.sim_params) and direct
+        planner_here = not args.no_planner
+
+        def overrides(path: str, node: str) -> list[Any]:
+            # composed with the sim by function calls: the sim sets their clocks itself (no /clock;
+            # the planner's tick, which the sim takes by the call now, still goes to a recorder)
+            return [p for p in composed_overrides(path, args.params, node)
+                    if not (local_sim and p.name == "use_sim_time")]
+
+        vmc = VmcNode(parameter_overrides=overrides(args.robot_params, "vmc"), joint_states_topic=not direct,
+                      **common)
+        nodes: list[Any] = [vmc]
+        planner = None
+        if planner_here:
+            planner = PlannerNode(parameter_overrides=overrides(args.robot_params, "planner"),
+                                  samples_topic=not local_sim, **common)
+            nodes.append(planner)
         if args.driver_params:
             from hop_driver.node import DriverNode
 
@@ -70,7 +82,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             return nodes + [driver]
         from hop_sim.node import SimNode
 
-        return nodes + [SimNode(parameter_overrides=composed_overrides(args.sim_params, args.params, "sim"), **common)]
+        sim = SimNode(parameter_overrides=overrides(args.sim_params, "sim"), **common)
+        if local_sim:
+            if planner is not None:
+                planner.use_local_vmc(vmc.take_local_target)
+            sim.use_local_loop(vmc.answer, [planner.take_sample] if planner is not None else [],
+                               [n.get_clock() for n in nodes])   # the sim's own clock is the wall's
+        return nodes + [sim]
 
     return run(make, [])
 

@@ -50,6 +50,24 @@ def landings_from_log(text: str) -> list[tuple[float, float]]:
     return [(float(clock), float(rise)) for rise, clock in _LANDING.findall(text)]
 
 
+#: An emulated drive's RPDO deadline (0x1400:5) taking the current to zero, as emulator.py prints it
+_CUT = re.compile(r"no set point for [\d.]+ ms: EMCY 0x8250, zero current \(was ([-\d.]+) A\)")
+
+
+def cut_landings_from_log(text: str, min_current_a: float) -> list[float]:
+    """The drives' clock at each landing [s] whose hop the drives' own stop spoiled: a set-point
+    deadline took a current of at least min_current_a to zero since the landing before (a stance
+    or a takeoff without its thrust: the master stalled past the deadline, as it must then)."""
+    out, pending = [], False
+    for m in re.finditer(f"{_CUT.pattern}|{_LANDING.pattern}", text):
+        if m.group(1) is not None:
+            pending = pending or abs(float(m.group(1))) >= min_current_a
+        elif pending:
+            out.append(float(m.group(3)))
+            pending = False
+    return out
+
+
 class DrivesClock:
     """The drives' own clock, on the hub's thread after every frame that had arrived was handed on
     (`tick`): their supervision, the leg moved on by the wall clock when no SYNC comes, and what

@@ -15,11 +15,13 @@ import os
 import time
 from collections import deque
 from dataclasses import astuple, dataclass, replace
-from typing import Any
+from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock as RclpyClock
 from rclpy.node import Node
+from rclpy.time_source import TimeSource
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, Header, String
@@ -38,11 +40,11 @@ from hop_sim.dynamics import (
     toe_world,
 )
 from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
+from hop_vmc.cdr import JointStateCdr, JointStateView, joint_state_of
 from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_vmc.conversions import (
     MessageError,
     current_cmd_from_msg,
-    joint_state_to_msg,
     labelled_to_msg,
     stamp_ns,
     time_from_ns,
@@ -71,6 +73,18 @@ WATCHDOG_MAX_PERIOD_S = 0.01   # the lockstep watchdog looks at least this often
 STARTUP_REPUBLISH_S = 0.25      # before the start, the first state is offered again this often
 MODES = ("realtime", "lockstep")
 DYNAMICS_ENV = "HOP_SIM_DYNAMICS"   # "reference": integrate with dynamics.step on numpy scalars
+LOCAL_BATCH_S = 0.002   # composed lockstep: wall time stepped before the executor's next turn [s]
+
+#: hop-composed's direct hand-off: the VMC's answer() to a joint state, (command, publish it)
+Answer = Callable[[JointStateView], tuple[Float64MultiArray, Callable[[], None]]]
+
+
+class LocalLoop(NamedTuple):
+    """The nodes composed with the sim that it calls instead of going through DDS."""
+
+    answer: Answer                                          # the VMC
+    readers: tuple[Callable[[JointStateView, Sequence[float]], None], ...]   # the planner: (joint state, command)
+    time_source: TimeSource | None                          # lockstep: sets the composed nodes' clocks
 
 
 @dataclass(frozen=True)
@@ -158,10 +172,11 @@ class SimNode(Node):
         self._truth = FlightTruth()
         self._counts = {"steps": 0, "lockstep_misses": 0, "bad_commands": 0, "late_commands": 0, "falls": 0,
                         "commands_over_limit": 0, "zero_current_steps": 0, "recorder_misses": 0,
-                        "ground_lifts": 0, "touchdowns_in_air": 0}
+                        "ground_lifts": 0, "touchdowns_in_air": 0, "controller_errors": 0}
         self._max_cmd_a = 0.0
         self._fallen = False
         self._timing: LoopTiming | None = None
+        self._local: LocalLoop | None = None
         super().__init__(NODE_NAME, **kwargs)
         values = declare_all(self, sim_defaults())
         self._timing_file = str(values["bench.timing_file"])
@@ -182,13 +197,15 @@ class SimNode(Node):
         self._truth_pub = self.create_publisher(Float64MultiArray, "/hop/sim/truth", CONTROL_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._clock_pub = self.create_publisher(Clock, "/clock", CONTROL_QOS) if p.mode == "lockstep" else None
-        self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command, CONTROL_QOS)
+        self._js_cdr = JointStateCdr(p.joints)   # /joint_states published as CDR bytes (hop_vmc.cdr)
+        self._cmd_sub = self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command, CONTROL_QOS)
         # the truth against the planner's phase: a touchdown declared while the toe is in the air
         # (in lockstep the phase of a joint state arrives before the sim steps past it)
         self.create_subscription(String, "/hop/phase", self._on_phase, LATCHED_QOS)
         self.create_subscription(Float64, "/hop/sim/ground_height", self._on_ground, SETPOINT_QOS)
+        self._tick_sub = None
         if p.mode == "lockstep" and p.wait_for_planner:
-            self.create_subscription(Header, "/hop/planner/tick", self._on_tick, CONTROL_QOS)
+            self._tick_sub = self.create_subscription(Header, "/hop/planner/tick", self._on_tick, CONTROL_QOS)
         if p.mode == "lockstep" and p.wait_for_recorder:
             self.create_subscription(Header, RECORD_ACK_TOPIC, self._on_ack, CONTROL_QOS)
         if p.mode == "realtime":
@@ -219,13 +236,22 @@ class SimNode(Node):
             self._counts["bad_commands"] += 1
             self.get_logger().warning(f"current command rejected: {err}", throttle_duration_sec=LOG_THROTTLE_S)
             return
+        if not self._take_command(current, stamp):
+            return
+        if self._p.mode == "lockstep":
+            self._maybe_step()
+        elif self._awaited_node_ready():
+            self._started = True
+
+    def _take_command(self, current: np.ndarray, stamp: int | None) -> bool:
+        """Keep a current command for the next step; False for one rejected or older than the last."""
         if self._timing is not None:
             self._timing.answered(stamp)
         if stamp is not None and stamp > self._t_ns:
             self._counts["bad_commands"] += 1
             self.get_logger().warning("current command answers a state not yet published; rejected",
                                       throttle_duration_sec=LOG_THROTTLE_S)
-            return
+            return False
         limit = self._p.plant.actuator.current_limit_a
         peak = float(np.max(np.abs(current)))
         self._max_cmd_a = max(self._max_cmd_a, peak)
@@ -233,13 +259,10 @@ class SimNode(Node):
             self._counts["commands_over_limit"] += 1
         if stamp is not None and self._latest_stamp is not None and stamp < self._latest_stamp:
             self._counts["late_commands"] += 1
-            return  # older than what we have: never let it replace a newer command
+            return False  # older than what we have: never let it replace a newer command
         self._latest, self._latest_stamp = current, stamp
         self._fresh_for = stamp if stamp is not None else self._t_ns
-        if self._p.mode == "lockstep":
-            self._maybe_step()
-        elif self._awaited_node_ready():
-            self._started = True
+        return True
 
     def _on_tick(self, msg: Header) -> None:
         self._tick_for = stamp_ns(msg.stamp)
@@ -275,17 +298,37 @@ class SimNode(Node):
         subscribers = {i.node_name for i in self.get_subscriptions_info_by_topic("/hop/sim/truth")}
         return all(name in subscribers for name in names)
 
-    def _maybe_step(self) -> None:
+    def _ready_to_step(self) -> bool:
         if self._fresh_for != self._t_ns:
-            return
+            return False
         if not self._awaited_node_ready():
-            return
+            return False
         if self._p.wait_for_planner and self._tick_for != self._t_ns:
-            return
-        if self._p.wait_for_recorder and self._ack_for != self._t_ns:
-            return
-        self._started = True  # lockstep starts when everyone it waits for has answered once
+            return False
+        return not (self._p.wait_for_recorder and self._ack_for != self._t_ns)
+
+    def _maybe_step(self) -> bool:
+        """Lockstep: the next step once everyone it waits for has answered the last (the first
+        time: once they have all answered once); True if it stepped."""
+        if not self._ready_to_step():
+            return False
+        self._started = True
         self._step_and_publish()
+        return True
+
+    def spin_work(self) -> bool:
+        """Composed lockstep with the direct hand-off (the VMC and the planner answer by function
+        calls): steps for up to LOCAL_BATCH_S of wall time, between the executor's turns
+        (hop_vmc.ros_common.run; a turn cost ~0.1 ms here, a step ~0.4 ms)."""
+        if self._local is None or self._p.mode != "lockstep":
+            return False
+        deadline = time.monotonic() + LOCAL_BATCH_S
+        stepped = False
+        while self._maybe_step():
+            stepped = True
+            if time.monotonic() >= deadline:
+                break
+        return stepped
 
     def _on_lockstep_watchdog(self) -> None:
         waited = time.monotonic() - self._published_wall
@@ -352,10 +395,54 @@ class SimNode(Node):
         self._publish_state()
 
     # --- outputs
+    def use_local_loop(self, answer: Answer, readers: Sequence[Callable[[JointStateView, Sequence[float]], None]] = (),
+                       clocks: Sequence[RclpyClock] = ()) -> None:
+        """hop-composed's direct hand-off: each joint state goes to answer (the VMC's) by a
+        function call and its command is taken back at once, then the joint state and that command
+        go to each reader (the planner's take_sample); with readers the planner's tick is that
+        call. In lockstep the sim sets clocks (the composed nodes', made without use_sim_time)
+        to its time itself, and steps in spin_work()."""
+        lockstep = self._p.mode == "lockstep"
+        source = None
+        if lockstep and clocks:
+            source = TimeSource()
+            for clock in clocks:
+                source.attach_clock(clock)
+            source.ros_time_is_active = True
+            source.clock_callback(Clock(clock=time_from_ns(self._t_ns)))
+        self._local = LocalLoop(answer, tuple(readers), source)
+        # the commands come back by the call, and with readers the planner's tick is the call
+        self.destroy_subscription(self._cmd_sub)
+        if readers and self._tick_sub is not None:
+            self.destroy_subscription(self._tick_sub)
+
+    def _answer_locally(self, sec: int, nanosec: int, q: np.ndarray, qd: np.ndarray, effort: np.ndarray) -> None:
+        local = self._local
+        assert local is not None
+        msg = joint_state_of(sec, nanosec, self._js_cdr.names, q.tolist(), qd.tolist(), effort.tolist())
+        try:
+            command, publish = local.answer(msg)
+        except Exception as err:   # noqa: BLE001 - no command: the stale steps zero the current
+            self._counts["controller_errors"] += 1
+            self.get_logger().error(f"the composed VMC failed on a joint state: {err!r}",
+                                    throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        current = np.array(command.data, dtype=float)
+        if self._take_command(current, self._t_ns) and self._p.mode != "lockstep" and self._awaited_node_ready():
+            self._started = True
+        publish()
+        for reader in local.readers:
+            reader(msg, current.tolist())
+        if local.readers:
+            self._tick_for = self._t_ns
+
     def _publish_state(self) -> None:
         p, s = self._p, self._state
         stamp = time_from_ns(self._t_ns)
-        if self._clock_pub is not None:
+        local = self._local
+        if local is not None and local.time_source is not None:
+            local.time_source.clock_callback(Clock(clock=stamp))
+        if self._clock_pub is not None:   # for the processes outside (the scenario, the recorder)
             self._clock_pub.publish(Clock(clock=stamp))
         q = np.array([float(s.q1_rad), float(s.q2_rad)])
         qd = np.array([float(s.qd1_rad_s), float(s.qd2_rad_s)])
@@ -363,9 +450,13 @@ class SimNode(Node):
         # what the driver reports: the torque from the current through *its* actuator model, at the
         # measured rates (the plant's own friction is what the controller does not know)
         effort = estimated_output_torque_nm(p.effort_actuator or p.plant.actuator, self._applied, qd)
-        self._js_pub.publish(joint_state_to_msg(stamp, p.joints, q, qd, effort))
+        sec, nanosec = divmod(self._t_ns, 1_000_000_000)
+        raw = self._js_cdr.encode(sec, nanosec, q.tolist(), qd.tolist(), effort.tolist())
+        self._js_pub.publish(raw)
         if self._timing is not None:
             self._timing.published(self._t_ns)
+        if local is not None:
+            self._answer_locally(sec, nanosec, q, qd, effort)
         toe_z = float(s.z_m) - p.plant.geometry.l1_m * math.cos(float(s.q1_rad)) \
             - p.plant.geometry.l2_m * math.cos(float(s.q2_rad))
         tr = self._truth

@@ -11,6 +11,7 @@ current. On shutdown it publishes zero currents.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -61,6 +62,7 @@ from hop_vmc.vmc import (
 NODE_NAME = "hop_vmc"
 LOG_THROTTLE_S = 1.0
 ZERO_BURST = 3  # zero-current messages sent on shutdown
+LOCAL_TARGETS = 16   # a composed planner's targets whose copies on /hop/vmc_target are awaited
 
 
 @dataclass(frozen=True)
@@ -100,9 +102,31 @@ def vmc_defaults() -> dict[str, Any]:
     return {k: v for k, v in flat.items() if k.startswith(keep)}
 
 
+class LocalTargets:
+    """The targets a composed planner handed the VMC, whose copies on /hop/vmc_target are still
+    to come: copies come in order, and one may be lost (a reader of depth 1), so a copy also
+    passes every older target; anything else is someone else's target."""
+
+    def __init__(self, size: int = LOCAL_TARGETS) -> None:
+        self._pending: deque[tuple[float, ...]] = deque(maxlen=size)
+
+    def handed(self, values: tuple[float, ...]) -> None:
+        self._pending.append(values)
+
+    def is_copy(self, values: tuple[float, ...]) -> bool:
+        if values not in self._pending:
+            return False
+        while self._pending.popleft() != values:
+            pass
+        return True
+
+
 class VmcNode(Node):
-    """joint_states_topic=False: no /joint_states subscription; the driver composed with it calls
-    answer() with each joint state instead (hop-composed's direct hand-off)."""
+    """joint_states_topic=False: no /joint_states subscription; the driver or the sim composed
+    with it calls answer() with each joint state instead (hop-composed's direct hand-off). A
+    planner composed with it hands its targets to take_local_target(); their copies on
+    /hop/vmc_target are then recognised when they arrive and not applied again (one could come
+    after a newer target), while a target from anyone else is taken as always."""
 
     def __init__(self, joint_states_topic: bool = True, **kwargs: Any) -> None:
         self._params: VmcNodeParams | None = None
@@ -112,6 +136,7 @@ class VmcNode(Node):
         self._counts = {"joint_states": 0, "saturated": 0, "bad_joint_states": 0, "rejected_targets": 0,
                         "late_answers": 0}
         self._last_counts = 0
+        self._local_targets = LocalTargets()
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_all(self, vmc_defaults())
         self._params = VmcNodeParams.from_values(self._values)
@@ -138,16 +163,37 @@ class VmcNode(Node):
         self._params = VmcNodeParams.from_values(values)
 
     def _on_target(self, msg: Float64MultiArray) -> None:
+        try:
+            target = VmcTarget(**labelled_from_msg(msg, VMC_TARGET_FIELDS))
+        except (MessageError, ValueError) as err:
+            self._reject_target(err)
+            return
+        if self._local_targets.is_copy(target.as_tuple()):   # one a composed planner handed us: had
+            return
+        self.set_target(target)
+
+    def take_local_target(self, target: VmcTarget) -> bool:
+        """set_target() for a planner composed with this VMC, which also publishes the target."""
+        taken = self.set_target(target)
+        if taken:
+            self._local_targets.handed(target.as_tuple())
+        return taken
+
+    def set_target(self, target: VmcTarget) -> bool:
+        """Take a new target (what /hop/vmc_target carries); False, logged and counted, for one
+        outside the limits (the previous one is kept)."""
         assert self._params is not None
         try:
-            values = labelled_from_msg(msg, VMC_TARGET_FIELDS)
-            target = VmcTarget(**values)
             validate_target(target, self._params.geometry, self._params.limits)
-        except (MessageError, ValueError) as err:
-            self._counts["rejected_targets"] += 1
-            self.get_logger().warning(f"VMC target rejected, keeping the previous one: {err}")
-            return
+        except ValueError as err:
+            self._reject_target(err)
+            return False
         self._gains = np.array(target.as_tuple())
+        return True
+
+    def _reject_target(self, err: Exception) -> None:
+        self._counts["rejected_targets"] += 1
+        self.get_logger().warning(f"VMC target rejected, keeping the previous one: {err}")
 
     def _on_joint_state(self, raw: bytes) -> None:
         try:

@@ -190,10 +190,14 @@ def run(node_factory: Callable[[], Any], args: list[str] | None = None, executor
         spinner = make_executor(executor)
         for node in nodes:
             spinner.add_node(node)
+        works = [n.spin_work for n in nodes if hasattr(n, "spin_work")]
         while not _STOP.is_set() and not any(getattr(n, "finished", False) for n in nodes):
+            # a node's spin_work() (the composed lockstep sim's step) runs between the executor's
+            # callbacks; True: more to do, so the executor only takes what is ready
+            busy = any([work() for work in works])
             # spin_once, not spin_until_future_complete(timeout): with Jazzy's EventsExecutor the
             # latter did not come back (seen here: the loop hung and took no signal)
-            spinner.spin_once(timeout_sec=SPIN_WAKE_S)  # wakes up so that the flag is seen with no timer due
+            spinner.spin_once(timeout_sec=0.0 if busy else SPIN_WAKE_S)  # wakes up to see the flag
         _drain(spinner, [n for n in nodes if hasattr(n, "messages_taken")])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
