@@ -6,7 +6,8 @@ whatever its priority: bench/stalls.py runs this beside each run to tell such st
 
     bench/hiccups.py --out FILE.json [--seconds S] [--gap-ms 5]
 
-Writes {"seconds", "gap_ms", "gaps": [[t_s, length_ms], ...], "max_ms", "real_time"}.
+Writes {"seconds", "start_time_s", "gap_ms", "gaps": [[t_s, length_ms], ...], "max_ms", "real_time"}
+(t_s from start_time_s, the wall clock at the start; a gap ends at t_s).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ def main() -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     start = prev = time.monotonic()
+    start_time_s = time.time()   # the wall clock (the bus's, the planner's stamps) at `start`
     gaps: list[list[float]] = []
     while not stop and not (args.seconds and prev - start > args.seconds):
         time.sleep(0.001)
@@ -44,7 +46,8 @@ def main() -> int:
             gaps.append([round(now - start, 3), round((now - prev) * 1e3, 2)])
         prev = now
     with open(args.out, "w") as fh:
-        json.dump({"seconds": prev - start, "gap_ms": args.gap_ms, "gaps": gaps, "real_time": real_time,
+        json.dump({"seconds": prev - start, "start_time_s": start_time_s, "gap_ms": args.gap_ms, "gaps": gaps,
+                   "real_time": real_time,
                    "max_ms": max((g[1] for g in gaps), default=0.0)}, fh)
     return 0
 

@@ -103,3 +103,26 @@ def test_the_sagged_leg_hops_lower_not_higher_and_the_hop_is_flagged(setup):
     assert h["disturbed"] == 1.0 and h["k_n_per_m"] < params.k_min_n_per_m
     assert abs(true_rise_before(stalled, t) - 0.5) < 0.15 * 0.5
     assert max(true_rise_before(stalled, t) for _, t in hops) < 1.15 * 0.5
+
+
+@pytest.mark.parametrize("h_b_m,takes_off", [(0.30, True), (0.69, False)])
+def test_a_bottom_whose_leg_was_never_compressed_is_no_stance_and_gets_no_takeoff(setup, h_b_m, takes_off):
+    """Seen on the wall-clock leg after a stall in a takeoff: the leg's push back read as a
+    touchdown, the rising trunk as the bottom at h_B 0.70 m, and a clipped 3000 N/m takeoff spring
+    drove the leg into its joint limit in the air. A bottom not below the flight length by the
+    touchdown compression has no ground under the foot: the flight VMC stays on, no thrust."""
+    model, params = setup
+    rising = Sample(0.1, h_b_m, h_b_m, 0.5, 0.5, contact_force_n=200.0, contact_force_raw_n=200.0)
+    state = PlannerState(target_m=0.45, machine=MachineState(Phase.TOUCHDOWN, 0.0), gains=params.flight_gains,
+                         h_b_m=h_b_m)
+    state, out = planner_step(params, state, rising)
+    if takes_off:
+        assert out.phase is Phase.BOTTOM and out.gains.leg_length_m == params.takeoff_length_m
+    else:
+        assert out.phase is Phase.FLIGHT and state.machine.phase is Phase.FLIGHT
+        assert out.gains == params.flight_gains
+        assert any("no ground under the foot" in n for n in out.notes), out.notes
+        # and the next genuine contact is a touchdown again, after the shortest flight
+        later = dataclasses.replace(rising, t_s=0.1 + params.machine.min_flight_s + 0.01, trunk_rate_m_s=-1.0)
+        state, out = planner_step(params, state, later)
+        assert out.phase is Phase.TOUCHDOWN

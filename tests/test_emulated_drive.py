@@ -294,6 +294,9 @@ def test_the_set_point_deadline_zeroes_the_current_by_itself_and_the_next_set_po
     log = "\n".join([landing[0], rig.drive.events[-1], landing[1], landing[2]])
     assert cut_landings_from_log(log, 7.0) == [101.0]
     assert cut_landings_from_log(log, 8.0) == []              # 7.5 A was cut
+    from hop_sim.drives_process import LATE_LINE, late_syncs_from_log
+    late = LATE_LINE.format(lag_ms=6.7, clock_s=101.5)
+    assert late_syncs_from_log("\n".join([landing[1], late, landing[2]])) == [(101.5, pytest.approx(0.0067))]
     rig.sync()
     assert rig.drive.current_a == 0.0                       # a SYNC alone brings nothing back
     rig.send(0x201, struct.pack("<Hh", 0x000F, 200))

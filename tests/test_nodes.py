@@ -113,7 +113,7 @@ def test_vmc_node_answers_a_late_joint_state_for_the_leg_as_it_will_be(ros):
     np.testing.assert_allclose(answered(5_000_000), at(0.004))        # 5 ms: acts 2 periods late
     np.testing.assert_allclose(answered(60_000_000), at(0.006))       # capped at vmc.max_command_lead_s
     np.testing.assert_allclose(answered(now_ns - 5_000_000), at(0.0))  # a simulator's stamps from 0
-    assert vmc._counts["late_answers"] == 2
+    assert vmc.counts["late_answers"] == 2
     assert np.abs(at(0.004) - at(0.0)).max() > 0.5   # the look-ahead matters at this speed
     assert vmc.set_parameters([Parameter("vmc.latency_compensation", value=False)])[0].successful
     np.testing.assert_allclose(answered(5_000_000), at(0.0))
@@ -130,19 +130,19 @@ def test_vmc_node_rejects_bad_targets_and_input_and_zeroes_on_shutdown(ros):
     target = client.create_publisher(Float64MultiArray, "/hop/vmc_target", LATCHED_QOS)
     js = client.create_publisher(JointState, "/joint_states", CONTROL_QOS)
     assert spin_until(lambda: target.get_subscription_count() > 0 and js.get_subscription_count() > 0)
-    before = vmc._gains.copy()
+    before = vmc.target
     for values in ([0.69, 0.0, 1000, 30, 100, 4], [0.5, 0.0, 1e7, 30, 100, 4], [0.5, 0.0]):
         msg = labelled_to_msg(VMC_TARGET_FIELDS[:len(values)], values)
         target.publish(msg)
-        count = vmc._counts["rejected_targets"]
-        assert spin_until(lambda: vmc._counts["rejected_targets"] > count)
-    np.testing.assert_array_equal(vmc._gains, before)
+        count = vmc.counts["rejected_targets"]
+        assert spin_until(lambda: vmc.counts["rejected_targets"] > count)
+    assert vmc.target == before
     good = [0.55, 0.0, 1500.0, 0.0, 100.0, 4.0]
     target.publish(labelled_to_msg(VMC_TARGET_FIELDS, good))
-    assert spin_until(lambda: list(vmc._gains) == good)
+    assert spin_until(lambda: list(vmc.target.as_tuple()) == good)
     # a joint state with NaN gives zero current
     js.publish(joint_state_to_msg(time_from_ns(5), ["joint1", "joint2"], [math.nan, 0.0], [0.0, 0.0], [0, 0]))
-    assert spin_until(lambda: vmc._counts["bad_joint_states"] == 1 and bool(got))
+    assert spin_until(lambda: vmc.counts["bad_joint_states"] == 1 and bool(got))
     assert list(got[-1].data) == [0.0, 0.0]
     # a live change out of range is refused
     result = vmc.set_parameters([Parameter("vmc.angle_stiffness_nm_per_rad", value=-5.0)])[0]
@@ -167,10 +167,10 @@ def test_planner_node_validates_targets_and_sets_the_flight_vmc(ros):
     assert spin_until(lambda: pub.get_subscription_count() > 0 and js.get_subscription_count() > 0)
     for bad in (math.nan, -1.0, 5.0):
         pub.publish(Float64(data=bad))
-    assert spin_until(lambda: planner._counts["rejected_targets"] == 3)
-    assert planner._state.target_m == 0.5
+    assert spin_until(lambda: planner.counts["rejected_targets"] == 3)
+    assert planner.state.target_m == 0.5
     pub.publish(Float64(data=0.42))
-    assert spin_until(lambda: planner._state.target_m == 0.42)
+    assert spin_until(lambda: planner.state.target_m == 0.42)
     model = load_robot_model(CONFIG / "robot.yaml")
     q = inverse_kinematics(model.geometry, 0.5, 0.0)
     js.publish(joint_state_to_msg(time_from_ns(0), ["joint1", "joint2"], q, [0.0, 0.0], [0, 0]))
@@ -197,16 +197,15 @@ def test_planner_node_draws_the_leg_only_while_someone_looks(ros):
     model = load_robot_model(CONFIG / "robot.yaml")
     q = inverse_kinematics(model.geometry, 0.5, 0.0)
     js.publish(joint_state_to_msg(time_from_ns(1_000_000), ["joint1", "joint2"], q, [0.0, 0.0], [0, 0]))
-    assert spin_until(lambda: planner._counts["joint_states"] == 1)
-    assert planner._tracker is None   # nobody listens: no picture built
+    assert spin_until(lambda: planner.counts["joint_states"] == 1)
+    assert not planner.drawing   # nobody listens: no picture built
     got: list[MarkerArray] = []
     client.create_subscription(MarkerArray, "/hop/leg_markers", got.append, SETPOINT_QOS)
-    assert spin_until(lambda: planner._marker_pub.get_subscription_count() > 0
-                      and client.count_publishers("/hop/leg_markers") > 0)
-    assert spin_until(planner._marker_listened)   # the planner asks again within its period (Listened)
+    assert spin_until(lambda: client.count_publishers("/hop/leg_markers") > 0)
+    assert spin_until(planner.markers_listened)   # the planner asks again within its period (Listened)
     for k in range(100):   # 0.2 s of joint states, 2 ms apart
         js.publish(joint_state_to_msg(time_from_ns(2_000_000 * (k + 1)), ["joint1", "joint2"], q, [0.0, 0.0], [0, 0]))
-        spin_until(lambda: planner._counts["joint_states"] == k + 2, 5.0)
+        spin_until(lambda: planner.counts["joint_states"] == k + 2, 5.0)
     assert spin_until(lambda: len(got) >= 5, 5.0)
     spin_until(lambda: False, 0.2)
     assert len(got) == 5   # 0.2 s at 25 Hz of the joint states' stamps
@@ -217,7 +216,7 @@ def test_planner_node_draws_the_leg_only_while_someone_looks(ros):
     toe = forward_kinematics(model.geometry, q)
     assert foot.x == pytest.approx(toe[0]) and foot.z - trunk.z == pytest.approx(toe[1])
     spring = markers[("spring", 0)].color
-    assert (spring.r, spring.g, spring.b) == pytest.approx(PHASE_RGBA[planner._state.machine.phase.value][:3])
+    assert (spring.r, spring.g, spring.b) == pytest.approx(PHASE_RGBA[planner.state.machine.phase.value][:3])
 
 
 def test_sim_node_steps_in_lockstep_only_for_the_matching_command(ros):
@@ -232,16 +231,16 @@ def test_sim_node_steps_in_lockstep_only_for_the_matching_command(ros):
     client.create_subscription(JointState, "/joint_states", states.append, CONTROL_QOS)
     cmd = client.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
     assert spin_until(lambda: cmd.get_subscription_count() > 0)
-    assert sim._t_ns == 0
+    assert sim.time_ns == 0
     cmd.publish(current_cmd_to_msg([1.0, -1.0], time_from_ns(999)))  # answers no state: rejected, no step
-    assert spin_until(lambda: sim._counts["bad_commands"] == 1)
-    assert sim._t_ns == 0
+    assert spin_until(lambda: sim.counts["bad_commands"] == 1)
+    assert sim.time_ns == 0
     cmd.publish(current_cmd_to_msg([1.0, -1.0], time_from_ns(0)))
-    assert spin_until(lambda: sim._t_ns == 2_000_000)
+    assert spin_until(lambda: sim.time_ns == 2_000_000)
     assert spin_until(lambda: any(s.header.stamp.nanosec == 2_000_000 for s in states))
     cmd.publish(current_cmd_to_msg([float("nan"), 0.0], time_from_ns(2_000_000)))
-    assert spin_until(lambda: sim._counts["bad_commands"] == 2)
-    assert sim._t_ns == 2_000_000  # a bad command does not step the simulator
+    assert spin_until(lambda: sim.counts["bad_commands"] == 2)
+    assert sim.time_ns == 2_000_000  # a bad command does not step the simulator
 
 
 def test_sim_node_waits_for_a_late_recorder_and_steps_on_without_a_gone_one(ros):
@@ -266,15 +265,15 @@ def test_sim_node_waits_for_a_late_recorder_and_steps_on_without_a_gone_one(ros)
                       and sim.count_publishers(RECORD_ACK_TOPIC) > 0)
     cmd.publish(current_cmd_to_msg([0.0, 0.0], time_from_ns(0)))
     ack.publish(Header(stamp=time_from_ns(0), frame_id="hop_record"))
-    assert spin_until(lambda: sim._t_ns == 2_000_000)   # both answered: one step
+    assert spin_until(lambda: sim.time_ns == 2_000_000)   # both answered: one step
     cmd.publish(current_cmd_to_msg([0.0, 0.0], time_from_ns(2_000_000)))   # the recorder is late
     deadline = time.monotonic() + 0.5   # ten times the lockstep timeout
     while time.monotonic() < deadline:
         spin_until(lambda: False, 0.05)
-    assert sim._t_ns == 2_000_000 and sim._counts["recorder_misses"] == 0
+    assert sim.time_ns == 2_000_000 and sim.counts["recorder_misses"] == 0
     recorder.destroy_publisher(ack)   # gone from the graph
-    assert spin_until(lambda: sim._t_ns > 2_000_000, 10.0)
-    assert sim._counts["recorder_misses"] >= 1
+    assert spin_until(lambda: sim.time_ns > 2_000_000, 10.0)
+    assert sim.counts["recorder_misses"] >= 1
 
 
 @pytest.mark.parametrize("contact,toe_z,new,expect", [
@@ -306,15 +305,15 @@ def test_sim_node_lifts_the_robot_onto_a_stool_raised_into_its_foot(ros):
     client = add(_client(ctx))
     ground = client.create_publisher(Float64, "/hop/sim/ground_height", SETPOINT_QOS)
     assert spin_until(lambda: ground.get_subscription_count() > 0)
-    p = sim._p
-    toe0 = sim._state.z_m - p.plant.geometry.l1_m * math.cos(sim._state.q1_rad) \
-        - p.plant.geometry.l2_m * math.cos(sim._state.q2_rad)
+    p = sim.params
+    toe0 = sim.plant_state.z_m - p.plant.geometry.l1_m * math.cos(sim.plant_state.q1_rad) \
+        - p.plant.geometry.l2_m * math.cos(sim.plant_state.q2_rad)
     assert toe0 == pytest.approx(0.3, abs=1e-6)
     ground.publish(Float64(data=0.48))
-    assert spin_until(lambda: sim._ground.height_m == 0.48)
-    toe = sim._state.z_m - p.plant.geometry.l1_m * math.cos(sim._state.q1_rad) \
-        - p.plant.geometry.l2_m * math.cos(sim._state.q2_rad)
-    assert toe == pytest.approx(0.48, abs=1e-9) and sim._counts["ground_lifts"] == 1
+    assert spin_until(lambda: sim.ground.height_m == 0.48)
+    toe = sim.plant_state.z_m - p.plant.geometry.l1_m * math.cos(sim.plant_state.q1_rad) \
+        - p.plant.geometry.l2_m * math.cos(sim.plant_state.q2_rad)
+    assert toe == pytest.approx(0.48, abs=1e-9) and sim.counts["ground_lifts"] == 1
 
 
 def test_a_node_takes_rt_priority_before_its_ros_arguments(monkeypatch):

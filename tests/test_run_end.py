@@ -21,19 +21,21 @@ def params():
     return planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())
 
 
-def _sample(t, force_n, rate_m_s=0.0):
-    return Sample(t, 0.5, 0.5, rate_m_s, 0.0, 0.0, force_n, force_n, 0.0)
+def _sample(t, force_n, rate_m_s=0.0, leg_m=0.5):
+    return Sample(t, leg_m, leg_m, rate_m_s, 0.0, 0.0, force_n, force_n, 0.0)
 
 
-def _bounces(params, count, flight_s):
+def _bounces(params, count, flight_s, stance_leg_m=0.3):
     """A leg on the ground that only bounces: flights of flight_s (no hop), each followed by a
-    short stance. Returns the planner's outputs and its last state."""
+    short stance that compresses the leg to stance_leg_m. Returns the planner's outputs and its
+    last state."""
     state, outs, t = PlannerState(), [], 0.0
     for _ in range(count):
-        for force, rate, n in ((0.0, 0.0, round(flight_s / DT_S)), (200.0, -0.2, 3), (200.0, 0.1, 2), (0.0, 0.1, 1)):
+        for force, rate, n, leg in ((0.0, 0.0, round(flight_s / DT_S), 0.5), (200.0, -0.2, 3, stance_leg_m),
+                                    (200.0, 0.1, 2, stance_leg_m), (0.0, 0.1, 1, 0.5)):
             for _ in range(n):
                 t += DT_S
-                state, out = planner_step(params, state, _sample(t, force, rate))
+                state, out = planner_step(params, state, _sample(t, force, rate, leg))
                 outs.append(out)
     return outs, state
 
@@ -47,6 +49,17 @@ def test_a_leg_that_is_down_stops_the_planner_and_it_reports_no_more_hops(params
     assert after and all(o.phase is None and o.report is None and o.gains is None for o in after)
     reports = [o.report for o in outs if o.report is not None]
     assert len(reports) <= params.down_hops   # the low hops before it, none after
+
+
+def test_a_leg_that_lies_on_the_ground_uncompressed_stops_the_planner_without_a_thrust(params):
+    """Force on the foot but a leg that no stance compresses (lying, pushed, or in the air after a
+    cut takeoff): each "bottom" gets the flight VMC, no takeoff, and down_hops of them in a row end
+    the run as a leg that is down."""
+    outs, state = _bounces(params, 6, 0.06, stance_leg_m=0.5)
+    assert state.machine.phase is Phase.STOPPED and "without a compressed leg" in state.stopped_reason
+    assert not any(o.phase is Phase.TAKEOFF for o in outs)
+    assert all(o.gains is None or o.gains == params.flight_gains for o in outs)
+    assert sum("no ground under the foot" in n for o in outs for n in o.notes) == params.down_hops
 
 
 def test_real_hops_do_not_stop_it(params):

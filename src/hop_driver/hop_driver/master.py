@@ -190,6 +190,7 @@ class _Latest:
         self.current = 0
         self.tpdo1_sync = -1      # the bus's SYNC count when TPDO1 (position, velocity) last came
         self.tpdo2_sync = -1      # ... and TPDO2 (statusword, current)
+        self.watch_from_sync = -1   # the TPDO watchdog counts from here if later (the drive configured again)
         self.heartbeat_sync = 0
         self.emcy: list[tuple[int, int]] = []   # every EMCY since the last pop_emcy, oldest first
         self.boot_ups = 0         # boot-up messages (heartbeat COB, state 0) since the last pop_boot_ups
@@ -544,7 +545,8 @@ class ElmoMaster:
             cur.append(pol * latest.current / 1000.0 * self.rated_current_a[i])
             sw.append(latest.statusword)
             st.append(state_from_statusword(latest.statusword))
-            age.append(self.bus_syncs - latest.tpdo_sync if latest.tpdo_sync >= 0 else self.bus_syncs)
+            last = max(latest.tpdo_sync, latest.watch_from_sync) if latest.tpdo_sync >= 0 else -1
+            age.append(self.bus_syncs - last if last >= 0 else self.bus_syncs)
         # the values are from the SYNC of the oldest TPDO: the drives sampled them when it was on the bus
         sync = min(latest.tpdo_sync for latest in self.latest)
         known = 0 < sync and self.bus_syncs - sync < SYNC_TIMES - 1
@@ -581,6 +583,8 @@ class ElmoMaster:
         self._set_timing_and_supervision(node)
         self._read_limits(i, node)
         self._map_pdos(node)
+        # its TPDOs stopped while it rebooted and was configured: the watchdog starts again from now
+        self.latest[i].watch_from_sync = self.bus_syncs
         self.network.send_message(Cob.NMT, bytes([Nmt.START, node_id]))
 
     def pop_emcy(self) -> list[tuple[int, int, int]]:

@@ -194,6 +194,25 @@ class PlannerNode(Node):
     def _log_stopped(self, t_s: float) -> None:
         self.get_logger().error(f"planning stopped at t = {t_s:.3f} s: {self._state.stopped_reason}")
 
+    @property
+    def state(self) -> PlannerState:
+        """The planner's state (frozen: the target, the phase, the hop under way)."""
+        return self._state
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """What its /diagnostics counts (joint states, hops, rejected input, ...), now."""
+        return dict(self._counts)
+
+    @property
+    def drawing(self) -> bool:
+        """Whether the leg's picture is being built (only while /hop/leg_markers is listened to)."""
+        return self._tracker is not None
+
+    def markers_listened(self) -> bool:
+        """Whether /hop/leg_markers has readers, as the planner sees it now (asked every 0.25 s)."""
+        return self._marker_listened()
+
     def use_local_vmc(self, set_target: Callable[[VmcTarget], Any]) -> None:
         """Composed: each new VMC target also goes to set_target (the VMC's) by a function call."""
         self._local_vmc = set_target

@@ -139,11 +139,9 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
     notes: list[str] = []
     if state.machine.phase is Phase.STOPPED:
         return state, PlannerOutput(None, None, None, None, ())
-    if state.gains is None:  # first sample: start compliant
+    first_gains = params.flight_gains if state.gains is None else None   # first sample: start compliant
+    if first_gains is not None:
         state = _with(state, gains=params.flight_gains, machine=MachineState(Phase.FLIGHT, x.t_s))
-        first_gains: VmcTarget | None = params.flight_gains
-    else:
-        first_gains = None
     machine = step(state.machine, Inputs(x.t_s, x.leg_length_m, x.trunk_rate_m_s, x.contact_force_n,
                                          x.contact_force_raw_n), params.machine)
     s = _observe(params, state, machine, x)
@@ -159,6 +157,9 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
             gains = params.flight_gains
         elif phase is Phase.BOTTOM:
             s, gains = _on_bottom(params, s, x, notes)
+            phase = s.machine.phase   # FLIGHT or STOPPED with no ground under the foot
+            if phase is Phase.STOPPED:
+                return s, PlannerOutput(phase, gains, None, None, (*notes, s.stopped_reason))
         elif phase is Phase.LIFTOFF:
             stance = tuple(p for p in (state.prev, x) if p is not None)
             search = LiftoffSearch(x.t_s, s.raw_forces, s.link_scale, stance)
@@ -302,8 +303,23 @@ def _own_disturbance(params: PlannerParams, s: PlannerState) -> list[str]:
 _AFTER_DISTURBED = "the landing of a disturbed hop"
 
 
+def _no_stance(params: PlannerParams, s: PlannerState, x: Sample, h_b: float, notes: list[str]) -> PlannerState:
+    """A bottom that the stance did not compress to (not a touchdown compression below the flight
+    length) has no ground under the foot (seen after a stall in a takeoff: h_B 0.70 m, and a clipped
+    3000 N/m spring drove the leg into its joint limit in the air): no takeoff, the flight VMC on;
+    down_hops of them in a row are a leg that is down, as low hops are."""
+    notes.append(f"bottom at h_B = {h_b:.3f} m, the leg never shorter than its flight length "
+                 f"{params.flight_gains.leg_length_m:.3f} m: no ground under the foot, no takeoff")
+    s = _with(s, machine=MachineState(Phase.FLIGHT, x.t_s), low_hops=s.low_hops + 1)
+    if s.low_hops < params.down_hops:
+        return s
+    return stop_planning(s, x.t_s, f"the leg is down: {s.low_hops} stances in a row without a compressed leg")
+
+
 def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[str]) -> tuple[PlannerState, VmcTarget]:
     h_b = s.h_b_m if math.isfinite(s.h_b_m) else x.hip_height_m
+    if h_b > params.flight_gains.leg_length_m - params.machine.touchdown_compression_m:
+        return _no_stance(params, s, x, h_b, notes), params.flight_gains
     if params.adaptation == "rls":
         goal = rls_goal_m(params.rls, s.rls, s.target_m, h_b)
     else:

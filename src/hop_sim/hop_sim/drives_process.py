@@ -50,6 +50,15 @@ def landings_from_log(text: str) -> list[tuple[float, float]]:
     return [(float(clock), float(rise)) for rise, clock in _LANDING.findall(text)]
 
 
+_LATE = re.compile(r"late: a SYNC taken ([\d.]+) ms after it was on the bus \(drives' clock ([\d.]+) s\)")
+
+
+def late_syncs_from_log(text: str) -> list[tuple[float, float]]:
+    """(the drives' clock [s], how late [s]) of each SYNC this process took late (LATE_LINE): the
+    stand-in's own lateness, which hardware drives do not have."""
+    return [(float(clock), float(lag) * 1e-3) for lag, clock in _LATE.findall(text)]
+
+
 #: An emulated drive's RPDO deadline (0x1400:5) taking the current to zero, as emulator.py prints it
 _CUT = re.compile(r"no set point for [\d.]+ ms: EMCY 0x8250, zero current \(was ([-\d.]+) A\)")
 

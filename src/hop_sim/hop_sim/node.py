@@ -395,6 +395,28 @@ class SimNode(Node):
         self._publish_state()
 
     # --- outputs
+    @property
+    def time_ns(self) -> int:
+        """The simulated time of the state last published [ns]."""
+        return self._t_ns
+
+    @property
+    def plant_state(self) -> PlantState:
+        return self._state
+
+    @property
+    def ground(self) -> GroundParams:
+        return self._ground
+
+    @property
+    def params(self) -> SimParams:
+        return self._p
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """What its /diagnostics counts (steps, bad commands, falls, ...), now."""
+        return dict(self._counts)
+
     def use_local_loop(self, answer: Answer, readers: Sequence[Callable[[JointStateView, Sequence[float]], None]] = (),
                        clocks: Sequence[RclpyClock] = ()) -> None:
         """hop-composed's direct hand-off: each joint state goes to answer (the VMC's) by a

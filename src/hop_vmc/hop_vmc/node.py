@@ -179,6 +179,16 @@ class VmcNode(Node):
             self._local_targets.handed(target.as_tuple())
         return taken
 
+    @property
+    def target(self) -> VmcTarget:
+        """The target in effect."""
+        return VmcTarget(*(float(v) for v in self._gains))
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """What its /diagnostics counts (joint states, rejected input, ...), now."""
+        return dict(self._counts)
+
     def set_target(self, target: VmcTarget) -> bool:
         """Take a new target (what /hop/vmc_target carries); False, logged and counted, for one
         outside the limits (the previous one is kept)."""
