@@ -235,6 +235,10 @@ def test_realtime_mode_hops_and_ctrl_c_stops_everything(tmp_path):
     assert not any(alive(pid) for pid in pids.values())
     rows = [ln for ln in log.splitlines() if ln.strip()[:1].isdigit() and ("0.400" in ln or "0.350" in ln)]
     assert len(rows) >= 3, log[-3000:]
+    # the summary puts the hops under their target: the sim's real-time stamps count from its own
+    # start, and the scenario maps its changes onto them through /hop/sim/truth's stamps
+    summary = [ln.split() for ln in log.splitlines() if "target 0.40 m" in ln and ln.strip()[:1].isdigit()]
+    assert summary and int(summary[-1][4]) >= 3, log[-3000:]
 
 
 def test_a_node_that_dies_stops_the_launcher_with_an_error(tmp_path):

@@ -35,7 +35,7 @@ from hop_height.report import (
     segments,
 )
 from hop_sim.schedule import parse_schedule
-from hop_vmc.conversions import MessageError, labelled_from_msg
+from hop_vmc.conversions import MessageError, command_stamp_ns, labelled_from_msg
 from hop_vmc.ros_common import CONTROL_QOS, DIAGNOSTICS_QOS, ERROR_LEVEL, LATCHED_QOS, REPORT_QOS, SETPOINT_QOS, run
 
 POLL_S = 0.005
@@ -51,7 +51,10 @@ class ScenarioNode(Node):
         self._args = args
         self._targets = parse_schedule(args.targets)
         self._grounds = parse_schedule(args.grounds)
-        self._changes: list[tuple[float, str]] = []
+        # (this node's time, label, the newest /hop/sim/truth stamp then: the hops' own time)
+        self._changes: list[tuple[float, str, float | None]] = []
+        self._stamp_s: float | None = None    # the newest /hop/sim/truth stamp [s]
+        self._origin_s: float | None = None   # the truth's time at this node's start [s]
         self._reports: list[dict[str, float]] = []
         self._landings: list[tuple[float, float]] = []   # (true touchdown time, true rise)
         self._max_cmd_a = 0.0
@@ -77,10 +80,10 @@ class ScenarioNode(Node):
         self.create_timer(POLL_S, self._on_poll)
         for t, v in self._targets:
             if t == 0.0:
-                self._changes.append((0.0, f"target {v:.2f} m"))
+                self._changes.append((0.0, f"target {v:.2f} m", None))
         for t, v in self._grounds:
             if t == 0.0:
-                self._changes.append((0.0, f"ground {v:.2f} m"))
+                self._changes.append((0.0, f"ground {v:.2f} m", None))
         self._targets = [(t, v) for t, v in self._targets if t > 0.0]
         self._grounds = [(t, v) for t, v in self._grounds if t > 0.0]
 
@@ -98,12 +101,12 @@ class ScenarioNode(Node):
         while self._targets and self._targets[0][0] <= now:
             t, v = self._targets.pop(0)
             self._target_pub.publish(Float64(data=v))
-            self._changes.append((now, f"target {v:.2f} m"))
+            self._changes.append((now, f"target {v:.2f} m", self._stamp_s))
             self.get_logger().info(f"t = {now:.2f} s: target {v:.3f} m")
         while self._grounds and self._grounds[0][0] <= now:
             t, v = self._grounds.pop(0)
             self._ground_pub.publish(Float64(data=v))
-            self._changes.append((now, f"ground {v:.2f} m"))
+            self._changes.append((now, f"ground {v:.2f} m", self._stamp_s))
             self.get_logger().info(f"t = {now:.2f} s: ground {v:.3f} m")
         if self._args.duration and now >= self._args.duration:
             self.finished = True  # ends the spin loop; on_exit writes the report
@@ -121,6 +124,11 @@ class ScenarioNode(Node):
             truth = labelled_from_msg(msg, TRUTH_FIELDS)
         except MessageError:
             return
+        ns = command_stamp_ns(msg)
+        if ns is not None:
+            self._stamp_s = ns * 1e-9
+            if self._origin_s is None:
+                self._origin_s = self._stamp_s - self._now()
         landing = landings_from_truth([truth])
         if landing and (not self._landings or self._landings[-1][0] != landing[0][0]):
             self._landings.append(landing[0])
@@ -165,11 +173,19 @@ class ScenarioNode(Node):
 
     def on_exit(self) -> None:
         rows = self.rows()
-        # the hops carry their joint states' stamps: sim time in lockstep, else the wall clock of the
-        # drives' SYNCs or the sim's (epoch), while the changes count from this node's start
-        offset = 0.0 if self._args.sim_time or self._t0 is None else self._t0
-        segs = [replace(seg, start_s=seg.start_s - offset)
-                for seg in segments(rows, [(t + offset, label) for t, label in self._changes])]
+        # the hops carry their joint states' stamps: sim time (the truth's, in real time its own
+        # count from 0, which lags the wall when the machine is slow; in lockstep this node's clock
+        # too), or the wall clock of the drives' SYNCs (epoch) with no truth, while the changes count
+        # from this node's start
+        if self._args.sim_time:
+            offset, changes = 0.0, [(t, label) for t, label, _ in self._changes]
+        elif self._origin_s is not None:
+            offset = self._origin_s
+            changes = [(offset + t if stamp is None else stamp, label) for t, label, stamp in self._changes]
+        else:
+            offset = self._t0 or 0.0
+            changes = [(offset + t, label) for t, label, _ in self._changes]
+        segs = [replace(seg, start_s=seg.start_s - offset) for seg in segments(rows, changes)]
         print(format_table(rows))
         print()
         print(format_summary(segs))
