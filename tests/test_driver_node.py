@@ -294,8 +294,11 @@ def test_joint_limit_gives_damping_only_and_latches(rig):
     assert r.spin_until(lambda: r.node.fault is not None, 5)
     assert r.node.fault.startswith("joint 1 position")
     r.spin_for(0.05)
-    t, current, _ = r.log[-1]
-    qd = r.used_qd[-1]   # the rates this very cycle's decision read (a later joint state may differ)
+    # one cycle's command and the rates its decision read (a later joint state may differ): the same
+    # index of both lists, which the cycle's thread appends one after the other while this reads
+    i = min(len(r.log), len(r.used_qd)) - 1
+    t, current, _ = r.log[i]
+    qd = r.used_qd[i]
     assert current[0] == pytest.approx(-1.0 * qd[0], abs=1e-6) and abs(current[0]) < 15.0
 
 
