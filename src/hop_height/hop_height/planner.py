@@ -309,7 +309,7 @@ def _no_stance(params: PlannerParams, s: PlannerState, x: Sample, h_b: float, no
     3000 N/m spring drove the leg into its joint limit in the air): no takeoff, the flight VMC on;
     down_hops of them in a row are a leg that is down, as low hops are."""
     notes.append(f"bottom at h_B = {h_b:.3f} m, the leg never shorter than its flight length "
-                 f"{params.flight_gains.leg_length_m:.3f} m: no ground under the foot, no takeoff")
+                 f"{params.machine.flight_length_m:.3f} m: no ground under the foot, no takeoff")
     s = _with(s, machine=MachineState(Phase.FLIGHT, x.t_s), low_hops=s.low_hops + 1)
     if s.low_hops < params.down_hops:
         return s
@@ -318,7 +318,7 @@ def _no_stance(params: PlannerParams, s: PlannerState, x: Sample, h_b: float, no
 
 def _on_bottom(params: PlannerParams, s: PlannerState, x: Sample, notes: list[str]) -> tuple[PlannerState, VmcTarget]:
     h_b = s.h_b_m if math.isfinite(s.h_b_m) else x.hip_height_m
-    if h_b > params.flight_gains.leg_length_m - params.machine.touchdown_compression_m:
+    if h_b > params.machine.touchdown_length_m:
         return _no_stance(params, s, x, h_b, notes), params.flight_gains
     if params.adaptation == "rls":
         goal = rls_goal_m(params.rls, s.rls, s.target_m, h_b)

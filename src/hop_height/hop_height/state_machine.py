@@ -35,6 +35,12 @@ class StateMachineParams:
     touchdown_force_n: float = 40.0
     liftoff_force_n: float = 5.0
 
+    @property
+    def touchdown_length_m(self) -> float:
+        """A leg shorter than this is compressed: on the ground (the flight length less the
+        touchdown compression)."""
+        return self.flight_length_m - self.touchdown_compression_m
+
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
@@ -74,7 +80,7 @@ def _touched_down(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
         return False
     if math.isfinite(x.contact_force_n):
         return x.contact_force_n > p.touchdown_force_n
-    return x.leg_length_m < p.flight_length_m - p.touchdown_compression_m
+    return x.leg_length_m < p.touchdown_length_m
 
 
 def _at_bottom(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:

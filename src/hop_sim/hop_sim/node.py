@@ -319,7 +319,7 @@ class SimNode(Node):
     def spin_work(self) -> bool:
         """Composed lockstep with the direct hand-off (the VMC and the planner answer by function
         calls): steps for up to LOCAL_BATCH_S of wall time, between the executor's turns
-        (hop_vmc.ros_common.run; a turn cost ~0.1 ms here, a step ~0.4 ms)."""
+        (hop_vmc.ros_common.run: a turn costs as much as a good part of a step)."""
         if self._local is None or self._p.mode != "lockstep":
             return False
         deadline = time.monotonic() + LOCAL_BATCH_S
@@ -438,10 +438,10 @@ class SimNode(Node):
         if readers and self._tick_sub is not None:
             self.destroy_subscription(self._tick_sub)
 
-    def _answer_locally(self, sec: int, nanosec: int, q: np.ndarray, qd: np.ndarray, effort: np.ndarray) -> None:
+    def _answer_locally(self, sec: int, nanosec: int, q: list[float], qd: list[float], effort: list[float]) -> None:
         local = self._local
         assert local is not None
-        msg = joint_state_of(sec, nanosec, self._js_cdr.names, q.tolist(), qd.tolist(), effort.tolist())
+        msg = joint_state_of(sec, nanosec, self._js_cdr.names, q, qd, effort)
         try:
             command, publish = local.answer(msg)
         except Exception as err:   # noqa: BLE001 - no command: the stale steps zero the current
@@ -462,10 +462,11 @@ class SimNode(Node):
         p, s = self._p, self._state
         stamp = time_from_ns(self._t_ns)
         local = self._local
+        clock = Clock(clock=stamp)
         if local is not None and local.time_source is not None:
-            local.time_source.clock_callback(Clock(clock=stamp))
+            local.time_source.clock_callback(clock)
         if self._clock_pub is not None:   # for the processes outside (the scenario, the recorder)
-            self._clock_pub.publish(Clock(clock=stamp))
+            self._clock_pub.publish(clock)
         q = np.array([float(s.q1_rad), float(s.q2_rad)])
         qd = np.array([float(s.qd1_rad_s), float(s.qd2_rad_s)])
         q, qd = self._sensing.measure(self._rng, q, qd)
@@ -473,12 +474,12 @@ class SimNode(Node):
         # measured rates (the plant's own friction is what the controller does not know)
         effort = estimated_output_torque_nm(p.effort_actuator or p.plant.actuator, self._applied, qd)
         sec, nanosec = divmod(self._t_ns, 1_000_000_000)
-        raw = self._js_cdr.encode(sec, nanosec, q.tolist(), qd.tolist(), effort.tolist())
-        self._js_pub.publish(raw)
+        q_l, qd_l, effort_l = q.tolist(), qd.tolist(), effort.tolist()
+        self._js_pub.publish(self._js_cdr.encode(sec, nanosec, q_l, qd_l, effort_l))
         if self._timing is not None:
             self._timing.published(self._t_ns)
         if local is not None:
-            self._answer_locally(sec, nanosec, q, qd, effort)
+            self._answer_locally(sec, nanosec, q_l, qd_l, effort_l)
         toe_z = float(s.z_m) - p.plant.geometry.l1_m * math.cos(float(s.q1_rad)) \
             - p.plant.geometry.l2_m * math.cos(float(s.q2_rad))
         tr = self._truth
