@@ -1,12 +1,16 @@
 """Actuator model (eq. 1, 3, 4) and the VMC law (eq. 11, 12)."""
 
+import math
+
 import numpy as np
 import pytest
 
+from hop_height.sample import current_abs_max_a
 from hop_vmc.actuator import (
     ActuatorParams,
     current_for_torque,
     current_for_torque_1,
+    current_from_output_torque_1,
     estimated_output_torque_1,
     estimated_output_torque_nm,
     friction_torque_nm,
@@ -159,3 +163,17 @@ def test_the_look_ahead_gives_the_command_of_the_leg_where_it_will_be(robot_mode
     stale = vmc_step(robot_model.geometry, robot_model.actuator, q0, qd, gains)
     np.testing.assert_allclose(ahead.current_a, later.current_a)
     assert later.leg.length_m > stale.leg.length_m and stale.force_length_n > later.force_length_n > 0
+
+
+@pytest.mark.parametrize("current_a,qd", [(12.3, 0.0), (-35.0, 2.0), (40.0, -3.0), (-0.4, 0.02)])
+def test_the_current_behind_an_estimated_output_torque_is_read_back_exactly(current_a, qd):
+    """The planner reads a hop's peak current from /joint_states' effort, which the driver (and
+    the sim) compute from the measured current with estimated_output_torque_1: both signs, in
+    either direction of motion, and in the friction's smooth band near zero speed."""
+    act = ActuatorParams()
+    tau = estimated_output_torque_1(act, current_a, qd)
+    assert current_from_output_torque_1(act, tau, qd) == pytest.approx(current_a, abs=1e-12)
+
+    other = estimated_output_torque_1(act, 0.5 * current_a, -qd)
+    assert current_abs_max_a(act, [other, tau], [-qd, qd]) == pytest.approx(abs(current_a), abs=1e-12)
+    assert math.isnan(current_abs_max_a(act, [], []))   # a joint state without efforts

@@ -11,7 +11,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from hop_vmc.cdr import CurrentCmdCdr, JointStateCdr, current_cmd_data, joint_state_view
+from hop_vmc.cdr import CurrentCmdCdr, JointStateCdr, JointStateDecoder, current_cmd_data, joint_state_view
 from hop_vmc.conversions import (
     MessageError,
     command_stamp_ns,
@@ -54,6 +54,50 @@ def test_joint_state_decodes_what_rclpy_wrote():
     assert view.position == (0.5, -1.25, 3.0) and view.velocity == (0.0, 7.5, -1e-9) and view.effort == ()
     q, qd = joints_from_msg(view, (1, 0))   # the node's own check takes the view as a message
     assert list(q) == [-1.25, 0.5] and list(qd) == [7.5, 0.0]
+
+
+def _fields(view):
+    return (view.header.stamp.sec, view.header.stamp.nanosec, view.header.frame_id, view.name, view.position,
+            view.velocity, view.effort)
+
+
+def test_a_stream_decoder_reads_every_layout_as_the_full_parse_does():
+    """JointStateDecoder keeps the last message's layout and reads one of the same layout by one
+    struct call: a stream whose names, frame id, sequence lengths or byte order change in between
+    (messages of the same length among them) is read as joint_state_view reads each message."""
+    stream = []
+    for k, (frame, names, n_q, n_qd, n_tau) in enumerate(
+            [("", ("joint1", "joint2"), 2, 2, 2), ("", ("joint1", "joint2"), 2, 2, 2),
+             ("", ("joint2", "joint1"), 2, 2, 2),     # the same length, other names
+             ("", ("joint1", "joint2"), 2, 2, 0), ("", ("joint1", "joint2"), 2, 2, 0),   # no efforts
+             ("", ("joint1", "joint2"), 2, 0, 4),     # the same length, other sequence lengths
+             ("base", ("joint1", "joint2"), 2, 2, 2), ("", ("joint1", "joint2"), 2, 2, 2)]):
+        msg = JointState(name=list(names), position=[0.1 * k + i for i in range(n_q)],
+                         velocity=[-0.5 * k - i for i in range(n_qd)], effort=[3.0 * k + i for i in range(n_tau)])
+        msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = k, 1000 * k + 7, frame
+        stream.append(serialize_message(msg))
+    le = stream[0]
+    stream.append(le[:1] + b"\x00" + le[2:4] + struct.pack(">iI", *struct.unpack_from("<iI", le, 4))
+                  + _big_endian_rest(le))
+    decode = JointStateDecoder()
+    for raw in stream + stream[:2]:
+        assert _fields(decode(raw)) == _fields(joint_state_view(raw))
+    with pytest.raises(MessageError):
+        decode(stream[0][:-3])
+
+
+def _big_endian_rest(le: bytes) -> bytes:
+    """The JointState of `le` (names joint1, joint2, three sequences of 2) after its stamp, big-endian."""
+    view = joint_state_view(le)
+    out = struct.pack(">I", 1) + b"\x00"   # frame_id "" (its NUL)
+    out += b"\x00" * 3 + struct.pack(">I", 2)
+    for n in view.name:
+        b = n.encode() + b"\x00"
+        out += b"\x00" * (-(len(out) + 8) % 4) + struct.pack(">I", len(b)) + b
+    for seq in (view.position, view.velocity, view.effort):
+        out += b"\x00" * (-(len(out) + 8) % 4) + struct.pack(">I", len(seq))
+        out += b"\x00" * (-(len(out) + 8) % 8) + struct.pack(f">{len(seq)}d", *seq)
+    return out
 
 
 def test_current_command_bytes_read_as_rclpys_both_ways():

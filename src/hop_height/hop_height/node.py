@@ -1,11 +1,11 @@
 """Planner node: the hopping state machine and the stiffness solver (paper 4.2, 4.3).
 
-Subscribes /joint_states, /hop/target_height and /hop/current_cmd (for the peak current of a hop);
-publishes /hop/vmc_target and /hop/phase (transient local) on every change, /hop/summit_height and
-/hop/hop_report once per hop, /diagnostics at 1 Hz, and, for a lockstep simulator,
-/hop/planner/tick (std_msgs/Header with the stamp of each joint state it has handled), and
-/hop/leg_markers (visualization_msgs/MarkerArray in frame `world`, the leg to look at, at
-markers.rate_hz) only while someone subscribes.
+Subscribes /joint_states (a hop's peak current from their effort, not /hop/current_cmd: one
+500 Hz topic) and /hop/target_height; publishes /hop/vmc_target and /hop/phase (transient local)
+on every change, /hop/summit_height and /hop/hop_report once per hop, /diagnostics at 1 Hz, and,
+for a lockstep simulator, /hop/planner/tick (std_msgs/Header with the stamp of each joint state
+it has handled), and /hop/leg_markers (visualization_msgs/MarkerArray in frame `world`, the leg
+to look at, at markers.rate_hz) only while someone subscribes.
 A target height that is not finite or outside what the height map reaches is rejected with a log
 and the previous target is kept.
 """
@@ -16,7 +16,7 @@ import math
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -32,9 +32,9 @@ from hop_height.leg_markers import FRAME_ID, Shape, leg_shapes
 from hop_height.leg_view import STANCE_PHASES, TrunkTracker, leg_measures_at, view_params
 from hop_height.planner import HOP_REPORT_FIELDS, PlannerOutput, PlannerState, planner_step, stop_planning
 from hop_height.planner_params import PlannerParams, TargetRejected, check_target, planner_params_from_parameters
-from hop_height.sample import sample_from_joints
+from hop_height.sample import current_abs_max_a, sample_from_joints
 from hop_height.state_machine import Phase
-from hop_vmc.cdr import JointStateView, current_cmd_data, joint_state_view
+from hop_vmc.cdr import JointStateDecoder, JointStateView
 from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, labelled_to_msg, stamp_ns, time_from_ns
 from hop_vmc.kinematics import LegGeometry
@@ -91,9 +91,9 @@ def planner_defaults() -> dict[str, Any]:
 
 
 class PlannerNode(Node):
-    """samples_topic=False: no /joint_states or /hop/current_cmd subscription; the sim composed
-    with it hands each joint state and the command answering it to take_sample() (hop-composed's
-    direct hand-off), and use_local_vmc() hands each new VMC target straight to the VMC."""
+    """samples_topic=False: no /joint_states subscription; the sim composed with it hands each
+    joint state to take_sample() (hop-composed's direct hand-off), and use_local_vmc() hands each
+    new VMC target straight to the VMC."""
 
     def __init__(self, samples_topic: bool = True, **kwargs: Any) -> None:
         self._local_vmc: Callable[[VmcTarget], Any] | None = None
@@ -103,10 +103,10 @@ class PlannerNode(Node):
         self._index: tuple[int, ...] | None = None
         self._index_names: tuple[str, ...] = ()
         self._state = PlannerState()
-        self._peak_a = 0.0
         self._counts = {"joint_states": 0, "hops": 0, "rejected_targets": 0, "bad_joint_states": 0, "notes": 0,
                         "stale_joint_states": 0}
         self._last_t_s = -math.inf   # the stamp of the last joint state used [s]
+        self._decode_joint_state = JointStateDecoder()
         self._last_force = ContactForce()   # its contact force estimate
         self._last = {"summit_m": math.nan, "error_m": math.nan, "k_n_per_m": math.nan, "note": ""}
         self._height_map: HeightMap | None = None
@@ -136,10 +136,9 @@ class PlannerNode(Node):
         self._tick_pub = (self.create_publisher(Header, "/hop/planner/tick", CONTROL_QOS)
                           if self._values["planner.publish_tick"] else None)
         self.create_subscription(Float64, "/hop/target_height", self._on_target, SETPOINT_QOS)
-        # the two 500 Hz topics taken as their CDR bytes (hop_vmc.cdr): rclpy's conversion to
-        # message objects cost ~100 µs a message here
+        # the 500 Hz topic taken as its CDR bytes (hop_vmc.cdr): rclpy's conversion to message
+        # objects cost ~100 µs a message here
         if samples_topic:
-            self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_current, CONTROL_QOS, raw=True)
             # a queue, not the latest sample only: the planner works in the samples' own time, so a
             # backlog after a stall is caught up on, while an overwritten sample is a hole in the
             # force estimate and the liftoff's dating
@@ -217,25 +216,9 @@ class PlannerNode(Node):
         """Composed: each new VMC target also goes to set_target (the VMC's) by a function call."""
         self._local_vmc = set_target
 
-    def take_sample(self, msg: JointStateView, current_a: Sequence[float]) -> None:
-        """Composed: one joint state (as /joint_states carries it), then the current command that
-        answered it (as /hop/current_cmd would bring it)."""
+    def take_sample(self, msg: JointStateView) -> None:
+        """Composed: one joint state, as /joint_states carries it."""
         self._on_joint_state(msg)
-        self._note_current(current_a)
-
-    def _on_current(self, raw: bytes) -> None:
-        try:
-            data, _ = current_cmd_data(raw)
-        except MessageError as err:
-            self.get_logger().warning(f"bad current command ignored: {err}", throttle_duration_sec=LOG_THROTTLE_S)
-            return
-        self._note_current(data)
-
-    def _note_current(self, data: Sequence[float]) -> None:
-        if len(data):
-            peak = max(abs(v) for v in data)
-            if math.isfinite(peak):
-                self._peak_a = max(self._peak_a, peak)
 
     def _on_joint_state(self, raw: bytes | JointStateView) -> None:
         """decode -> estimate the ground force -> plan -> publish."""
@@ -246,10 +229,12 @@ class PlannerNode(Node):
         if decoded is None:
             return
         msg, t_s, q, qd = decoded
-        force, links_raw_n = self._estimate_force(msg, t_s, q, qd)
+        assert self._model is not None and self._index is not None
+        effort = [msg.effort[i] for i in self._index] if len(msg.effort) == len(msg.position) else []
+        force, links_raw_n = self._estimate_force(t_s, q, qd, effort)
         self._publish_force(force, msg)
-        sample = sample_from_joints(geometry, q, qd, t_s, self._peak_a, force.fz_n, force.fz_raw_n, links_raw_n)
-        self._peak_a = 0.0
+        sample = sample_from_joints(geometry, q, qd, t_s, current_abs_max_a(self._model.actuator, effort, qd),
+                                    force.fz_n, force.fz_raw_n, links_raw_n)
         self._state, out = planner_step(params, self._state, sample)
         self._publish_plan(out, t_s)
         self._publish_markers(t_s, q, qd, msg)
@@ -260,7 +245,7 @@ class PlannerNode(Node):
         the joints in our order; None (counted, logged, the per-step outputs still answered) for a
         bad or a stale one."""
         try:
-            msg = raw if isinstance(raw, JointStateView) else joint_state_view(raw)
+            msg = raw if isinstance(raw, JointStateView) else self._decode_joint_state(raw)
         except MessageError as err:
             self._counts["bad_joint_states"] += 1
             self.get_logger().warning(f"bad joint state ignored: {err}", throttle_duration_sec=LOG_THROTTLE_S)
@@ -287,14 +272,15 @@ class PlannerNode(Node):
         self._last_t_s = t_s
         return msg, t_s, q, qd
 
-    def _estimate_force(self, msg: JointStateView, t_s: float, q: np.ndarray,
-                        qd: np.ndarray) -> tuple[ContactForce, float]:
-        """The toe's ground force from this joint state and the effort it reports (contact.py),
-        and the links' part of the unfiltered value; NaN without efforts."""
+    def _estimate_force(self, t_s: float, q: np.ndarray, qd: np.ndarray,
+                        effort: list[float]) -> tuple[ContactForce, float]:
+        """The toe's ground force from a joint state and the effort it reports (contact.py; `effort`
+        in our joints' order, empty: none), and the links' part of the unfiltered value; NaN
+        without efforts."""
         force_n = force_raw_n = links_raw_n = math.nan
         scale = self._state.link_scale
-        if self._use_force and len(msg.effort) == len(msg.position):
-            tau = np.array([msg.effort[i] for i in self._index])
+        if self._use_force and effort:
+            tau = np.array(effort)
             self._force = estimate_step(self._model, self._contact, self._force, t_s, q, qd, tau, scale)
             force_n = self._force.fz_n if self._force.valid else math.nan
             force_raw_n, links_raw_n = self._force.fz_raw_n, self._force.fz_links_raw_n

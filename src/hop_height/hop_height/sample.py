@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
+from hop_vmc.actuator import ActuatorParams, current_from_output_torque_1
 from hop_vmc.kinematics import LegGeometry, leg_pose
 
 
@@ -25,6 +27,15 @@ class Sample:
     contact_force_n: float = math.nan   # the toe's vertical ground force, estimated (contact.py), low-passed [N]
     contact_force_raw_n: float = math.nan   # the same unfiltered: the mean over the interval before t_s [N]
     contact_force_links_raw_n: float = math.nan   # the links' part of it at link scale 1 (contact.py) [N]
+
+
+def current_abs_max_a(actuator: ActuatorParams, effort_nm: Sequence[float], qd_rad_s: Sequence[float]) -> float:
+    """The larger motor current of the joints [A] behind the efforts a joint state reports (the
+    output torque the driver estimates from each measured current, through the same actuator
+    model): what a hop's peak current is read from; NaN without efforts."""
+    if not len(effort_nm):
+        return math.nan
+    return max(abs(current_from_output_torque_1(actuator, float(t), float(w))) for t, w in zip(effort_nm, qd_rad_s))
 
 
 def sample_from_joints(geometry: LegGeometry, q_rad: np.ndarray, qd_rad_s: np.ndarray, t_s: float,

@@ -21,7 +21,7 @@ import numpy as np
 from hop_height.contact import ContactParams, ForceEstimate, estimate_step
 from hop_height.planner import PlannerOutput, PlannerState, planner_step
 from hop_height.planner_params import PlannerParams
-from hop_height.sample import sample_from_joints
+from hop_height.sample import current_abs_max_a, sample_from_joints
 from hop_height.state_machine import Phase
 from hop_sim.dynamics import IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, ScalarDynamics, Sensing, flight_state
 from hop_vmc.actuator import estimated_output_torque_nm
@@ -151,8 +151,8 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
             estimate = estimate_step(controller, contact, estimate, t, q, qd, effort, planner.link_scale)
             force = estimate.fz_n if estimate.valid else math.nan
             force_raw, links_raw = estimate.fz_raw_n, estimate.fz_links_raw_n
-        sample = sample_from_joints(controller.geometry, q, qd, t, float(np.max(np.abs(applied))), force, force_raw,
-                                    links_raw)
+        sample = sample_from_joints(controller.geometry, q, qd, t, current_abs_max_a(controller.actuator, effort, qd),
+                                    force, force_raw, links_raw)
         before = planner.machine.phase
         planner, out = planner_step(params, planner, sample)
         toe_clearance = x[0] - l1 * math.cos(x[2]) - l2 * math.cos(x[3]) - ground.height_m

@@ -79,6 +79,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 **common)
             if direct:
                 driver.use_local_controller(vmc.answer)
+                vmc.publish_commands_when_listened()
             return nodes + [driver]
         from hop_sim.node import SimNode
 

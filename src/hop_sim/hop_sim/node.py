@@ -83,7 +83,7 @@ class LocalLoop(NamedTuple):
     """The nodes composed with the sim that it calls instead of going through DDS."""
 
     answer: Answer                                          # the VMC
-    readers: tuple[Callable[[JointStateView, Sequence[float]], None], ...]   # the planner: (joint state, command)
+    readers: tuple[Callable[[JointStateView], None], ...]   # the planner: each joint state
     time_source: TimeSource | None                          # lockstep: sets the composed nodes' clocks
 
 
@@ -417,11 +417,11 @@ class SimNode(Node):
         """What its /diagnostics counts (steps, bad commands, falls, ...), now."""
         return dict(self._counts)
 
-    def use_local_loop(self, answer: Answer, readers: Sequence[Callable[[JointStateView, Sequence[float]], None]] = (),
+    def use_local_loop(self, answer: Answer, readers: Sequence[Callable[[JointStateView], None]] = (),
                        clocks: Sequence[RclpyClock] = ()) -> None:
         """hop-composed's direct hand-off: each joint state goes to answer (the VMC's) by a
-        function call and its command is taken back at once, then the joint state and that command
-        go to each reader (the planner's take_sample); with readers the planner's tick is that
+        function call and its command is taken back at once, then the joint state goes to each
+        reader (the planner's take_sample); with readers the planner's tick is that
         call. In lockstep the sim sets clocks (the composed nodes', made without use_sim_time)
         to its time itself, and steps in spin_work()."""
         lockstep = self._p.mode == "lockstep"
@@ -454,7 +454,7 @@ class SimNode(Node):
             self._started = True
         publish()
         for reader in local.readers:
-            reader(msg, current.tolist())
+            reader(msg)
         if local.readers:
             self._tick_for = self._t_ns
 

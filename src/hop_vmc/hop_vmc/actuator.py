@@ -136,3 +136,10 @@ def estimated_output_torque_1(params: ActuatorParams, current_a: float, qd_rad_s
     limit = params.current_limit_a
     return (params.torque_per_amp_nm_per_a * min(max(current_a, -limit), limit)
             - friction_torque_nm(params, qd_rad_s, xp=math))
+
+
+def current_from_output_torque_1(params: ActuatorParams, tau_nm: float, qd_rad_s: float) -> float:
+    """The current [A] behind an output torque that estimated_output_torque_1 gave, its inverse
+    within the current limit: i = (tau + B q_dot + S tanh(q_dot / eps)) / (N C). The planner reads
+    a hop's peak current from /joint_states' effort this way."""
+    return (tau_nm + friction_torque_nm(params, qd_rad_s, xp=math)) / params.torque_per_amp_nm_per_a

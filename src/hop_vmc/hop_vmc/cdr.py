@@ -200,12 +200,61 @@ def joint_state_of(sec: int, nanosec: int, names: tuple[str, ...], position: Seq
 
 def joint_state_view(raw: bytes) -> JointStateView:
     """Decodes /joint_states bytes (MessageError if they are not a JointState)."""
+    return _parse_joint_state(raw)[0]
+
+
+def _parse_joint_state(raw: bytes) -> tuple[JointStateView, _Layout]:
     r = _Reader(raw)
     sec, nanosec = r.i32(), r.u32()
     frame_id = r.string()
     name = tuple(r.string() for _ in range(r.count(5)))   # each name at least a length and its NUL
-    position, velocity, effort = r.doubles(), r.doubles(), r.doubles()
-    return JointStateView(_Header(Stamp(sec, nanosec), frame_id), name, position, velocity, effort)
+    names_end = _HEADER + r.pos
+    fmt, at = [r.end, "iI", f"{names_end - _HEADER - 8}x"], r.pos
+    arrays = []
+    for _ in range(3):   # position, velocity, effort: where each count and its doubles sit
+        arrays.append(r.doubles())
+        n = len(arrays[-1])
+        count_at = _align(at, 4)
+        data_at = _align(count_at + 4, 8) if n else count_at + 4
+        fmt.append(f"{count_at - at}xI{data_at - count_at - 4}x{n}d")
+        at = data_at + 8 * n
+    counts = tuple(len(a) for a in arrays)
+    layout = _Layout(len(raw), bytes(raw[:_HEADER]), bytes(raw[_HEADER + 8:names_end]), struct.Struct("".join(fmt)),
+                     counts)
+    return JointStateView(_Header(Stamp(sec, nanosec), frame_id), name, *arrays), layout
+
+
+class _Layout:
+    """Where a JointState's values sit, for the next message of the same stream."""
+
+    __slots__ = ("size", "head", "prefix", "struct", "counts", "frame_id", "name")
+
+    def __init__(self, size: int, head: bytes, prefix: bytes, values: struct.Struct, counts: tuple[int, ...]) -> None:
+        self.size, self.head, self.prefix, self.struct, self.counts = size, head, prefix, values, counts
+        self.frame_id, self.name = "", ()
+
+
+class JointStateDecoder:
+    """joint_state_view for a stream of joint states: the layout of the last one (encapsulation,
+    frame id, names, sequence lengths) is kept, and a message with the same bytes there is read by
+    one struct call; any other by the full parse, whose layout is kept then."""
+
+    def __init__(self) -> None:
+        self._layout: _Layout | None = None
+
+    def __call__(self, raw: bytes) -> JointStateView:
+        lay = self._layout
+        if lay is not None and len(raw) == lay.size and raw[_HEADER + 8:_HEADER + 8 + len(lay.prefix)] == lay.prefix \
+                and raw[:_HEADER] == lay.head:
+            v = lay.struct.unpack_from(raw, _HEADER)
+            n1, n2, n3 = lay.counts
+            if (v[2], v[3 + n1], v[4 + n1 + n2]) == lay.counts:
+                return JointStateView(_Header(Stamp(v[0], v[1]), lay.frame_id), lay.name, v[3:3 + n1],
+                                      v[4 + n1:4 + n1 + n2], v[5 + n1 + n2:5 + n1 + n2 + n3])
+        msg, lay = _parse_joint_state(raw)
+        lay.frame_id, lay.name = msg.header.frame_id, msg.name
+        self._layout = lay
+        return msg
 
 
 def current_cmd_data(raw: bytes) -> tuple[tuple[float, ...], int | None]:

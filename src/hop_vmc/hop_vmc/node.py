@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from hop_vmc.actuator import ActuatorParams
-from hop_vmc.cdr import CurrentCmdCdr, JointStateView, joint_state_view
+from hop_vmc.cdr import CurrentCmdCdr, JointStateDecoder, JointStateView
 from hop_vmc.config import RobotModel, config_path, load_parameters, vmc_limits_from_parameters
 from hop_vmc.conversions import (
     CurrentCmdOut,
@@ -137,6 +137,7 @@ class VmcNode(Node):
                         "late_answers": 0}
         self._last_counts = 0
         self._local_targets = LocalTargets()
+        self._decode_joint_state = JointStateDecoder()
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_all(self, vmc_defaults())
         self._params = VmcNodeParams.from_values(self._values)
@@ -145,6 +146,7 @@ class VmcNode(Node):
         self._cmd_pub = self.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
         self._leg_pub = self.create_publisher(JointState, "/hop/leg_state", CONTROL_QOS)
         self._leg_listened = Listened(self._leg_pub)
+        self._cmd_listened: Listened | None = None   # publish_commands_when_listened()
         # one message each, filled again for every answer (published before the next: answer() is
         # called on one thread, the executor's or the driver's bus thread)
         self._cmd_out = CurrentCmdOut(2)
@@ -207,7 +209,7 @@ class VmcNode(Node):
 
     def _on_joint_state(self, raw: bytes) -> None:
         try:
-            msg = joint_state_view(raw)
+            msg = self._decode_joint_state(raw)
         except MessageError as err:   # not even a joint state: no stamp to answer, nothing to command
             self._counts["joint_states"] += 1
             self._counts["bad_joint_states"] += 1
@@ -255,12 +257,19 @@ class VmcNode(Node):
         command = self._cmd_out.fill(out.current_a, sec, nanosec)
 
         def publish() -> None:
-            self._cmd_pub.publish(self._cmd_cdr.encode(out.current_a, sec, nanosec))
+            if self._cmd_listened is None or self._cmd_listened():
+                self._cmd_pub.publish(self._cmd_cdr.encode(out.current_a, sec, nanosec))
             if self._leg_listened():   # an observation topic: no work when nobody listens
                 self._leg_pub.publish(self._leg_out.fill(
                     sec, nanosec, (out.leg.length_m, out.leg.angle_rad),
                     (out.leg.length_rate_m_s, out.leg.angle_rate_rad_s), (out.force_length_n, out.torque_angle_nm)))
         return command, publish
+
+    def publish_commands_when_listened(self) -> None:
+        """For the driver composed with us, which takes each command by the call: /hop/current_cmd
+        is then for the processes outside (a recorder, a viewer) and goes out only while one
+        listens, as the observation topics do (the zero currents at shutdown always go out)."""
+        self._cmd_listened = Listened(self._cmd_pub)
 
     def _publish_diagnostics(self) -> None:
         c = self._counts
