@@ -21,8 +21,9 @@ or rt-hogs (--rt-priority 50 beside two busy-looping processes, which this tool 
 
 The truth is the emulated leg's: each landing's rise as the drives' process prints it, matched to
 the planner's report of the same landing by the drives' clock (the bus's time, as the stamps).
-Beside each run bench/hiccups.py counts the machine's own stalls (a SCHED_FIFO 90 thread waking
-more than 10 ms late: on a VM, the host taking the virtual CPU), which no priority of ours can help,
+Beside each run bench/hiccups.py counts the machine's own stalls (on each CPU a SCHED_FIFO 90 probe
+pinned to it waking more than 10 ms late: on a VM, the host taking that virtual CPU), which no
+priority of ours can help,
 and the share of the CPUs' time the hypervisor took (steal, /proc/stat).
 """
 
@@ -98,7 +99,7 @@ def run_one(kind: str, index: int, args: argparse.Namespace, params: Path, domai
     hiccups = probed.get("gaps", [])
     # the host's own lateness, in the bus's clock: the machine's stalls (each [end - length, end]) and
     # the SYNCs the stand-in for the drives took late
-    host = [(probed["start_time_s"] + t - ms * 1e-3, probed["start_time_s"] + t) for t, ms in hiccups
+    host = [(probed["start_time_s"] + t - ms * 1e-3, probed["start_time_s"] + t) for t, ms, *_ in hiccups
             if "start_time_s" in probed] + [(c - lag, c) for c, lag in late_syncs_from_log(text)]
     # a leg that lands unpowered after the run (the driver disables the drives at its end) is no fall
     end = min((i for i in (text.find("shutdown: zero currents"), text.find("drives disabled, bus closed")) if i >= 0),

@@ -60,3 +60,37 @@ def test_stalls_are_seeded_and_logged(tmp_path):
     finally:
         child.kill()
         child.wait()
+
+
+def test_the_machine_probe_watches_every_cpu_and_merges_on_one_clock(tmp_path):
+    """bench/hiccups.py: one pinned probe per CPU (a VM's host can stop one virtual CPU while the
+    other runs on), their gaps rebased onto the parent's start and in time order, each with its CPU;
+    the whole tool ends on SIGINT and writes what it saw."""
+    sys.path.insert(0, str(REPO / "bench"))
+    from hiccups import merged
+
+    parts = [{"seconds": 2.0, "start_time_s": 100.5, "gaps": [[1.0, 12.0, 1]], "real_time": True, "cpus": [1]},
+             {"seconds": 2.1, "start_time_s": 100.2, "gaps": [[0.5, 30.0, 0], [1.5, 11.0, 0]], "real_time": True,
+              "cpus": [0]}]
+    out = merged(parts, 100.0, 10.0)
+    assert out["gaps"] == [[0.7, 30.0, 0], [1.5, 12.0, 1], [1.7, 11.0, 0]]
+    assert out["cpus"] == [0, 1] and out["max_ms"] == 30.0 and out["seconds"] == 2.1 and out["real_time"]
+    assert not merged([], 0.0, 10.0)["real_time"]
+
+    path = tmp_path / "hiccups.json"
+    probe = subprocess.Popen([sys.executable, str(REPO / "bench" / "hiccups.py"), "--out", str(path)])
+    try:
+        time.sleep(1.0)
+    finally:
+        probe.send_signal(signal.SIGINT)
+        try:
+            probe.wait(20.0)
+        except subprocess.TimeoutExpired:   # ours, by PID (its probes end once it is gone)
+            probe.kill()
+            probe.wait()
+    import json
+    import os
+
+    result = json.loads(path.read_text())
+    assert result["cpus"] == sorted(os.sched_getaffinity(0))
+    assert all(len(g) == 3 and g[2] in result["cpus"] for g in result["gaps"])
