@@ -11,13 +11,22 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from hop_vmc.cdr import CurrentCmdCdr, JointStateCdr, JointStateDecoder, current_cmd_data, joint_state_view
+from hop_vmc.cdr import (
+    CurrentCmdCdr,
+    JointStateCdr,
+    JointStateDecoder,
+    LabelledCdr,
+    current_cmd_data,
+    joint_state_view,
+)
 from hop_vmc.conversions import (
     MessageError,
     command_stamp_ns,
     current_cmd_to_msg,
     joint_state_to_msg,
     joints_from_msg,
+    labelled_from_msg,
+    labelled_to_msg,
     time_from_ns,
 )
 
@@ -54,6 +63,24 @@ def test_joint_state_decodes_what_rclpy_wrote():
     assert view.position == (0.5, -1.25, 3.0) and view.velocity == (0.0, 7.5, -1e-9) and view.effort == ()
     q, qd = joints_from_msg(view, (1, 0))   # the node's own check takes the view as a message
     assert list(q) == [-1.25, 0.5] and list(qd) == [7.5, 0.0]
+
+
+@pytest.mark.parametrize("stamped", [False, True])
+def test_labelled_array_bytes_read_as_rclpys(stamped):
+    """/hop/contact_force and /hop/sim/truth as CDR bytes: rclpy reads them as labelled_to_msg's
+    message, NaN and all, with and without the stamp dimension."""
+    labels = ("fx_n", "fz_n", "fz_raw_n", "link_scale")
+    enc = LabelledCdr(labels, stamped=stamped)
+    for values, (sec, nsec) in [((1.0, -2.5, math.nan, 0.75), (1_797_000_000, 999_999_999)),
+                                ((0.0, 3e5, -1e-9, 1.0), (0, 1))]:
+        theirs = labelled_to_msg(labels, values, time_from_ns(sec * 1_000_000_000 + nsec) if stamped else None)
+        ours = deserialize_message(enc.encode(values, sec, nsec), Float64MultiArray)
+        assert [(d.label, d.size, d.stride) for d in ours.layout.dim] == \
+            [(d.label, d.size, d.stride) for d in theirs.layout.dim]
+        assert ours.layout.data_offset == 0 and len(serialize_message(theirs)) == len(enc.encode(values, sec, nsec))
+        read = labelled_from_msg(ours, labels)
+        assert [read[k] for k in labels] == pytest.approx(list(values), nan_ok=True)
+        assert (command_stamp_ns(ours) == sec * 1_000_000_000 + nsec) if stamped else command_stamp_ns(ours) is None
 
 
 def _fields(view):

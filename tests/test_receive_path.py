@@ -1,7 +1,7 @@
 """The driver's cyclic path without ROS: the cycle's deadline grid (hop_driver.cycle_thread), the
 receive thread's dispatch (hop_driver.receiver), the acceptance filters the master asks the bus
-for (the hop_unix hub filters as socketcan's kernel does), and the messages filled again for every
-sample (hop_vmc.conversions.JointStateOut, CurrentCmdOut)."""
+for (the hop_unix hub filters as socketcan's kernel does), and the command message filled again
+for every sample (hop_vmc.conversions.CurrentCmdOut)."""
 
 from __future__ import annotations
 
@@ -140,17 +140,12 @@ def test_the_hop_unix_hub_hands_a_filtered_client_only_the_frames_it_accepts_its
         hub.close()
 
 
-def test_the_filled_messages_carry_each_samples_values_and_stamp():
-    from hop_vmc.conversions import CurrentCmdOut, JointStateOut, command_stamp_ns, current_cmd_from_msg
+def test_the_filled_command_carries_each_samples_values_and_stamp():
+    from hop_vmc.conversions import CurrentCmdOut, command_stamp_ns, current_cmd_from_msg
 
-    js = JointStateOut(("hip", "knee"))
-    first = js.fill(12, 345, [0.1, 0.2], [1.0, 2.0], [3.0, 4.0])
-    assert list(first.name) == ["hip", "knee"] and (first.header.stamp.sec, first.header.stamp.nanosec) == (12, 345)
-    second = js.fill(13, 7, [0.5, 0.6], [0.0, -1.0], [0.0, 0.0])
-    assert second is first   # the same message, filled again (publish before the next fill)
-    assert list(second.position) == [0.5, 0.6] and list(second.velocity) == [0.0, -1.0]
     cmd = CurrentCmdOut(2)
     msg = cmd.fill([1.5, -2.5], 1_797_000_000, 999_999_999)
+    assert cmd.fill([1.5, -2.5], 1_797_000_000, 999_999_999) is msg   # the same message, filled again
     current, stamp = current_cmd_from_msg(msg, 2)
     assert list(current) == [1.5, -2.5] and stamp == 1_797_000_000 * 1_000_000_000 + 999_999_999
     assert command_stamp_ns(cmd.fill([0.0, 0.0], 1, 2)) == 1_000_000_002

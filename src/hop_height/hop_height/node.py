@@ -34,7 +34,7 @@ from hop_height.planner import HOP_REPORT_FIELDS, PlannerOutput, PlannerState, p
 from hop_height.planner_params import PlannerParams, TargetRejected, check_target, planner_params_from_parameters
 from hop_height.sample import current_abs_max_a, sample_from_joints
 from hop_height.state_machine import Phase
-from hop_vmc.cdr import JointStateDecoder, JointStateView
+from hop_vmc.cdr import JointStateDecoder, JointStateView, LabelledCdr
 from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, labelled_to_msg, stamp_ns, time_from_ns
 from hop_vmc.kinematics import LegGeometry
@@ -107,6 +107,7 @@ class PlannerNode(Node):
                         "stale_joint_states": 0}
         self._last_t_s = -math.inf   # the stamp of the last joint state used [s]
         self._decode_joint_state = JointStateDecoder()
+        self._force_cdr = LabelledCdr(CONTACT_FORCE_FIELDS, stamped=True)   # /hop/contact_force as CDR bytes
         self._last_force = ContactForce()   # its contact force estimate
         self._last = {"summit_m": math.nan, "error_m": math.nan, "k_n_per_m": math.nan, "note": ""}
         self._height_map: HeightMap | None = None
@@ -311,7 +312,8 @@ class PlannerNode(Node):
 
     def _publish_force(self, values: ContactForce, msg: JointStateView) -> None:
         if self._force_listened():   # an observation topic: built only when listened to
-            self._force_pub.publish(labelled_to_msg(CONTACT_FORCE_FIELDS, values, msg.header.stamp))
+            stamp = msg.header.stamp
+            self._force_pub.publish(self._force_cdr.encode(values, stamp.sec, stamp.nanosec))
 
     def _publish_markers(self, t_s: float, q: np.ndarray, qd: np.ndarray, msg: JointStateView) -> None:
         """The leg's picture: the trunk tracked every sample while someone listens, sent at markers.rate_hz."""

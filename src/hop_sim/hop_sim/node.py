@@ -40,12 +40,11 @@ from hop_sim.dynamics import (
     toe_world,
 )
 from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
-from hop_vmc.cdr import JointStateCdr, JointStateView, joint_state_of
+from hop_vmc.cdr import JointStateCdr, JointStateView, LabelledCdr, joint_state_of
 from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_vmc.conversions import (
     MessageError,
     current_cmd_from_msg,
-    labelled_to_msg,
     stamp_ns,
     time_from_ns,
 )
@@ -198,6 +197,7 @@ class SimNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._clock_pub = self.create_publisher(Clock, "/clock", CONTROL_QOS) if p.mode == "lockstep" else None
         self._js_cdr = JointStateCdr(p.joints)   # /joint_states published as CDR bytes (hop_vmc.cdr)
+        self._truth_cdr = LabelledCdr(TRUTH_FIELDS, stamped=True)   # and /hop/sim/truth
         self._cmd_sub = self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command, CONTROL_QOS)
         # the truth against the planner's phase: a touchdown declared while the toe is in the air
         # (in lockstep the phase of a joint state arrives before the sim steps past it)
@@ -484,9 +484,9 @@ class SimNode(Node):
             - p.plant.geometry.l2_m * math.cos(float(s.q2_rad))
         tr = self._truth
         if self._truth_pub.get_subscription_count():   # an observation topic: no work when nobody listens
-            self._truth_pub.publish(labelled_to_msg(TRUTH_FIELDS, (
+            self._truth_pub.publish(self._truth_cdr.encode((
                 float(s.z_m), toe_z, self._ground.height_m, float(s.zd_m_s), float(bool(s.contact)), tr.rise_m,
-                tr.liftoff_s, tr.touchdown_s), stamp))
+                tr.liftoff_s, tr.touchdown_s), stamp.sec, stamp.nanosec))
         self._published_wall = time.monotonic()
 
     def _publish_diagnostics(self) -> None:

@@ -1,7 +1,8 @@
-"""The two 500 Hz messages as serialized CDR bytes, without rclpy's conversion to and from Python
-message objects: sensor_msgs/JointState (/joint_states) and std_msgs/Float64MultiArray
-(/hop/current_cmd). Publishers hand `publish()` the bytes, subscriptions with `raw=True` get
-them (rclpy's own paths for serialized messages). Plain CDR (XCDR1) as rmw_fastrtps writes it:
+"""The 500 Hz messages as serialized CDR bytes, without rclpy's conversion to and from Python
+message objects: sensor_msgs/JointState (/joint_states, /hop/leg_state) and
+std_msgs/Float64MultiArray (/hop/current_cmd, labelled arrays such as /hop/contact_force).
+Publishers hand `publish()` the bytes, subscriptions with `raw=True` get them (rclpy's own paths
+for serialized messages). Plain CDR (XCDR1) as rmw_fastrtps writes it:
 a 4-byte encapsulation header, then the fields with each primitive aligned to its size, counted
 from the end of that header. Little- and big-endian are read; written is little-endian. Pure
 Python, cross-checked with rclpy.serialization both ways (tests/test_cdr.py).
@@ -114,6 +115,37 @@ class CurrentCmdCdr:
         buf = self._buf
         self._stamp.pack_into(buf, self._stamp_at, sec, nanosec)
         self._values.pack_into(buf, self._data_at, *current_a)
+        return bytes(buf)
+
+
+class LabelledCdr:
+    """A labelled std_msgs/Float64MultiArray (conversions.labelled_to_msg's message) serialized
+    again for each sample: one dimension per label (size = stride = 1), with `stamped` a last one
+    labelled `joint_state_stamp` (size = sec, stride = nanosec), data_offset 0, the values."""
+
+    def __init__(self, labels: Sequence[str], stamped: bool = False) -> None:
+        w = _Writer()
+        w.u32(len(labels) + int(stamped))
+        for label in labels:
+            w.string(label)
+            w.u32(1)
+            w.u32(1)
+        self._stamp_at = -1
+        if stamped:
+            w.string(STAMP_LABEL)
+            self._stamp_at = w.u32(0)
+            w.u32(0)
+        w.u32(0)   # data_offset
+        self._data_at = w.doubles(len(labels))
+        self._buf = w.buf
+        self._values = struct.Struct(f"<{len(labels)}d")
+        self._stamp = struct.Struct("<II")
+
+    def encode(self, values: Sequence[float], sec: int = 0, nanosec: int = 0) -> bytes:
+        buf = self._buf
+        if self._stamp_at >= 0:
+            self._stamp.pack_into(buf, self._stamp_at, sec, nanosec)
+        self._values.pack_into(buf, self._data_at, *values)
         return bytes(buf)
 
 

@@ -61,30 +61,10 @@ def joint_state_to_msg(stamp: Time, names: Sequence[str], q: Sequence[float], qd
     return msg
 
 
-class JointStateOut:
-    """One JointState filled again for every sample of a 500 Hz publisher: names set once, the
-    stamp and the arrays replaced (rclpy serialises the message inside publish(), so it can be
-    filled again once published; a new message per sample cost ~24 µs more here). Publish what
-    `fill` returns before the next `fill`."""
-
-    def __init__(self, names: Sequence[str]) -> None:
-        self.msg = JointState()
-        self.msg.name = list(names)
-
-    def fill(self, sec: int, nanosec: int, q: Sequence[float], qd: Sequence[float],
-             effort: Sequence[float]) -> JointState:
-        msg = self.msg
-        stamp = msg.header.stamp
-        stamp.sec, stamp.nanosec = sec, nanosec
-        msg.position = array("d", q)
-        msg.velocity = array("d", qd)
-        msg.effort = array("d", effort)
-        return msg
-
-
 class CurrentCmdOut:
-    """One /hop/current_cmd message filled again for every command (as JointStateOut): the
-    currents and the stamp of the joint state answered."""
+    """One /hop/current_cmd message filled again for every command (rclpy serialises it inside
+    publish(), so it can be filled again once published): the currents and the stamp of the
+    joint state answered. Publish what `fill` returns before the next `fill`."""
 
     def __init__(self, count: int) -> None:
         self.msg = Float64MultiArray()

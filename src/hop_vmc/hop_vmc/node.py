@@ -22,11 +22,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from hop_vmc.actuator import ActuatorParams
-from hop_vmc.cdr import CurrentCmdCdr, JointStateDecoder, JointStateView
+from hop_vmc.cdr import CurrentCmdCdr, JointStateCdr, JointStateDecoder, JointStateView
 from hop_vmc.config import RobotModel, config_path, load_parameters, vmc_limits_from_parameters
 from hop_vmc.conversions import (
     CurrentCmdOut,
-    JointStateOut,
     MessageError,
     current_cmd_to_msg,
     joint_indices,
@@ -151,7 +150,7 @@ class VmcNode(Node):
         # called on one thread, the executor's or the driver's bus thread)
         self._cmd_out = CurrentCmdOut(2)
         self._cmd_cdr = CurrentCmdCdr(2)   # and published as CDR bytes (hop_vmc.cdr: 40-90 µs less a publish)
-        self._leg_out = JointStateOut(("leg_length", "leg_angle"))
+        self._leg_cdr = JointStateCdr(("leg_length", "leg_angle"))
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         # created first: when a target and a joint state are both waiting, the target is taken first
         self.create_subscription(Float64MultiArray, "/hop/vmc_target", self._on_target, LATCHED_QOS)
@@ -260,7 +259,7 @@ class VmcNode(Node):
             if self._cmd_listened is None or self._cmd_listened():
                 self._cmd_pub.publish(self._cmd_cdr.encode(out.current_a, sec, nanosec))
             if self._leg_listened():   # an observation topic: no work when nobody listens
-                self._leg_pub.publish(self._leg_out.fill(
+                self._leg_pub.publish(self._leg_cdr.encode(
                     sec, nanosec, (out.leg.length_m, out.leg.angle_rad),
                     (out.leg.length_rate_m_s, out.leg.angle_rate_rad_s), (out.force_length_n, out.torque_angle_nm)))
         return command, publish
