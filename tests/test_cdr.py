@@ -13,6 +13,7 @@ from std_msgs.msg import Float64MultiArray
 
 from hop_vmc.cdr import (
     CurrentCmdCdr,
+    HeaderCdr,
     JointStateCdr,
     JointStateDecoder,
     LabelledCdr,
@@ -81,6 +82,24 @@ def test_labelled_array_bytes_read_as_rclpys(stamped):
         read = labelled_from_msg(ours, labels)
         assert [read[k] for k in labels] == pytest.approx(list(values), nan_ok=True)
         assert (command_stamp_ns(ours) == sec * 1_000_000_000 + nsec) if stamped else command_stamp_ns(ours) is None
+
+
+def test_header_and_clock_bytes_read_as_rclpys():
+    """The planner's tick (std_msgs/Header with its frame id) and the sim's /clock
+    (rosgraph_msgs/Clock) as CDR bytes: rclpy reads them as the messages it would have built."""
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Header
+
+    tick, clock = HeaderCdr("hop_planner"), HeaderCdr(None)
+    for sec, nsec in [(0, 0), (1_797_000_000, 999_999_999), (-3, 5)]:
+        header = Header(frame_id="hop_planner")
+        header.stamp.sec, header.stamp.nanosec = sec, nsec
+        assert deserialize_message(tick.encode(sec, nsec), Header) == header
+        assert len(tick.encode(sec, nsec)) == len(serialize_message(header))
+        theirs = Clock()
+        theirs.clock.sec, theirs.clock.nanosec = sec, nsec
+        assert deserialize_message(clock.encode(sec, nsec), Clock) == theirs
+        assert clock.encode(sec, nsec) == serialize_message(theirs)   # no padding to differ in
 
 
 def _fields(view):

@@ -34,7 +34,7 @@ from hop_height.planner import HOP_REPORT_FIELDS, PlannerOutput, PlannerState, p
 from hop_height.planner_params import PlannerParams, TargetRejected, check_target, planner_params_from_parameters
 from hop_height.sample import current_abs_max_a, sample_from_joints
 from hop_height.state_machine import Phase
-from hop_vmc.cdr import JointStateDecoder, JointStateView, LabelledCdr
+from hop_vmc.cdr import HeaderCdr, JointStateDecoder, JointStateView, LabelledCdr
 from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, labelled_to_msg, stamp_ns, time_from_ns
 from hop_vmc.kinematics import LegGeometry
@@ -108,6 +108,7 @@ class PlannerNode(Node):
         self._last_t_s = -math.inf   # the stamp of the last joint state used [s]
         self._decode_joint_state = JointStateDecoder()
         self._force_cdr = LabelledCdr(CONTACT_FORCE_FIELDS, stamped=True)   # /hop/contact_force as CDR bytes
+        self._tick_cdr = HeaderCdr(NODE_NAME)                               # and /hop/planner/tick
         self._last_force = ContactForce()   # its contact force estimate
         self._last = {"summit_m": math.nan, "error_m": math.nan, "k_n_per_m": math.nan, "note": ""}
         self._height_map: HeightMap | None = None
@@ -332,7 +333,8 @@ class PlannerNode(Node):
 
     def _tick(self, msg: JointStateView) -> None:
         if self._tick_pub is not None:
-            self._tick_pub.publish(Header(stamp=time_from_ns(stamp_ns(msg.header.stamp)), frame_id="hop_planner"))
+            stamp = msg.header.stamp
+            self._tick_pub.publish(self._tick_cdr.encode(stamp.sec, stamp.nanosec))
 
     def _publish_diagnostics(self) -> None:
         level = WARN if self._counts["rejected_targets"] or self._counts["bad_joint_states"] else OK

@@ -40,7 +40,7 @@ from hop_sim.dynamics import (
     toe_world,
 )
 from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
-from hop_vmc.cdr import JointStateCdr, JointStateView, LabelledCdr, joint_state_of
+from hop_vmc.cdr import HeaderCdr, JointStateCdr, JointStateView, LabelledCdr, joint_state_of
 from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_vmc.conversions import (
     MessageError,
@@ -59,6 +59,7 @@ from hop_vmc.ros_common import (
     RECORD_ACK_TOPIC,
     SETPOINT_QOS,
     WARN,
+    Listened,
     declare_all,
     run,
     status,
@@ -194,10 +195,12 @@ class SimNode(Node):
         self._period_ns = int(round(p.plant.control_period_s * 1e9))
         self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
         self._truth_pub = self.create_publisher(Float64MultiArray, "/hop/sim/truth", CONTROL_QOS)
+        self._truth_listened = Listened(self._truth_pub)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._clock_pub = self.create_publisher(Clock, "/clock", CONTROL_QOS) if p.mode == "lockstep" else None
         self._js_cdr = JointStateCdr(p.joints)   # /joint_states published as CDR bytes (hop_vmc.cdr)
         self._truth_cdr = LabelledCdr(TRUTH_FIELDS, stamped=True)   # and /hop/sim/truth
+        self._clock_cdr = HeaderCdr(None)                           # and /clock
         self._cmd_sub = self.create_subscription(Float64MultiArray, "/hop/current_cmd", self._on_command, CONTROL_QOS)
         # the truth against the planner's phase: a touchdown declared while the toe is in the air
         # (in lockstep the phase of a joint state arrives before the sim steps past it)
@@ -462,11 +465,10 @@ class SimNode(Node):
         p, s = self._p, self._state
         stamp = time_from_ns(self._t_ns)
         local = self._local
-        clock = Clock(clock=stamp)
         if local is not None and local.time_source is not None:
-            local.time_source.clock_callback(clock)
+            local.time_source.clock_callback(Clock(clock=stamp))
         if self._clock_pub is not None:   # for the processes outside (the scenario, the recorder)
-            self._clock_pub.publish(clock)
+            self._clock_pub.publish(self._clock_cdr.encode(stamp.sec, stamp.nanosec))
         q = np.array([float(s.q1_rad), float(s.q2_rad)])
         qd = np.array([float(s.qd1_rad_s), float(s.qd2_rad_s)])
         q, qd = self._sensing.measure(self._rng, q, qd)
@@ -483,7 +485,7 @@ class SimNode(Node):
         toe_z = float(s.z_m) - p.plant.geometry.l1_m * math.cos(float(s.q1_rad)) \
             - p.plant.geometry.l2_m * math.cos(float(s.q2_rad))
         tr = self._truth
-        if self._truth_pub.get_subscription_count():   # an observation topic: no work when nobody listens
+        if self._truth_listened():   # an observation topic: no work when nobody listens
             self._truth_pub.publish(self._truth_cdr.encode((
                 float(s.z_m), toe_z, self._ground.height_m, float(s.zd_m_s), float(bool(s.contact)), tr.rise_m,
                 tr.liftoff_s, tr.touchdown_s), stamp.sec, stamp.nanosec))

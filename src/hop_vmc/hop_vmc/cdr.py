@@ -118,6 +118,24 @@ class CurrentCmdCdr:
         return bytes(buf)
 
 
+class HeaderCdr:
+    """A std_msgs/Header with a fixed frame_id (or, `frame_id` None, a rosgraph_msgs/Clock: the
+    stamp alone), serialized again for each stamp: the planner's tick and the sim's /clock."""
+
+    def __init__(self, frame_id: str | None) -> None:
+        w = _Writer()
+        self._stamp_at = w.i32(0)
+        w.u32(0)
+        if frame_id is not None:
+            w.string(frame_id)
+        self._buf = w.buf
+        self._stamp = struct.Struct("<iI")
+
+    def encode(self, sec: int, nanosec: int) -> bytes:
+        self._stamp.pack_into(self._buf, self._stamp_at, sec, nanosec)
+        return bytes(self._buf)
+
+
 class LabelledCdr:
     """A labelled std_msgs/Float64MultiArray (conversions.labelled_to_msg's message) serialized
     again for each sample: one dimension per label (size = stride = 1), with `stamped` a last one
