@@ -3,6 +3,8 @@ them, also when it is stopped itself in the middle of a stall."""
 
 from __future__ import annotations
 
+import json
+import os
 import signal
 import subprocess
 import sys
@@ -88,9 +90,6 @@ def test_the_machine_probe_watches_every_cpu_and_merges_on_one_clock(tmp_path):
         except subprocess.TimeoutExpired:   # ours, by PID (its probes end once it is gone)
             probe.kill()
             probe.wait()
-    import json
-    import os
-
     result = json.loads(path.read_text())
     assert result["cpus"] == sorted(os.sched_getaffinity(0))
     assert all(len(g) == 3 and g[2] in result["cpus"] for g in result["gaps"])

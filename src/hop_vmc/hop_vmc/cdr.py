@@ -11,7 +11,7 @@ Python, cross-checked with rclpy.serialization both ways (tests/test_cdr.py).
 from __future__ import annotations
 
 import struct
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 from hop_vmc.conversions import CURRENT_LABEL, STAMP_LABEL, MessageError
 
@@ -253,13 +253,15 @@ def joint_state_view(raw: bytes) -> JointStateView:
     return _parse_joint_state(raw)[0]
 
 
-def _parse_joint_state(raw: bytes) -> tuple[JointStateView, _Layout]:
+def _parse_joint_state(raw: bytes) -> tuple[JointStateView, str, int]:
+    """The message, the struct format of its stamp and sequences (the frame id and names skipped),
+    and where the names end."""
     r = _Reader(raw)
     sec, nanosec = r.i32(), r.u32()
     frame_id = r.string()
     name = tuple(r.string() for _ in range(r.count(5)))   # each name at least a length and its NUL
-    names_end = _HEADER + r.pos
-    fmt, at = [r.end, "iI", f"{names_end - _HEADER - 8}x"], r.pos
+    names_end, at = _HEADER + r.pos, r.pos
+    fmt = [r.end, "iI", f"{at - 8}x"]
     arrays = []
     for _ in range(3):   # position, velocity, effort: where each count and its doubles sit
         arrays.append(r.doubles())
@@ -268,20 +270,19 @@ def _parse_joint_state(raw: bytes) -> tuple[JointStateView, _Layout]:
         data_at = _align(count_at + 4, 8) if n else count_at + 4
         fmt.append(f"{count_at - at}xI{data_at - count_at - 4}x{n}d")
         at = data_at + 8 * n
-    counts = tuple(len(a) for a in arrays)
-    layout = _Layout(len(raw), bytes(raw[:_HEADER]), bytes(raw[_HEADER + 8:names_end]), struct.Struct("".join(fmt)),
-                     counts)
-    return JointStateView(_Header(Stamp(sec, nanosec), frame_id), name, *arrays), layout
+    return JointStateView(_Header(Stamp(sec, nanosec), frame_id), name, *arrays), "".join(fmt), names_end
 
 
-class _Layout:
+class _Layout(NamedTuple):
     """Where a JointState's values sit, for the next message of the same stream."""
 
-    __slots__ = ("size", "head", "prefix", "struct", "counts", "frame_id", "name")
-
-    def __init__(self, size: int, head: bytes, prefix: bytes, values: struct.Struct, counts: tuple[int, ...]) -> None:
-        self.size, self.head, self.prefix, self.struct, self.counts = size, head, prefix, values, counts
-        self.frame_id, self.name = "", ()
+    size: int
+    head: bytes           # the encapsulation
+    prefix: bytes         # the frame id and the names, as serialized
+    values: struct.Struct   # the stamp, and each sequence's count and values
+    counts: tuple[int, int, int]
+    frame_id: str
+    name: tuple[str, ...]
 
 
 class JointStateDecoder:
@@ -296,14 +297,15 @@ class JointStateDecoder:
         lay = self._layout
         if lay is not None and len(raw) == lay.size and raw[_HEADER + 8:_HEADER + 8 + len(lay.prefix)] == lay.prefix \
                 and raw[:_HEADER] == lay.head:
-            v = lay.struct.unpack_from(raw, _HEADER)
+            v = lay.values.unpack_from(raw, _HEADER)
             n1, n2, n3 = lay.counts
             if (v[2], v[3 + n1], v[4 + n1 + n2]) == lay.counts:
                 return JointStateView(_Header(Stamp(v[0], v[1]), lay.frame_id), lay.name, v[3:3 + n1],
                                       v[4 + n1:4 + n1 + n2], v[5 + n1 + n2:5 + n1 + n2 + n3])
-        msg, lay = _parse_joint_state(raw)
-        lay.frame_id, lay.name = msg.header.frame_id, msg.name
-        self._layout = lay
+        msg, fmt, names_end = _parse_joint_state(raw)
+        counts = (len(msg.position), len(msg.velocity), len(msg.effort))
+        self._layout = _Layout(len(raw), bytes(raw[:_HEADER]), bytes(raw[_HEADER + 8:names_end]), struct.Struct(fmt),
+                               counts, msg.header.frame_id, msg.name)
         return msg
 
 
