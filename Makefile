@@ -105,9 +105,9 @@ bench: venv
 stalls: venv
 	@$(call in_loopback,$(BIN)/python bench/stalls.py)
 
-# docs/parameters.md from hop_vmc/parameters.py and config/ (tests/test_docs.py fails when it is stale)
+# docs/parameters.md from every package's parameters.py and config/ (tests/test_docs.py fails when it is stale)
 docs: venv
-	$(BIN)/python -m hop_vmc.param_docs --out docs/parameters.md
+	$(BIN)/python -m hop_sim.param_docs --out docs/parameters.md
 
 clean:
 	rm -rf build install log $(VENV)

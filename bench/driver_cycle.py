@@ -19,7 +19,7 @@ def main() -> int:
     ap.add_argument("--cycles", type=int, default=5000)
     args = ap.parse_args()
     sys.setswitchinterval(0.0005)  # as the driver node does
-    master = ElmoMaster(DriverConfig(channel="bench"), InProcessDrives())
+    master = ElmoMaster(DriverConfig(interface="virtual", channel="bench"), InProcessDrives())
     master.open()
     master.configure()
     master.cycle([0.0, 0.0], [0, 0])

@@ -50,5 +50,3 @@
       max_position_rad: [2.6, 0.3]
       max_velocity_rad_s: 40.0
       limit_damping_a_per_rad_s: 1.0   # outside a limit: i = -d q_dot
-    bench:
-      timing_file: ""                  # make bench: the loop's timing per cycle (.npz) at exit; empty: off

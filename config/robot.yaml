@@ -70,16 +70,6 @@
       estimate: true                   # true: touchdown and liftoff from the estimated ground force; false: from the leg length (the paper's rule)
       filter_hz: 60.0                  # first-order low-pass of the estimate
       identify_link_scale: true        # learn how heavy the links really are from the flights (the estimate must read zero there); false: robot.yaml's links as they are
-      link_scale_prior_weight_n2: 10000.0   # the prior (scale 1) weighs like this much sum of squared links' force; one flight gives 3e4-2e5 (closed-loop core)
-      link_scale_forgetting: 0.9       # per flight
-      link_scale_max: 3.0              # the scale is kept in [0, this]
-      link_scale_guard_s: 0.02         # flight samples this close before the touchdown decision are left out (the impact comes first)
-      link_scale_min_links_force_n: 10.0   # flight samples whose links' part is smaller are left out (velocity noise in both parts biases the scale low)
-    markers:                           # /hop/leg_markers, the leg to look at (hop_height/leg_view.py), built only while subscribed
-      rate_hz: 20.0
-      ground_step_m: 0.05              # the trunk's height is estimated (stance: kinematics; flight: ballistic); a larger step at touchdown is a new ground
-      bias_weight: 0.5                 # a smaller one is the flight estimate's error, learnt
-      max_liftoff_accel_m_s2: 200.0    # a faster change of speed at liftoff is the leg in the air, not the trunk
     state_machine:
       touchdown_force_n: 40.0          # touchdown when the estimated vertical ground force exceeds this (weight ~51 N)
       liftoff_force_n: 20.0            # liftoff (in takeoff) when the unfiltered estimate falls below this (joint friction the model lacks leaves +-12 N in flight)
@@ -108,10 +98,6 @@
       outlier_m: 0.1                   # a hop this far from its target (unchanged) is not learned from, the first one in a row (ground moved)
       flight_check_ratio: 0.3          # summits from the flight time and from the liftoff speed differ by more: the ground moved, not learned from (the speed's reads 4-11 % high)
       liftoff_rate_drop_m_s: 0.2       # the foot is off when the hip's rate relative to the toe falls this far below the ballistic (the flight VMC's pull: ~0.5 m/s per 2 ms; stance noise < 0.13)
-      liftoff_search_s: 0.012          # that drop is looked for this long after the liftoff decision
-      liftoff_fit_samples: 5           # unfiltered force values in the line that says when the force ran out (before the flight current arrived)
-      down_summit_m: 0.05              # a summit estimate under this is no hop ...
-      down_hops: 3                     # ... this many in a row: the leg is down, the planner stops (phase stopped)
       disturbed_gap_s: 0.01            # a joint-state interval this long in a stance or at a touchdown or liftoff (5 periods: the drives held a set point, a stalled loop): that hop and the next flagged, not learned from (5-7 ms, a late SYNC or two, is common on a loaded machine and harmless: with 5 ms the first hops of a run were not learned from and stayed 8 cm low)
       rls_forgetting: 0.95             # "rls": forgetting factor per hop
       rls_scale_std: 0.1               # "rls": prior standard deviation of the scale a
@@ -119,6 +105,3 @@
       rls_noise_m: 0.01                # "rls": how much a hop's measured height scatters [m]
       rls_h_b_slope_std: 0.5           # "rls": prior standard deviation of the slope c in h = a f + b + c (h_B - h_ref) [m/m]
       rls_h_b_ref_m: 0.31              # "rls": h_ref, where the bottom usually is [m]
-      height_map_form: "grid"          # "grid" (the calibration's simulated heights, bilinear) or "quadratic" (eq. 17)
-      height_map_file: ""              # empty: height_map.yaml next to this file (config/)
-      publish_tick: false              # the launcher turns it on for a lockstep simulator

@@ -53,13 +53,7 @@
       velocity_noise_rad_s: 0.0
       clock_mode: "lockstep"           # or "realtime" (wall clock at 500 Hz)
       lockstep_timeout_s: 5.0          # wall time to wait for each step's command, tick or ack before going on: only for a dead node (a loaded 2-core machine stalls for 50-100 ms, a heavily loaded one for seconds)
-      start_after_nodes: ""            # e.g. "hop_record,hop_scenario": hold the start until these nodes subscribe /hop/sim/truth
-      lockstep_wait_for_recorder: false  # also wait for the recorder's ack of each step (/hop/record/ack), as long as the recorder is in the graph; the launcher sets it with --record
       lockstep_wait_for_planner: true  # also wait for the planner's tick, so its VMC target is in time
-      seed: 1.0
-      command_delay_periods: 0         # extra control periods between a command and its current (make robustness tries 1)
       effort_viscous_friction_nms_per_rad: 0.35   # the effort in /joint_states is what the driver reports: the torque
       effort_static_friction_nm: 1.5              # from the current through robot.yaml's actuator model, not the plant's
       fall_height_m: 0.2               # hip this low above the ground: the leg has collapsed
-    bench:
-      timing_file: ""                  # make bench: the loop's timing per cycle (.npz) at exit; empty: off

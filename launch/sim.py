@@ -74,8 +74,10 @@ def build(args: argparse.Namespace, recorder: Proc | None = None, scenario: bool
     if initial_ground:
         sim_args += ["-p", f"ground.height_m:={initial_ground[-1]}"]
     if mode is None:
+        from hop_sim.parameters import SPECS
         from hop_vmc.config import load_parameters
-        mode = str(load_parameters(args.sim_params).get("sim.clock_mode", "realtime"))
+        from hop_vmc.parameters import value_of
+        mode = str(value_of(load_parameters(args.sim_params), "sim.clock_mode", SPECS))
     lockstep = mode == "lockstep"
     # the sim holds its start until the scenario (which reports every hop) and the recorder listen:
     # the report and the bag have the run from t = 0

@@ -126,13 +126,67 @@ def test_workspace_builds_with_colcon(tmp_path, venv_bin):
 
 @pytest.mark.parametrize("name,node", [("robot.yaml", None), ("sim.yaml", None), ("driver.yaml", None),
                                        ("emulated_drives.yaml", None), ("record.yaml", None)])
-def test_every_parameter_in_config_has_a_descriptor(name, node):
-    from hop_vmc.parameters import SPECS
+def test_every_parameter_in_config_is_declared_and_in_its_range(name, node):
+    from hop_sim.param_docs import ALL_SPECS
 
     flat = load_parameters(CONFIG / name, node)
-    missing = sorted(set(flat) - set(SPECS))
-    assert not missing, f"{name}: no description/range in hop_vmc/parameters.py for {missing}"
+    missing = sorted(set(flat) - set(ALL_SPECS))
+    assert not missing, f"{name}: no declaration in hop_*/parameters.py for {missing}"
     for key, value in flat.items():
-        spec = SPECS[key]
+        spec = ALL_SPECS[key]
         if spec.low is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
             assert spec.low <= value <= spec.high, (key, value)
+
+
+def test_each_parameter_is_declared_once_with_a_default_of_its_type_in_its_range():
+    from hop_sim.param_docs import PACKAGES
+    from hop_vmc.parameters import check_range
+
+    seen: dict[str, str] = {}
+    for package, specs, _ in PACKAGES:
+        for name, spec in specs.items():
+            assert name not in seen, f"{name} declared by {seen[name]} and {package}"
+            seen[name] = package
+            assert spec.default is not None and spec.description, name
+            if spec.low is not None:   # a number: its default in its range
+                assert isinstance(spec.default, (int, float)) and not isinstance(spec.default, bool), name
+                assert spec.low <= spec.high, name
+                check_range(name, spec.default, spec)
+
+
+#: A name's unit suffix and the unit its description must give (the longer suffixes first)
+UNITS = (("_nm_per_a", "N m/A"), ("_a_per_rad_s", "A s/rad"), ("_m_s2", "m/s^2"), ("_m_s", "m/s"), ("_rad_s", "rad/s"),
+         ("_ns_per_m", "N s/m"), ("_n_per_m", "N/m"),
+         ("_nms_per_rad", "N m s/rad"), ("_nm_per_rad", "N m/rad"), ("_kgm2", "kg m^2"), ("_nm", "N m"),
+         ("_n2", "N^2"), ("_ms", "ms"), ("_hz", "Hz"), ("_kg", "kg"), ("_rad", "rad"), ("_m", "m"), ("_s", "s"),
+         ("_n", "N"), ("_a", "A"))
+
+
+def test_a_parameter_whose_name_has_a_unit_says_it_in_its_description():
+    from hop_sim.param_docs import ALL_SPECS
+
+    for name, spec in ALL_SPECS.items():
+        unit = next((unit for suffix, unit in UNITS if name.endswith(suffix)), None)
+        if unit is not None:
+            assert spec.unit == unit, (name, spec.unit, unit)
+
+
+def test_a_value_the_file_lacks_takes_its_declared_default_and_a_bad_one_names_its_parameter():
+    from hop_height.parameters import SPECS as HEIGHT_SPECS
+    from hop_height.planner_params import PlannerParams, planner_params_from_parameters
+    from hop_height.state_machine import StateMachineParams
+    from hop_vmc.ros_common import node_values
+
+    robot = load_parameters(CONFIG / "robot.yaml")
+    assert "planner.down_hops" not in robot   # a tuning constant the file leaves to its declaration
+    params = planner_params_from_parameters(robot, load_height_map())
+    assert params.down_hops == HEIGHT_SPECS["planner.down_hops"].default == PlannerParams.down_hops
+    assert params.machine.liftoff_force_n == robot["state_machine.liftoff_force_n"]   # the file's value wins
+    assert StateMachineParams().liftoff_force_n == HEIGHT_SPECS["state_machine.liftoff_force_n"].default
+    values = node_values(HEIGHT_SPECS, ("planner.",), robot)
+    assert values["planner.down_hops"] == 3 and values["planner.min_target_m"] == robot["planner.min_target_m"]
+    assert not any(k.startswith("contact.") for k in values)   # only the prefixes asked for
+    with pytest.raises(ConfigError, match=r"link_scale_max \(contact.link_scale_max\)"):
+        planner_params_from_parameters({**robot, "contact.link_scale_max": 1e6}, load_height_map())
+    with pytest.raises(ValueError, match=r"bottom_dwell_s \(state_machine.bottom_dwell_s\)"):
+        StateMachineParams(bottom_dwell_s=-1.0)

@@ -41,17 +41,16 @@ def test_every_relative_link_leads_to_a_file(path):
 
 
 def test_the_parameter_tables_are_generated_and_not_stale():
-    from hop_vmc.param_docs import parameters_markdown
-    from hop_vmc.parameters import SPECS
+    from hop_sim.param_docs import ALL_SPECS, parameters_markdown
 
     committed = (DOCS / "parameters.md").read_text()
     assert committed == parameters_markdown(), "docs/parameters.md is stale: run make docs"
-    missing = [name for name in SPECS if f"`{name}`" not in committed]
+    missing = [name for name in ALL_SPECS if f"`{name}`" not in committed]
     assert not missing
 
 
 def test_the_generator_refuses_a_parameter_without_a_description(tmp_path):
-    from hop_vmc.param_docs import parameters_markdown
+    from hop_sim.param_docs import parameters_markdown
 
     for name in ("robot.yaml", "sim.yaml", "driver.yaml", "emulated_drives.yaml", "record.yaml"):
         (tmp_path / name).write_text((REPO / "config" / name).read_text())

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 import struct
+import threading
 import time
 
 import can
@@ -32,7 +33,7 @@ CHANNELS = itertools.count()
 
 def test_configuration_frames_byte_by_byte():
     channel = f"cfg{next(CHANNELS)}"
-    master = ElmoMaster(DriverConfig(channel=channel), InProcessDrives())
+    master = ElmoMaster(DriverConfig(interface="virtual", channel=channel), InProcessDrives())
     master.open()
     sniffer = can.Bus(interface="virtual", channel=channel)
     try:
@@ -103,8 +104,10 @@ class Rig:
         last = []
 
         def reading():
-            last[:] = [original_reading()]
-            return last[0]
+            out = original_reading()
+            if threading.current_thread().name == "hop-cycle":   # not the receive thread's (each sample's)
+                last[:] = [out]
+            return out
 
         def recorded(current, controlwords):
             # stamped with the time the node's safety decision used, not when the frame went out
@@ -520,7 +523,7 @@ def test_configure_tells_a_refused_sdo_from_one_without_an_answer(fault, count, 
 
     drives = InProcessDrives()
     drives.prepare = lambda ds: ds[1].inject(fault, count=count)
-    config = DriverConfig(channel=f"cfg{next(CHANNELS)}", sdo_timeout_s=0.02)
+    config = DriverConfig(interface="virtual", channel=f"cfg{next(CHANNELS)}", sdo_timeout_s=0.02)
     master = ElmoMaster(config, drives)
     master.open()
     try:
@@ -542,7 +545,7 @@ def test_profile_torque_where_the_drive_has_no_cyclic_synchronous_torque():
     from hop_driver.protocol import Obj
 
     drives = InProcessDrives()
-    master = ElmoMaster(DriverConfig(channel=f"cfg{next(CHANNELS)}"), drives)
+    master = ElmoMaster(DriverConfig(interface="virtual", channel=f"cfg{next(CHANNELS)}"), drives)
     master.open()
     try:
         for drive in drives.drives:

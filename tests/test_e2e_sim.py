@@ -129,8 +129,8 @@ def test_the_bag_shows_the_leg_where_the_simulator_had_it(demo, demo_bag):
                 row = dict(zip(TRUTH_FIELDS, msg.data))
                 truth_at[stamp] = (row["trunk_height_m"], row["ground_height_m"])
     steps = int(result["sim_diagnostics"]["steps"])
-    from hop_vmc.config import config_path, load_parameters
-    rate_hz = float(load_parameters(config_path("robot.yaml"))["markers.rate_hz"])
+    from hop_height.node import planner_defaults
+    rate_hz = float(planner_defaults()["markers.rate_hz"])
     assert len(trunk_at) >= 0.9 * steps * 0.002 * rate_hz   # markers.rate_hz of sim time
     first_ground = truth_at[min(truth_at)][1]
     errors = [abs(z - (truth_at[t][0] - first_ground)) for t, z in trunk_at.items() if t in truth_at and t > 0.5e9]

@@ -245,7 +245,7 @@ def test_the_driver_configures_the_strict_drive_without_an_abort():
     from hop_sim.emulated_bus import InProcessDrives
 
     drives = InProcessDrives()
-    master = ElmoMaster(DriverConfig(channel=f"strict{next(CHANNELS)}"), drives)
+    master = ElmoMaster(DriverConfig(interface="virtual", channel=f"strict{next(CHANNELS)}"), drives)
     master.open()
     try:
         master.configure()

@@ -24,6 +24,7 @@ import can
 import canopen
 import numpy as np
 
+from hop_driver.parameters import SPECS
 from hop_driver.protocol import (
     EMCY_HEARTBEAT,
     ENABLE_PATH,
@@ -53,6 +54,8 @@ from hop_driver.protocol import (
     state_from_statusword,
 )
 from hop_driver.receiver import Receiver
+from hop_vmc.parameters import SPECS as VMC_SPECS
+from hop_vmc.parameters import Binding, tuple_of
 
 #: What a drive's 0x603F = 0x8130 (heartbeat event) at configure says
 LOST_MASTER = ", its master heartbeat was lost: the last driver died"
@@ -85,46 +88,65 @@ class SdoReplyError(DriveError):
     """A drive's SDO upload that does not fit the object read (too few bytes)."""
 
 
+#: Each DriverConfig field's parameter and reader: its declaration gives the default and the range
+DRIVER = Binding({**VMC_SPECS, **SPECS}, {
+    "interface": ("can.interface", str),
+    "channel": ("can.channel", str),
+    "bitrate": ("can.bitrate", int),
+    "node_ids": ("drives.node_ids", tuple_of(int)),
+    "joints": ("joints", tuple_of(str)),
+    "polarity": ("drives.polarity", tuple_of(int)),
+    "encoder_counts_per_rev": ("drives.encoder_counts_per_rev", float),
+    "zero_offsets_rad": ("drives.zero_offsets_rad", tuple_of(float)),
+    "gear_ratio": ("actuator.gear_ratio", float),
+    "torque_constant_nm_per_a": ("actuator.torque_constant_nm_per_a", float),
+    "rated_current_a": ("actuator.rated_current_a", float),
+    "max_current_a": ("actuator.max_current_a", float),
+    "cycle_period_s": ("control_period_s", float),
+    **{f: (f"drives.{f}", int) for f in ("heartbeat_ms", "master_node_id", "consumer_heartbeat_ms", "rpdo_timeout_ms",
+                                        "abort_connection_option", "tpdo_timeout_cycles")},
+    **{f: (f"drives.{f}", float) for f in ("heartbeat_timeout_s", "receive_lag_timeout_s", "enable_timeout_s",
+                                          "fault_reset_timeout_s", "sdo_timeout_s")},
+})
+_d = DRIVER.default
+
+
 @dataclass(frozen=True)
 class DriverConfig:
-    interface: str = "virtual"
-    channel: str = "hop0"
-    bitrate: int = 1_000_000
-    node_ids: tuple[int, ...] = (1, 2)
-    joints: tuple[str, ...] = ("joint1", "joint2")
-    polarity: tuple[int, ...] = (1, -1)
-    encoder_counts_per_rev: float = 16384.0
-    zero_offsets_rad: tuple[float, ...] = (0.0, 0.0)
-    gear_ratio: float = 31.0
-    torque_constant_nm_per_a: float = 0.1
-    rated_current_a: float = 15.0
-    max_current_a: float = 40.0
-    cycle_period_s: float = 0.002
-    heartbeat_ms: int = 20
-    heartbeat_timeout_s: float = 0.1
-    master_node_id: int = 100            # our heartbeat's node ID (COB 0x700 + it), every heartbeat_ms
-    # 0x1016 on the drives: our heartbeat missing this long is a heartbeat event; 0: off
-    consumer_heartbeat_ms: int = 100
-    rpdo_timeout_ms: int = 20            # 0x1400:5 on the drives: no set point this long, zero current; 0: off
-    # 0x6007 on the drives: the reaction to it (1 fault, 2 disable voltage, 3 quick stop)
-    abort_connection_option: int = 1
-    tpdo_timeout_cycles: int = 10
-    receive_lag_timeout_s: float = 0.1
-    enable_timeout_s: float = 1.0
-    fault_reset_timeout_s: float = 0.1
-    sdo_timeout_s: float = 0.3
+    """The drives and the bus (defaults and ranges: their declarations, DRIVER)."""
+
+    interface: str = _d("interface")
+    channel: str = _d("channel")
+    bitrate: int = _d("bitrate")
+    node_ids: tuple[int, ...] = _d("node_ids")
+    joints: tuple[str, ...] = _d("joints")
+    polarity: tuple[int, ...] = _d("polarity")
+    encoder_counts_per_rev: float = _d("encoder_counts_per_rev")
+    zero_offsets_rad: tuple[float, ...] = _d("zero_offsets_rad")
+    gear_ratio: float = _d("gear_ratio")
+    torque_constant_nm_per_a: float = _d("torque_constant_nm_per_a")
+    rated_current_a: float = _d("rated_current_a")
+    max_current_a: float = _d("max_current_a")
+    cycle_period_s: float = _d("cycle_period_s")
+    heartbeat_ms: int = _d("heartbeat_ms")
+    heartbeat_timeout_s: float = _d("heartbeat_timeout_s")
+    master_node_id: int = _d("master_node_id")   # our heartbeat's node ID (COB 0x700 + it), every heartbeat_ms
+    consumer_heartbeat_ms: int = _d("consumer_heartbeat_ms")   # 0x1016 on the drives; 0: off
+    rpdo_timeout_ms: int = _d("rpdo_timeout_ms")   # 0x1400:5 on the drives: no set point this long, zero current
+    abort_connection_option: int = _d("abort_connection_option")   # 0x6007 on the drives: the reaction to it
+    tpdo_timeout_cycles: int = _d("tpdo_timeout_cycles")
+    receive_lag_timeout_s: float = _d("receive_lag_timeout_s")
+    enable_timeout_s: float = _d("enable_timeout_s")
+    fault_reset_timeout_s: float = _d("fault_reset_timeout_s")
+    sdo_timeout_s: float = _d("sdo_timeout_s")
 
     def __post_init__(self) -> None:
+        DRIVER.check(self)
         n = len(self.node_ids)
         if n != 2 or len(set(self.node_ids)) != 2 or not all(1 <= i <= 127 for i in self.node_ids):
             raise ValueError(f"DriverConfig.node_ids must be two different IDs in 1..127, got {self.node_ids}")
-        if not 1 <= self.master_node_id <= 127 or self.master_node_id in self.node_ids:
-            raise ValueError(f"DriverConfig.master_node_id must be in 1..127 and not a drive's, got "
-                             f"{self.master_node_id}")
-        if not 0 <= self.rpdo_timeout_ms <= 0xFFFF:
-            raise ValueError(f"DriverConfig.rpdo_timeout_ms must be 0..65535, got {self.rpdo_timeout_ms}")
-        if self.abort_connection_option not in (0, 1, 2, 3):
-            raise ValueError(f"DriverConfig.abort_connection_option must be 0..3, got {self.abort_connection_option}")
+        if self.master_node_id in self.node_ids:
+            raise ValueError(f"DriverConfig.master_node_id must not be a drive's, got {self.master_node_id}")
         if self.consumer_heartbeat_ms and self.consumer_heartbeat_ms <= self.heartbeat_ms:
             raise ValueError(f"DriverConfig.consumer_heartbeat_ms ({self.consumer_heartbeat_ms}) must exceed "
                              f"heartbeat_ms ({self.heartbeat_ms}), our heartbeat's period")
@@ -133,12 +155,9 @@ class DriverConfig:
                 raise ValueError(f"DriverConfig.{name} needs {n} entries, got {getattr(self, name)}")
         if any(p not in (1, -1) for p in self.polarity):
             raise ValueError(f"DriverConfig.polarity entries must be 1 or -1, got {self.polarity}")
-        for name in ("encoder_counts_per_rev", "gear_ratio", "torque_constant_nm_per_a", "rated_current_a",
-                     "max_current_a", "cycle_period_s", "heartbeat_timeout_s", "enable_timeout_s", "sdo_timeout_s",
-                     "receive_lag_timeout_s", "fault_reset_timeout_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"DriverConfig.{name} must be > 0, got {value}")
+        for name in ("rated_current_a", "max_current_a"):   # their declarations allow 0 (the robot model's)
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"DriverConfig.{name} must be > 0, got {getattr(self, name)}")
 
     @property
     def counts_per_rad(self) -> float:
@@ -146,25 +165,8 @@ class DriverConfig:
 
     @classmethod
     def from_parameters(cls, v: Mapping[str, Any]) -> "DriverConfig":
-        return cls(
-            interface=str(v["can.interface"]), channel=str(v["can.channel"]), bitrate=int(v["can.bitrate"]),
-            node_ids=tuple(int(i) for i in v["drives.node_ids"]), joints=tuple(str(j) for j in v["joints"]),
-            polarity=tuple(int(p) for p in v["drives.polarity"]),
-            encoder_counts_per_rev=float(v["drives.encoder_counts_per_rev"]),
-            zero_offsets_rad=tuple(float(o) for o in v["drives.zero_offsets_rad"]),
-            gear_ratio=float(v["actuator.gear_ratio"]),
-            torque_constant_nm_per_a=float(v["actuator.torque_constant_nm_per_a"]),
-            rated_current_a=float(v["actuator.rated_current_a"]), max_current_a=float(v["actuator.max_current_a"]),
-            cycle_period_s=float(v["control_period_s"]), heartbeat_ms=int(v["drives.heartbeat_ms"]),
-            heartbeat_timeout_s=float(v["drives.heartbeat_timeout_s"]),
-            tpdo_timeout_cycles=int(v["drives.tpdo_timeout_cycles"]),
-            receive_lag_timeout_s=float(v["drives.receive_lag_timeout_s"]),
-            enable_timeout_s=float(v["drives.enable_timeout_s"]), sdo_timeout_s=float(v["drives.sdo_timeout_s"]),
-            fault_reset_timeout_s=float(v["drives.fault_reset_timeout_s"]),
-            master_node_id=int(v["drives.master_node_id"]),
-            consumer_heartbeat_ms=int(v["drives.consumer_heartbeat_ms"]),
-            rpdo_timeout_ms=int(v["drives.rpdo_timeout_ms"]),
-            abort_connection_option=int(v["drives.abort_connection_option"]))
+        """From the driver's flat parameters (driver.yaml's); a parameter not set takes its default."""
+        return cls(**DRIVER.read(v))
 
 
 class Reading(NamedTuple):

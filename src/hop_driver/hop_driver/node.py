@@ -38,13 +38,15 @@ from hop_driver.master import (
     enable_controlwords,
     fault_reset_controlwords,
 )
+from hop_driver.parameters import SPECS as DRIVER_OWN_SPECS
 from hop_driver.protocol import EMCY_WARNINGS, FAULT_STATES, STATUSWORD_LIMIT_ACTIVE, State, emcy_class
-from hop_driver.safety import DISABLE, SafetyParams, SafetyState, accept_command, latch, safe_output
+from hop_driver.safety import DISABLE, SAFETY, SafetyParams, SafetyState, accept_command, latch, safe_output
 from hop_vmc.actuator import ActuatorParams, estimated_output_torque_1
 from hop_vmc.cdr import JointStateCdr, joint_state_of
 from hop_vmc.config import config_path, load_parameters
 from hop_vmc.conversions import command_stamp_ns
 from hop_vmc.loop_timing import LoopTiming
+from hop_vmc.parameters import SPECS as VMC_SPECS
 from hop_vmc.ros_common import (
     CONTROL_QOS,
     DIAGNOSTICS_PERIOD_S,
@@ -53,6 +55,7 @@ from hop_vmc.ros_common import (
     OK,
     WARN,
     declare_all,
+    node_values,
     run,
     status,
 )
@@ -87,13 +90,7 @@ class DriverParams:
     @classmethod
     def from_values(cls, v: dict[str, Any]) -> "DriverParams":
         config = DriverConfig.from_parameters(v)
-        safety = SafetyParams(
-            max_current_a=float(v["safety.max_current_a"]), command_timeout_s=float(v["safety.command_timeout_s"]),
-            disable_timeout_s=float(v["safety.disable_timeout_s"]), soft_start_s=float(v["safety.soft_start_s"]),
-            min_position_rad=tuple(float(x) for x in v["safety.min_position_rad"]),  # type: ignore[arg-type]
-            max_position_rad=tuple(float(x) for x in v["safety.max_position_rad"]),  # type: ignore[arg-type]
-            max_velocity_rad_s=float(v["safety.max_velocity_rad_s"]),
-            limit_damping_a_per_rad_s=float(v["safety.limit_damping_a_per_rad_s"]))
+        safety = SafetyParams(**SAFETY.read(v))
         if safety.max_current_a > config.max_current_a:
             raise ValueError(f"safety.max_current_a ({safety.max_current_a} A) above actuator.max_current_a "
                              f"({config.max_current_a} A)")
@@ -102,8 +99,14 @@ class DriverParams:
         return cls(config, safety, actuator)
 
 
+#: The driver's parameters: its own (hop_driver.parameters) and the actuator's (hop_vmc.parameters);
+#: driver.yaml's values where it has them
+DRIVER_SPECS = {**VMC_SPECS, **DRIVER_OWN_SPECS}
+DRIVER_PREFIXES = ("joints", "control_period_s", "actuator.", "bench.", "autostart", "can.", "drives.", "safety.")
+
+
 def driver_defaults() -> dict[str, Any]:
-    return load_parameters(config_path("driver.yaml"), NODE_NAME)
+    return node_values(DRIVER_SPECS, DRIVER_PREFIXES, load_parameters(config_path("driver.yaml"), NODE_NAME))
 
 
 class DriverNode(LifecycleNode):
@@ -142,7 +145,7 @@ class DriverNode(LifecycleNode):
         self.cycle_time_s = math.nan
         super().__init__(NODE_NAME, **kwargs)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-        values = declare_all(self, driver_defaults())
+        values = declare_all(self, driver_defaults(), DRIVER_SPECS)
         self._p = DriverParams.from_values(values)
         self._timing_file = str(values["bench.timing_file"])
         self._timing = LoopTiming() if self._timing_file else None

@@ -8,11 +8,14 @@ More in docs/architecture.md, "Notes by module".
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import NamedTuple, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+
+from hop_driver.parameters import SPECS
+from hop_vmc.parameters import Binding, tuple_of
 
 FloatArray = NDArray[np.float64]
 DAMP = "damp"
@@ -23,26 +26,31 @@ class CommandError(ValueError):
     """A current command that must not be used."""
 
 
+#: Each field is safety.<field>: its declaration gives the default and the range
+SAFETY = Binding(SPECS, {
+    **{f: (f"safety.{f}", float) for f in ("max_current_a", "command_timeout_s", "disable_timeout_s", "soft_start_s",
+                                          "max_velocity_rad_s", "limit_damping_a_per_rad_s")},
+    **{f: (f"safety.{f}", tuple_of(float)) for f in ("min_position_rad", "max_position_rad")}})
+
+
 @dataclass(frozen=True)
 class SafetyParams:
-    max_current_a: float = 40.0
-    command_timeout_s: float = 0.02
-    disable_timeout_s: float = 0.5
-    soft_start_s: float = 1.0
-    min_position_rad: tuple[float, float] = (-0.5, -3.0)
-    max_position_rad: tuple[float, float] = (3.0, 0.5)
-    max_velocity_rad_s: float = 40.0
-    limit_damping_a_per_rad_s: float = 1.0
+    max_current_a: float = SAFETY.default("max_current_a")
+    command_timeout_s: float = SAFETY.default("command_timeout_s")
+    disable_timeout_s: float = SAFETY.default("disable_timeout_s")
+    soft_start_s: float = SAFETY.default("soft_start_s")
+    min_position_rad: tuple[float, float] = SAFETY.default("min_position_rad")
+    max_position_rad: tuple[float, float] = SAFETY.default("max_position_rad")
+    max_velocity_rad_s: float = SAFETY.default("max_velocity_rad_s")
+    limit_damping_a_per_rad_s: float = SAFETY.default("limit_damping_a_per_rad_s")
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            values = value if isinstance(value, tuple) else (value,)
-            if not all(math.isfinite(v) for v in values):
-                raise ValueError(f"SafetyParams.{f.name} must be finite, got {value}")
-        for name in ("max_current_a", "command_timeout_s", "max_velocity_rad_s"):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f"SafetyParams.{name} must be > 0, got {getattr(self, name)}")
+        SAFETY.check(self)
+        if self.max_current_a <= 0.0:
+            raise ValueError(f"SafetyParams.max_current_a must be > 0, got {self.max_current_a}")
+        if not all(math.isfinite(v) for v in (*self.min_position_rad, *self.max_position_rad)):
+            raise ValueError(f"SafetyParams position limits must be finite: {self.min_position_rad} / "
+                             f"{self.max_position_rad}")
         if self.disable_timeout_s < self.command_timeout_s:
             raise ValueError("SafetyParams.disable_timeout_s must be >= command_timeout_s")
         if any(lo >= hi for lo, hi in zip(self.min_position_rad, self.max_position_rad)):

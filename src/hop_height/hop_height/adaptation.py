@@ -15,30 +15,32 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hop_height.parameters import SPECS
+from hop_vmc.parameters import Binding
+
 #: planner.adaptation: what the planner does with each hop's measured height.
 ADAPTATIONS = ("relative", "rls")
 
 
+#: Each field of RlsParams read from planner.rls_<field> (min_scale and max_scale are no parameters)
+_RLS_FIELDS = ("forgetting", "scale_std", "offset_std_m", "h_b_slope_std", "h_b_ref_m", "noise_m")
+RLS = Binding(SPECS, {f: (f"planner.rls_{f}", float) for f in _RLS_FIELDS})
+
+
 @dataclass(frozen=True)
 class RlsParams:
-    forgetting: float = 0.95
+    forgetting: float = RLS.default("forgetting")
     # the prior's standard deviation of a (P0 = diag(scale_std, offset_std, slope_std)^2)
-    scale_std: float = 0.1
-    offset_std_m: float = 0.05      # ... of b [m]
-    h_b_slope_std: float = 0.5      # ... of c [m/m]; 0: no slope (a f + b)
-    h_b_ref_m: float = 0.31         # h_ref [m]: a bottom height where the robot usually is
-    noise_m: float = 0.01           # a hop's measured height scatters this much around the correction [m]
+    scale_std: float = RLS.default("scale_std")
+    offset_std_m: float = RLS.default("offset_std_m")     # ... of b [m]
+    h_b_slope_std: float = RLS.default("h_b_slope_std")   # ... of c [m/m]; 0: no slope (a f + b)
+    h_b_ref_m: float = RLS.default("h_b_ref_m")           # h_ref [m]: a bottom height where the robot usually is
+    noise_m: float = RLS.default("noise_m")   # a hop's measured height scatters this much around the correction [m]
     min_scale: float = 0.5          # a is kept within [min_scale, max_scale] when the map is asked
     max_scale: float = 1.5
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.forgetting <= 1.0:
-            raise ValueError(f"RlsParams.forgetting must be in (0, 1], got {self.forgetting}")
-        if not (self.scale_std > 0.0 and self.offset_std_m > 0.0 and self.noise_m > 0.0):
-            raise ValueError("RlsParams: the prior's standard deviations of scale and offset and the noise must be "
-                             "positive")
-        if not (math.isfinite(self.h_b_slope_std) and self.h_b_slope_std >= 0.0 and math.isfinite(self.h_b_ref_m)):
-            raise ValueError("RlsParams: h_b_slope_std must be finite and >= 0, h_b_ref_m finite")
+        RLS.check(self)
         if not 0.0 < self.min_scale < 1.0 < self.max_scale:
             raise ValueError("RlsParams needs 0 < min_scale < 1 < max_scale")
 

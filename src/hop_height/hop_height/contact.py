@@ -20,8 +20,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from hop_height.parameters import SPECS
 from hop_vmc.config import RobotModel
 from hop_vmc.leg_dynamics import bias_terms, mass_entries
+from hop_vmc.parameters import Binding
 
 
 class ContactForce(NamedTuple):
@@ -38,15 +40,17 @@ class ContactForce(NamedTuple):
 CONTACT_FORCE_FIELDS: tuple[str, ...] = ContactForce._fields
 
 
+CONTACT = Binding(SPECS, {"filter_hz": ("contact.filter_hz", float)})
+
+
 @dataclass(frozen=True)
 class ContactParams:
     """The estimate's low-pass [Hz] (the contact decision's thresholds are the state machine's)."""
 
-    filter_hz: float = 60.0
+    filter_hz: float = CONTACT.default("filter_hz")
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.filter_hz) and self.filter_hz > 0.0):
-            raise ValueError(f"ContactParams.filter_hz must be finite and > 0, got {self.filter_hz}")
+        CONTACT.check(self)
 
 
 class ForceEstimate(NamedTuple):

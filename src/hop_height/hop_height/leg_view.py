@@ -16,8 +16,10 @@ from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
+from hop_height.parameters import SPECS
 from hop_vmc.config import RobotModel
 from hop_vmc.kinematics import FloatArray, LegGeometry, cartesian_jacobian, forward_kinematics, link_direction
+from hop_vmc.parameters import Binding
 
 #: How many of the last stance samples the liftoff may go back over (see the module docstring).
 LIFTOFF_SAMPLES = 3
@@ -42,20 +44,24 @@ def linkage_points(geometry: LegGeometry, q_rad: FloatArray) -> FloatArray:
     return np.stack((hip, knee, crank_end, coupler_joint, toe), axis=-2)
 
 
+#: Each ViewParams field that is a parameter (markers.<field>): its declaration gives the default and range
+VIEW = Binding(SPECS, {f: (f"markers.{f}", float) for f in ("ground_step_m", "bias_weight", "max_liftoff_accel_m_s2")})
+
+
 @dataclass(frozen=True)
 class ViewParams:
-    """What the height estimate needs: the decelerations of the trunk [m/s^2] and the ground step."""
+    """What the height estimate needs: the decelerations of the trunk [m/s^2] (the rail model's)
+    and the markers.* parameters (VIEW)."""
 
     g_up_m_s2: float = 11.0
     g_down_m_s2: float = 8.6
-    ground_step_m: float = 0.05
-    bias_weight: float = 0.5        # how much of a touchdown's reading error the bias learns
-    max_liftoff_accel_m_s2: float = 200.0   # faster speed changes at liftoff are the leg in the air
+    ground_step_m: float = VIEW.default("ground_step_m")
+    bias_weight: float = VIEW.default("bias_weight")   # how much of a touchdown's reading error the bias learns
+    max_liftoff_accel_m_s2: float = VIEW.default("max_liftoff_accel_m_s2")   # faster: the leg in the air
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.bias_weight <= 1.0:
-            raise ValueError(f"ViewParams.bias_weight must be in [0, 1], got {self.bias_weight}")
-        for name in ("g_up_m_s2", "g_down_m_s2", "ground_step_m", "max_liftoff_accel_m_s2"):
+        VIEW.check(self)
+        for name in ("g_up_m_s2", "g_down_m_s2"):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f"ViewParams.{name} must be a positive finite number, got {value}")
@@ -167,8 +173,7 @@ class TrunkTracker:
 def view_params(values: Mapping[str, Any], model: RobotModel) -> ViewParams:
     """ViewParams from the planner's parameters (markers.*) and the rail model's g_up, g_down: what
     the planner node and hop-analyze --animate both use."""
-    return ViewParams(model.g_up_m_s2, model.g_down_m_s2, float(values["markers.ground_step_m"]),
-                      float(values["markers.bias_weight"]), float(values["markers.max_liftoff_accel_m_s2"]))
+    return ViewParams(model.g_up_m_s2, model.g_down_m_s2, **VIEW.read(values))
 
 
 def hip_above_toe(geometry: LegGeometry, q_rad: FloatArray, qd_rad_s: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -30,6 +30,7 @@ from hop_height.contact import CONTACT_FORCE_FIELDS, ContactForce, ContactParams
 from hop_height.height_map import HeightMap, load_height_map
 from hop_height.leg_markers import FRAME_ID, Shape, leg_shapes
 from hop_height.leg_view import STANCE_PHASES, TrunkTracker, leg_measures_at, view_params
+from hop_height.parameters import SPECS as HEIGHT_SPECS
 from hop_height.planner import HOP_REPORT_FIELDS, PlannerOutput, PlannerState, planner_step, stop_planning
 from hop_height.planner_params import PlannerParams, TargetRejected, check_target, planner_params_from_parameters
 from hop_height.sample import current_abs_max_a, sample_from_joints
@@ -38,6 +39,7 @@ from hop_vmc.cdr import HeaderCdr, JointStateDecoder, JointStateView, LabelledCd
 from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_vmc.conversions import MessageError, joint_indices, joints_from_msg, labelled_to_msg, stamp_ns, time_from_ns
 from hop_vmc.kinematics import LegGeometry
+from hop_vmc.parameters import SPECS as VMC_SPECS
 from hop_vmc.realtime import take_rt_priority
 from hop_vmc.ros_common import (
     CONTROL_QOS,
@@ -54,6 +56,7 @@ from hop_vmc.ros_common import (
     Listened,
     declare_all,
     live_update_callback,
+    node_values,
     run,
     status,
 )
@@ -85,9 +88,16 @@ def markers_to_msg(shapes: list[Shape], stamp: Any) -> MarkerArray:
     return out
 
 
+#: The planner's parameters: the robot model and the VMC's set points (hop_vmc.parameters) and its
+#: own (hop_height.parameters) but the recorder's; robot.yaml's values where it has them
+PLANNER_SPECS = {**VMC_SPECS, **HEIGHT_SPECS}
+PLANNER_PREFIXES = ("joints", "control_period_s", "leg.", "mass.", "links.", "gravity_m_s2", "rail.", "actuator.",
+                    "vmc.", "flight_vmc.", "takeoff_vmc.", "contact.", "markers.", "state_machine.", "summit.",
+                    "planner.")
+
+
 def planner_defaults() -> dict[str, Any]:
-    flat = load_parameters(config_path("robot.yaml"), NODE_NAME)
-    return {k: v for k, v in flat.items() if not k.startswith("vmc_limits.")}
+    return node_values(PLANNER_SPECS, PLANNER_PREFIXES, load_parameters(config_path("robot.yaml"), NODE_NAME))
 
 
 class PlannerNode(Node):
@@ -120,7 +130,7 @@ class PlannerNode(Node):
         self._marker_period_s = 0.0
         self._next_marker_s = -math.inf
         super().__init__(NODE_NAME, **kwargs)
-        self._values = declare_all(self, planner_defaults())
+        self._values = declare_all(self, planner_defaults(), PLANNER_SPECS)
         map_file = str(self._values["planner.height_map_file"]) or str(config_path("height_map.yaml"))
         self._height_map = load_height_map(Path(map_file))
         self._rebuild(self._values)

@@ -24,6 +24,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from std_msgs.msg import Header
 
 from hop_height.bag import STORAGES, BackgroundWriter, BagError
+from hop_height.parameters import SPECS
 from hop_vmc.config import config_path, load_parameters
 from hop_vmc.conversions import STAMP_LABEL, time_from_ns
 from hop_vmc.ros_common import (
@@ -37,6 +38,7 @@ from hop_vmc.ros_common import (
     SETPOINT_QOS,
     WARN,
     declare_all,
+    node_values,
     run,
     status,
 )
@@ -210,7 +212,8 @@ class RecorderNode(Node):
         self._with_info = with_info
         self._writer: BackgroundWriter | None = None
         super().__init__(NODE_NAME, **kwargs)
-        self._values = declare_all(self, load_parameters(config_path("record.yaml"), NODE_NAME))
+        self._values = declare_all(self, node_values(SPECS, ("record.",), load_parameters(config_path("record.yaml"),
+                                                                                            NODE_NAME)), SPECS)
         self.settings = RecordSettings.from_parameters(self._values)
         s = self.settings
         try:

@@ -6,9 +6,13 @@ More in docs/architecture.md, "Notes by module".
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Callable
+
+from hop_height.parameters import SPECS
+from hop_vmc.parameters import SPECS as VMC_SPECS
+from hop_vmc.parameters import Binding
 
 
 class Phase(str, Enum):
@@ -20,20 +24,27 @@ class Phase(str, Enum):
     STOPPED = "stopped"   # the run is over: no more planning, no more hop reports
 
 
+_MACHINE_FIELDS = ("touchdown_compression_m", "bottom_speed_m_s", "bottom_dwell_s", "liftoff_length_m", "min_flight_s",
+                   "touchdown_timeout_s", "takeoff_timeout_s", "touchdown_force_n", "liftoff_force_n")
+#: Each field's parameter: state_machine.<field>, and the flight VMC's length
+MACHINE = Binding({**VMC_SPECS, **SPECS}, {"flight_length_m": ("flight_vmc.leg_length_m", float),
+                                          **{f: (f"state_machine.{f}", float) for f in _MACHINE_FIELDS}})
+
+
 @dataclass(frozen=True)
 class StateMachineParams:
-    """Thresholds [m, m/s] and times [s] of the transitions."""
+    """Thresholds [m, m/s] and times [s] of the transitions (defaults and ranges: MACHINE)."""
 
-    flight_length_m: float = 0.5
-    touchdown_compression_m: float = 0.004
-    bottom_speed_m_s: float = 0.01
-    bottom_dwell_s: float = 0.004
-    liftoff_length_m: float = 0.595
-    min_flight_s: float = 0.05
-    touchdown_timeout_s: float = 1.0
-    takeoff_timeout_s: float = 0.6
-    touchdown_force_n: float = 40.0
-    liftoff_force_n: float = 5.0
+    flight_length_m: float = MACHINE.default("flight_length_m")
+    touchdown_compression_m: float = MACHINE.default("touchdown_compression_m")
+    bottom_speed_m_s: float = MACHINE.default("bottom_speed_m_s")
+    bottom_dwell_s: float = MACHINE.default("bottom_dwell_s")
+    liftoff_length_m: float = MACHINE.default("liftoff_length_m")
+    min_flight_s: float = MACHINE.default("min_flight_s")
+    touchdown_timeout_s: float = MACHINE.default("touchdown_timeout_s")
+    takeoff_timeout_s: float = MACHINE.default("takeoff_timeout_s")
+    touchdown_force_n: float = MACHINE.default("touchdown_force_n")
+    liftoff_force_n: float = MACHINE.default("liftoff_force_n")
 
     @property
     def touchdown_length_m(self) -> float:
@@ -42,10 +53,7 @@ class StateMachineParams:
         return self.flight_length_m - self.touchdown_compression_m
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not math.isfinite(value) or value < 0.0:
-                raise ValueError(f"StateMachineParams.{f.name} must be finite and >= 0, got {value}")
+        MACHINE.check(self)
         if self.liftoff_force_n >= self.touchdown_force_n:
             raise ValueError(f"StateMachineParams.liftoff_force_n ({self.liftoff_force_n} N) must be below "
                              f"touchdown_force_n ({self.touchdown_force_n} N)")

@@ -22,10 +22,12 @@ import numpy as np
 import yaml
 
 from hop_height.height_map import HEIGHT_MAP_SECTION, PAPER_COEFFICIENTS, HeightMap, fit_height_map, grid_height_map
+from hop_height.parameters import SPECS as HEIGHT_SPECS
 from hop_height.planner_params import vmc_settings_from_parameters
 from hop_sim.dynamics import GroundParams
 from hop_sim.takeoff import TakeoffResult, TakeoffSetup, simulate_takeoff
 from hop_vmc.config import ConfigError, RobotModel, config_path, load_parameters, parameter_files
+from hop_vmc.parameters import value_of
 
 NODE = "hop_calibrate"
 
@@ -41,8 +43,8 @@ def takeoff_setup_from_parameters(robot: Mapping[str, Any], dt_s: float, max_tim
         flight_length_m=v.flight_length_m, flight_k_n_per_m=v.flight_k_n_per_m,
         flight_c_ns_per_m=v.flight_c_ns_per_m, angle_k_nm_per_rad=v.angle_k_nm_per_rad,
         angle_c_nms_per_rad=v.angle_c_nms_per_rad, liftoff_length_m=v.liftoff_length_m,
-        liftoff_force_n=(float(robot["state_machine.liftoff_force_n"]) if bool(robot.get("contact.estimate", False))
-                         else 0.0),
+        liftoff_force_n=(float(value_of(robot, "state_machine.liftoff_force_n", HEIGHT_SPECS))
+                         if bool(value_of(robot, "contact.estimate", HEIGHT_SPECS)) else 0.0),
         dt_s=dt_s, max_time_s=max_time_s)
 
 

@@ -21,10 +21,12 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from hop_sim.parameters import SPECS
 from hop_vmc.actuator import friction_torque_nm, motor_torque_nm
 from hop_vmc.config import RobotModel
 from hop_vmc.kinematics import inverse_kinematics
 from hop_vmc.leg_dynamics import bias_terms, mass_entries
+from hop_vmc.parameters import Binding
 
 FloatArray = NDArray[np.float64]
 
@@ -78,26 +80,25 @@ class _ScalarMath:
 SCALAR = _ScalarMath()
 
 
+_GROUND_FIELDS = ("height_m", "stiffness_n_per_m", "damping_ns_per_m", "tangential_stiffness_n_per_m",
+                  "tangential_damping_ns_per_m", "friction_coefficient")
+#: Each field is ground.<field>: its declaration gives the default and the range
+GROUND = Binding(SPECS, {f: (f"ground.{f}", float) for f in _GROUND_FIELDS})
+
+
 @dataclass(frozen=True)
 class GroundParams:
     """The floor under the foot (or the stool)."""
 
-    height_m: float = 0.0
-    stiffness_n_per_m: float = 1.0e5
-    damping_ns_per_m: float = 300.0
-    tangential_stiffness_n_per_m: float = 1.0e5
-    tangential_damping_ns_per_m: float = 300.0
-    friction_coefficient: float = 1.0
+    height_m: float = GROUND.default("height_m")
+    stiffness_n_per_m: float = GROUND.default("stiffness_n_per_m")
+    damping_ns_per_m: float = GROUND.default("damping_ns_per_m")
+    tangential_stiffness_n_per_m: float = GROUND.default("tangential_stiffness_n_per_m")
+    tangential_damping_ns_per_m: float = GROUND.default("tangential_damping_ns_per_m")
+    friction_coefficient: float = GROUND.default("friction_coefficient")
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not np.isfinite(value):
-                raise ValueError(f"GroundParams.{f.name} must be finite, got {value}")
-            if f.name != "height_m" and value < 0.0:
-                raise ValueError(f"GroundParams.{f.name} must be >= 0, got {value}")
-        if self.stiffness_n_per_m <= 0.0:
-            raise ValueError("GroundParams.stiffness_n_per_m must be > 0")
+        GROUND.check(self)
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from canopen.objectdictionary import ODArray, ODRecord, ODVariable
 from canopen.objectdictionary import datatypes as dt
 from canopen.sdo import SdoAbortedError
 
+from hop_driver.parameters import SPECS as DRIVER_SPECS
 from hop_driver.protocol import (
     EMCY_HEARTBEAT,
     EMCY_RPDO_TIMEOUT,
@@ -39,6 +40,9 @@ from hop_driver.protocol import (
     drive_next_state,
     encode_emcy,
 )
+from hop_sim.parameters import SPECS
+from hop_vmc.parameters import SPECS as VMC_SPECS
+from hop_vmc.parameters import Binding
 
 # SDO abort codes (CiA 301 table 22)
 ABORT_UNSUPPORTED_ACCESS = 0x0601_0000
@@ -77,27 +81,42 @@ MODEL_MAX_GAP_S = 1.0
 CLOCKS = ("sync", "bus")
 
 
+_EMULATOR_FIELDS = ("inertia_kgm2", "viscous_nms_per_rad", "static_nm", "load_stiffness_nm_per_rad", "rated_torque_nm",
+                    "max_torque_permille", "enable_delay_s", "fault_reaction_s")
+#: Each MotorModel field that is a parameter: the emulated joint's (emulator.<field>), and what the
+#: drive and its motor are on the robot (the actuator's and the drives'), which drive_motors sets
+MOTOR = Binding({**VMC_SPECS, **DRIVER_SPECS, **SPECS}, {
+    **{f: (f"actuator.{f}", float) for f in ("gear_ratio", "torque_constant_nm_per_a", "rated_current_a",
+                                             "max_current_a", "friction_velocity_eps_rad_s")},
+    "encoder_counts_per_rev": ("drives.encoder_counts_per_rev", float),
+    **{f: (f"emulator.{f}", float) for f in _EMULATOR_FIELDS}})
+_d = MOTOR.default
+
+
 @dataclass(frozen=True)
 class MotorModel:
     """The drive's motor and, without a leg behind it, the joint it turns (output side)."""
 
-    gear_ratio: float = 31.0
-    torque_constant_nm_per_a: float = 0.1
-    rated_current_a: float = 15.0
-    max_current_a: float = 40.0
-    inertia_kgm2: float = 0.05
-    viscous_nms_per_rad: float = 0.35
-    static_nm: float = 1.5
-    friction_velocity_eps_rad_s: float = 0.05
-    load_stiffness_nm_per_rad: float = 20.0
-    encoder_counts_per_rev: float = 16384.0   # motor side
+    gear_ratio: float = _d("gear_ratio")
+    torque_constant_nm_per_a: float = _d("torque_constant_nm_per_a")
+    rated_current_a: float = _d("rated_current_a")
+    max_current_a: float = _d("max_current_a")
+    inertia_kgm2: float = _d("inertia_kgm2")
+    viscous_nms_per_rad: float = _d("viscous_nms_per_rad")
+    static_nm: float = _d("static_nm")
+    friction_velocity_eps_rad_s: float = _d("friction_velocity_eps_rad_s")
+    load_stiffness_nm_per_rad: float = _d("load_stiffness_nm_per_rad")
+    encoder_counts_per_rev: float = _d("encoder_counts_per_rev")   # motor side
     polarity: int = 1
     zero_offset_rad: float = 0.0
     initial_position_rad: float = 0.0
-    rated_torque_nm: float = 0.0          # 0x6076, motor side; 0: torque constant x rated current
-    max_torque_permille: float = 0.0      # 0x6072; 0: what max_current_a gives
-    enable_delay_s: float = 0.01          # switched on -> operation enabled takes this long
-    fault_reaction_s: float = 0.004       # "fault reaction active" this long, then Fault
+    rated_torque_nm: float = _d("rated_torque_nm")   # 0x6076, motor side; 0: torque constant x rated current
+    max_torque_permille: float = _d("max_torque_permille")   # 0x6072; 0: what max_current_a gives
+    enable_delay_s: float = _d("enable_delay_s")     # switched on -> operation enabled takes this long
+    fault_reaction_s: float = _d("fault_reaction_s")   # "fault reaction active" this long, then Fault
+
+    def __post_init__(self) -> None:
+        MOTOR.check(self)
 
     @property
     def rated_torque(self) -> float:

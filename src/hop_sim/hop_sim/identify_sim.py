@@ -19,7 +19,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from hop_height.identify import CorrectionSettings, Recording, overlay_values, sensor_noise, simulated_values
+from hop_height.parameters import SPECS as HEIGHT_SPECS
 from hop_vmc.config import RobotModel, config_path, load_parameters
+from hop_vmc.parameters import value_of
 
 
 def recording_from_trace(trace: Any) -> Recording:
@@ -51,9 +53,9 @@ class ClosedLoopSimulator:
         self._params = dict(params)
         self._controller = RobotModel.from_parameters(self._params)
         self._planner = planner_params_from_parameters(
-            self._params, load_height_map(str(self._params.get("planner.height_map_file", "")) or None))
-        self._contact = (ContactParams(float(self._params["contact.filter_hz"]))
-                         if bool(self._params.get("contact.estimate", True)) else None)
+            self._params, load_height_map(str(value_of(self._params, "planner.height_map_file", HEIGHT_SPECS)) or None))
+        self._contact = (ContactParams(float(value_of(self._params, "contact.filter_hz", HEIGHT_SPECS)))
+                         if bool(value_of(self._params, "contact.estimate", HEIGHT_SPECS)) else None)
         self._ground = ground_from_parameters(ground_params)
         self.runs = 0
 
@@ -71,7 +73,7 @@ class ClosedLoopSimulator:
         ground = dataclasses.replace(self._ground, stiffness_n_per_m=self._ground.stiffness_n_per_m * ground_scale,
                                      damping_ns_per_m=self._ground.damping_ns_per_m * np.sqrt(ground_scale))
         initial = (float(sorted(like.targets)[0][1]) if like.targets
-                   else float(self._params.get("planner.initial_target_m", 0.5)))
+                   else float(value_of(self._params, "planner.initial_target_m", HEIGHT_SPECS)))
         duration = float(like.t_s[-1] - like.t_s[0])
         trace = run_closed_loop(self.plant(values), self._controller, self._planner, ground, duration,
                                 target_schedule=target_schedule(like, initial), initial_target_m=initial,

@@ -39,6 +39,7 @@ from hop_sim.dynamics import (
     step,
     toe_world,
 )
+from hop_sim.parameters import SPECS as SIM_OWN_SPECS
 from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
 from hop_vmc.cdr import HeaderCdr, JointStateCdr, JointStateView, LabelledCdr, joint_state_of
 from hop_vmc.config import RobotModel, config_path, load_parameters
@@ -49,6 +50,8 @@ from hop_vmc.conversions import (
     time_from_ns,
 )
 from hop_vmc.loop_timing import LoopTiming
+from hop_vmc.parameters import SPECS as VMC_SPECS
+from hop_vmc.parameters import with_defaults
 from hop_vmc.ros_common import (
     CONTROL_QOS,
     DIAGNOSTICS_PERIOD_S,
@@ -61,6 +64,7 @@ from hop_vmc.ros_common import (
     WARN,
     Listened,
     declare_all,
+    node_values,
     run,
     status,
 )
@@ -113,7 +117,10 @@ class SimParams:
         return max(1, int(round(self.plant.control_period_s / self.dt_s)))
 
     @classmethod
-    def from_values(cls, v: dict[str, Any]) -> "SimParams":
+    def from_values(cls, values: dict[str, Any]) -> "SimParams":
+        """From the sim's flat parameters: the plant's robot model (all of it), and the sim's own,
+        where the values lack one, at its declared default."""
+        v = with_defaults(values, SIM_OWN_SPECS)
         mode = str(v["sim.clock_mode"])
         if mode not in MODES:
             raise ValueError(f"sim.clock_mode must be one of {MODES}, got {mode!r}")
@@ -151,8 +158,15 @@ def toe_clearance_m(plant: RobotModel, ground_height_m: float, state: PlantState
     return float(toe_world(plant, state)[1]) - ground_height_m
 
 
+#: The simulator's parameters: the plant's robot model (hop_vmc.parameters) and its own
+#: (hop_sim.parameters) but the emulated drives'; sim.yaml's values where it has them
+SIM_SPECS = {**VMC_SPECS, **SIM_OWN_SPECS}
+SIM_PREFIXES = ("joints", "control_period_s", "leg.", "mass.", "links.", "gravity_m_s2", "rail.", "actuator.",
+                "bench.", "ground.", "sim.")
+
+
 def sim_defaults() -> dict[str, Any]:
-    return load_parameters(config_path("sim.yaml"), NODE_NAME)
+    return node_values(SIM_SPECS, SIM_PREFIXES, load_parameters(config_path("sim.yaml"), NODE_NAME))
 
 
 class SimNode(Node):
@@ -178,7 +192,7 @@ class SimNode(Node):
         self._timing: LoopTiming | None = None
         self._local: LocalLoop | None = None
         super().__init__(NODE_NAME, **kwargs)
-        values = declare_all(self, sim_defaults())
+        values = declare_all(self, sim_defaults(), SIM_SPECS)
         self._timing_file = str(values["bench.timing_file"])
         if self._timing_file:
             self._timing = LoopTiming()

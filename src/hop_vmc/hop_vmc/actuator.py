@@ -14,44 +14,47 @@ current and torque limits.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from hop_vmc.parameters import SPECS, Binding
+
 FloatArray = NDArray[np.float64]
+
+
+_ACTUATOR_FIELDS = ("gear_ratio", "torque_constant_nm_per_a", "max_current_a", "rated_current_a", "max_torque_nm",
+                    "rotor_inertia_kgm2", "viscous_friction_nms_per_rad", "static_friction_nm",
+                    "friction_velocity_eps_rad_s", "static_friction_compensation", "viscous_friction_compensation")
+#: Each field is actuator.<field>: its declaration gives the default and the range
+ACTUATOR = Binding(SPECS, {f: (f"actuator.{f}", float) for f in _ACTUATOR_FIELDS})
+_d = ACTUATOR.default
 
 
 @dataclass(frozen=True)
 class ActuatorParams:
     """One joint's actuator; values at the output side unless the name says motor side."""
 
-    gear_ratio: float = 31.0
-    torque_constant_nm_per_a: float = 0.1
-    max_current_a: float = 40.0
-    rated_current_a: float = 15.0
-    max_torque_nm: float = 124.0
-    rotor_inertia_kgm2: float = 3.0e-5
-    viscous_friction_nms_per_rad: float = 0.35
-    static_friction_nm: float = 1.5
-    friction_velocity_eps_rad_s: float = 0.05
-    static_friction_compensation: float = 1.0
-    viscous_friction_compensation: float = 0.0
+    gear_ratio: float = _d("gear_ratio")
+    torque_constant_nm_per_a: float = _d("torque_constant_nm_per_a")
+    max_current_a: float = _d("max_current_a")
+    rated_current_a: float = _d("rated_current_a")
+    max_torque_nm: float = _d("max_torque_nm")
+    rotor_inertia_kgm2: float = _d("rotor_inertia_kgm2")
+    viscous_friction_nms_per_rad: float = _d("viscous_friction_nms_per_rad")
+    static_friction_nm: float = _d("static_friction_nm")
+    friction_velocity_eps_rad_s: float = _d("friction_velocity_eps_rad_s")
+    static_friction_compensation: float = _d("static_friction_compensation")
+    viscous_friction_compensation: float = _d("viscous_friction_compensation")
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not np.isfinite(value) or value < 0.0:
-                raise ValueError(f"ActuatorParams.{f.name} must be finite and >= 0, got {value}")
-        for name in ("gear_ratio", "torque_constant_nm_per_a", "max_current_a", "max_torque_nm",
-                     "friction_velocity_eps_rad_s"):
+        ACTUATOR.check(self)
+        for name in ("max_current_a", "max_torque_nm"):   # their declarations allow 0
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"ActuatorParams.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("static_friction_compensation", "viscous_friction_compensation"):
-            if getattr(self, name) > 1.0:
-                raise ValueError(f"ActuatorParams.{name} must be in [0, 1], got {getattr(self, name)}")
 
     @cached_property
     def torque_per_amp_nm_per_a(self) -> float:

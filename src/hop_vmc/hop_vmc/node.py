@@ -34,6 +34,7 @@ from hop_vmc.conversions import (
     stamp_ns,
 )
 from hop_vmc.kinematics import LegGeometry
+from hop_vmc.parameters import SPECS
 from hop_vmc.ros_common import (
     CONTROL_QOS,
     DIAGNOSTICS_PERIOD_S,
@@ -45,6 +46,7 @@ from hop_vmc.ros_common import (
     Listened,
     declare_all,
     live_update_callback,
+    node_values,
     run,
     status,
 )
@@ -94,11 +96,13 @@ class VmcNodeParams:
                    max_lead_s if values["vmc.latency_compensation"] else 0.0)
 
 
+#: The VMC node's parameters (hop_vmc.parameters.SPECS), robot.yaml's values where it has them
+VMC_PREFIXES = ("joints", "control_period_s", "leg.", "mass.", "gravity_m_s2", "rail.", "actuator.", "vmc.",
+                "vmc_limits.", "flight_vmc.")
+
+
 def vmc_defaults() -> dict[str, Any]:
-    keep = ("joints", "control_period_s", "leg.", "mass.", "gravity_m_s2", "rail.", "actuator.", "vmc.",
-            "vmc_limits.", "flight_vmc.")
-    flat = load_parameters(config_path("robot.yaml"), NODE_NAME)
-    return {k: v for k, v in flat.items() if k.startswith(keep)}
+    return node_values(SPECS, VMC_PREFIXES, load_parameters(config_path("robot.yaml"), NODE_NAME))
 
 
 class LocalTargets:
@@ -138,7 +142,7 @@ class VmcNode(Node):
         self._local_targets = LocalTargets()
         self._decode_joint_state = JointStateDecoder()
         super().__init__(NODE_NAME, **kwargs)
-        self._values = declare_all(self, vmc_defaults())
+        self._values = declare_all(self, vmc_defaults(), SPECS)
         self._params = VmcNodeParams.from_values(self._values)
         self._gains = np.array(self._params.initial.as_tuple())
         live_update_callback(self, self._values, self._rebuild)

@@ -24,7 +24,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from hop_vmc.parameters import SPECS
+from hop_vmc.parameters import ParamSpec, Specs, defaults
 
 #: /joint_states and /hop/current_cmd: reliable, newest only. Measured here between two processes
 #: at 500 Hz, best effort lost 3-12 % of the messages and reliable ~0 %; with depth 1 a late
@@ -78,10 +78,7 @@ class Listened:
         return self._value
 
 
-def descriptor(name: str) -> ParameterDescriptor:
-    spec = SPECS.get(name)
-    if spec is None:
-        raise KeyError(f"parameter {name!r} has no row in hop_vmc.parameters.SPECS")
+def descriptor(name: str, spec: ParamSpec) -> ParameterDescriptor:
     desc = ParameterDescriptor(name=name, description=spec.description, read_only=not spec.live)
     if spec.low is not None and spec.high is not None:
         desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high),
@@ -99,11 +96,23 @@ def _typed(value: Any) -> Any:
     return float(value)
 
 
-def declare_all(node: Node, defaults: Mapping[str, Any]) -> dict[str, Any]:
-    """Declare every parameter in `defaults` (flat names) with its descriptor; return the values
-    in effect (defaults overridden by --params-file / -p / parameter_overrides)."""
-    declared = node.declare_parameters("", [(name, _typed(value), descriptor(name)) for name,
-                                            value in defaults.items()])
+def node_values(specs: Specs, prefixes: Sequence[str], file_values: Mapping[str, Any]) -> dict[str, Any]:
+    """A node's parameters: every one of `specs` whose name starts with one of `prefixes`, at its
+    default unless the node's file (`file_values`, flat) sets it."""
+    values = defaults(specs, prefixes)
+    values.update((k, v) for k, v in file_values.items() if k in values)
+    return values
+
+
+def declare_all(node: Node, values: Mapping[str, Any], specs: Specs) -> dict[str, Any]:
+    """Declare every parameter in `values` (flat names: the node's defaults, node_values) with the
+    descriptor of its row in `specs`; return the values in effect (overridden by --params-file / -p /
+    parameter_overrides). KeyError for a name without a row."""
+    missing = [name for name in values if name not in specs]
+    if missing:
+        raise KeyError(f"parameters without a declaration (a ParamSpec row): {missing}")
+    declared = node.declare_parameters("", [(name, _typed(value), descriptor(name, specs[name])) for name,
+                                            value in values.items()])
     return {p.name: p.value for p in declared}
 
 

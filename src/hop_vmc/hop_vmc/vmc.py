@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from hop_vmc.actuator import ActuatorParams, current_for_torque, current_for_torque_1
 from hop_vmc.kinematics import LegGeometry, LegPolar, check_in_workspace, leg_polar, leg_pose, polar_jacobian
+from hop_vmc.parameters import SPECS, Binding
 
 FloatArray = NDArray[np.float64]
 
@@ -30,14 +31,22 @@ VMC_TARGET_FIELDS: tuple[str, ...] = (
 )
 
 
+_LIMIT_FIELDS = ("max_k_length_n_per_m", "max_c_length_ns_per_m", "max_k_angle_nm_per_rad", "max_c_angle_nms_per_rad")
+#: Each field is vmc_limits.<field>: its declaration gives the default and the range
+LIMITS = Binding(SPECS, {f: (f"vmc_limits.{f}", float) for f in _LIMIT_FIELDS})
+
+
 @dataclass(frozen=True)
 class VmcLimits:
     """Largest gains a target may ask for (a guard against typos and corrupt messages)."""
 
-    max_k_length_n_per_m: float = 5000.0
-    max_c_length_ns_per_m: float = 200.0
-    max_k_angle_nm_per_rad: float = 500.0
-    max_c_angle_nms_per_rad: float = 50.0
+    max_k_length_n_per_m: float = LIMITS.default("max_k_length_n_per_m")
+    max_c_length_ns_per_m: float = LIMITS.default("max_c_length_ns_per_m")
+    max_k_angle_nm_per_rad: float = LIMITS.default("max_k_angle_nm_per_rad")
+    max_c_angle_nms_per_rad: float = LIMITS.default("max_c_angle_nms_per_rad")
+
+    def __post_init__(self) -> None:
+        LIMITS.check(self)
 
 
 @dataclass(frozen=True)
