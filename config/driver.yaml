@@ -1,10 +1,10 @@
 # The CAN driver (hop_driver) for the two Elmo drives, as on the robot: socketcan can0 (docs/driver.md,
 # "Running on the robot"). The emulated drives (hop_sim) read it for the robot's IDs, encoders,
-# polarity and zero offsets; what is behind them: emulated_drives.yaml.
+# polarity and zero offsets; what is behind them: emulated_drives.yaml. The joints, the control
+# period (the SYNC period, 0x1006) and the actuator are the robot's: robot.yaml, which the driver
+# reads first (this file's values win).
 /**:
   ros__parameters:
-    joints: ["joint1", "joint2"]
-    control_period_s: 0.002            # SYNC period = communication cycle period 0x1006
     autostart: false                   # configure at start, activate once the controller's commands arrive (the launcher sets it; on the robot, activate by hand)
     autostart_subscribers: 0           # with autostart: configure once /joint_states has this many readers (launch/robot.py counts them)
     autostart_subscriber_timeout_s: 10.0   # ... or after this long, with a warning
@@ -29,18 +29,6 @@
       enable_timeout_s: 1.0            # CiA 402 enable sequence must finish within this
       fault_reset_timeout_s: 0.1       # ~/reset_fault: a drive still in Fault this long after the reset edge: the fault is latched again
       sdo_timeout_s: 0.3
-    actuator:
-      gear_ratio: 31.0
-      torque_constant_nm_per_a: 0.1
-      rated_current_a: 15.0            # 0x6075 of the drive is read at configure and wins
-      max_current_a: 40.0
-      rotor_inertia_kgm2: 3.0e-5
-      viscous_friction_nms_per_rad: 0.35
-      static_friction_nm: 1.5
-      friction_velocity_eps_rad_s: 0.05
-      max_torque_nm: 124.0
-      static_friction_compensation: 1.0
-      viscous_friction_compensation: 0.0
     safety:
       max_current_a: 40.0              # commands are clamped to this
       command_timeout_s: 0.02          # no valid command this long: zero current

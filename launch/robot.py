@@ -105,7 +105,8 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
     readers = {"loop": 1 + (args.handoff == "topics"), "separate": 2, "composed": 0}[args.layout]
     if recorder is not None and readers:   # composed: the planner reads in the loop's own process
         readers += 1
-    driver = ["--ros-args", "--params-file", args.driver_params, "-p", "autostart:=true",
+    # the robot's files first (joints, control period, actuator), then the driver's
+    driver = ["--ros-args", *params_files(f"{args.robot_params},{args.driver_params}"), "-p", "autostart:=true",
               "-p", f"autostart_subscribers:={readers}"]
     drives = []
     if args.emulate:
@@ -119,7 +120,8 @@ def build(args: argparse.Namespace, recorder: Proc | None = None) -> list[Proc]:
         rt = ["--rt-priority", str(drives_rt)] if drives_rt else []
         rt += ["--sync-paced"] if args.sync_paced else []
         drives = [Proc("drives", executable("hop_sim", "hop-emulated-drives")
-                       + ["--socket", sock, "--params", args.driver_params, "--physics", args.sim_params] + rt,
+                       + ["--socket", sock, "--params", f"{args.robot_params},{args.driver_params}",
+                          "--physics", args.sim_params] + rt,
                        stop_last=True, realtime=bool(drives_rt))]
     if recorder is not None and not args.no_can_log:   # every frame on the bus beside the bag, from a reader of its own
         drives += [can_logger(args, recorder, sock if args.emulate else None)]

@@ -190,3 +190,22 @@ def test_a_value_the_file_lacks_takes_its_declared_default_and_a_bad_one_names_i
         planner_params_from_parameters({**robot, "contact.link_scale_max": 1e6}, load_height_map())
     with pytest.raises(ValueError, match=r"bottom_dwell_s \(state_machine.bottom_dwell_s\)"):
         StateMachineParams(bottom_dwell_s=-1.0)
+
+
+def test_the_driver_takes_the_robots_actuator_from_robot_yaml_and_its_drives_from_driver_yaml(tmp_path):
+    from hop_driver.node import DriverParams, driver_defaults
+    from hop_vmc.ros_common import composed_overrides
+
+    robot, drives = load_parameters(CONFIG / "robot.yaml"), load_parameters(CONFIG / "driver.yaml")
+    assert not [k for k in drives if k.startswith("actuator.")]   # one place for the robot's actuator
+    values = driver_defaults()
+    assert {k: v for k, v in values.items() if k.startswith("actuator.")} == {
+        k: v for k, v in robot.items() if k.startswith("actuator.")}
+    assert values["drives.node_ids"] == drives["drives.node_ids"]
+    # a robot of its own (as launch/robot.py --robot-params and hop-composed hand it): the driver follows
+    other = tmp_path / "robot.yaml"
+    other.write_text("/**:\n  ros__parameters:\n    actuator: {rated_current_a: 12.0}\n")
+    given = {p.name: p.value for p in composed_overrides(f"{CONFIG / 'robot.yaml'},{other},{CONFIG / 'driver.yaml'}",
+                                                         [], "driver")}
+    params = DriverParams.from_values({**values, **given})
+    assert params.config.rated_current_a == 12.0 and params.actuator.rated_current_a == 12.0

@@ -100,13 +100,17 @@ class DriverParams:
 
 
 #: The driver's parameters: its own (hop_driver.parameters) and the actuator's (hop_vmc.parameters);
-#: driver.yaml's values where it has them
+#: robot.yaml's values, then driver.yaml's, where they have them
 DRIVER_SPECS = {**VMC_SPECS, **DRIVER_OWN_SPECS}
 DRIVER_PREFIXES = ("joints", "control_period_s", "actuator.", "bench.", "autostart", "can.", "drives.", "safety.")
+#: What the driver reads, the later file's values winning: the robot's, then the drives' and the bus's
+DRIVER_FILES = f"{config_path('robot.yaml')},{config_path('driver.yaml')}"
 
 
 def driver_defaults() -> dict[str, Any]:
-    return node_values(DRIVER_SPECS, DRIVER_PREFIXES, load_parameters(config_path("driver.yaml"), NODE_NAME))
+    """The driver's parameters at their defaults, robot.yaml's (the joints, the control period, the
+    actuator) and driver.yaml's values on top."""
+    return node_values(DRIVER_SPECS, DRIVER_PREFIXES, load_parameters(DRIVER_FILES, NODE_NAME))
 
 
 class DriverNode(LifecycleNode):

@@ -38,7 +38,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="hop-composed", description=__doc__.splitlines()[0])
     plant = ap.add_mutually_exclusive_group(required=True)
     plant.add_argument("--sim-params", help="the simulator's sim.yaml: compose the sim node")
-    plant.add_argument("--driver-params", help="the driver's driver.yaml: compose the CAN driver node")
+    plant.add_argument("--driver-params", help="the driver's driver.yaml (over --robot-params): compose the CAN driver "
+                                               "node")
     ap.add_argument("--robot-params", required=True)
     add_loop_arguments(ap)
     ap.add_argument("--no-planner", action="store_true",
@@ -75,7 +76,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.driver_params:
             from hop_driver.node import DriverNode
 
-            driver = DriverNode(parameter_overrides=composed_overrides(args.driver_params, args.params, "driver"),
+            # the robot's files first (joints, control period, actuator), then the driver's
+            driver_files = f"{args.robot_params},{args.driver_params}"
+            driver = DriverNode(parameter_overrides=composed_overrides(driver_files, args.params, "driver"),
                                 **common)
             if direct:
                 driver.use_local_controller(vmc.answer)

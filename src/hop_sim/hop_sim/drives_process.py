@@ -125,8 +125,9 @@ class DrivesClock:
 def _arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="hop-emulated-drives", description=__doc__.splitlines()[0])
     ap.add_argument("--socket", required=True, help="path of the hop_unix bus socket (created here)")
-    ap.add_argument("--params", default=str(config_path("driver.yaml")),
-                    help="driver.yaml: the robot's drives (node IDs, actuator, encoders, polarity, zero offsets)")
+    ap.add_argument("--params", default=f"{config_path('robot.yaml')},{config_path('driver.yaml')}",
+                    help="robot.yaml,driver.yaml: the robot's actuator, then its drives (node IDs, encoders, polarity, "
+                         "zero offsets); the later file wins")
     ap.add_argument("--emulator-params", default=str(config_path(EMULATOR_FILE)),
                     help="emulated_drives.yaml: the joint behind each drive without --physics")
     ap.add_argument("--physics", default="", help="sim.yaml: the leg's dynamics behind the drives")
