@@ -74,9 +74,9 @@ adaptation: venv
 
 # From recorded hops to a better height map on the simulated mismatched plant: record, hop-identify,
 # hop-calibrate, and the first hop after every target change with the per-hop correction off,
-# nominal against identified (launch/identify_loop.py; build/identify/summary.md; ~2 minutes).
+# nominal against identified (launch/identify_loop.py; build/identify/summary.md and docs/identify_results.md; ~2 minutes).
 identify: venv
-	@$(call in_loopback,$(BIN)/python launch/identify_loop.py)
+	@$(call in_loopback,$(BIN)/python launch/identify_loop.py --doc docs/identify_results.md)
 
 calibrate: venv
 	$(BIN)/hop-calibrate --plot docs/height_map.png

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """make bench: the 2 ms control loop across nodes, the calibration sweep and the lockstep
-simulator, measured side by side in one run. Writes build/bench/results.{md,json}.
+simulator, measured side by side in one run. Writes build/bench/results.{md,json} and, when every
+part ran, docs/bench_results.md (the generated tables that docs/benchmarks.md explains).
 
     bench/run.py [--seconds 60] [--driver-seconds 30] [--lockstep-seconds 20] [--ivp-budget-s 150]
                  [--only loop,driver,calibration,lockstep]
@@ -45,6 +46,9 @@ from hop_vmc.loop_timing import loop_stats  # noqa: E402
 from launcher import cpu_s  # noqa: E402
 
 OUT = REPO / "build" / "bench"
+DOC = REPO / "docs" / "bench_results.md"
+SAMPLE_S = 0.5   # the processes' CPU is read this often, so that a run that ends early still has its window
+PARTS = ("loop", "driver", "calibration", "lockstep")
 PID_LINE = re.compile(r"launcher: started (\S+) \(pid (\d+)\)")
 PERIOD_S = float(load_parameters(REPO / "config" / "robot.yaml")["control_period_s"])   # 2 ms
 WARMUP_S = 6.0
@@ -107,17 +111,20 @@ class Run:
 
 def measured_loop(script: str, args: list[str], env: dict[str, str], timing: Path, seconds: float,
                   name: str) -> dict[str, Any]:
-    """Run the graph, wait for the warm-up, measure `seconds`, stop; stats of that window."""
+    """Run the graph, wait for the warm-up, measure `seconds`, stop; stats of that window. A run that
+    ends by itself (a fall ends it) is measured up to its end, from its start when that came in the
+    warm-up (no CPU then), and the row says so (`ended_after_s`)."""
     log = OUT / f"{name}.log"
     run = Run(script, args, env, log)
+    started = time.monotonic_ns()
+    pids: dict[str, int] = {}
     try:
-        time.sleep(WARMUP_S)
-        if run.popen.poll() is not None:
-            raise RuntimeError(f"{name}: the launcher exited early; see {log}")
-        pids = run.pids()
-        t0, cpu0 = time.monotonic_ns(), {n: cpu_s(p) for n, p in pids.items()}
-        time.sleep(seconds)
-        t1, cpu1 = time.monotonic_ns(), {n: cpu_s(p) for n, p in pids.items()}
+        if warmed_up(run, WARMUP_S):
+            pids = run.pids()
+            t0, cpu0 = time.monotonic_ns(), {n: cpu_s(p) for n, p in pids.items()}
+            t1, cpu1, ended = window(run, pids, t0, cpu0, seconds)
+        else:
+            t0, t1, cpu0, cpu1, ended = started, time.monotonic_ns(), {}, {}, True
     finally:
         code = run.stop()
     if not timing.exists():
@@ -125,9 +132,38 @@ def measured_loop(script: str, args: list[str], env: dict[str, str], timing: Pat
     data = np.load(timing)
     stats = loop_stats(data, PERIOD_S, t0, t1)
     cycles = stats["cycles"]
-    stats["cpu_us_per_cycle"] = {n: (cpu1[n] - cpu0[n]) * 1e6 / cycles for n in pids}
-    stats["cpu_pct"] = {n: 100.0 * (cpu1[n] - cpu0[n]) / ((t1 - t0) * 1e-9) for n in pids}
+    stats["cpu_us_per_cycle"] = {n: (cpu1[n] - cpu0[n]) * 1e6 / cycles for n in cpu1}
+    stats["cpu_pct"] = {n: 100.0 * (cpu1[n] - cpu0[n]) / ((t1 - t0) * 1e-9) for n in cpu1}
+    if ended:
+        stats["ended_after_s"] = (t1 - started) * 1e-9
     return stats
+
+
+def warmed_up(run: Run, seconds: float) -> bool:
+    """Whether the run is still going after `seconds` (False as soon as it ended)."""
+    end = time.monotonic() + seconds
+    while (now := time.monotonic()) < end:
+        if run.popen.poll() is not None:
+            return False
+        time.sleep(min(SAMPLE_S, end - now))
+    return run.popen.poll() is None
+
+
+def window(run: Run, pids: dict[str, int], t0: int, cpu0: dict[str, float],
+           seconds: float) -> tuple[int, dict[str, float], bool]:
+    """The end of the measurement window and every process's CPU then: `seconds` after t0, or the
+    last reading before the run ended by itself (True)."""
+    t1, cpu1, end = t0, cpu0, t0 + int(seconds * 1e9)
+    while (now := time.monotonic_ns()) < end:
+        time.sleep(min(SAMPLE_S, (end - now) * 1e-9))
+        try:
+            reading = {n: cpu_s(p) for n, p in pids.items()}
+        except OSError:   # a process is gone
+            return t1, cpu1, True
+        t1, cpu1 = time.monotonic_ns(), reading
+        if run.popen.poll() is not None:
+            return t1, cpu1, True
+    return t1, cpu1, False
 
 
 def bench_loop(seconds: float, env: dict[str, str]) -> dict[str, Any]:
@@ -231,6 +267,12 @@ def fmt(v: float, digits: int = 2) -> str:
     return "-" if v is None or not np.isfinite(v) else f"{v:.{digits}f}"
 
 
+def _label(label: str, s: dict[str, Any]) -> str:
+    """A row's name, and when the run ended by itself before its window was over (a fall ends it)."""
+    ended = s.get("ended_after_s")
+    return label if ended is None else f"{label} (ended by itself {ended:.0f} s after its start: see its log)"
+
+
 def markdown(res: dict[str, Any]) -> str:
     m = res["machine"]
     lines = [f"Machine: {m['cpus']} CPUs ({m['cpu']}), Python {m['python']}, {m['date']}.", ""]
@@ -242,7 +284,8 @@ def markdown(res: dict[str, Any]) -> str:
                   "sim period p50 / p99 / max [ms] |", "|---|---:|---:|---:|---:|---:|---:|---|"]
         for label, s in res["loop"].items():
             ratio = s["latency_p99_ms"] / base["latency_p99_ms"] if base else float("nan")
-            lines.append(f"| {label} | {s['cycles']:.0f} | {fmt(s['latency_p50_ms'])} | {fmt(s['latency_p99_ms'])} | "
+            lines.append(f"| {_label(label, s)} | {s['cycles']:.0f} | {fmt(s['latency_p50_ms'])} | "
+                         f"{fmt(s['latency_p99_ms'])} | "
                          f"{fmt(s['latency_max_ms'])} | {fmt(s['deadline_miss_pct'])} % | {fmt(ratio)}× | "
                          f"{fmt(s['period_p50_ms'])} / {fmt(s['period_p99_ms'])} / {fmt(s['period_max_ms'])} |")
         lines += ["", "**CPU per cycle** [µs of CPU per 2 ms cycle, each process; % of one core]", "",
@@ -262,8 +305,9 @@ def markdown(res: dict[str, Any]) -> str:
                   "period p50 / p99 / max [ms] | CPU per cycle [µs] |", "|---|---:|---:|---:|---:|---:|---:|---|---|"]
         for label, s in res["driver"].items():
             cpu = ", ".join(f"{n} {s['cpu_us_per_cycle'][n]:.0f}" for n in s["cpu_us_per_cycle"])
-            lines.append(f"| {label} | {s['cycles']:.0f} | {s['rate_hz']:.0f} | {fmt(s['latency_p50_ms'])} | "
-                         f"{fmt(s['latency_p99_ms'])} | {fmt(s['latency_max_ms'])} | {fmt(s['deadline_miss_pct'])} % | "
+            lines.append(f"| {_label(label, s)} | {s['cycles']:.0f} | {s['rate_hz']:.0f} | "
+                         f"{fmt(s['latency_p50_ms'])} | {fmt(s['latency_p99_ms'])} | {fmt(s['latency_max_ms'])} | "
+                         f"{fmt(s['deadline_miss_pct'])} % | "
                          f"{fmt(s['period_p50_ms'])} / {fmt(s['period_p99_ms'])} / {fmt(s['period_max_ms'])} | {cpu} |")
         lines.append("")
     if "calibration" in res:
@@ -293,7 +337,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--driver-seconds", type=float, default=30.0)
     ap.add_argument("--lockstep-seconds", type=float, default=12.0, help="wall seconds per lockstep run")
     ap.add_argument("--ivp-budget-s", type=float, default=100.0, help="wall time for the solve_ivp loop [s]")
-    ap.add_argument("--only", default="loop,driver,calibration,lockstep")
+    ap.add_argument("--only", default=",".join(PARTS))
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
@@ -320,6 +364,11 @@ def main(argv: list[str] | None = None) -> int:
     (OUT / "results.json").write_text(json.dumps(res, indent=1, default=float))
     text = markdown(res)
     (OUT / "results.md").write_text(text + f"\nWhole bench: {res['total_s']:.0f} s.\n")
+    if only >= set(PARTS):   # the whole bench: the committed tables
+        command = " ".join(["bench/run.py", *(sys.argv[1:] if argv is None else argv)])
+        DOC.write_text(f"# Benchmark results (generated)\n\nWritten by `make bench` (`{command}`); do not edit by "
+                       f"hand. What each table measures and why: [benchmarks.md](benchmarks.md).\n\n{text}\n"
+                       f"Whole bench: {res['total_s']:.0f} s.\n")
     print("\n" + text)
     print(f"bench: {res['total_s']:.0f} s in all; results in {OUT / 'results.md'}")
     return 0

@@ -26,6 +26,7 @@ import math
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import yaml
@@ -74,11 +75,21 @@ def first_hops(result: dict, targets: str) -> list[tuple[float, float, float]]:
     return out
 
 
+def committed_text(lines: list[str]) -> str:
+    """The summary as docs/ keeps it: paths relative to the repository, and the report's pictures
+    named, not linked (they stay in --out, which is not committed)."""
+    text = "\n".join(lines).replace(f"{REPO}/", "")
+    text = re.sub(r"!\[([^\]]*)\]\(([^)]+)\)", r"(\1: \2 in the --out folder)", text)
+    return text.rstrip("\n")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(REPO / "build/identify"))
     ap.add_argument("--record-s", type=float, default=14.0, help="sim seconds recorded for the identification")
     ap.add_argument("--targets", default=RUN_TARGETS, help="the targets of the comparison runs, value@s,...")
+    ap.add_argument("--doc", default="", help="also write the summary here, with the command and the date (make "
+                                             "identify: docs/identify_results.md)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -126,6 +137,12 @@ def main() -> int:
                        f"{'met' if met else 'not met'}, worst {1000 * worst:.1f} mm.")
     lines += ["", verdict, "", (ident / "report.md").read_text()]
     (out / "summary.md").write_text("\n".join(lines))
+    if args.doc:   # the committed copy: what make identify measured, and when
+        command = " ".join(["launch/identify_loop.py", *sys.argv[1:]])
+        Path(args.doc).write_text(f"{lines[0]} (generated)\n\nWritten by `make identify` (`{command}`) on "
+                                  f"{time.strftime('%Y-%m-%d %H:%M')}; do not edit by hand. What it does: "
+                                  f"[identification.md](identification.md).\n"
+                                  + committed_text(lines[1:]) + "\n")
     print("\n".join(lines[:8 + len(runs)]))
     print(f"\nsummary: {out / 'summary.md'}")
     return 0

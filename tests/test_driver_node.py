@@ -181,8 +181,10 @@ def test_commands_in_joint_states_out(rig):
     assert list(last.name) == ["joint1", "joint2"] and len(last.position) == 2
     assert r.log[-1][1] == [3.0, -3.0]
     # joint 2 has polarity -1: +3 A at joint 1 and -3 A at joint 2 drive both emulated motors alike
+    # (waited for, not read once: a cycle held up past the set point's 20 ms deadline on a loaded
+    # machine makes the drives hold zero current until the next set point, as they must)
     emu = r.bus.drives
-    assert emu[0].current_a == pytest.approx(3.0, abs=0.01) and emu[1].current_a == pytest.approx(3.0, abs=0.01)
+    assert r.spin_until(lambda: all(abs(d.current_a - 3.0) < 0.01 for d in emu), 5.0), [d.current_a for d in emu]
     # effort = estimated torque from the measured current: N C i minus friction, sign per joint
     assert last.effort[0] > 5.0 and last.effort[1] < -5.0
 

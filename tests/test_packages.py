@@ -69,6 +69,23 @@ def test_the_packages_form_floors_without_a_cycle():
     assert [depth(p) for p in PACKAGES] == [1, 2, 2, 3]
 
 
+#: A house a newcomer can change (issue 23): no function longer, no module docstring longer
+MAX_FUNCTION_LINES, MAX_DOCSTRING_LINES = 60, 12
+
+
+def test_no_function_is_over_60_lines_and_no_module_docstring_over_12():
+    long = []
+    for path in sorted(SRC.glob("hop_*/hop_*/*.py")):
+        tree = ast.parse(path.read_text(), str(path))
+        doc = ast.get_docstring(tree)
+        if doc and len(doc.splitlines()) > MAX_DOCSTRING_LINES:
+            long.append(f"{path.name}: docstring of {len(doc.splitlines())} lines")
+        long += [f"{path.name}: {n.name} of {n.end_lineno - n.lineno + 1} lines" for n in ast.walk(tree)
+                 if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
+                 and n.end_lineno - n.lineno + 1 > MAX_FUNCTION_LINES]
+    assert not long
+
+
 def test_the_driver_package_knows_no_emulated_drive():
     """Nothing of the stand-ins in hop_driver: no module, import or parameter names one; the word
     is left only where the hop_unix bus says who is on it."""

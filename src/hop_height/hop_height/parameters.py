@@ -187,13 +187,22 @@ SPECS: dict[str, ParamSpec] = {
     "record.topics": ParamSpec(
         ["/joint_states", "/hop/", "/diagnostics"], "topic names, or prefixes ending in '/' (matched as topics appear)"
     ),
-    "record.flush_period_s": ParamSpec(0.5, "the bag is flushed to the disk this often [s]", 0.01, 60.0),
+    "record.flush_period_s": ParamSpec(
+        0.5,
+        "the bag is flushed to the disk this often: what was received is on the disk at most this much later [s]",
+        0.01,
+        60.0,
+    ),
     "record.discovery_period_s": ParamSpec(
         0.5, "the graph is searched for new matching topics this often [s]", 0.05, 60.0
     ),
-    "record.queue_depth": ParamSpec(1000.0, "subscription depth per topic", 1.0, 100000.0),
+    "record.queue_depth": ParamSpec(
+        1000.0, "subscription depth per topic: the bursts the recorder absorbs", 1.0, 100000.0
+    ),
     "record.lockstep": ParamSpec(
-        False, "join a lockstep simulator: ack each step on /hop/record/ack once its messages are taken"
+        False,
+        "join a lockstep simulator: ack each step on /hop/record/ack once its messages are taken (the launchers "
+        "set it with --lockstep)",
     ),
     "record.lockstep_topics": ParamSpec(
         [

@@ -76,10 +76,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.driver_params:
             from hop_driver.node import DriverNode
 
-            # the robot's files first (joints, control period, actuator), then the driver's
-            driver_files = f"{args.robot_params},{args.driver_params}"
-            driver = DriverNode(parameter_overrides=composed_overrides(driver_files, args.params, "driver"),
-                                **common)
+            driver = DriverNode(parameter_overrides=composed_overrides(   # the robot's files, then the driver's
+                f"{args.robot_params},{args.driver_params}", args.params, "driver"), **common)
             if direct:
                 driver.use_local_controller(vmc.answer)
                 vmc.publish_commands_when_listened()

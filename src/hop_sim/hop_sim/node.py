@@ -207,6 +207,13 @@ class SimNode(Node):
         self._state = flight_state(p.plant, np.array([self._ground.height_m + p.initial_hip_m]),
                                    p.initial_leg_m).floats()
         self._period_ns = int(round(p.plant.control_period_s * 1e9))
+        self._create_interfaces(p)
+        self.get_logger().info(f"simulating at {p.dt_s * 1e3:.3f} ms steps, {p.mode} mode, trunk "
+                               f"{p.plant.trunk_mass_kg} kg, ground {self._ground.height_m} m")
+        self._publish_state()
+
+    def _create_interfaces(self, p: SimParams) -> None:
+        """Publishers, subscriptions and timers (the mode decides which)."""
         self._js_pub = self.create_publisher(JointState, "/joint_states", CONTROL_QOS)
         self._truth_pub = self.create_publisher(Float64MultiArray, "/hop/sim/truth", CONTROL_QOS)
         self._truth_listened = Listened(self._truth_pub)
@@ -230,9 +237,6 @@ class SimNode(Node):
         else:
             self.create_timer(min(p.lockstep_timeout_s / 2.0, WATCHDOG_MAX_PERIOD_S), self._on_lockstep_watchdog)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
-        self.get_logger().info(f"simulating at {p.dt_s * 1e3:.3f} ms steps, {p.mode} mode, trunk "
-                               f"{p.plant.trunk_mass_kg} kg, ground {self._ground.height_m} m")
-        self._publish_state()
 
     def on_exit(self) -> None:
         if self._timing is not None:
