@@ -1,17 +1,19 @@
 """The calibration's takeoff simulations written the way one would without the vectorised batch:
-one takeoff at a time with scipy's solve_ivp and events, on the same model and controller.
+one takeoff at a time with scipy's solve_ivp and events, on the same model, controller and
+procedure (hop_sim.takeoff's at_the_bottom and flight_now: one definition, used by both).
 
-The controller is the same sampled one as in hop_sim/takeoff.py: every control period the VMC
-current is computed from the sampled joints and applied during the next period (zero-order hold),
-the flight VMC takes over when the sampled leg length passes the liftoff length. Within each
-period solve_ivp (RK45, rtol 1e-9) integrates the same equations of motion
-(hop_sim.dynamics.accelerations) with two events: the foot leaving the ground surface (liftoff,
-then the flight mode) and the trunk's vertical velocity crossing zero after liftoff (the apex). A
-touchdown in flight before the apex (a stumble) makes the sample fail, as in the batch.
+Every control period the VMC current is computed from the sampled joints and applied during the
+next (zero-order hold); the flight VMC takes over at the sample where flight_now says so (the leg
+at the liftoff length, or the period's mean normal force below liftoff_force_n). Within each period
+solve_ivp (RK45, rtol 1e-9) integrates the same equations of motion (hop_sim.dynamics.accelerations)
+and the normal force's integral, with events: the normal force running out (the last loaded
+instant, where the rise counts from, as the batch's last step with a normal force), the foot
+leaving the ground's surface (then the flight mode), a touchdown before the apex (no takeoff, as in
+the batch) and the apex.
 
-compare() runs the batch on the whole calibration grid and solve_ivp on an evenly spread subset of
-it for a given wall-time budget, and reports both times per sample and the largest difference in
-summit height on the common samples.
+compare() runs the batch on the whole calibration grid and solve_ivp on a random subset of it for a
+given wall-time budget, and reports both times per sample and the largest difference in summit
+height on the common samples.
 """
 
 from __future__ import annotations
@@ -23,73 +25,89 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from hop_sim.calibrate import ground_from_parameters, run_grid, takeoff_setup_from_parameters
-from hop_sim.dynamics import GroundParams, PlantState, accelerations, rest_state_on_ground
-from hop_sim.takeoff import TakeoffSetup, simulate_takeoff
+from hop_sim.dynamics import GroundParams, PlantState, accelerations
+from hop_sim.takeoff import TakeoffSetup, at_the_bottom, flight_now, simulate_takeoff
 from hop_vmc.config import RobotModel, config_path, load_parameters
 from hop_vmc.vmc import vmc_step
 
 RTOL, ATOL = 1e-9, 1e-11
+PAST_EVENT_S = 1e-12   # a segment restarts this far past its event, so that the event does not fire again
 
 
 def _state(y: np.ndarray, contact: bool, anchor: float) -> PlantState:
     return PlantState(y[0], y[1], y[2], y[3], y[4], y[5], contact, anchor)
 
 
+class _Takeoff:
+    """The event functions of one takeoff (solve_ivp's `events` take (t, y, *args))."""
+
+    def __init__(self, model: RobotModel, ground: GroundParams) -> None:
+        self.model, self.ground = model, ground
+        self.l1, self.l2 = model.geometry.l1_m, model.geometry.l2_m
+
+    def rhs(self, t: float, y: np.ndarray, current: np.ndarray, contact: bool, anchor: float) -> np.ndarray:
+        zdd, q1dd, q2dd, f_z = accelerations(self.model, self.ground, _state(y, contact, anchor), current)
+        return np.array([y[1], zdd, y[4], y[5], q1dd, q2dd, f_z])
+
+    def toe_above_ground(self, t: float, y: np.ndarray, *args: Any) -> float:
+        return y[0] - self.l1 * np.cos(y[2]) - self.l2 * np.cos(y[3]) - self.ground.height_m
+
+    def normal_force(self, t: float, y: np.ndarray, *args: Any) -> float:
+        """The ground's spring-damper force before it is clipped at zero (dynamics.ground_force_n)."""
+        depth = -self.toe_above_ground(t, y)
+        toe_rate = y[1] + self.l1 * np.sin(y[2]) * y[4] + self.l2 * np.sin(y[3]) * y[5]
+        return self.ground.stiffness_n_per_m * depth - self.ground.damping_ns_per_m * toe_rate
+
+    @staticmethod
+    def trunk_velocity(t: float, y: np.ndarray, *args: Any) -> float:
+        return y[1]
+
+
 def takeoff_ivp(model: RobotModel, ground: GroundParams, setup: TakeoffSetup, k: float, h_b: float) -> float:
     """Summit rise [m] of one takeoff (NaN if the leg did not take off)."""
-    s0 = rest_state_on_ground(model, ground, np.array([h_b])).scalar()
-    y = np.array([s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s], dtype=float)
-    anchor = float(s0.anchor_x_m)
-    l1, l2 = model.geometry.l1_m, model.geometry.l2_m
-    takeoff = np.array([setup.takeoff_length_m, 0.0, k, setup.takeoff_damping_ns_per_m,
-                        setup.angle_k_nm_per_rad, setup.angle_c_nms_per_rad])
-    flight = np.array([setup.flight_length_m, 0.0, setup.flight_k_n_per_m, setup.flight_c_ns_per_m,
-                       setup.angle_k_nm_per_rad, setup.angle_c_nms_per_rad])
-    applied = vmc_step(model.geometry, model.actuator, y[2:4], y[4:6], flight).current_a
-    period = model.control_period_s
-    contact, switched = True, False
-    z_liftoff = np.nan
-
-    def toe_above_ground(t: float, yy: np.ndarray, *args: Any) -> float:
-        return yy[0] - l1 * np.cos(yy[2]) - l2 * np.cos(yy[3]) - ground.height_m
-
-    def trunk_velocity(t: float, yy: np.ndarray, *args: Any) -> float:
-        return yy[1]
-
-    toe_above_ground.terminal = True
-    trunk_velocity.terminal, trunk_velocity.direction = True, -1.0
-
-    def rhs(t: float, yy: np.ndarray, current: np.ndarray, in_contact: bool) -> np.ndarray:
-        zdd, q1dd, q2dd, _ = accelerations(model, ground, _state(yy, in_contact, anchor), current)
-        return np.array([yy[1], zdd, yy[4], yy[5], q1dd, q2dd])
-
-    t = 0.0
+    start, takeoff_gains, flight, applied = at_the_bottom(model, ground, setup, np.array([k]), np.array([h_b]))
+    s0 = start.scalar()
+    y = np.array([s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s, 0.0], dtype=float)
+    anchor, applied, takeoff = float(s0.anchor_x_m), applied[0], takeoff_gains[0]
+    ev = _Takeoff(model, ground)
+    unloaded, left, landed, apex = ev.normal_force, ev.toe_above_ground, ev.toe_above_ground, ev.trunk_velocity
+    period, t = model.control_period_s, 0.0
+    contact, switched, mean_force, z_liftoff = True, False, np.inf, np.nan
     for _ in range(int(np.ceil(setup.max_time_s / period))):
-        gains = flight if switched else takeoff
-        out = vmc_step(model.geometry, model.actuator, y[2:4], y[4:6], gains)
-        switched |= bool(out.leg.length_m >= setup.liftoff_length_m)
-        t_end = t + period
+        out = vmc_step(model.geometry, model.actuator, y[2:4], y[4:6], flight if switched else takeoff)
+        switched |= bool(flight_now(setup, out.leg.length_m, mean_force))
+        t_end, y[6] = t + period, 0.0
         while t < t_end - 1e-15:
-            if contact:
-                toe_above_ground.direction = 1.0
-                events = [toe_above_ground]
+            # in contact: the normal force running out (recorded, the integration goes on) and the
+            # foot leaving the surface (then the flight mode); in the air: a landing, the apex
+            events = [_event(unloaded, -1.0, False), _event(left, 1.0)] if contact else [_event(landed, -1.0),
+                                                                                         _event(apex, -1.0)]
+            sol = solve_ivp(ev.rhs, (t, t_end), y, method="RK45", rtol=RTOL, atol=ATOL, events=events,
+                            args=(applied, contact, anchor))
+            if contact and sol.t_events[0].size:   # the last loaded instant so far
+                z_liftoff = float(sol.y_events[0][-1][0])
+            if sol.status != 1:
+                y, t = sol.y[:, -1], t_end
+                continue
+            hit = 1 if contact else next(i for i, times in enumerate(sol.t_events) if times.size)
+            y, t = sol.y_events[hit][0], float(sol.t_events[hit][0]) + PAST_EVENT_S
+            if contact:                  # the foot left the surface: in the air
+                contact = False
+            elif hit == 0:               # landed again before the apex: not a takeoff
+                return float("nan")
             else:
-                toe_above_ground.direction = -1.0     # a touchdown before the apex
-                events = [toe_above_ground, trunk_velocity]
-            sol = solve_ivp(rhs, (t, t_end), y, method="RK45", rtol=RTOL, atol=ATOL, events=events,
-                            args=(applied, contact))
-            if sol.status == 1:   # an event ended the segment
-                if contact:
-                    y, t = sol.y_events[0][0], float(sol.t_events[0][0])
-                    contact, z_liftoff = False, float(y[0])
-                    t += 1e-12   # past the event, so that it does not fire again at once
-                    continue
-                if sol.t_events[0].size:          # landed again before the apex: not a takeoff
-                    return float("nan")
-                return float(sol.y_events[1][0][0]) - z_liftoff
-            y, t = sol.y[:, -1], t_end
+                return float(y[0]) - z_liftoff
+        mean_force = y[6] / period
         applied = out.current_a
     return float("nan")   # no apex within max_time_s
+
+
+def _event(fn: Any, direction: float, terminal: bool = True) -> Any:
+    """An event of solve_ivp in one direction (terminal: it ends the segment)."""
+    def event(t: float, y: np.ndarray, *args: Any) -> float:
+        return fn(t, y, *args)
+    event.terminal, event.direction = terminal, direction
+    return event
 
 
 def grid_from_config() -> tuple[RobotModel, GroundParams, TakeoffSetup, np.ndarray, np.ndarray]:

@@ -51,3 +51,21 @@ def test_an_offline_takeoff_gives_the_closed_loops_hop():
     true = np.array([true_rise_before(trace, t) for _, t in reports])
     np.testing.assert_allclose(offline, true, atol=0.004)
     assert np.ptp(h_b) > 0.02     # two targets: two different bottoms
+
+
+def test_the_batch_takeoff_agrees_with_solve_ivp_on_the_same_procedure_within_1_mm():
+    """The calibration's batch integrator (25 us semi-implicit Euler) against scipy's RK45 at rtol 1e-9
+    with events (bench/takeoff_ivp.py), both from hop_sim.takeoff's one definition of the procedure
+    (start state, flight switch, rise from the last loaded instant): a low, a middle and a stiff
+    takeoff of the grid. Before the reference took the procedure from there it was 25 mm off."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("takeoff_ivp", config_path("robot.yaml").parents[1]
+                                                  / "bench" / "takeoff_ivp.py")
+    ivp = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ivp)
+    model, ground, setup, _, _ = ivp.grid_from_config()
+    for k, h_b in ((800.0, 0.26), (1500.0, 0.30), (2500.0, 0.35)):
+        batch = float(simulate_takeoff(model, ground, setup, np.array([k]), np.array([h_b])).rise_m[0])
+        reference = ivp.takeoff_ivp(model, ground, setup, k, h_b)
+        assert np.isfinite(batch) and abs(batch - reference) < 1e-3, (k, h_b, batch, reference)

@@ -63,10 +63,12 @@ def bottom_penetration_m(model: RobotModel, ground: GroundParams, setup: Takeoff
     return (push_n + model.foot_mass_kg * model.gravity_m_s2) / ground.stiffness_n_per_m
 
 
-def _at_the_bottom(model: RobotModel, ground: GroundParams, setup: TakeoffSetup, k_arr: np.ndarray,
-                   hb_arr: np.ndarray) -> tuple[PlantState, np.ndarray, np.ndarray, np.ndarray]:
-    """The batch at rest at its bottom heights, the takeoff and flight VMC set points, and the
-    currents in the pipe: at the bottom the flight VMC was still on, so its command is the one applied."""
+def at_the_bottom(model: RobotModel, ground: GroundParams, setup: TakeoffSetup, k_arr: np.ndarray,
+                  hb_arr: np.ndarray) -> tuple[PlantState, np.ndarray, np.ndarray, np.ndarray]:
+    """Where a takeoff starts (the calibration's procedure, also bench/takeoff_ivp.py's): the batch
+    at rest at its bottom heights, sunk into the ground as a landing leaves it, the takeoff and
+    flight VMC set points, and the currents in the pipe: at the bottom the flight VMC was still on,
+    so its command is the one applied during the first period."""
     n = k_arr.size
     state = rest_state_on_ground(model, ground, hb_arr, penetration_m=bottom_penetration_m(model, ground, setup,
                                                                                            hb_arr))
@@ -80,13 +82,25 @@ def _at_the_bottom(model: RobotModel, ground: GroundParams, setup: TakeoffSetup,
     return state, takeoff_gains, flight_gains, applied
 
 
+def flight_now(setup: TakeoffSetup, leg_length_m: FloatArray, mean_force_n: FloatArray) -> FloatArray:
+    """Whether the controller switches to the flight VMC at a period's sample (the calibration's rule,
+    also bench/takeoff_ivp.py's): the sampled leg has reached the liftoff length, or (liftoff_force_n
+    > 0) the ground's mean normal force over the last period fell below it (inf before the first)."""
+    switched = np.asarray(leg_length_m) >= setup.liftoff_length_m
+    if setup.liftoff_force_n > 0.0:
+        switched = switched | (np.asarray(mean_force_n) < setup.liftoff_force_n)
+    return switched
+
+
 def simulate_takeoff(model: RobotModel, ground: GroundParams, setup: TakeoffSetup,
                      k_n_per_m: FloatArray, h_b_m: FloatArray) -> TakeoffResult:
-    """Simulate len(k) takeoffs at once (k and h_B broadcast to one flat batch)."""
+    """Simulate len(k) takeoffs at once (k and h_B broadcast to one flat batch). The rise counts from
+    the trunk's height at the end of the last step with a normal force (the physical liftoff) to
+    the apex; a foot that lands again before the apex is no takeoff (NaN)."""
     k_arr, hb_arr = np.broadcast_arrays(np.asarray(k_n_per_m, float), np.asarray(h_b_m, float))
     k_arr, hb_arr = k_arr.ravel(), hb_arr.ravel()
     n = k_arr.size
-    state, takeoff_gains, flight_gains, applied = _at_the_bottom(model, ground, setup, k_arr, hb_arr)
+    state, takeoff_gains, flight_gains, applied = at_the_bottom(model, ground, setup, k_arr, hb_arr)
     substeps = max(1, int(round(model.control_period_s / setup.dt_s)))
     dt = model.control_period_s / substeps
     lo_speed, lo_time, lo_height, apex = (np.full(n, np.nan) for _ in range(4))
@@ -99,9 +113,7 @@ def simulate_takeoff(model: RobotModel, ground: GroundParams, setup: TakeoffSetu
     for _ in range(int(np.ceil(setup.max_time_s / model.control_period_s))):
         gains = np.where(switched[:, None], flight_gains, takeoff_gains[idx])
         out = vmc_step(model.geometry, model.actuator, state.q_rad, state.qd_rad_s, gains)
-        switched |= out.leg.length_m >= setup.liftoff_length_m
-        if setup.liftoff_force_n > 0.0:   # mean_force starts at inf: no switch before the first period
-            switched |= mean_force < setup.liftoff_force_n
+        switched |= flight_now(setup, out.leg.length_m, mean_force)
         peak[idx] = np.maximum(peak[idx], np.abs(applied).max(axis=-1))
         done = np.zeros(idx.size, dtype=bool)
         mean_force = np.zeros(idx.size)
