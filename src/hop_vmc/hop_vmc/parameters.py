@@ -80,10 +80,7 @@ class Binding:
 
     def read(self, values: Mapping[str, Any]) -> dict[str, Any]:
         """The fields' values from `values` (flat parameter names)."""
-        return {
-            field: reader(values[name] if name in values else self.specs[name].default)
-            for field, (name, reader) in self.fields.items()
-        }
+        return {field: reader(value_of(values, name, self.specs)) for field, (name, reader) in self.fields.items()}
 
     def check(self, obj: Any) -> None:
         """ValueError naming the field and its parameter when a number is outside its range."""
