@@ -27,7 +27,7 @@ def main() -> None:
     robot = load_parameters(config_path("robot.yaml"))
     cal = load_parameters(config_path("calibration.yaml"), NODE)
     model = RobotModel.from_parameters(robot)
-    setup = takeoff_setup_from_parameters(robot, float(cal["integration.dt_s"]), float(cal["integration.max_time_s"]))
+    setup = takeoff_setup_from_parameters(robot, cal)
     height_map = load_height_map()
     h_ref = planner_params_from_parameters(robot, height_map).rls.h_b_ref_m
     print("floor [N/m]  correction              a, b[, c]                   RMS [mm]  max [mm]")

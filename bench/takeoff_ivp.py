@@ -114,7 +114,7 @@ def grid_from_config() -> tuple[RobotModel, GroundParams, TakeoffSetup, np.ndarr
     robot = load_parameters(config_path("robot.yaml"))
     cal = load_parameters(config_path("calibration.yaml"), "hop_calibrate")
     model = RobotModel.from_parameters(robot)
-    setup = takeoff_setup_from_parameters(robot, float(cal["integration.dt_s"]), float(cal["integration.max_time_s"]))
+    setup = takeoff_setup_from_parameters(robot, cal)
     ground = ground_from_parameters(cal)
     k_values = np.linspace(float(cal["grid.k_min_n_per_m"]), float(cal["grid.k_max_n_per_m"]), int(cal["grid.k_count"]))
     h_values = np.linspace(float(cal["grid.h_b_min_m"]), float(cal["grid.h_b_max_m"]), int(cal["grid.h_b_count"]))

@@ -20,6 +20,7 @@ hop_calibrate:
       h_b_max_m: 0.40
     integration:
       dt_s: 2.5e-5                 # 0.1 ms left the summit heights 1.5-2 mm below a converged solve_ivp (make bench)
+      flight_dt_s: 2.0e-4          # once the foot is off the ground: velocity Verlet, no stiff contact to resolve
       max_time_s: 2.0
     ground:
       height_m: 0.0

@@ -13,6 +13,7 @@ from hop_sim.dynamics import (
     _kinematics,
     _mass,
     flight_state,
+    flight_step,
     ground_energy_j,
     impact_velocity,
     lossless,
@@ -115,6 +116,68 @@ def test_ballistic_flight_on_the_rail_matches_the_closed_form(robot_model):
     assert heights[apex] - c0 == pytest.approx(v0 ** 2 / (2 * g_up), abs=1e-3)
     back = apex + int(np.argmax(heights[apex:] <= c0))
     assert times[back] - times[apex] == pytest.approx(np.sqrt(v0 ** 2 / (g_up * g_down)), abs=2e-3)
+
+
+def test_flight_step_keeps_the_ballistic_apex_where_euler_sinks_it(robot_model):
+    """The calibration's step in the air (velocity Verlet at 0.2 ms): a rising leg without friction
+    and without current keeps its shape (in free fall nothing acts inside it), so the trunk flies
+    the parabola v0 t - g t^2 / 2 and reaches v0^2 / 2g. Verlet is exact for a constant
+    acceleration; semi-implicit Euler at the same step ends v0 dt / 2 low."""
+    model = lossless(robot_model)
+    v0, dt, n = 3.0, 2e-4, 1000
+    start = flight_state(model, np.array([1.0]), 0.5, v0)
+    air = GroundParams(height_m=-10.0)
+    verlet, euler, acc = start, start, None
+    zero = np.zeros((1, 2))
+    for _ in range(n):
+        verlet, _, acc = flight_step(model, air, verlet, zero, dt, acc)
+        euler, _ = step(model, air, euler, zero, dt)
+    t, g = n * dt, model.gravity_m_s2
+    exact = 1.0 + v0 * t - 0.5 * g * t * t
+    assert abs(verlet.z_m[0] - exact) < 1e-9
+    assert verlet.zd_m_s[0] == pytest.approx(v0 - g * t, abs=1e-9)
+    assert verlet.q1_rad[0] == pytest.approx(start.q1_rad[0], abs=1e-9)
+    assert euler.z_m[0] - exact == pytest.approx(-0.5 * g * t * dt, rel=1e-3)   # 2 mm here
+
+
+def test_flight_step_follows_a_fine_step_through_a_swinging_flight(robot_model):
+    """With the flight VMC swinging the leg (currents held per 2 ms period, rail and joint friction
+    on), flight_step at 0.2 ms tracks step() at 5 us to a few micrometres over 0.4 s."""
+    model = robot_model
+    air = GroundParams(height_m=-10.0)
+    gains = np.array([[0.5, 0.1, 1000.0, 30.0, 100.0, 4.0]])
+    coarse = fine = flight_state(model, np.array([1.0]), 0.6, 3.0)
+    acc = None
+    for _ in range(200):
+        cur = vmc_step(model.geometry, model.actuator, coarse.q_rad, coarse.qd_rad_s, gains).current_a
+        for _ in range(10):
+            coarse, _, acc = flight_step(model, air, coarse, cur, 2e-4, acc)
+        acc = None   # new currents: the held accelerations are stale
+        cur = vmc_step(model.geometry, model.actuator, fine.q_rad, fine.qd_rad_s, gains).current_a
+        for _ in range(400):
+            fine, _ = step(model, air, fine, cur, 5e-6)
+    assert abs(coarse.z_m[0] - fine.z_m[0]) < 2e-5
+    assert abs(coarse.q1_rad[0] - fine.q1_rad[0]) < 1e-4 and abs(coarse.q2_rad[0] - fine.q2_rad[0]) < 1e-4
+
+
+def test_a_step_given_the_last_kinematics_is_the_same_to_the_bit(robot_model):
+    """step(kin=info.kin) reuses the kinematics the last step computed for its new state: the same
+    numbers as computing them again, through a drop, a touchdown (after which none are handed on)
+    and a stance."""
+    state = flight_state(robot_model, np.array([0.62, 0.7]), 0.55)
+    ground = GroundParams()
+    cur = np.array([[0.5, -0.5], [-0.5, 0.5]])
+    a, b, kin, touchdowns = state, state, None, 0
+    for _ in range(3000):
+        a, info_a = step(robot_model, ground, a, cur, 1e-4)
+        b, info_b = step(robot_model, ground, b, cur, 1e-4, kin=kin)
+        kin = info_b.kin
+        touchdowns += int(np.sum(info_a.touchdown))
+        for x, y in zip((a.z_m, a.zd_m_s, a.q1_rad, a.q2_rad, a.qd1_rad_s, a.qd2_rad_s), (b.z_m, b.zd_m_s, b.q1_rad,
+                                                                                           b.q2_rad, b.qd1_rad_s,
+                                                                                           b.qd2_rad_s)):
+            assert np.array_equal(x, y)
+    assert touchdowns >= 2 and np.all(a.contact)
 
 
 @pytest.mark.parametrize("height", [0.3, 0.45, 0.6])

@@ -42,7 +42,7 @@ def test_an_offline_takeoff_gives_the_closed_loops_hop():
                                  adaptation="relative")
     trace = run_closed_loop(model, model, params, ground, 6.0, target_schedule=[(0.0, 0.5), (3.0, 0.7)],
                             contact=ContactParams(60.0))
-    setup = takeoff_setup_from_parameters(robot, float(cal["integration.dt_s"]), float(cal["integration.max_time_s"]))
+    setup = takeoff_setup_from_parameters(robot, cal)
     reports = list(zip(trace.reports, trace.report_t_s))[1:]   # the first hop starts from the drop
     assert len(reports) >= 4
     k = np.array([r[3] for r, _ in reports])
@@ -54,7 +54,8 @@ def test_an_offline_takeoff_gives_the_closed_loops_hop():
 
 
 def test_the_batch_takeoff_agrees_with_solve_ivp_on_the_same_procedure_within_1_mm():
-    """The calibration's batch integrator (25 us semi-implicit Euler) against scipy's RK45 at rtol 1e-9
+    """The calibration's batch integrator (25 us semi-implicit Euler on the ground, 0.2 ms velocity
+    Verlet in the air: config/calibration.yaml) against scipy's RK45 at rtol 1e-9
     with events (bench/takeoff_ivp.py), both from hop_sim.takeoff's one definition of the procedure
     (start state, flight switch, rise from the last loaded instant): a low, a middle and a stiff
     takeoff of the grid. Before the reference took the procedure from there it was 25 mm off."""

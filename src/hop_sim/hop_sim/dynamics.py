@@ -152,6 +152,7 @@ class StepInfo(NamedTuple):
     grf_z_n: Any        # normal ground reaction on the foot during the step [N]
     touchdown: Any
     liftoff: Any
+    kin: Any = None     # the new state's kinematics, for the next step (None after an impact)
 
 
 def toe_world(model: RobotModel, state: PlantState) -> FloatArray:
@@ -247,9 +248,10 @@ def ground_force_n(ground: GroundParams, contact: Any, anchor_x_m: Any, k: _Kin,
 
 
 def accelerations(model: RobotModel, ground: GroundParams, state: PlantState,
-                  current_a: FloatArray, xp: Any = np) -> tuple[Any, Any, Any, Any]:
-    """(z_dd, q1_dd, q2_dd, F_z) for the motor currents (..., 2) held over the step."""
-    k = _kinematics(model, state, xp)
+                  current_a: FloatArray, xp: Any = np, kin: _Kin | None = None) -> tuple[Any, Any, Any, Any]:
+    """(z_dd, q1_dd, q2_dd, F_z) for the motor currents (..., 2) held over the step (`kin`: the
+    state's kinematics when the caller has them)."""
+    k = _kinematics(model, state, xp) if kin is None else kin
     f_x, f_z = ground_force_n(ground, state.contact, state.anchor_x_m, k, xp)
     t, g = model.mass_terms(), model.gravity_m_s2
     act = model.actuator
@@ -290,16 +292,50 @@ def impact_velocity(model: RobotModel, state: PlantState, xp: Any = np) -> tuple
 
 
 def step(model: RobotModel, ground: GroundParams, state: PlantState, current_a: FloatArray,
-         dt_s: float, xp: Any = np) -> tuple[PlantState, StepInfo]:
+         dt_s: float, xp: Any = np, kin: _Kin | None = None) -> tuple[PlantState, StepInfo]:
     """Advance by dt_s with the motor currents held (semi-implicit Euler plus events). With
-    xp=SCALAR the state is one robot in Python floats and current_a two floats."""
-    zdd, q1dd, q2dd, f_z = accelerations(model, ground, state, current_a, xp)
+    xp=SCALAR the state is one robot in Python floats and current_a two floats. `kin`: the last
+    step's StepInfo.kin of this same state (saves computing them again; the same numbers)."""
+    zdd, q1dd, q2dd, f_z = accelerations(model, ground, state, current_a, xp, kin)
     zd = state.zd_m_s + dt_s * zdd
     qd1 = state.qd1_rad_s + dt_s * q1dd
     qd2 = state.qd2_rad_s + dt_s * q2dd
     new = PlantState(state.z_m + dt_s * zd, zd, state.q1_rad + dt_s * qd1, state.q2_rad + dt_s * qd2,
                      qd1, qd2, state.contact, state.anchor_x_m)
-    k = _kinematics(model, new, xp)
+    return _events(model, ground, state, new, f_z, xp)
+
+
+def flight_step(model: RobotModel, ground: GroundParams, state: PlantState, current_a: FloatArray, dt_s: float,
+                acc: tuple[Any, Any, Any] | None = None) -> tuple[PlantState, StepInfo, tuple[Any, Any, Any] | None]:
+    """Advance a batch whose feet are off the ground by dt_s (velocity Verlet, second order: the
+    free flight needs no stiff contact resolved, so a longer step than step()'s keeps the apex to a
+    fraction of a millimetre). `acc`: the accelerations the last flight_step returned for this
+    state (None: computed). Events as step(); returns (state, info, accelerations at the new state
+    with its predicted velocities, or None after an impact)."""
+    if acc is None:
+        acc = accelerations(model, ground, state, current_a)[:3]
+    zdd, q1dd, q2dd = acc
+    h = 0.5 * dt_s
+    vz, v1, v2 = state.zd_m_s + h * zdd, state.qd1_rad_s + h * q1dd, state.qd2_rad_s + h * q2dd
+    moved = PlantState(state.z_m + dt_s * vz, vz + h * zdd, state.q1_rad + dt_s * v1, state.q2_rad + dt_s * v2,
+                       v1 + h * q1dd, v2 + h * q2dd, state.contact, state.anchor_x_m)
+    k = _kinematics(model, moved)
+    zdd, q1dd, q2dd, f_z = accelerations(model, ground, moved, current_a, np, k)
+    new = PlantState(moved.z_m, vz + h * zdd, moved.q1_rad, moved.q2_rad, v1 + h * q1dd, v2 + h * q2dd,
+                     state.contact, state.anchor_x_m)
+    # the same positions: only the toe's velocity changes
+    k = k._replace(xd=k.jx1 * new.qd1_rad_s + k.jx2 * new.qd2_rad_s,
+                   zd=new.zd_m_s + k.jz1 * new.qd1_rad_s + k.jz2 * new.qd2_rad_s)
+    new, info = _events(model, ground, state, new, f_z, np, k)
+    return new, info, ((zdd, q1dd, q2dd) if info.kin is not None else None)
+
+
+def _events(model: RobotModel, ground: GroundParams, state: PlantState, new: PlantState, f_z: Any,
+            xp: Any, kin: _Kin | None = None) -> tuple[PlantState, StepInfo]:
+    """Liftoff and touchdown between `state` and `new` (the foot leaving or entering the ground),
+    with the inelastic impact of a touchdown applied (`kin`: new's kinematics, if known)."""
+    zd, qd1, qd2 = new.zd_m_s, new.qd1_rad_s, new.qd2_rad_s
+    k = _kinematics(model, new, xp) if kin is None else kin
     depth = ground.height_m - k.z
     liftoff = xp.logical_and(state.contact, depth <= 0.0)
     touchdown = xp.logical_and(xp.logical_not(state.contact), xp.logical_and(depth > 0.0, k.zd < 0.0))
@@ -312,9 +348,9 @@ def step(model: RobotModel, ground: GroundParams, state: PlantState, current_a: 
         if xp is np and np.ndim(state.z_m) == 0:
             new = PlantState(*(v[()] for v in (new.z_m, new.zd_m_s, new.q1_rad, new.q2_rad, new.qd1_rad_s,
                                                new.qd2_rad_s, new.contact, new.anchor_x_m)))
-    else:
-        new = PlantState(new.z_m, zd, new.q1_rad, new.q2_rad, qd1, qd2, contact, state.anchor_x_m)
-    return new, StepInfo(f_z, touchdown, liftoff)
+        return new, StepInfo(f_z, touchdown, liftoff)
+    new = PlantState(new.z_m, zd, new.q1_rad, new.q2_rad, qd1, qd2, contact, state.anchor_x_m)
+    return new, StepInfo(f_z, touchdown, liftoff, k)
 
 
 def mechanical_energy_j(model: RobotModel, state: PlantState) -> Any:
