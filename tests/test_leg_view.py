@@ -219,9 +219,10 @@ def test_the_spring_zigzags_between_hip_and_toe():
     assert max(abs(p[0]) for p in pts) == pytest.approx(0.02)
 
 
-def _write_bag(bag, trace, phases=True, joint_states=True):
+def _write_bag(bag, trace, phases=True, joint_states=True, flush_period_s=0.5):
     """A bag of a closed_loop.py trace as hop-record writes it: joint states (with the effort), the
-    planner's phases when they changed, its hop reports (without joint states: the rest alone)."""
+    planner's phases when they changed, its hop reports (without joint states: the rest alone),
+    flushed to the disk every flush_period_s of the trace (record.flush_period_s)."""
     from hop_height.bag import DurableWriter, typestore
     from hop_height.planner import HOP_REPORT_FIELDS
 
@@ -250,11 +251,13 @@ def _write_bag(bag, trace, phases=True, joint_states=True):
                 w.write(report, ns + 2000, ser(T["std_msgs/msg/Float64MultiArray"](
                     layout=T["std_msgs/msg/MultiArrayLayout"](dim=dims, data_offset=0),
                     data=np.array(report_at[i], dtype=float)), "std_msgs/msg/Float64MultiArray"))
+            if i and i % max(1, round(flush_period_s / 0.002)) == 0:
+                w.flush()
     return bag
 
 
-def _hop_bag(tmp_path, rigid_model):
-    """A bag of 3 s of the whole controller hopping (closed_loop.py) on sim.yaml's plant."""
+def _hop_bag(tmp_path, rigid_model, duration_s=3.0):
+    """A bag of duration_s of the whole controller hopping (closed_loop.py) on sim.yaml's plant."""
     from hop_height.contact import ContactParams
     from hop_height.height_map import load_height_map
     from hop_height.planner_params import planner_params_from_parameters
@@ -264,8 +267,8 @@ def _hop_bag(tmp_path, rigid_model):
 
     sim = load_parameters(config_path("sim.yaml"))
     params = planner_params_from_parameters(load_parameters(config_path("robot.yaml")), load_height_map())
-    trace = run_closed_loop(RobotModel.from_parameters(sim), rigid_model, params, ground_from_parameters(sim), 3.0,
-                            initial_hip_m=0.75, contact=ContactParams(60.0))
+    trace = run_closed_loop(RobotModel.from_parameters(sim), rigid_model, params, ground_from_parameters(sim),
+                            duration_s, initial_hip_m=0.75, contact=ContactParams(60.0))
     return _write_bag(tmp_path / "hops", trace), trace
 
 
@@ -383,3 +386,33 @@ def test_hop_analyze_takes_short_and_empty_recordings_without_a_traceback(tmp_pa
         w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
     assert analyze_main([str(empty), "--out", str(tmp_path / "e-out")]) == 0
     assert "no joint states" in (tmp_path / "e-out" / "report.md").read_text()
+
+
+def test_hop_analyze_takes_a_bag_cut_by_a_power_loss_before_and_after_repair(tmp_path, rigid_model, capsys):
+    """Five hops recorded, the file cut in the middle of a chunk as a power loss leaves it (no
+    summary, a torn record): hop-analyze says what is wrong and how to mend it (exit 2, no
+    traceback); `hop-bag repair` keeps what reached the disk and hop-analyze reads that whole."""
+    from hop_height.analyze import main as analyze_main
+    from hop_height.bag import repair
+
+    bag, trace = _hop_bag(tmp_path, rigid_model, duration_s=5.5)
+    assert len(trace.reports) >= 5
+    out = tmp_path / "whole-out"
+    assert analyze_main([str(bag), "--out", str(out)]) == 0
+    whole = (out / "hops.csv").read_text().strip().splitlines()
+    assert len(whole) - 1 == len(trace.reports)        # a header and a row per hop
+    (path,) = list(bag.glob("*.mcap"))
+    data = path.read_bytes()
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    (cut / path.name).write_bytes(data[:int(len(data) * 0.7)])
+    capsys.readouterr()
+    code = analyze_main([str(cut), "--out", str(tmp_path / "cut-out")])
+    err = capsys.readouterr().err
+    assert code == 2 and "hop-analyze:" in err and "Traceback" not in err
+    assert "hop-bag repair" in err
+    mended = repair(cut).out
+    assert analyze_main([str(mended), "--out", str(tmp_path / "mended-out")]) == 0
+    rows = (tmp_path / "mended-out" / "hops.csv").read_text().strip().splitlines()
+    assert 1 <= len(rows) - 1 < len(trace.reports)       # the hops before the cut, no more
+    assert rows[1:] == whole[1:len(rows)]

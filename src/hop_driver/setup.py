@@ -29,6 +29,8 @@ setup(
         "console_scripts": [
             "driver_node = hop_driver.node:main",
             "hop-can-log = hop_driver.canlog:main",
+            "hop-commission = hop_driver.commission:main",
+            "commission = hop_driver.commission:main",
         ],
         # python-can finds the interface by this name: can.Bus(interface="hop_unix", channel=PATH)
         "can.interface": [

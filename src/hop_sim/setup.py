@@ -34,6 +34,7 @@ setup(
             "hop-identify = hop_sim.identify_sim:main",
             "hop-emulated-drives = hop_sim.drives_process:main",
             "emulated_driver_node = hop_sim.emulated_driver:main",
+            "hop-commission-emulated = hop_sim.commission_stand:main",
         ],
     },
 )

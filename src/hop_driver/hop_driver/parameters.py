@@ -88,4 +88,28 @@ SPECS: dict[str, ParamSpec] = {
     "safety.limit_damping_a_per_rad_s": ParamSpec(
         1.0, "outside a limit the current is -this * q_dot [A s/rad]", 0.0, 100.0
     ),
+    "commission.move_rad": ParamSpec(
+        0.5,
+        "hop-commission: how far the operator turns each joint by hand (a jig or the stops make it exact) [rad]",
+        0.05,
+        3.0,
+    ),
+    "commission.reference_pose_rad": ParamSpec(
+        [0.7754, -0.7754], "hop-commission: the joint angles of the pose at which the zero offsets are taken [rad]"
+    ),
+    "commission.step_current_a": ParamSpec(
+        [3.0, -3.0], "hop-commission: the current step per joint with the leg in the air, away from the limits [A]"
+    ),
+    "commission.step_s": ParamSpec(
+        0.3, "hop-commission: how long the current step lasts, and the rest after it [s]", 0.05, 5.0
+    ),
+    "commission.current_limit_a": ParamSpec(
+        5.0, "hop-commission: the current limit while the drives are enabled [A]", 0.1, 100.0
+    ),
+    "commission.scale_tolerance": ParamSpec(
+        0.05, "hop-commission: relative error of the encoder scale or a rated value that is still right", 0.001, 0.5
+    ),
+    "commission.offset_tolerance_rad": ParamSpec(
+        0.02, "hop-commission: zero offset error that is still right [rad]", 0.0001, 0.5
+    ),
 }

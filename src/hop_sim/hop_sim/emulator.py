@@ -346,6 +346,7 @@ class EmulatedDrive:
         self._expired_rpdo_s = math.nan   # the last RPDO's time when it ran out
         self.expired_at_s = math.nan      # the bus time at which it last ran out (the current went to zero)
         self.faults: dict[str, int] = {}
+        self.refused_writes: set[int] = set()   # objects whose SDO writes it refuses (read-only in its firmware)
         self.emcy_sent: list[int] = []    # every EMCY code this drive sent, oldest first
         self._pending: list[tuple[int, bytes]] = []
         self._rpdo_buffer: dict[int, bytes] = {}    # synchronous RPDOs received, applied at the next SYNC
@@ -490,6 +491,14 @@ class EmulatedDrive:
             else:
                 self.faults[fault] = count
 
+    def turn_by_hand(self, q_rad: float) -> None:
+        """The joint turned from outside, the drive disabled (an operator's hand): the encoder
+        reads q_rad from now on, at rest."""
+        with self._lock:
+            self.q, self.qd = q_rad, 0.0
+            if isinstance(self.load, MotorLoad):
+                self.load.q, self.load.qd = q_rad, 0.0
+
     def clear(self, fault: str) -> None:
         with self._lock:
             self.faults.pop(fault, None)
@@ -602,6 +611,8 @@ class EmulatedDrive:
         if self.faults.get("sdo_abort", 0) > 0:   # on request: refused, as in a state that does not allow it
             self.faults["sdo_abort"] -= 1
             raise SdoAbortedError(ABORT_DEVICE_STATE)
+        if index in self.refused_writes:
+            raise SdoAbortedError(ABORT_READ_ONLY)
         value = od.decode_raw(data) if od.data_type in dt.NUMBER_TYPES else None
         if value is not None:
             if od.min is not None and value < od.min:
