@@ -29,6 +29,7 @@ import copy
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -40,6 +41,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / "config"
+KEEP = REPO / "build" / "robustness"   # every run's log and report, kept after the sweep
 TARGETS = "0.5@0,0.3@9,0.65@15,0.4@21,0.55@27"
 GROUNDS = "0.48@0,0@4"
 TOL_M, EST_TOL_M = 0.02, 0.01
@@ -154,6 +156,16 @@ def meets_goal(row: dict) -> bool:
             and row["worst_true_error_m"] <= TOL_M and row["worst_estimate_error_m"] <= EST_TOL_M)
 
 
+def _keep(key: tuple[str, str], log: Path, report: Path) -> None:
+    """Each run's log and report into KEEP (the work directory goes at the end): a row that
+    misses its goal can be looked into afterwards."""
+    KEEP.mkdir(parents=True, exist_ok=True)
+    stem = "_".join("".join(c if c.isalnum() else "-" for c in part) for part in key)
+    for path, suffix in ((log, ".log"), (report, ".json")):
+        if path.is_file():
+            shutil.copyfile(path, KEEP / f"{stem}{suffix}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="robustness.py", description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=2)
@@ -208,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
                     if proc.poll() is None:
                         continue
                     running.remove(entry)
+                    _keep(key, log, report)
                     if proc.returncode == 0 and report.is_file():
                         data = json.loads(report.read_text())
                         rows[key] = {**row_from_report(data, grounds), **adaptation_metrics(data)}
