@@ -27,6 +27,7 @@ import json
 import os
 import platform
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -198,9 +199,16 @@ def bench_driver(seconds: float, env: dict[str, str]) -> dict[str, Any]:
                                ("driver and VMC composed, direct hand-off; planner apart (default)", "loop",
                                 ["--layout", "loop", "--handoff", "direct"]),
                                ("the same at SCHED_FIFO 50 (--rt-priority 50)", "loop_rt",
-                                ["--layout", "loop", "--handoff", "direct", "--rt-priority", "50"])):
+                                ["--layout", "loop", "--handoff", "direct", "--rt-priority", "50"]),
+                               # what recording costs the loop (issue 24): the bag alone, then with the CAN log
+                               ("the default recording, without the CAN log (--record DIR --no-can-log)", "rec",
+                                ["--record", str(OUT / "rec_bags"), "--no-can-log"]),
+                               ("the default recording, with the CAN log (--record DIR)", "rec_can",
+                                ["--record", str(OUT / "rec_can_bags")])):
         timing = OUT / f"loop_driver_{tag}.npz"
         timing.unlink(missing_ok=True)
+        if "--record" in layout:   # a bag of this run only
+            shutil.rmtree(layout[layout.index("--record") + 1], ignore_errors=True)
         drv = params_file(REPO / "config" / "driver.yaml", OUT / f"driver_{tag}.yaml",
                           {"bench.timing_file": str(timing)})
         print(f"bench: driver with emulated drives, {label}, {seconds:.0f} s ...", flush=True)
