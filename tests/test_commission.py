@@ -76,8 +76,7 @@ def test_every_mistake_of_the_stand_is_tested():
 
 def test_the_overlays_carry_what_was_learnt_and_config_is_never_written(tmp_path):
     result = commission("zero_offset", PARAMS, log=lambda s: None)
-    config = _config()
-    paths = {p.name: p for p in write_outputs(tmp_path / "out", result, config, "test")}
+    paths = {p.name: p for p in write_outputs(tmp_path / "out", result, "test")}
     assert set(paths) == {"driver_overlay.yaml", "robot_overlay.yaml", "report.md"}
     merged = load_parameters(f"{config_path('driver.yaml')},{paths['driver_overlay.yaml']}", "hop_driver")
     assert merged["drives.zero_offsets_rad"] == pytest.approx([0.3, 0.0], abs=1e-3)
@@ -88,7 +87,7 @@ def test_the_overlays_carry_what_was_learnt_and_config_is_never_written(tmp_path
     report = paths["report.md"].read_text()
     assert "| zero | FAIL |" in report and "1 FAIL, 0 WARN" in report
     with pytest.raises(ValueError, match="never into"):
-        write_outputs(config_path("driver.yaml").parent / "commission", result, config, "test")
+        write_outputs(config_path("driver.yaml").parent / "commission", result, "test")
 
 
 def test_the_step_fit_recovers_a_known_joint():

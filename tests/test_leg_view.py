@@ -233,7 +233,7 @@ def _write_bag(bag, trace, phases=True, joint_states=True, flush_period_s=0.5):
         js = w.add_topic("/joint_states", "sensor_msgs/msg/JointState") if joint_states else None
         phase = w.add_topic("/hop/phase", "std_msgs/msg/String") if phases else None
         report = w.add_topic("/hop/hop_report", "std_msgs/msg/Float64MultiArray")
-        last = None
+        last, flushed_s = None, 0.0
         report_at = dict(zip((round(t / 0.002) for t in trace.report_t_s), trace.reports))
         efforts = trace.effort_nm or [np.zeros(2)] * len(trace.t_s)
         for i, (t, q, qd, e, p) in enumerate(zip(trace.t_s, trace.q_rad, trace.qd_rad_s, efforts, trace.phase)):
@@ -251,8 +251,9 @@ def _write_bag(bag, trace, phases=True, joint_states=True, flush_period_s=0.5):
                 w.write(report, ns + 2000, ser(T["std_msgs/msg/Float64MultiArray"](
                     layout=T["std_msgs/msg/MultiArrayLayout"](dim=dims, data_offset=0),
                     data=np.array(report_at[i], dtype=float)), "std_msgs/msg/Float64MultiArray"))
-            if i and i % max(1, round(flush_period_s / 0.002)) == 0:
+            if t - flushed_s >= flush_period_s:
                 w.flush()
+                flushed_s = t
     return bag
 
 

@@ -52,7 +52,6 @@ from hop_vmc.parameters import Binding, tuple_of
 
 SCAN_WAIT_S = 0.3            # answers to the scan's SDO requests come within this
 READOUT_PERIOD_S = 0.25      # the live readout while the operator turns a joint
-SUPERVISION_MARGIN_MS = 25.0   # a drive's heartbeat consumer may fire this much after its time
 LATE_INTERVALS = 1.5         # a sample interval longer than this many periods is left out of the step fit
 SETTINGS = Binding(SPECS, {
     "move_rad": ("commission.move_rad", float),
@@ -62,6 +61,8 @@ SETTINGS = Binding(SPECS, {
     "current_limit_a": ("commission.current_limit_a", float),
     "scale_tolerance": ("commission.scale_tolerance", float),
     "offset_tolerance_rad": ("commission.offset_tolerance_rad", float),
+    "fit_min_r_squared": ("commission.fit_min_r_squared", float),
+    "supervision_margin_ms": ("commission.supervision_margin_ms", float),
 })
 
 
@@ -74,6 +75,8 @@ class Settings:
     current_limit_a: float = SETTINGS.default("current_limit_a")
     scale_tolerance: float = SETTINGS.default("scale_tolerance")
     offset_tolerance_rad: float = SETTINGS.default("offset_tolerance_rad")
+    fit_min_r_squared: float = SETTINGS.default("fit_min_r_squared")
+    supervision_margin_ms: float = SETTINGS.default("supervision_margin_ms")
 
     def __post_init__(self) -> None:
         SETTINGS.check(self)
@@ -95,15 +98,19 @@ class OperatorHands:
 
     def _wait(self, text: str, readout: Callable[[], str] | None) -> None:
         done = threading.Event()
+        shower = None
         if readout is not None:
             def show() -> None:
                 while not done.wait(READOUT_PERIOD_S):
                     print(f"\r  {readout()}   ", end="", flush=True)
-            threading.Thread(target=show, daemon=True).start()
+            shower = threading.Thread(target=show, daemon=True)
+            shower.start()
         try:
             input(f"{text}\n  press Enter when done ")
         finally:
             done.set()
+            if shower is not None:   # its SDO transfer ends before the caller starts its own
+                shower.join()
             print()
 
     def move(self, joint: int, name: str, angle_rad: float, readout: Callable[[], str]) -> None:
@@ -124,6 +131,8 @@ class Result:
     found: list[int] = field(default_factory=list)
     learnt: Learnt | None = None
     fits: list[JointFit] = field(default_factory=list)
+    #: the joints' friction for robot.yaml's actuator (the mean of the fits), when every fit is good
+    actuator_fit: dict[str, float] | None = None
 
     @property
     def failed(self) -> bool:
@@ -189,9 +198,9 @@ class Commissioner:
         network.scanner.search()
         time.sleep(SCAN_WAIT_S)
         found = sorted(set(network.scanner.nodes) - {self.config.master_node_id})
-        master.bus.set_filters(receive_filters(self.config.node_ids))
         self.result.found = found
         self.result.infos = {n: read_info(network, n) for n in found}
+        master.bus.set_filters(receive_filters(self.config.node_ids))
         self._check(identity_checks(found, self.result.infos, self.config, self.safety.max_current_a,
                                     self.settings.scale_tolerance))
         return all(n in found for n in self.config.node_ids)
@@ -225,7 +234,7 @@ class Commissioner:
         self.hands.hold(s.reference_pose_rad, readout)
         counts = self._counts(master)
         checks, learnt.zero_offsets_rad = offset_checks(s.reference_pose_rad, [counts[n] for n in learnt.node_ids],
-                                                        learnt, c, c.gear_ratio, s.offset_tolerance_rad)
+                                                        learnt, c, s.offset_tolerance_rad)
         self._check(checks)
         self.result.learnt = learnt
         return True
@@ -234,13 +243,12 @@ class Commissioner:
         """The driver's configuration with what the hand moves showed: the rest runs on it."""
         learnt = self.result.learnt
         assert learnt is not None
-        per_rev = float(np.mean(learnt.counts_per_rev))
+        per_rev = learnt.encoder_counts_per_rev
         if abs(learnt.counts_per_rev[0] - learnt.counts_per_rev[1]) > self.settings.scale_tolerance * per_rev:
             self._check([Check("hand", Status.WARN, f"the joints' encoder scales differ: {learnt.counts_per_rev}",
                                "one drives.encoder_counts_per_rev serves both: check the gear ratios")])
-        # the consumer time counts from our first heartbeat: none may be missed while this tool sleeps
         return replace(self.config, node_ids=tuple(learnt.node_ids), polarity=tuple(learnt.polarity),
-                       encoder_counts_per_rev=round(per_rev), zero_offsets_rad=tuple(learnt.zero_offsets_rad))
+                       encoder_counts_per_rev=per_rev, zero_offsets_rad=tuple(learnt.zero_offsets_rad))
 
     def _enabled_steps(self, config: DriverConfig) -> None:
         """3. configured as the driver does, enabled at a low current: supervision read back, a
@@ -262,6 +270,7 @@ class Commissioner:
                 return
             for j in range(len(config.node_ids)):
                 self._step(master, j)
+            self._actuator_fit(len(config.node_ids))
             self._supervision(master)
         finally:
             master.close()
@@ -281,13 +290,13 @@ class Commissioner:
         return out
 
     def _cycles(self, master: ElmoMaster, count: int, command: Callable[[int, Reading], tuple[list[float], list[int]]],
-                until: Callable[[Reading], bool] | None = None) -> list[tuple[float, Reading]]:
-        """`count` cycles on the control period's grid (or until `until`): (time, reading) each."""
+                until: Callable[[Reading], bool] | None = None) -> list[Reading]:
+        """`count` cycles on the control period's grid (or until `until`): the reading before each."""
         period, out = master.config.cycle_period_s, []
         deadline = time.monotonic()
         for k in range(count):
             reading = master.reading()
-            out.append((time.monotonic(), reading))
+            out.append(reading)
             if until is not None and until(reading):
                 break
             current, controlwords = command(k, reading)
@@ -302,7 +311,7 @@ class Commissioner:
         steps = self._cycles(master, int(master.config.enable_timeout_s / period) + 2,
                              lambda k, r: ([0.0] * n, enable_controlwords(r.states)),
                              until=lambda r: all(s is State.OPERATION_ENABLED for s in r.states))
-        states = steps[-1][1].states
+        states = steps[-1].states
         ok = all(s is State.OPERATION_ENABLED for s in states)
         self._check([Check("enable", Status.PASS if ok else Status.FAIL,
                            f"enable: {[s.value for s in states]} after {len(steps)} cycles",
@@ -345,19 +354,27 @@ class Commissioner:
             return
         fit = fit_joint(t, q, qd, torque, np.array([r.sample_sync for r in rows]), LATE_INTERVALS * period)
         self.result.fits.append(fit)
-        good = fit.r_squared >= 0.9
+        good = fit.r_squared >= s.fit_min_r_squared
         self._check([Check("step", Status.PASS if good else Status.WARN,
                            f"{name}: {step_a:+.1f} A moved it {moved:+.4f} rad; fit J {fit.inertia_kgm2:.4f} kg m^2, "
                            f"B {fit.viscous_nms_per_rad:.3f} N m s/rad, S {fit.static_nm:.3f} N m, "
                            f"K {fit.stiffness_nm_per_rad:.2f} N m/rad (R^2 {fit.r_squared:.3f}, {fit.samples} samples)",
                            "" if good else "the fit is poor: a longer commission.step_s or a larger step current")])
 
+    def _actuator_fit(self, joints: int) -> None:
+        """robot.yaml's joint friction from the steps: the fits' mean, when every joint's is good."""
+        fits = self.result.fits
+        if len(fits) == joints and all(f.r_squared >= self.settings.fit_min_r_squared for f in fits):
+            self.result.actuator_fit = {
+                "viscous_friction_nms_per_rad": round(float(np.mean([f.viscous_nms_per_rad for f in fits])), 4),
+                "static_friction_nm": round(float(np.mean([f.static_nm for f in fits])), 4)}
+
     def _supervision(self, master: ElmoMaster) -> None:
         """Our heartbeat and SYNC stop: each drive must report 0x8130 within its consumer time,
         counted on the bus's clock (the frames' time stamps), not by when this process looked."""
         c = master.config
         assert master.network is not None
-        n, every = len(c.node_ids), max(1, int(round(c.heartbeat_ms / 1000.0 / c.cycle_period_s)))
+        n, every = len(c.node_ids), master.heartbeat_every
         seen: dict[int, float] = {}
 
         def on_emcy(can_id: int, data: bytearray, timestamp: float) -> None:
@@ -380,7 +397,7 @@ class Commissioner:
             time.sleep(0.005)
         for node_id in c.node_ids:
             ms = (seen[node_id] - last_heartbeat) * 1000.0 if node_id in seen else None
-            ok = ms is not None and ms <= c.consumer_heartbeat_ms + SUPERVISION_MARGIN_MS
+            ok = ms is not None and ms <= c.consumer_heartbeat_ms + self.settings.supervision_margin_ms
             self._check([Check("supervision", Status.PASS if ok else Status.FAIL,
                                f"drive {node_id}: " + (f"stopped by itself {ms:.0f} ms after our last heartbeat "
                                                        f"(0x1016: {c.consumer_heartbeat_ms} ms)" if ms is not None
@@ -396,7 +413,7 @@ class Commissioner:
         self._cycles(master, int(master.config.fault_reset_timeout_s / period) + 5,
                      lambda k, r: ([0.0] * n, fault_reset_controlwords(k, r.states)))
         rows = self._cycles(master, 5, lambda k, r: ([0.0] * n, disable_controlwords(n)))
-        states = rows[-1][1].states
+        states = rows[-1].states
         ok = not any(s in FAULT_STATES for s in states)
         self._check([Check("supervision", Status.PASS if ok else Status.FAIL,
                            f"fault reset: {[s.value for s in states]}", "" if ok else "power-cycle the drives")])
@@ -416,7 +433,7 @@ def _overlay(section: Mapping[str, Any], note: str) -> str:
                                           default_flow_style=None)
 
 
-def write_outputs(out: Path, result: Result, config: DriverConfig, command: str) -> list[Path]:
+def write_outputs(out: Path, result: Result, command: str) -> list[Path]:
     """driver_overlay.yaml, robot_overlay.yaml (when both fits are good) and report.md in `out`,
     which may not be the project's config/ directory."""
     out = outside_config(out)
@@ -427,17 +444,15 @@ def write_outputs(out: Path, result: Result, config: DriverConfig, command: str)
     if result.learnt is not None:
         lt = result.learnt
         drives = {"node_ids": lt.node_ids, "polarity": lt.polarity,
-                  "encoder_counts_per_rev": float(round(float(np.mean(lt.counts_per_rev)))),
+                  "encoder_counts_per_rev": lt.encoder_counts_per_rev,
                   "zero_offsets_rad": [round(x, 5) for x in lt.zero_offsets_rad]}
         path = out / "driver_overlay.yaml"
         path.write_text(_overlay({"drives": drives}, f"{note}\n# use as --driver-params config/driver.yaml,{path}"))
         written.append(path)
-    if len(result.fits) == len(config.node_ids) and all(f.r_squared >= 0.9 for f in result.fits):
-        actuator = {"viscous_friction_nms_per_rad": round(float(np.mean([f.viscous_nms_per_rad for f in result.fits])),
-                                                          4),
-                    "static_friction_nm": round(float(np.mean([f.static_nm for f in result.fits])), 4)}
+    if result.actuator_fit is not None:
         path = out / "robot_overlay.yaml"
-        path.write_text(_overlay({"actuator": actuator}, note + "\n# the joints' friction from the current steps"))
+        path.write_text(_overlay({"actuator": result.actuator_fit}, note + "\n# the joints' friction from the current "
+                                                                             "steps"))
         written.append(path)
     path = out / "report.md"
     path.write_text(report_markdown(result, note))
@@ -481,7 +496,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = replace(config, interface=args.interface or config.interface, channel=args.channel or config.channel)
         out = outside_config(Path(args.out or Path("build") / "commission" / datetime.now().strftime("%Y%m%d_%H%M%S")))
         result = Commissioner(config, safety, settings, OperatorHands()).run(enabled_steps=not args.no_current)
-        paths = write_outputs(out, result, config, " ".join(["hop-commission", *(argv or sys.argv[1:])]))
+        paths = write_outputs(out, result, " ".join(["hop-commission", *(argv or sys.argv[1:])]))
     except (DriveError, ValueError, OSError, KeyError) as err:
         print(f"hop-commission: {err}", file=sys.stderr)
         return 2

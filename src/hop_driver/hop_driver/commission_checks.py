@@ -65,6 +65,11 @@ class Learnt:
     counts_per_rev: list[float]
     zero_offsets_rad: list[float] = field(default_factory=list)
 
+    @property
+    def encoder_counts_per_rev(self) -> float:
+        """The one drives.encoder_counts_per_rev for both: the mean, whole counts."""
+        return float(round(float(np.mean(self.counts_per_rev))))
+
 
 @dataclass(frozen=True)
 class JointFit:
@@ -183,11 +188,11 @@ def move_checks(joint: int, angle_rad: float, delta_counts: Mapping[int, int], c
 
 
 def offset_checks(pose_rad: Sequence[float], counts: Sequence[int], learnt: Learnt, config: DriverConfig,
-                  gear_ratio: float, tolerance_rad: float) -> tuple[list[Check], list[float]]:
+                  tolerance_rad: float) -> tuple[list[Check], list[float]]:
     """The zero offsets at the reference pose (the driver's q = polarity counts / counts_per_rad - offset)."""
     out, offsets = [], []
     for j, (q_ref, c) in enumerate(zip(pose_rad, counts)):
-        per_rad = learnt.counts_per_rev[j] * gear_ratio / (2.0 * math.pi)
+        per_rad = learnt.counts_per_rev[j] * config.gear_ratio / (2.0 * math.pi)
         offset = learnt.polarity[j] * c / per_rad - q_ref
         offsets.append(offset)
         label = config.joints[j]

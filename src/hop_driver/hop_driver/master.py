@@ -252,7 +252,8 @@ class ElmoMaster:
         #: one SYNC), once per SYNC: the driver publishes it at once.
         self.on_sample: Callable[[Reading], None] | None = None
         self._sampled_sync = 0
-        self._heartbeat_every = max(1, int(round(config.heartbeat_ms / 1000.0 / config.cycle_period_s)))   # cycles
+        #: our heartbeat goes out with every this many cycles (the first with cycle 0)
+        self.heartbeat_every = max(1, int(round(config.heartbeat_ms / 1000.0 / config.cycle_period_s)))
 
     # --- lifecycle
     def open(self) -> None:
@@ -531,7 +532,7 @@ class ElmoMaster:
                 self.bus.send(can.Message(arbitration_id=Cob.RPDO1 + node_id, data=data, is_extended_id=False))
             if self._sync_task is None:
                 self.bus.send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
-            if self.cycles % self._heartbeat_every == 0:
+            if self.cycles % self.heartbeat_every == 0:
                 self._send_heartbeat()
         except can.CanError as err:
             raise DriveError(f"CAN write failed: {err}") from err

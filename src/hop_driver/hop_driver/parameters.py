@@ -109,6 +109,15 @@ SPECS: dict[str, ParamSpec] = {
     "commission.scale_tolerance": ParamSpec(
         0.05, "hop-commission: relative error of the encoder scale or a rated value that is still right", 0.001, 0.5
     ),
+    "commission.fit_min_r_squared": ParamSpec(
+        0.9, "hop-commission: a step fit this good or better is written into the robot overlay", 0.0, 1.0
+    ),
+    "commission.supervision_margin_ms": ParamSpec(
+        25.0,
+        "hop-commission: how much after its consumer time a drive may still report our heartbeat lost [ms]",
+        0.0,
+        1000.0,
+    ),
     "commission.offset_tolerance_rad": ParamSpec(
         0.02, "hop-commission: zero offset error that is still right [rad]", 0.0001, 0.5
     ),

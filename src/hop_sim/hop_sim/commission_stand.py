@@ -24,6 +24,8 @@ from hop_sim.emulated_bus import drive_motors, emulator_defaults
 from hop_sim.emulator import EmulatedDrive, MotorModel, emulated_drives
 from hop_vmc.config import config_path, load_parameters
 
+DRIVER_NODE = "hop_driver"   # the section of driver.yaml the tool reads, as the driver does
+
 #: what is wrong on the robot: (node IDs on the bus in joint order, motors) -> the same, changed;
 #: then a change of the drives themselves
 Setup = Callable[[list[int], list[MotorModel]], tuple[list[int], list[MotorModel]]]
@@ -100,7 +102,7 @@ class EmulatedHands:
 def commission(mistake: str = "none", params: str | None = None, log: Callable[[str], None] = print,
                enabled_steps: bool = True) -> Result:
     """hop-commission against the emulated drives with `mistake`: its result."""
-    values = load_parameters(params or f"{config_path('robot.yaml')},{config_path('driver.yaml')}", "hop_driver")
+    values = load_parameters(params or f"{config_path('robot.yaml')},{config_path('driver.yaml')}", DRIVER_NODE)
     config, safety, settings = settings_from(values)
     with tempfile.TemporaryDirectory(prefix="hop-commission-") as tmp:
         bench = stand(config, mistake, str(Path(tmp) / "can.sock"))
@@ -120,9 +122,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--params", help="robot.yaml,driver.yaml (default: the project's)")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     result = commission(args.mistake, args.params)
-    config = settings_from(load_parameters(args.params or f"{config_path('robot.yaml')},"
-                                           f"{config_path('driver.yaml')}", "hop_driver"))[0]
-    for p in write_outputs(Path(args.out), result, config, f"hop-commission-emulated --mistake {args.mistake}"):
+    for p in write_outputs(Path(args.out), result, f"hop-commission-emulated --mistake {args.mistake}"):
         print(f"wrote {p}")
     return 1 if result.failed else 0
 

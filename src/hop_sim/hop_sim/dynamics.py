@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -135,6 +135,11 @@ class PlantState:
     def take(self, index: Any) -> "PlantState":
         """The samples at `index` (a mask or indices) of a batch."""
         return PlantState(*(getattr(self, f.name)[index] for f in fields(self)))
+
+    @staticmethod
+    def join(parts: Sequence["PlantState"]) -> "PlantState":
+        """Batches one after the other, as one."""
+        return PlantState(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(PlantState)))
 
     def scalar(self, i: int = 0) -> "PlantState":
         """Sample i of a batch as a single-robot state of numpy scalars."""

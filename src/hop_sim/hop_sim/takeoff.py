@@ -114,17 +114,7 @@ class _Batch(NamedTuple):
     def join(parts: list["_Batch"]) -> "_Batch":
         if len(parts) == 1:
             return parts[0]
-        fields_ = []
-        for values in zip(*parts):
-            if isinstance(values[0], PlantState):
-                fields_.append(PlantState(*(np.concatenate(v) for v in zip(*(_state_fields(s) for s in values)))))
-            else:
-                fields_.append(np.concatenate(values))
-        return _Batch(*fields_)
-
-
-def _state_fields(s: PlantState) -> tuple[Any, ...]:
-    return (s.z_m, s.zd_m_s, s.q1_rad, s.q2_rad, s.qd1_rad_s, s.qd2_rad_s, s.contact, s.anchor_x_m)
+        return _Batch(*(PlantState.join(v) if isinstance(v[0], PlantState) else np.concatenate(v) for v in zip(*parts)))
 
 
 def _one_period(model: RobotModel, ground: GroundParams, b: _Batch, substeps: int, t0_s: float,
