@@ -44,7 +44,15 @@
       tangential_stiffness_n_per_m: 100000.0
       tangential_damping_ns_per_m: 300.0
       friction_coefficient: 1.0
+    mujoco:                            # sim.engine "mujoco" only (ground.* then gives the friction coefficient alone)
+      foot_radius_m: 0.025             # a rubber ball foot; the ground height is where its centre touches
+      contact_timeconst_s: 0.005       # MuJoCo's soft contact: solref (time constant, damping ratio), solimp
+      contact_dampratio: 1.0
+      contact_solimp: [0.9, 0.95, 0.001]
+      passive_damping_nms_per_rad: 0.01   # knee and elbow hinges
+      friction_timeconst_s: 0.002      # dry friction (rail, hinges) as MuJoCo's soft constraint: Coulomb above ~0.02 m/s
     sim:
+      engine: "hop"                    # the plant: "hop" (hop_sim.dynamics) or "mujoco" (MuJoCo's leg, hop_sim/mujoco_plant.py)
       dt_s: 1.0e-4                     # internal integration step
       initial_hip_height_m: 0.8        # dropped from here at start, leg at the flight length
       initial_leg_length_m: 0.5

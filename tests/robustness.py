@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """make robustness: the unchanged controller (robot.yaml, height_map.yaml) on plants it does not know.
 
-    python tests/robustness.py [--jobs 2] [--duration 33] [--out docs/robustness.md] [--only NAME,...]
+    python tests/robustness.py [--jobs 1] [--duration 33] [--out docs/robustness.md] [--only NAME,...]
                                [--adaptation relative,rls --compare-out docs/adaptation.md]
 
 One tracking scenario per plant, through launch/sim.py in lockstep (the same nodes, topics and
@@ -78,6 +78,14 @@ def _set(section: str, name: str, value: Any) -> Callable[[Params], None]:
     return apply
 
 
+def _mujoco(**values: Any) -> Callable[[Params], None]:
+    """MuJoCo's leg (sim.engine mujoco: its own ball foot, contact and friction), mujoco.* changed."""
+    def apply(p: Params) -> None:
+        p["sim"]["engine"] = "mujoco"
+        p["mujoco"].update(values)
+    return apply
+
+
 def _all(*changes: Callable[[Params], None]) -> Callable[[Params], None]:
     def apply(p: Params) -> None:
         for change in changes:
@@ -100,6 +108,16 @@ PLANTS: dict[str, tuple[str, Callable[[Params], None]]] = {
     "ground 1e4": ("ground stiffness 1e4 N/m", _set("ground", "stiffness_n_per_m", 1.0e4)),
     "ground 1e6": ("ground stiffness 1e6 N/m", _set("ground", "stiffness_n_per_m", 1.0e6)),
     "delay +1": ("one more control period of command delay", _set("sim", "command_delay_periods", 1)),
+    # MuJoCo's leg (hop_sim/mujoco_plant.py): its own contact (a 25 mm ball foot, solref time constant
+    # 5 ms), Coulomb friction on the rail (frictionloss), damped passive hinges: not the model the map
+    # and the estimate were made on
+    "mujoco": ("MuJoCo's leg: ball foot, MuJoCo's soft contact, rail and joint friction", _mujoco()),
+    "mujoco +10 % / +30 %": ("MuJoCo: trunk +10 %, rail and joint friction and damping +30 %",
+                             _all(_mujoco(passive_damping_nms_per_rad=0.013), _trunk(1.1), _friction(1.3))),
+    "mujoco noise + soft": ("MuJoCo: velocity noise 0.05 rad/s, soft ground (time constant 20 ms)",
+                           _all(_mujoco(contact_timeconst_s=0.02), _set("sim", "velocity_noise_rad_s", 0.05))),
+    "mujoco stiff": ("MuJoCo: stiff ground (time constant 2 ms)", _mujoco(contact_timeconst_s=0.002)),
+    "mujoco links x1.5": ("MuJoCo: link masses and inertias x 1.5", _all(_mujoco(), _scale_links(1.5))),
 }
 
 
@@ -119,27 +137,31 @@ def nominal_plant() -> dict:
 def plant_file(name: str, directory: Path) -> Path:
     doc = nominal_plant()
     PLANTS[name][1](doc["/**"]["ros__parameters"])
-    path = directory / (name.replace(" ", "_").replace("%", "pct").replace("+", "p").replace("-", "m") + ".yaml")
+    stem = name.replace("%", "pct").replace("+", "p").replace("-", "m")
+    path = directory / ("".join(c if c.isalnum() or c == "." else "_" for c in stem) + ".yaml")
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
 
 
 def row_from_report(report: dict, grounds: list[tuple[float, float]]) -> dict:
     hops = report["hops"]
-    changes = [t for t, _ in grounds if t > 0.0]
+    # where the simulator's truth saw the ground move (the schedule's time is when the scenario
+    # meant to send it: on a loaded machine the sim got it a hop later)
+    moves = report.get("ground_moves_s") or [[t, t] for t, _ in grounds if t > 0.0]
 
     def ground_moved(i: int) -> bool:   # between the landing before this hop's stance and its own landing
         start = hops[i - 1]["t_landing_s"] if i > 0 else 0.0
-        return any(start < t <= hops[i]["t_landing_s"] for t in changes)
+        return any(start < b and a <= hops[i]["t_landing_s"] for a, b in moves)
 
-    est = [abs(h["measured_m"] - h["true_m"]) for i, h in enumerate(hops)
+    est = [h["measured_m"] - h["true_m"] for i, h in enumerate(hops)
            if math.isfinite(h["true_m"]) and not ground_moved(i)]
     segs = [s for s in report["segments"] if s["hops"] >= 3]
     worst_true = max((s["max_true_error_from_hop3_m"] for s in segs), default=math.nan)
     diag = report["sim_diagnostics"]
     return {"hops": len(hops), "touchdowns_in_air": int(diag.get("touchdowns_in_air", "-1")),
             "falls": int(diag["falls"]), "segments": len(segs), "worst_true_error_m": worst_true,
-            "worst_estimate_error_m": max(est) if est else math.nan}
+            "worst_estimate_error_m": max(abs(e) for e in est) if est else math.nan,
+            "mean_estimate_error_m": sum(est) / len(est) if est else math.nan}
 
 
 def adaptation_metrics(report: dict) -> dict:
@@ -168,7 +190,9 @@ def _keep(key: tuple[str, str], log: Path, report: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="robustness.py", description=__doc__.splitlines()[0])
-    ap.add_argument("--jobs", type=int, default=2)
+    # one run at a time: two saturated both CPUs (96-99 % busy) and their scenarios fell behind the
+    # sim (a ground change sent a hop late, truth and reports lost at the end of a run)
+    ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--duration", type=float, default=33.0)
     ap.add_argument("--out", default=str(REPO / "docs" / "robustness.md"))
     ap.add_argument("--only", default="", help="comma-separated plant names (default: all)")
@@ -243,19 +267,20 @@ def main(argv: list[str] | None = None) -> int:
              f"{TOL_M * 100:.0f} cm from the 3rd hop, estimate within {EST_TOL_M * 100:.0f} cm of the true rise.", "",
              "| plant | differs from robot.yaml | hops | touchdowns in the air | falls | worst true error from hop 3 "
              "[mm] "
-             "| worst estimate - true [mm] | goal |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| mean estimate - true [mm] | worst \\|estimate - true\\| [mm] | goal |",
+             "|---|---|---|---|---|---|---|---|---|"]
     ok = True
     for name in names:
         row = rows.get((name, adaptations[0]), {"error": "not run"})
         if "error" in row:
             ok = False
-            lines.append(f"| {name} | {PLANTS[name][0]} | run failed | | | | | no |")
+            lines.append(f"| {name} | {PLANTS[name][0]} | run failed | | | | | | no |")
             continue
         good = meets_goal(row)
         ok &= good
         lines.append(f"| {name} | {PLANTS[name][0]} | {row['hops']} | {row['touchdowns_in_air']} | {row['falls']} | "
-                     f"{row['worst_true_error_m'] * 1000:.1f} | {row['worst_estimate_error_m'] * 1000:.1f} | "
+                     f"{row['worst_true_error_m'] * 1000:.1f} | {row['mean_estimate_error_m'] * 1000:+.1f} | "
+                     f"{row['worst_estimate_error_m'] * 1000:.1f} | "
                      f"{'yes' if good else 'no'} |")
     table = "\n".join(lines) + "\n"
     print(table)

@@ -62,6 +62,9 @@ def test_the_stool_is_removed_without_a_fall_or_a_limit_fault(demo):
     assert seg["hops"] >= 3 and seg["settled_at_hop"] is not None and seg["settled_at_hop"] <= 3, seg
     diag = result["sim_diagnostics"]
     assert diag["falls"] == "0" and diag["commands_over_limit"] == "0"
+    # the truth saw the ground move once, not before the schedule sent it
+    (before, after), = result["ground_moves_s"]
+    assert 3.9 < before < after < 6.0, result["ground_moves_s"]
 
 
 def test_summit_estimate_within_1_cm_of_the_true_apex(demo):

@@ -20,6 +20,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-can</exec_depend>
   <exec_depend>python3-canopen</exec_depend>
+  <!-- sim.engine "mujoco" only (hop_sim/mujoco_plant.py): pip install mujoco (no rosdep key needed for the default) -->
 
   <test_depend>python3-pytest</test_depend>
 

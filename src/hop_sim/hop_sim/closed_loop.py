@@ -23,7 +23,8 @@ from hop_height.planner import PlannerOutput, PlannerState, planner_step
 from hop_height.planner_params import PlannerParams
 from hop_height.sample import current_abs_max_a, sample_from_joints
 from hop_height.state_machine import Phase
-from hop_sim.dynamics import IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, ScalarDynamics, Sensing, flight_state
+from hop_sim.dynamics import IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, Sensing, flight_state
+from hop_sim.mujoco_plant import MujocoParams, plant_dynamics
 from hop_vmc.actuator import estimated_output_torque_nm
 from hop_vmc.config import RobotModel
 from hop_vmc.vmc import vmc_step
@@ -60,15 +61,17 @@ class _Plant:
     """The plant on its own clock: `advance` moves it one control period with the currents held,
     noting each true liftoff and each landing's true rise in the trace."""
 
-    def __init__(self, plant: RobotModel, ground: GroundParams, x: tuple, dt_s: float, trace: Trace) -> None:
-        self.plant, self.x, self.trace, self.t = plant, x, trace, 0.0
+    def __init__(self, plant: RobotModel, ground: GroundParams, x: tuple, dt_s: float, trace: Trace,
+                 mujoco: MujocoParams | None = None) -> None:
+        self.plant, self.x, self.trace, self.t, self.mujoco = plant, x, trace, 0.0, mujoco
         self.substeps = max(1, int(round(plant.control_period_s / dt_s)))
         self.dt = plant.control_period_s / self.substeps
         self.truth = FlightTruth()
+        self.dyn = None
         self.set_ground(ground)
 
     def set_ground(self, ground: GroundParams) -> None:
-        self.ground, self.dyn = ground, ScalarDynamics(self.plant, ground)
+        self.ground, self.dyn = ground, plant_dynamics(self.plant, ground, self.dt, self.mujoco, self.dyn)
 
     def advance(self, current: np.ndarray) -> None:
         i1, i2 = float(current[0]), float(current[1])
@@ -119,15 +122,17 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
                     ground_schedule: Sequence[tuple[float, float]] = (),
                     initial_hip_m: float = 0.8, initial_target_m: float = 0.5,
                     contact: ContactParams | None = None, sensing: Sensing = Sensing(),
-                    extra_delay_periods: int = 0, stalls: Sequence[tuple[float, float]] = ()) -> Trace:
+                    extra_delay_periods: int = 0, stalls: Sequence[tuple[float, float]] = (),
+                    mujoco: MujocoParams | None = None) -> Trace:
     """Simulate `duration_s` of hopping; schedules are (t_s, value) pairs applied in order.
     `stalls`: (start [s], length [s]) windows in which the controller gets no sample (a stalled
     loop): the plant goes on with the last set point held, as a drive holds it.
-    `contact` None: the kinematic touchdown and liftoff rules (robot.yaml contact.estimate false)."""
+    `contact` None: the kinematic touchdown and liftoff rules (robot.yaml contact.estimate false).
+    `mujoco`: the plant is MuJoCo's leg (hop_sim.mujoco_plant) instead of hop_sim.dynamics'."""
     s0 = flight_state(plant, np.array([initial_hip_m]), params.machine.flight_length_m).floats()
     trace = Trace()
     leg = _Plant(plant, ground, (s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s, s0.contact,
-                                 s0.anchor_x_m), dt_s, trace)
+                                 s0.anchor_x_m), dt_s, trace, mujoco)
     rng = np.random.default_rng(sensing.seed)
     planner = PlannerState(target_m=initial_target_m)
     estimate = ForceEstimate()

@@ -33,12 +33,12 @@ from hop_sim.dynamics import (
     FlightTruth,
     GroundParams,
     PlantState,
-    ScalarDynamics,
     Sensing,
     flight_state,
     step,
     toe_world,
 )
+from hop_sim.mujoco_plant import MujocoParams, plant_dynamics
 from hop_sim.parameters import SPECS as SIM_OWN_SPECS
 from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
 from hop_vmc.cdr import HeaderCdr, JointStateCdr, JointStateView, LabelledCdr, joint_state_of
@@ -76,6 +76,7 @@ LOG_THROTTLE_S = 1.0
 WATCHDOG_MAX_PERIOD_S = 0.01   # the lockstep watchdog looks at least this often
 STARTUP_REPUBLISH_S = 0.25      # before the start, the first state is offered again this often
 MODES = ("realtime", "lockstep")
+ENGINES = ("hop", "mujoco")
 DYNAMICS_ENV = "HOP_SIM_DYNAMICS"   # "reference": integrate with dynamics.step on numpy scalars
 LOCAL_BATCH_S = 0.002   # composed lockstep: wall time stepped before the executor's next turn [s]
 
@@ -111,6 +112,7 @@ class SimParams:
     wait_for_recorder: bool = False
     command_delay_periods: int = 0
     effort_actuator: ActuatorParams | None = None   # the driver's model, for the joint states' effort
+    mujoco: MujocoParams | None = None   # sim.engine mujoco: MuJoCo's leg (hop_sim.mujoco_plant)
 
     @property
     def substeps(self) -> int:
@@ -137,11 +139,24 @@ class SimParams:
                 bool(v["sim.lockstep_wait_for_recorder"]), int(v["sim.command_delay_periods"]),
                 replace(plant.actuator,
                         viscous_friction_nms_per_rad=float(v["sim.effort_viscous_friction_nms_per_rad"]),
-                        static_friction_nm=float(v["sim.effort_static_friction_nm"])))
+                        static_friction_nm=float(v["sim.effort_static_friction_nm"])),
+                mujoco_from_values(v))
         if p.initial_hip_m <= p.initial_leg_m:
             raise ValueError(f"sim.initial_hip_height_m ({p.initial_hip_m} m above the ground) must exceed "
                              f"sim.initial_leg_length_m ({p.initial_leg_m} m), so that the foot starts in the air")
         return p
+
+
+def mujoco_from_values(v: dict[str, Any]) -> MujocoParams | None:
+    """sim.engine: None for hop_sim.dynamics, MuJoCo's plant parameters for 'mujoco'."""
+    engine = str(v["sim.engine"])
+    if engine not in ENGINES:
+        raise ValueError(f"sim.engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "hop":
+        return None
+    return MujocoParams(float(v["mujoco.foot_radius_m"]), float(v["mujoco.contact_timeconst_s"]),
+                        float(v["mujoco.contact_dampratio"]), tuple(float(x) for x in v["mujoco.contact_solimp"]),
+                        float(v["mujoco.passive_damping_nms_per_rad"]), float(v["mujoco.friction_timeconst_s"]))
 
 
 def ground_lift_m(plant: RobotModel, old_height_m: float, new_height_m: float, state: PlantState) -> float:
@@ -162,7 +177,7 @@ def toe_clearance_m(plant: RobotModel, ground_height_m: float, state: PlantState
 #: (hop_sim.parameters) but the emulated drives'; sim.yaml's values where it has them
 SIM_SPECS = {**VMC_SPECS, **SIM_OWN_SPECS}
 SIM_PREFIXES = ("joints", "control_period_s", "leg.", "mass.", "links.", "gravity_m_s2", "rail.", "actuator.",
-                "bench.", "ground.", "sim.")
+                "bench.", "ground.", "sim.", "mujoco.")
 
 
 def sim_defaults() -> dict[str, Any]:
@@ -199,8 +214,8 @@ class SimNode(Node):
         self._p = SimParams.from_values(values)
         p = self._p
         self._ground = p.ground
-        self._dynamics = ScalarDynamics(p.plant, self._ground)
-        self._reference_dynamics = os.environ.get(DYNAMICS_ENV, "scalar") == "reference"
+        self._dynamics = plant_dynamics(p.plant, self._ground, p.plant.control_period_s / p.substeps, p.mujoco)
+        self._reference_dynamics = p.mujoco is None and os.environ.get(DYNAMICS_ENV, "scalar") == "reference"
         self._rng = np.random.default_rng(p.seed)
         self._sensing = Sensing(p.angle_noise_rad, p.velocity_noise_rad_s, p.counts_per_rev, p.seed)
         self._delay: deque[np.ndarray] = deque(np.zeros(2) for _ in range(p.command_delay_periods))
@@ -208,7 +223,8 @@ class SimNode(Node):
                                    p.initial_leg_m).floats()
         self._period_ns = int(round(p.plant.control_period_s * 1e9))
         self._create_interfaces(p)
-        self.get_logger().info(f"simulating at {p.dt_s * 1e3:.3f} ms steps, {p.mode} mode, trunk "
+        self.get_logger().info(f"simulating {'MuJoCo' if p.mujoco else 'hop_sim.dynamics'} at "
+                               f"{p.dt_s * 1e3:.3f} ms steps, {p.mode} mode, trunk "
                                f"{p.plant.trunk_mass_kg} kg, ground {self._ground.height_m} m")
         self._publish_state()
 
@@ -300,7 +316,9 @@ class SimNode(Node):
             return
         lift = ground_lift_m(self._p.plant, self._ground.height_m, height, self._state)
         self._ground = replace(self._ground, height_m=height)
-        self._dynamics = ScalarDynamics(self._p.plant, self._ground)
+        p = self._p
+        self._dynamics = plant_dynamics(p.plant, self._ground, p.plant.control_period_s / p.substeps, p.mujoco,
+                                        self._dynamics)
         if lift > 0.0:   # raised into the foot: the robot stands on its top
             self._state = replace(self._state, z_m=self._state.z_m + lift)
             self._counts["ground_lifts"] += 1

@@ -68,6 +68,31 @@ SPECS: dict[str, ParamSpec] = {
     ),
     "sim.seed": ParamSpec(1.0, "seed of the sensor noise", 0.0, 2.0**31),
     "sim.fall_height_m": ParamSpec(0.2, "hip below this height above the ground counts as a fall [m]", 0.0, 2.0),
+    "sim.engine": ParamSpec(
+        "hop",
+        "the plant's integrator: 'hop' (hop_sim.dynamics, the penalty ground of ground.*) or 'mujoco' (MuJoCo's "
+        "leg with its own soft contact, mujoco.*: a plant the project did not write)",
+    ),
+    "mujoco.foot_radius_m": ParamSpec(0.025, "sim.engine mujoco: radius of the rubber ball foot [m]", 0.001, 0.2),
+    "mujoco.contact_timeconst_s": ParamSpec(
+        0.005, "sim.engine mujoco: the foot contact's solref time constant [s] (at least 2 sim.dt_s)", 1e-4, 1.0
+    ),
+    "mujoco.contact_dampratio": ParamSpec(
+        1.0, "sim.engine mujoco: the foot contact's solref damping ratio", 0.01, 10.0
+    ),
+    "mujoco.contact_solimp": ParamSpec(
+        [0.9, 0.95, 0.001], "sim.engine mujoco: the foot contact's solimp (d0, dwidth, width [m])"
+    ),
+    "mujoco.passive_damping_nms_per_rad": ParamSpec(
+        0.01, "sim.engine mujoco: damping of the knee and elbow hinges [N m s/rad]", 0.0, 10.0
+    ),
+    "mujoco.friction_timeconst_s": ParamSpec(
+        0.002,
+        "sim.engine mujoco: time constant of the dry friction of the rail and the hinges (solreffriction) [s]; "
+        "below about g times it the friction is no longer Coulomb's",
+        1e-4,
+        0.1,
+    ),
     "emulator.inertia_kgm2": ParamSpec(0.05, "emulated joint inertia [kg m^2]", 1e-6, 100.0),
     "emulator.viscous_nms_per_rad": ParamSpec(0.35, "emulated joint viscous friction [N m s/rad]", 0.0, 100.0),
     "emulator.static_nm": ParamSpec(1.5, "emulated joint static friction [N m]", 0.0, 100.0),

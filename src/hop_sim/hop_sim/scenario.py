@@ -65,6 +65,8 @@ class ScenarioNode(Node):
         self.finished = False
         self.exit_code = 0
         self.ended: dict[str, Any] | None = None   # how the run ended by itself (None: it did not)
+        self._ground_seen: tuple[float, float] | None = None   # (height, stamp) of the last truth
+        self._ground_moves: list[tuple[float, float]] = []     # _see_ground
         self._end_at_s = math.inf
         self._t0: float | None = None
         super().__init__("hop_scenario", parameter_overrides=[
@@ -129,9 +131,20 @@ class ScenarioNode(Node):
             self._stamp_s = ns * 1e-9
             if self._origin_s is None:
                 self._origin_s = self._stamp_s - self._now()
+        if self._stamp_s is not None:
+            self._see_ground(truth["ground_height_m"], self._stamp_s)
         landing = landings_from_truth([truth])
         if landing and (not self._landings or self._landings[-1][0] != landing[0][0]):
             self._landings.append(landing[0])
+
+    def _see_ground(self, height_m: float, stamp_s: float) -> None:
+        """The ground's moves as the truth shows them: (the last stamp at the old height, the first
+        at the new one). A change is applied when the simulator gets it, which on a loaded machine
+        can be a second of sim time after this node's schedule said so."""
+        last = self._ground_seen
+        if last is not None and height_m != last[0]:
+            self._ground_moves.append((last[1], stamp_s))
+        self._ground_seen = (height_m, stamp_s)
 
     def _on_cmd(self, msg: Float64MultiArray) -> None:
         self._cmds += 1
@@ -198,6 +211,7 @@ class ScenarioNode(Node):
             "current_commands": self._cmds, "max_current_cmd_a": self._max_cmd_a, "nan_current_cmds": self._nan_cmds,
             "phases_seen": sorted(set(self._phases)), "sim_diagnostics": self._sim_diag,
             "ended": self.ended,
+            "ground_moves_s": [list(m) for m in self._ground_moves],   # truth stamps, as the hops' times
         }
         if self.ended is not None:
             print(f"\nthe run ended at t = {self.ended['t_s']:.2f} s: {self.ended['node']}: {self.ended['what']}")
