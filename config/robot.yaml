@@ -82,6 +82,8 @@
       takeoff_timeout_s: 0.6           # no liftoff: give up thrust, back to flight VMC
     summit:
       g_prime_m_s2: 11.0               # paper 5.1: equivalent deceleration on the rail
+      rail_online: false               # learn the rail's friction from flight time and liftoff speed: off: the speed reads low where the ground is compliant (0.04 m/s on the nominal plant), the summits 2-5 mm high with it (docs/summit.md)
+      timing_floor_s: 0.0003           # the least standard deviation of a liftoff's or touchdown's time (the summit's standard error)
     vmc_limits:                        # the VMC node rejects targets above these
       max_k_length_n_per_m: 5000.0
       max_c_length_ns_per_m: 200.0
@@ -91,7 +93,7 @@
       initial_target_m: 0.5
       min_target_m: 0.25               # narrowed further to what the height map reaches
       max_target_m: 1.0
-      estimator: "asymmetric"          # summit estimator: "asymmetric" (g_up, g_down from the rail model) or "eq13"
+      estimator: "asymmetric"          # summit estimator: "asymmetric" (the trunk on a ballistic arc, g_up, g_down from the rail model), "com" (the leg's centre of mass on it: exact with the physical liftoff, but the dated one is late and the trunk's +1 mm offsets part of that: docs/summit.md) or "eq13"
       adaptation: "rls"                # what each hop teaches: "rls" (a f + b, hop_height/adaptation.py) or "relative" (h_d (1 + r), gain below; gain 0: the paper's open loop)
       correction_gain: 0.8             # online relative correction of the map per hop (0 = the paper's open loop)
       max_correction_ratio: 0.5        # |r| at most: the map is asked for h_d (1 + r)

@@ -121,6 +121,15 @@ PLANTS: dict[str, tuple[str, Callable[[Params], None]]] = {
 }
 
 
+def plant_names(ap: argparse.ArgumentParser, only: str) -> list[str]:
+    """--only's comma-separated plant names (all without it); an unknown one is a usage error."""
+    names = [n.strip() for n in only.split(",") if n.strip()] or list(PLANTS)
+    unknown = [n for n in names if n not in PLANTS]
+    if unknown:
+        ap.error(f"unknown plants {unknown}; known: {list(PLANTS)}")
+    return names
+
+
 def nominal_plant() -> dict:
     """sim.yaml with the model parts (masses, links, friction) of robot.yaml."""
     sim = yaml.safe_load((CONFIG / "sim.yaml").read_text())
@@ -208,10 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     from hop_height.adaptation import ADAPTATIONS
     if not adaptations or any(a not in ADAPTATIONS for a in adaptations):
         ap.error(f"--adaptation: choose from {ADAPTATIONS}")
-    names = [n.strip() for n in args.only.split(",") if n.strip()] or list(PLANTS)
-    unknown = [n for n in names if n not in PLANTS]
-    if unknown:
-        ap.error(f"unknown plants {unknown}; known: {list(PLANTS)}")
+    names = plant_names(ap, args.only)
     from hop_sim.schedule import parse_schedule
     grounds = parse_schedule(GROUNDS)
     env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")}

@@ -109,7 +109,9 @@ def test_in_the_closed_loop_the_liftoff_holds_through_noise_and_delay(loop_setup
     before the flight current reaches the motors (the stance then ends later than the decision, or
     the force runs out first): each liftoff within two periods of the physical one (sim.yaml's
     joint friction, which the model lacks, reads as force, so the force runs out late) and each
-    summit estimate within 1 cm of the true rise."""
+    summit estimate within 12 mm of the true rise (1 cm until the offline loop had the graph's
+    timing, where the planner's new target reaches the VMC a period later: with the noise, seeds 3-5
+    then err by up to 10.5 mm with either estimator, the trunk's arc or the COM's)."""
     from hop_sim.closed_loop import Sensing, run_closed_loop, true_rise_before
 
     plant, controller, params, ground = loop_setup
@@ -125,7 +127,7 @@ def test_in_the_closed_loop_the_liftoff_holds_through_noise_and_delay(loop_setup
     print(f"{case}: liftoff off by [ms]", np.round(np.array(lags) * 1e3, 2), "estimate - true [mm]",
           np.round(np.array(errors) * 1e3, 1))
     assert max(lags) < 2 * DT_S
-    assert max(abs(e) for e in errors) < 0.01
+    assert max(abs(e) for e in errors) < 0.012
 
 
 def test_the_leg_length_rule_declares_touchdown_in_the_air_on_the_same_plant(loop_setup):

@@ -3,11 +3,9 @@ the dynamics model's true apex."""
 
 import numpy as np
 import pytest
+from one_hop import one_hop
 
 from hop_height.summit import summit_asymmetric, summit_from_flight_time
-from hop_sim.dynamics import GroundParams, rest_state_on_ground, step
-from hop_vmc.kinematics import forward_kinematics
-from hop_vmc.vmc import vmc_step
 
 
 @pytest.mark.parametrize("h,drop", [(0.3, 0.0), (0.5, 0.1), (0.8, -0.05), (1.2, 0.1)])
@@ -31,31 +29,10 @@ def test_estimators_reject_bad_flight_times():
     assert np.isnan(summit_asymmetric(0.05, 0.5, 11.0, 8.6))  # too short for that drop
 
 
-def _one_hop(model, k, h_b, dt=1e-4):
-    """Bottom -> takeoff VMC -> liftoff -> flight VMC -> touchdown; true events and encoder heights."""
-    ground = GroundParams()
-    state = rest_state_on_ground(model, ground, np.array([h_b]))
-    takeoff = np.array([[0.6, 0.0, k, 0.0, 100.0, 4.0]])
-    flight = np.array([[0.5, 0.0, 1000.0, 30.0, 100.0, 4.0]])
-    t, gains, lo, apex = 0.0, takeoff, None, -np.inf
-    while t < 3.0:
-        cur = vmc_step(model.geometry, model.actuator, state.q_rad, state.qd_rad_s, gains).current_a
-        state, info = step(model, ground, state, cur, dt)
-        t += dt
-        leg_height = -forward_kinematics(model.geometry, state.q_rad)[0, 1]
-        if info.liftoff[0] and lo is None:
-            lo = (t, state.z_m[0], leg_height)
-            gains = flight
-        if lo is not None:
-            apex = max(apex, state.z_m[0])
-        if info.touchdown[0] and lo is not None:
-            return lo, (t, state.z_m[0], leg_height), apex
-    raise AssertionError("no hop")
-
-
 @pytest.mark.parametrize("k,h_b", [(1100.0, 0.30), (1500.0, 0.28), (2000.0, 0.32)])
 def test_estimators_against_the_models_true_apex(robot_model, k, h_b):
-    (t_lo, z_lo, leg_lo), (t_td, z_td, leg_td), apex = _one_hop(robot_model, k, h_b)
+    hop = one_hop(robot_model, k, h_b)
+    (t_lo, z_lo, leg_lo, _), (t_td, z_td, leg_td, _), apex = hop.liftoff, hop.touchdown, hop.apex_m
     true_rise = apex - z_lo
     drop = leg_lo - leg_td  # from the encoders only: same ground at both ends
     assert drop == pytest.approx(z_lo - z_td, abs=1e-3)

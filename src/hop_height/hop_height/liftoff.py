@@ -58,6 +58,8 @@ class Liftoff(NamedTuple):
     speed_m_s: float
     search: LiftoffSearch
     t_kin_s: float            # where the rate's drop began; inf: no drop found
+    t_force_s: float = math.inf   # where the force ran out (inf: it was not falling)
+    sample: Sample | None = None  # the stance sample the hip's height and rate come from
 
 
 def force_window(window: ForceWindow, prev: Sample | None, x: Sample, fit_samples: int) -> ForceWindow:
@@ -109,7 +111,8 @@ def date_liftoff(search: LiftoffSearch, t_kin: float, scale: float) -> Liftoff:
         t_lo = min(t_force, decided.t_s + (decided.t_s - first.t_s))
     before = [p for p in stance if p.t_s <= t_lo + 1e-12]
     p = before[-1] if before else stance[0]
-    return Liftoff(t_lo, p.hip_height_m + p.trunk_rate_m_s * (t_lo - p.t_s), p.trunk_rate_m_s, search, t_kin)
+    return Liftoff(t_lo, p.hip_height_m + p.trunk_rate_m_s * (t_lo - p.t_s), p.trunk_rate_m_s, search, t_kin,
+                   t_force, p)
 
 
 def advance_liftoff_search(rule: LiftoffRule, search: LiftoffSearch, x: Sample) -> LiftoffSearch | Liftoff:

@@ -90,6 +90,23 @@ SPECS: dict[str, ParamSpec] = {
         0.6, "thrust without liftoff this long: back to the flight VMC [s]", 0.0, 10.0
     ),
     "summit.g_prime_m_s2": ParamSpec(11.0, "g' of eq. 13 for the 'eq13' estimator [m/s^2] (paper: 11)", 0.1, 30.0),
+    "summit.rail_online": ParamSpec(
+        False,
+        "'com': estimate the rail's friction hop by hop from the flight time and the COM's liftoff speed "
+        "(else robot.yaml's rail.friction_n)",
+    ),
+    "summit.rail_friction_std_n": ParamSpec(
+        3.0, "summit.rail_online: prior standard deviation of the rail friction [N]", 0.01, 100.0
+    ),
+    "summit.rail_drift_n": ParamSpec(
+        0.2, "summit.rail_online: how much the rail friction may change per hop [N]", 0.0, 100.0
+    ),
+    "summit.liftoff_speed_std_m_s": ParamSpec(
+        0.03, "summit.rail_online: standard deviation of the COM's liftoff speed as measured [m/s]", 1e-4, 1.0
+    ),
+    "summit.timing_floor_s": ParamSpec(
+        0.0003, "'com': the least standard deviation of a liftoff's or touchdown's time [s]", 0.0, 0.01
+    ),
     "planner.initial_target_m": ParamSpec(0.5, "summit height to hop to before any target arrives [m]", 0.0, 5.0),
     "planner.min_target_m": ParamSpec(
         0.25, "lowest accepted target [m] (further narrowed to what the map reaches)", 0.0, 5.0
@@ -116,7 +133,9 @@ SPECS: dict[str, ParamSpec] = {
     "planner.rls_h_b_ref_m": ParamSpec(0.31, "'rls': the bottom height h_ref the slope is counted from [m]", 0.0, 1.0),
     "planner.rls_offset_std_m": ParamSpec(0.05, "'rls': prior standard deviation of the map's offset b [m]", 1e-4, 1.0),
     "planner.estimator": ParamSpec(
-        "asymmetric", "summit estimator: 'asymmetric' (rail friction up and down) or 'eq13'"
+        "asymmetric",
+        "summit estimator: 'asymmetric' (the trunk on a ballistic arc, rail friction up and down), 'com' (the leg's "
+        "centre of mass on it: hop_height/flight_arc.py) or 'eq13'",
     ),
     "planner.correction_gain": ParamSpec(
         0.8, "gain of the per-hop relative correction of the map (0: open loop)", 0.0, 1.0, True

@@ -2,7 +2,7 @@
 
 One `planner_step(params, state, sample)` per joint-state sample returns the new state and what to
 publish. Per hop: FLIGHT (flight VMC) -> TOUCHDOWN (the ground force estimate rose: the flight
-that ended gives the summit, eq. 13 or the asymmetric estimator, and one HopReport) -> BOTTOM
+that ended gives the summit (measure.py) and one HopReport) -> BOTTOM
 (h_B, and k = S(h_d + c, h_B) from the height map with a per-hop correction c) -> TAKEOFF (takeoff
 VMC until the force runs out) -> LIFTOFF (flight VMC; when the foot left is settled over the next
 samples, hop_height.liftoff). The map's correction is "rls" (adaptation.py) or "relative"; a hop
@@ -18,6 +18,7 @@ from typing import Any, NamedTuple
 
 from hop_height.adaptation import RlsState, rls_goal_m, rls_update
 from hop_height.contact import LinkScaleFit, link_scale_at_touchdown, link_scale_flight_sample
+from hop_height.flight_arc import NO_APEX, RailFilter
 from hop_height.height_map import solve_stiffness
 from hop_height.liftoff import (
     ForceWindow,
@@ -28,18 +29,18 @@ from hop_height.liftoff import (
     force_window,
     touchdown_time,
 )
+from hop_height.measure import apex_so_far, learn_rail, measure_summit, rail_now
 from hop_height.planner_params import PlannerParams
 from hop_height.sample import Sample
 from hop_height.state_machine import Inputs, MachineState, Phase, step
-from hop_height.summit import summit_asymmetric, summit_from_flight_time
 from hop_vmc.vmc import VmcTarget
 
 
 class HopReport(NamedTuple):
-    """One hop, as /hop/hop_report labels it (HOP_REPORT_FIELDS): its target, the map's prediction
-    for the k used, the measured summit (eq. 13 / asymmetric), k, h_B, the times of the stance's
-    touchdown, bottom and liftoff, the time of the landing that ended the flight, the peak |current|
-    commanded in the hop, the correction the map was asked to add, and whether it was disturbed (1)."""
+    """One hop, as /hop/hop_report labels it (HOP_REPORT_FIELDS): its target, the map's prediction for
+    the k used, the measured summit (measure.py), k, h_B, the times of the stance's touchdown, bottom and
+    liftoff and of the landing, the peak |current| of the hop, the correction the map was asked to add,
+    whether it was disturbed (1), the summit's standard error and the rail's f/M it was measured with."""
 
     target_m: float
     predicted_m: float
@@ -53,12 +54,14 @@ class HopReport(NamedTuple):
     peak_current_a: float
     correction_m: float
     disturbed: float
+    summit_std_m: float = math.nan      # the measured summit's standard error (NaN with 'eq13')
+    rail_a_m_s2: float = math.nan       # the rail's deceleration f/M the summit was measured with
 
 
 #: Labels of /hop/hop_report, in order
 HOP_REPORT_FIELDS: tuple[str, ...] = HopReport._fields
-#: The report's fields that came after the first (a bag recorded before lacks them): `disturbed`.
-HOP_REPORT_ADDED = 1
+#: The fields that came after the first (a bag recorded before lacks them): disturbed, summit_std_m, rail_a_m_s2
+HOP_REPORT_ADDED = 3
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,8 @@ class PlannerState:
     extrapolated: bool = False                         # this hop's bottom was outside the map's domain
     landed_disturbed: bool = False                     # this hop began with the landing of a disturbed one
     flight_gap: tuple[float, float] = (-math.inf, 0.0)  # (end [s], length [s]) of the last long flight interval
+    apex: tuple[float, float, float] = NO_APEX         # (|t - apex| [s], q1, q2) of the sample nearest the apex
+    rail: RailFilter | None = None                     # 'com' with summit.rail_online: the rail's f/M
 
     @property
     def link_scale(self) -> float:
@@ -126,12 +131,6 @@ class PlannerOutput(NamedTuple):
     summit_m: float | None         # set once per touchdown after a flight
     report: HopReport | None
     notes: tuple[str, ...]         # warnings for the log
-
-
-def _summit(params: PlannerParams, flight_s: float, drop_m: float) -> float:
-    if params.estimator == "eq13":
-        return float(summit_from_flight_time(flight_s, drop_m, params.g_up_m_s2))
-    return float(summit_asymmetric(flight_s, drop_m, params.g_up_m_s2, params.g_down_m_s2))
 
 
 def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple[PlannerState, PlannerOutput]:
@@ -185,6 +184,7 @@ def _observe(params: PlannerParams, state: PlannerState, machine: MachineState, 
     s = _with(state, machine=machine, prev=x, peak_current_a=peak, raw_forces=window,
               max_gap_s=max(state.max_gap_s, gap) if counts else state.max_gap_s,
               flight_gap=(x.t_s, gap) if not counts and gap > params.disturbed_gap_s else state.flight_gap)
+    s = _with(s, apex=apex_so_far(params, s, machine.phase is Phase.FLIGHT, x))
     if s.liftoff_search is not None:
         return _settle_liftoff(s, advance_liftoff_search(params.liftoff_rule, s.liftoff_search, x))
     if (params.link_scale_identify and machine.phase is Phase.FLIGHT and s.liftoff is not None
@@ -243,7 +243,7 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
     if math.isfinite(s.t_liftoff_s):
         flight = t_td - s.t_liftoff_s
         drop = s.hip_liftoff_m - hip_td
-        measured = _summit(params, flight, drop) if flight > 0 else math.nan
+        measured, measured_std = measure_summit(params, s, prev, x, t_td, hip_td)
         if math.isfinite(measured):
             summit = measured
             error = s.takeoff_target_m - measured
@@ -275,23 +275,23 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
                 rls = rls_update(params.rls, rls, s.predicted_m, measured, s.h_b_m)
             report = HopReport(s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
                                s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.goal_m - s.takeoff_target_m,
-                               1.0 if disturbed else 0.0)
+                               1.0 if disturbed else 0.0, measured_std, rail_now(params, s.rail)[1])
+            rail = s.rail if skipped else learn_rail(params, s, prev, x, t_td, hip_td)
             s = _with(s, correction_ratio=ratio, hops=s.hops + 1, outliers_in_row=outliers,
-                        last_target_m=s.takeoff_target_m, rls=rls)
+                        last_target_m=s.takeoff_target_m, rls=rls, rail=rail)
         else:
             notes.append(f"flight of {flight:.3f} s with a drop of {drop:.3f} m fits no ballistic arc")
     return _with(s, t_touchdown_s=t_td, hip_touchdown_m=hip_td, h_b_m=x.hip_height_m,
                  t_liftoff_s=math.nan, liftoff_speed_m_s=math.nan, liftoff=None, peak_current_a=0.0, max_gap_s=0.0,
-                 extrapolated=False, landed_disturbed=bool(own) and report is not None), summit, report
+                 extrapolated=False, landed_disturbed=bool(own) and report is not None, apex=NO_APEX), summit, report
 
 
 def _own_disturbance(params: PlannerParams, s: PlannerState) -> list[str]:
     """Why this hop (touchdown to touchdown) is by itself no measure of the map: a late sample in
     its stance or at its liftoff or touchdown (the drives held a set point that long: a stalled
     loop, a late SYNC), or a bottom the map does not know. Empty: none. Such a hop disturbs the
-    next one too (PlannerState.landed_disturbed): its touchdown speed and bottom came from a
-    disturbed flight (seen: 6 cm over after a hop that a stall in its takeoff cut to half its
-    height); a hop disturbed only so does not pass it on."""
+    next one too (PlannerState.landed_disturbed): its touchdown speed and bottom came from a disturbed
+    flight (seen: 6 cm over after a stall in a takeoff); a hop disturbed only so does not pass it on."""
     why = []
     if s.max_gap_s > params.disturbed_gap_s:
         why.append(f"a joint-state interval of {s.max_gap_s * 1000:.1f} ms")

@@ -10,6 +10,7 @@ from typing import Any, Mapping, NamedTuple
 
 from hop_height.adaptation import ADAPTATIONS, RLS, RlsParams
 from hop_height.contact import LinkScaleRule
+from hop_height.flight_arc import ComTerms, RailParams
 from hop_height.height_map import HeightMap
 from hop_height.liftoff import LiftoffRule
 from hop_height.parameters import SPECS
@@ -18,8 +19,9 @@ from hop_vmc.parameters import SPECS as VMC_SPECS
 from hop_vmc.parameters import Binding, value_of
 from hop_vmc.vmc import VmcTarget
 
-#: planner.estimator: the summit from the flight time with rail friction up and down, or eq. 13's one g'
-ESTIMATORS = ("asymmetric", "eq13")
+#: planner.estimator: the summit from the flight time with rail friction up and down (the COM's arc,
+#: or the trunk's), or eq. 13's one g'
+ESTIMATORS = ("com", "asymmetric", "eq13")
 
 
 class TargetRejected(ValueError):
@@ -42,6 +44,8 @@ PLANNER = Binding({**VMC_SPECS, **SPECS}, {
     **{f: (f"planner.{f}", str) for f in ("estimator", "adaptation")},
     **{f: (f"planner.{f}", int) for f in ("liftoff_fit_samples", "down_hops")},
     "link_scale_identify": ("contact.identify_link_scale", bool),
+    "rail_online": ("summit.rail_online", bool),
+    "timing_floor_s": ("summit.timing_floor_s", float),
     **{f"link_scale_{f}": (f"contact.link_scale_{f}", float) for f in (
         "prior_weight_n2", "forgetting", "max", "guard_s", "min_links_force_n")},
 })
@@ -86,6 +90,10 @@ class PlannerParams:
     down_summit_m: float = _d("down_summit_m")    # a summit estimate below this is no hop ...
     down_hops: int = _d("down_hops")              # ... and this many in a row: the leg is down
     disturbed_gap_s: float = _d("disturbed_gap_s")   # a longer joint-state interval: disturbed
+    com_terms: ComTerms | None = None             # 'com': the COM below the hip (the robot model's)
+    rail: RailParams | None = None                # 'com': the rail's a = f/M, prior and noise
+    rail_online: bool = _d("rail_online")         # 'com': a learnt hop by hop (RailFilter)
+    timing_floor_s: float = _d("timing_floor_s")
 
     def __post_init__(self) -> None:
         PLANNER.check(self)
@@ -173,8 +181,14 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
         lo, hi = reachable_range_m(height_map, values["k_min_n_per_m"], values["k_max_n_per_m"])
         values["min_target_m"] = max(values["min_target_m"], lo)
         values["max_target_m"] = min(values["max_target_m"], hi)
+        mass = model.total_mass_kg
+        rail = RailParams(model.rail_friction_n / mass,
+                          float(value_of(flat, "summit.rail_friction_std_n", SPECS)) / mass,
+                          float(value_of(flat, "summit.rail_drift_n", SPECS)) / mass,
+                          float(value_of(flat, "summit.liftoff_speed_std_m_s", SPECS)))
         return PlannerParams(machine=machine, height_map=height_map, g_up_m_s2=model.g_up_m_s2,
-                             g_down_m_s2=model.g_down_m_s2, rls=RlsParams(**RLS.read(flat)), **values)
+                             g_down_m_s2=model.g_down_m_s2, rls=RlsParams(**RLS.read(flat)),
+                             com_terms=ComTerms.of(model), rail=rail, **values)
     except KeyError as err:
         raise ConfigError(f"missing parameter {err}") from err
     except ValueError as err:

@@ -27,6 +27,10 @@ class Sample:
     contact_force_n: float = math.nan   # the toe's vertical ground force, estimated (contact.py), low-passed [N]
     contact_force_raw_n: float = math.nan   # the same unfiltered: the mean over the interval before t_s [N]
     contact_force_links_raw_n: float = math.nan   # the links' part of it at link scale 1 (contact.py) [N]
+    q1_rad: float = math.nan    # the joints (for the COM's place below the hip: flight_arc.py)
+    q2_rad: float = math.nan
+    qd1_rad_s: float = math.nan
+    qd2_rad_s: float = math.nan
 
 
 def current_abs_max_a(actuator: ActuatorParams, effort_nm: Sequence[float], qd_rad_s: Sequence[float]) -> float:
@@ -45,4 +49,5 @@ def sample_from_joints(geometry: LegGeometry, q_rad: np.ndarray, qd_rad_s: np.nd
     and its rate, from the encoders only."""
     pose = leg_pose(geometry, float(q_rad[0]), float(q_rad[1]), float(qd_rad_s[0]), float(qd_rad_s[1]))
     return Sample(t_s, pose.polar.length_m, -pose.z_m, -pose.z_rate_m_s, pose.polar.length_rate_m_s, current_abs_max_a,
-                  contact_force_n, contact_force_raw_n, contact_force_links_raw_n)
+                  contact_force_n, contact_force_raw_n, contact_force_links_raw_n, float(q_rad[0]), float(q_rad[1]),
+                  float(qd_rad_s[0]), float(qd_rad_s[1]))

@@ -4,8 +4,9 @@ no ROS. Pure numpy.
 The same core as the nodes, with the same timing as the ROS graph in lockstep mode: the joints
 are sampled every control period (with the simulator's noise and encoder quantisation), the
 joint state's effort is the torque estimated from the applied current through the *controller's*
-actuator model (what the driver reports), VMC and planner answer that sample, and the current is
-applied over the next period (one period of delay, `extra_delay_periods` more on request). Used
+actuator model (what the driver reports), the VMC answers that sample with the target it has and
+the planner's new target counts from the next, and the current is applied over the next period
+(one period of delay, `extra_delay_periods` more on request). Used
 by the tests (the force estimate on simulated trajectories) and as a fast check of a plant.
 """
 
@@ -159,12 +160,15 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         sample = sample_from_joints(controller.geometry, q, qd, t, current_abs_max_a(controller.actuator, effort, qd),
                                     force, force_raw, links_raw)
         before = planner.machine.phase
+        # the VMC answers the joint state with the target it has, the planner's answer to the same
+        # state reaches it for the next one (as in the ROS graph: the VMC beside the sim or the
+        # driver, the planner after it)
+        gains = np.array((planner.gains or params.flight_gains).as_tuple())
         planner, out = planner_step(params, planner, sample)
         toe_clearance = x[0] - l1 * math.cos(x[2]) - l2 * math.cos(x[3]) - ground.height_m
         if planner.machine.phase is Phase.TOUCHDOWN and before is Phase.FLIGHT and toe_clearance > IN_AIR_CLEARANCE_M:
             trace.touchdowns_in_air += 1
         _outputs(trace, t, planner, out)
-        gains = np.array(planner.gains.as_tuple())
         command = vmc_step(controller.geometry, controller.actuator, q, qd, gains).current_a
         _record(trace, t, x, ground.height_m, q, qd, effort, toe_clearance, planner, force, force_raw)
         leg.advance(applied)

@@ -1,0 +1,104 @@
+"""The COM's ballistic arc as the summit estimate (hop_height/flight_arc.py): exact on a synthetic
+flight whose leg moves on the trunk (the trunk's own arc is not), blind to a liftoff dated late
+along the arc, a standard error that matches the scatter timing noise gives, the rail's friction
+recovered from noisy flights, and on the rigid-body leg the true rise from the physical liftoff
+and touchdown where the trunk's own arc misses it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from one_hop import one_hop
+
+from hop_height.flight_arc import ArcEnd, RailFilter, RailParams, arc_summit, rail_of_hop, rail_update
+
+G = 9.81
+
+
+def _flight(z_lo: float, c_lo: float, v_com: float, c_td: float, z_td: float, a: float) -> float:
+    """The flight time of a COM that leaves zc = z_lo + c_lo at v_com and lands at z_td + c_td."""
+    rise = v_com ** 2 / (2.0 * (G + a))
+    fall = z_lo + c_lo + rise - (z_td + c_td)
+    return v_com / (G + a) + math.sqrt(2.0 * fall / (G - a))
+
+
+def test_the_com_arc_gives_the_trunks_rise_where_the_trunks_arc_does_not():
+    # the leg (COM 45 mm below the hip at liftoff) pulled up in flight (30 mm at the apex), let down
+    # to 40 mm for the touchdown; the trunk lands 20 mm lower than it left
+    z_lo, c_lo, c_apex, c_td, z_td, v, a = 0.60, -0.045, -0.030, -0.040, 0.58, 3.1, 1.2
+    t = _flight(z_lo, c_lo, v, c_td, z_td, a)
+    true_rise = (z_lo + c_lo + v ** 2 / (2.0 * (G + a)) - c_apex) - z_lo
+    rise, std = arc_summit(ArcEnd(0.0, z_lo, c_lo, 3e-4), ArcEnd(t, z_td, c_td, 3e-4), c_apex, G, a)
+    assert rise == pytest.approx(true_rise, abs=1e-9)
+    assert 0.0 < std < 0.003
+    trunk, _ = arc_summit(ArcEnd(0.0, z_lo, 0.0, 3e-4), ArcEnd(t, z_td, 0.0, 3e-4), 0.0, G, a)
+    assert abs(trunk - true_rise) > 0.004   # the 'asymmetric' estimate, with no COM below the hip
+
+
+def test_a_liftoff_dated_late_along_the_arc_gives_the_same_apex():
+    """The foot hovering after the force ran out: a liftoff dated 3 ms late, where the COM is
+    already on its arc and the toe still on the ground, finds the same apex above the ground."""
+    z_lo, c, v, a = 0.60, -0.045, 3.1, 1.2
+    t = _flight(z_lo, c, v, c, z_lo, a)
+    rise, _ = arc_summit(ArcEnd(0.0, z_lo, c, 3e-4), ArcEnd(t, z_lo, c, 3e-4), c, G, a)
+    late = 0.003
+    z_late = z_lo + v * late - 0.5 * (G + a) * late ** 2   # the leg held: the trunk moves as the COM
+    rise_late, _ = arc_summit(ArcEnd(late, z_late, c, 3e-4), ArcEnd(t, z_lo, c, 3e-4), c, G, a)
+    assert z_late + rise_late == pytest.approx(z_lo + rise, abs=1e-9)
+
+
+def test_the_standard_error_is_the_scatter_the_timing_noise_gives():
+    rng = np.random.default_rng(3)
+    z, c, v, a, sigma = 0.60, -0.045, 3.1, 1.2, 0.5e-3
+    t = _flight(z, c, v, c, z, a)
+    _, std = arc_summit(ArcEnd(0.0, z, c, sigma), ArcEnd(t, z, c, sigma), c, G, a)
+    rises = [arc_summit(ArcEnd(e0, z, c, sigma), ArcEnd(t + e1, z, c, sigma), c, G, a)[0]
+             for e0, e1 in rng.normal(0.0, sigma, (4000, 2))]
+    assert np.std(rises) == pytest.approx(std, rel=0.1)
+
+
+def test_the_rail_filter_recovers_a_known_friction_from_noisy_flights():
+    """Flights at a = 1.6 m/s^2 (a rail 35 % stiffer than the prior's 1.19), each end dated with
+    0.3 ms of noise, heights at the encoder's step (4 um at the hip), the COM's liftoff speed with
+    0.01 m/s of noise: the filter gets a within 0.1 m/s^2, and inside three of its own deviations."""
+    a_true, prior = 1.6, RailParams(1.19, 0.6, 0.02, 0.01)
+    assert rail_of_hop(_flight(0.6, -0.045, 3.0, -0.04, 0.58, a_true), 3.0, 0.6 - 0.045 - 0.58 + 0.04, G) == \
+        pytest.approx(a_true, abs=1e-9)
+    rng = np.random.default_rng(7)
+    state = RailFilter.initial(prior)
+    step = 4e-6
+    for v in rng.uniform(2.6, 3.6, 30):
+        t = _flight(0.6, -0.045, v, -0.04, 0.58, a_true)
+        e0, e1 = rng.normal(0.0, 3e-4, 2)
+        lo = ArcEnd(e0, round(0.6 / step) * step, -0.045, 3e-4)
+        td = ArcEnd(t + e1, round(0.58 / step) * step, -0.04, 3e-4)
+        state = rail_update(prior, state, lo, td, v + rng.normal(0.0, 0.01), G)
+    print(f"a {state.a_m_s2:.3f} +- {state.std_m_s2:.3f} (true {a_true})")
+    assert abs(state.a_m_s2 - a_true) < 0.1
+    assert abs(state.a_m_s2 - a_true) < 3.0 * state.std_m_s2
+
+
+@pytest.mark.parametrize("k,h_b", [(1100.0, 0.30), (2000.0, 0.32)])
+def test_on_the_rigid_body_leg_the_com_arc_is_the_trunks_true_rise(robot_model, k, h_b):
+    """With the physical liftoff and touchdown (no dating error): the COM's arc through the two
+    ends gives the trunk's true rise within 0.3 mm; the trunk's own arc misses it by over 1 mm, the
+    leg having moved on the trunk in flight."""
+    from hop_height.flight_arc import ComTerms, com_offset_m
+
+    terms = ComTerms.of(robot_model)
+    hop = one_hop(robot_model, k, h_b)
+    (t_lo, z_lo, hip_lo, q_lo), (t_td, _, hip_td, q_td), path, apex = hop
+    g, a = robot_model.gravity_m_s2, robot_model.rail_friction_n / robot_model.total_mass_kg
+    c_lo, c_td = (com_offset_m(terms, 1.0, *q)[0] for q in (q_lo, q_td))
+    rise_c, _ = arc_summit(ArcEnd(t_lo, hip_lo, c_lo, 0.0), ArcEnd(t_td, hip_td, c_td, 0.0), 0.0, g, a)
+    t_apex = t_lo + math.sqrt(2.0 * rise_c / (g + a))
+    q_apex = min(path, key=lambda p: abs(p[0] - t_apex))[1]
+    rise, _ = arc_summit(ArcEnd(t_lo, hip_lo, c_lo, 0.0), ArcEnd(t_td, hip_td, c_td, 0.0),
+                         com_offset_m(terms, 1.0, *q_apex)[0], g, a)
+    trunk, _ = arc_summit(ArcEnd(t_lo, hip_lo, 0.0, 0.0), ArcEnd(t_td, hip_td, 0.0, 0.0), 0.0, g, a)
+    print(f"true {apex - z_lo:.4f} m, COM arc {rise:.4f}, trunk arc {trunk:.4f}")
+    assert rise == pytest.approx(apex - z_lo, abs=3e-4)
+    assert abs(trunk - (apex - z_lo)) > 1e-3
