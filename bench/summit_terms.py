@@ -8,8 +8,8 @@ closed loop (hop_sim.closed_loop: the same planner and VMC, no ROS, the same sce
 estimator: 'asymmetric' (the trunk's ballistic arc), 'com' (the leg's centre of mass on it, its
 offset below the hip from the encoders), 'com' with summit.rail_online (the rail's friction learnt
 from the flight time and the COM's liftoff speed). Per plant and estimator: the mean and the worst
-estimate - true rise [mm] from the 3rd hop (the hop the ground moved under left out), and the mean
-standard error the planner reported with them.
+estimate - true rise [mm] from the 3rd hop (the hop the ground moved under left out), the mean
+standard error the planner reported with them, and how many errors were within twice theirs.
 """
 
 from __future__ import annotations
@@ -76,10 +76,11 @@ def run_plant(name: str, variant: tuple[str, bool], duration_s: float) -> dict:
         if seen >= 3 and not moved and math.isfinite(true):
             errors.append(hop["measured_m"] - true)
             stds.append(hop["summit_std_m"])
-    e = np.array(errors) * 1000.0
+    e, sd = np.array(errors) * 1000.0, np.array(stds) * 1000.0
     return {"hops": len(e), "mean_mm": float(e.mean()) if len(e) else math.nan,
             "worst_mm": float(np.abs(e).max()) if len(e) else math.nan,
-            "std_mm": float(np.nanmean(stds) * 1000.0) if stds else math.nan}
+            "std_mm": float(np.nanmean(sd)) if len(sd) else math.nan,
+            "within_2std": float(np.mean(np.abs(e) <= 2.0 * sd)) if len(e) else math.nan}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -95,13 +96,14 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [(n, v) for n in names for v in VARIANTS]
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         results = dict(zip(jobs, pool.map(run_plant, *zip(*jobs), [args.duration] * len(jobs))))
-    head = " | ".join(f"{_name(v)}: mean / worst (std) [mm]" for v in VARIANTS)
+    head = " | ".join(f"{_name(v)}: mean / worst [mm] (std [mm], within 2 std)" for v in VARIANTS)
     lines = [f"Measured by `.venv/bin/python bench/summit_terms.py` (the make robustness plants and scenario, "
              f"{args.duration:.0f} s each, in the offline closed loop): summit estimate - true rise from the 3rd "
-             "hop of each segment, mean / worst, and the mean standard error the planner reported.", "",
+             "hop of each segment, mean / worst, the mean standard error the planner reported and how many hops' "
+             "errors were within twice theirs.", "",
              f"| plant | {head} |", "|---|" + "---|" * len(VARIANTS)]
     for n in names:
-        cells = [f"{r['mean_mm']:+.1f} / {r['worst_mm']:.1f} ({r['std_mm']:.1f})"
+        cells = [f"{r['mean_mm']:+.1f} / {r['worst_mm']:.1f} ({r['std_mm']:.1f}, {100 * r['within_2std']:.0f} %)"
                  for r in (results[(n, v)] for v in VARIANTS)]
         lines.append(f"| {n} | " + " | ".join(cells) + " |")
     table = "\n".join(lines) + "\n"

@@ -84,6 +84,7 @@
       g_prime_m_s2: 11.0               # paper 5.1: equivalent deceleration on the rail
       rail_online: false               # learn the rail's friction from flight time and liftoff speed: off: the speed reads low where the ground is compliant (0.04 m/s on the nominal plant), the summits 2-5 mm high with it (docs/summit.md)
       timing_floor_s: 0.0003           # the least standard deviation of a liftoff's or touchdown's time (the summit's standard error)
+      chatter_margin_n: 10.0           # the unfiltered force rising again by this on its way down to the liftoff: the foot left and came back, its last touch anywhere since (MuJoCo's ball foot; velocity noise scatters it by ~6 N)
     vmc_limits:                        # the VMC node rejects targets above these
       max_k_length_n_per_m: 5000.0
       max_c_length_ns_per_m: 200.0

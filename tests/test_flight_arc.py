@@ -102,3 +102,25 @@ def test_on_the_rigid_body_leg_the_com_arc_is_the_trunks_true_rise(robot_model, 
     print(f"true {apex - z_lo:.4f} m, COM arc {rise:.4f}, trunk arc {trunk:.4f}")
     assert rise == pytest.approx(apex - z_lo, abs=3e-4)
     assert abs(trunk - (apex - z_lo)) > 1e-3
+
+
+def test_a_foot_that_came_back_makes_the_liftoff_uncertain():
+    """The unfiltered force rising again on its way down (MuJoCo's ball foot: it leaves and comes
+    back while the leg still pushes) widens the liftoff's standard deviation to half the time since
+    the rise; a force that falls steadily leaves it at what the two clocks say."""
+    from hop_height.flight_arc import liftoff_time_std_s
+    from hop_height.liftoff import Liftoff, LiftoffSearch
+    from hop_height.sample import Sample
+
+    stance = (Sample(0.998, 0.57, 0.57, 3.0, 3.0), Sample(1.000, 0.576, 0.576, 3.0, 3.0))
+
+    def liftoff(forces):
+        window = tuple((0.991 + 0.002 * i, f, 0.0) for i, f in enumerate(forces))
+        search = LiftoffSearch(1.000, window, 1.0, stance)
+        return Liftoff(1.0005, 0.577, 3.0, search, 1.0006, 1.0004, stance[-1])
+
+    steady = liftoff_time_std_s(liftoff((50.0, 40.0, 30.0, 20.0, 10.0)), 10.0)
+    assert steady == pytest.approx(1e-4)
+    chatter = liftoff_time_std_s(liftoff((50.0, 25.0, 37.0, 22.0, 8.0)), 10.0)
+    assert chatter == pytest.approx((1.0005 - 0.993) / 2.0)
+    assert liftoff_time_std_s(liftoff((50.0, 25.0, 37.0, 22.0, 8.0)), 20.0) == pytest.approx(1e-4)

@@ -148,20 +148,34 @@ def rail_update(params: RailParams, state: RailFilter, lo: ArcEnd, td: ArcEnd, s
     return RailFilter(state.a_m_s2 + gain * (a - state.a_m_s2), (1.0 - gain) * p)
 
 
-def liftoff_end(terms: ComTerms, scale: float, liftoff: Liftoff, floor_s: float) -> tuple[ArcEnd, float]:
-    """(the settled liftoff as an arc end, the COM's speed there [m/s]). Its time is as uncertain as
-    its two clocks (the rate's drop, the force's end) disagree, or, with one, as a stance interval."""
-    p = liftoff.sample
-    if p is None or not math.isfinite(p.q1_rad):
-        return ArcEnd(liftoff.t_s, liftoff.hip_m, 0.0, floor_s), liftoff.speed_m_s
-    c, c_rate = com_offset_m(terms, scale, p.q1_rad, p.q2_rad, p.qd1_rad_s, p.qd2_rad_s)
-    c += c_rate * (liftoff.t_s - p.t_s)
+def liftoff_time_std_s(liftoff: Liftoff, chatter_margin_n: float) -> float:
+    """How uncertain the liftoff's time is: as its two clocks (the rate's drop, the force's end)
+    disagree, or, with one, as a stance interval; and where the force rose again by more than
+    chatter_margin_n on its way down (a foot that left and came back), over half the time from
+    there to the liftoff: the last touch may have been anywhere in it."""
     if math.isfinite(liftoff.t_kin_s) and math.isfinite(liftoff.t_force_s):
         std = abs(liftoff.t_kin_s - liftoff.t_force_s) / 2.0
     else:
         stance = liftoff.search.stance
         std = (stance[-1].t_s - stance[0].t_s) / max(1, len(stance) - 1) / math.sqrt(12.0)
-    return ArcEnd(liftoff.t_s, liftoff.hip_m, c, max(std, floor_s)), liftoff.speed_m_s + c_rate
+    window = liftoff.search.window
+    rose = [w0[0] for w0, w1 in zip(window, window[1:]) if w1[1] > w0[1] + chatter_margin_n]
+    if rose:
+        std = max(std, (liftoff.t_s - rose[0]) / 2.0)
+    return std
+
+
+def liftoff_end(terms: ComTerms, scale: float, liftoff: Liftoff, floor_s: float,
+                chatter_margin_n: float = math.inf) -> tuple[ArcEnd, float]:
+    """(the settled liftoff as an arc end, the COM's speed there [m/s]), its time's standard
+    deviation from liftoff_time_std_s, at least floor_s."""
+    std = max(liftoff_time_std_s(liftoff, chatter_margin_n), floor_s)
+    p = liftoff.sample
+    if p is None or not math.isfinite(p.q1_rad):
+        return ArcEnd(liftoff.t_s, liftoff.hip_m, 0.0, std), liftoff.speed_m_s
+    c, c_rate = com_offset_m(terms, scale, p.q1_rad, p.q2_rad, p.qd1_rad_s, p.qd2_rad_s)
+    c += c_rate * (liftoff.t_s - p.t_s)
+    return ArcEnd(liftoff.t_s, liftoff.hip_m, c, std), liftoff.speed_m_s + c_rate
 
 
 def touchdown_end(terms: ComTerms, scale: float, prev: Sample | None, x: Sample, t_td: float, hip_td: float,

@@ -51,7 +51,7 @@ def measure_summit(params: PlannerParams, s: Any, prev: Sample | None, x: Sample
     if params.com_terms is None or s.liftoff is None:
         return float(summit_asymmetric(flight, drop, params.g_up_m_s2, params.g_down_m_s2)), math.nan
     g_up, a, a_std = rail_now(params, s.rail)
-    lo, _ = liftoff_end(params.com_terms, s.link_scale, s.liftoff, params.timing_floor_s)
+    lo, _ = liftoff_end(params.com_terms, s.link_scale, s.liftoff, params.timing_floor_s, params.chatter_margin_n)
     td = touchdown_end(params.com_terms, s.link_scale, prev, x, t_td, hip_td, params.timing_floor_s)
     apex = com_offset_m(params.com_terms, s.link_scale, s.apex[1], s.apex[2])[0] if math.isfinite(s.apex[0]) \
         else td.com_m
@@ -66,7 +66,7 @@ def learn_rail(params: PlannerParams, s: Any, prev: Sample | None, x: Sample, t_
     if not (params.rail_online and params.rail is not None and params.com_terms is not None
             and s.liftoff is not None):
         return s.rail
-    lo, speed = liftoff_end(params.com_terms, s.link_scale, s.liftoff, params.timing_floor_s)
+    lo, speed = liftoff_end(params.com_terms, s.link_scale, s.liftoff, params.timing_floor_s, params.chatter_margin_n)
     td = touchdown_end(params.com_terms, s.link_scale, prev, x, t_td, hip_td, params.timing_floor_s)
     g = 0.5 * (params.g_up_m_s2 + params.g_down_m_s2)
     return rail_update(params.rail, s.rail or RailFilter.initial(params.rail), lo, td, speed, g)

@@ -104,6 +104,13 @@ SPECS: dict[str, ParamSpec] = {
     "summit.liftoff_speed_std_m_s": ParamSpec(
         0.03, "summit.rail_online: standard deviation of the COM's liftoff speed as measured [m/s]", 1e-4, 1.0
     ),
+    "summit.chatter_margin_n": ParamSpec(
+        10.0,
+        "the unfiltered force rising again by more than this on its way down to the liftoff (a foot that "
+        "left and came back): the liftoff's time as uncertain as half the time since [N]",
+        0.0,
+        1000.0,
+    ),
     "summit.timing_floor_s": ParamSpec(
         0.0003, "'com': the least standard deviation of a liftoff's or touchdown's time [s]", 0.0, 0.01
     ),

@@ -46,6 +46,7 @@ PLANNER = Binding({**VMC_SPECS, **SPECS}, {
     "link_scale_identify": ("contact.identify_link_scale", bool),
     "rail_online": ("summit.rail_online", bool),
     "timing_floor_s": ("summit.timing_floor_s", float),
+    "chatter_margin_n": ("summit.chatter_margin_n", float),
     **{f"link_scale_{f}": (f"contact.link_scale_{f}", float) for f in (
         "prior_weight_n2", "forgetting", "max", "guard_s", "min_links_force_n")},
 })
@@ -94,6 +95,7 @@ class PlannerParams:
     rail: RailParams | None = None                # 'com': the rail's a = f/M, prior and noise
     rail_online: bool = _d("rail_online")         # 'com': a learnt hop by hop (RailFilter)
     timing_floor_s: float = _d("timing_floor_s")
+    chatter_margin_n: float = _d("chatter_margin_n")   # a force rising again this much before liftoff: chatter
 
     def __post_init__(self) -> None:
         PLANNER.check(self)
