@@ -40,7 +40,7 @@ def run_plant(name: str, variant: tuple[str, bool], duration_s: float) -> dict:
     from hop_height.height_map import load_height_map
     from hop_height.planner import HOP_REPORT_FIELDS
     from hop_height.planner_params import planner_params_from_parameters
-    from hop_sim.closed_loop import Sensing, run_closed_loop, true_rise_before
+    from hop_sim.closed_loop import run_closed_loop, true_rise_before
     from hop_sim.node import NODE_NAME, SIM_PREFIXES, SIM_SPECS, SimParams
     from hop_sim.schedule import parse_schedule
     from hop_vmc.config import RobotModel, config_path, load_parameters
@@ -57,11 +57,10 @@ def run_plant(name: str, variant: tuple[str, bool], duration_s: float) -> dict:
     params = planner_params_from_parameters(robot, load_height_map())
     grounds = parse_schedule(robustness.GROUNDS)
     ground0 = next(v for t, v in grounds if t == 0.0)
-    sensing = Sensing(sim.angle_noise_rad, sim.velocity_noise_rad_s, sim.counts_per_rev, sim.seed)
     trace = run_closed_loop(sim.plant, controller, params, replace(sim.ground, height_m=ground0), duration_s,
                             dt_s=sim.dt_s, target_schedule=parse_schedule(robustness.TARGETS),
                             ground_schedule=[g for g in grounds if g[0] > 0.0],
-                            initial_hip_m=ground0 + sim.initial_hip_m, contact=ContactParams(), sensing=sensing,
+                            initial_hip_m=ground0 + sim.initial_hip_m, contact=ContactParams(), sensing=sim.sensing,
                             extra_delay_periods=sim.command_delay_periods, mujoco=sim.mujoco)
     moves = [t for t, _ in grounds if t > 0.0]
     errors, stds, last_landing, seen = [], [], 0.0, 0

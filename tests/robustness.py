@@ -121,6 +121,11 @@ PLANTS: dict[str, tuple[str, Callable[[Params], None]]] = {
 }
 
 
+def _file_stem(name: str) -> str:
+    """A plant's (or an adaptation's) name as a file name: every character but letters and digits a dash."""
+    return "".join(c if c.isalnum() else "-" for c in name)
+
+
 def plant_names(ap: argparse.ArgumentParser, only: str) -> list[str]:
     """--only's comma-separated plant names (all without it); an unknown one is a usage error."""
     names = [n.strip() for n in only.split(",") if n.strip()] or list(PLANTS)
@@ -146,8 +151,7 @@ def nominal_plant() -> dict:
 def plant_file(name: str, directory: Path) -> Path:
     doc = nominal_plant()
     PLANTS[name][1](doc["/**"]["ros__parameters"])
-    stem = name.replace("%", "pct").replace("+", "p").replace("-", "m")
-    path = directory / ("".join(c if c.isalnum() or c == "." else "_" for c in stem) + ".yaml")
+    path = directory / (_file_stem(name) + ".yaml")
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
 
@@ -191,7 +195,7 @@ def _keep(key: tuple[str, str], log: Path, report: Path) -> None:
     """Each run's log and report into KEEP (the work directory goes at the end): a row that
     misses its goal can be looked into afterwards."""
     KEEP.mkdir(parents=True, exist_ok=True)
-    stem = "_".join("".join(c if c.isalnum() else "-" for c in part) for part in key)
+    stem = "_".join(_file_stem(part) for part in key)
     for path, suffix in ((log, ".log"), (report, ".json")):
         if path.is_file():
             shutil.copyfile(path, KEEP / f"{stem}{suffix}")

@@ -57,15 +57,24 @@ class ArcEnd(NamedTuple):
     t_std_s: float
 
 
+#: RailFilter leaves out a hop whose a is this many standard deviations from its own (a skim, a moved ground)
+RAIL_GATE_SIGMAS = 3.0
+
+
 def _com_rise(flight_s: float, drop_m: float, g: float, a: float) -> float:
     return float(summit_asymmetric(flight_s, drop_m, g + a, g - a))
+
+
+def _span(lo: ArcEnd, td: ArcEnd) -> tuple[float, float]:
+    """(the flight time, how much lower the COM lands than it left)."""
+    return td.t_s - lo.t_s, (lo.hip_m + lo.com_m) - (td.hip_m + td.com_m)
 
 
 def arc_summit(lo: ArcEnd, td: ArcEnd, apex_com_m: float, g: float, a: float,
                a_std: float = 0.0) -> tuple[float, float]:
     """(the trunk's rise above its liftoff point [m], its standard error [m]); NaN when no arc
     fits. apex_com_m: the COM's offset at the apex (the flight leg's, held still there)."""
-    flight, drop = td.t_s - lo.t_s, (lo.hip_m + lo.com_m) - (td.hip_m + td.com_m)
+    flight, drop = _span(lo, td)
     if not flight > 0.0:
         return math.nan, math.nan
     rise = _com_rise(flight, drop, g, a)
@@ -132,8 +141,8 @@ def rail_of_hop(flight_s: float, speed_m_s: float, drop_m: float, g: float) -> f
 def rail_update(params: RailParams, state: RailFilter, lo: ArcEnd, td: ArcEnd, speed_m_s: float,
                 g: float) -> RailFilter:
     """One hop's a (from its flight time and COM liftoff speed) into the filter; a hop whose a is
-    more than 3 standard deviations from the filter's is left out (a skim, a moved ground)."""
-    flight, drop = td.t_s - lo.t_s, (lo.hip_m + lo.com_m) - (td.hip_m + td.com_m)
+    more than RAIL_GATE_SIGMAS from the filter's is left out."""
+    flight, drop = _span(lo, td)
     a = rail_of_hop(flight, speed_m_s, drop, g)
     if not math.isfinite(a):
         return state
@@ -142,7 +151,7 @@ def rail_update(params: RailParams, state: RailFilter, lo: ArcEnd, td: ArcEnd, s
     da_dt = (rail_of_hop(flight + dt, speed_m_s, drop, g) - rail_of_hop(flight - dt, speed_m_s, drop, g)) / (2 * dt)
     r = da_dv ** 2 * params.speed_std_m_s ** 2 + da_dt ** 2 * (lo.t_std_s ** 2 + td.t_std_s ** 2)
     p = state.var + params.drift_m_s2 ** 2
-    if not math.isfinite(r) or (a - state.a_m_s2) ** 2 > 9.0 * (p + r):
+    if not math.isfinite(r) or (a - state.a_m_s2) ** 2 > RAIL_GATE_SIGMAS ** 2 * (p + r):
         return RailFilter(state.a_m_s2, p)
     gain = p / (p + r)
     return RailFilter(state.a_m_s2 + gain * (a - state.a_m_s2), (1.0 - gain) * p)
@@ -170,12 +179,18 @@ def liftoff_end(terms: ComTerms, scale: float, liftoff: Liftoff, floor_s: float,
     """(the settled liftoff as an arc end, the COM's speed there [m/s]), its time's standard
     deviation from liftoff_time_std_s, at least floor_s."""
     std = max(liftoff_time_std_s(liftoff, chatter_margin_n), floor_s)
+    c, c_rate = _liftoff_com(terms, scale, liftoff)
+    return ArcEnd(liftoff.t_s, liftoff.hip_m, c, std), liftoff.speed_m_s + c_rate
+
+
+def _liftoff_com(terms: ComTerms, scale: float, liftoff: Liftoff) -> tuple[float, float]:
+    """The COM's offset below the hip at the liftoff (its stance sample's carried to the liftoff's
+    time) and its rate; (0, 0) without the joints."""
     p = liftoff.sample
     if p is None or not math.isfinite(p.q1_rad):
-        return ArcEnd(liftoff.t_s, liftoff.hip_m, 0.0, std), liftoff.speed_m_s
+        return 0.0, 0.0
     c, c_rate = com_offset_m(terms, scale, p.q1_rad, p.q2_rad, p.qd1_rad_s, p.qd2_rad_s)
-    c += c_rate * (liftoff.t_s - p.t_s)
-    return ArcEnd(liftoff.t_s, liftoff.hip_m, c, std), liftoff.speed_m_s + c_rate
+    return c + c_rate * (liftoff.t_s - p.t_s), c_rate
 
 
 def touchdown_end(terms: ComTerms, scale: float, prev: Sample | None, x: Sample, t_td: float, hip_td: float,
@@ -190,18 +205,23 @@ def touchdown_end(terms: ComTerms, scale: float, prev: Sample | None, x: Sample,
     return ArcEnd(t_td, hip_td, c + c_rate * (t_td - p.t_s), max(interval / math.sqrt(12.0), floor_s))
 
 
-#: PlannerState.apex before a flight's first sample: none nearer than infinity
-NO_APEX = (math.inf, math.nan, math.nan)
+#: PlannerState.apex before a flight's first sample: (the COM's apex time, not yet known; no sample
+#: nearer to it than infinity; its joints)
+NO_APEX = (math.nan, math.inf, math.nan, math.nan)
 
 
-def nearer_apex(best: tuple[float, float, float], terms: ComTerms, scale: float, liftoff: Liftoff, g_up: float,
-                x: Sample) -> tuple[float, float, float]:
-    """(|time to the COM's apex|, q1, q2) of the flight sample nearest the apex so far (its joints:
-    the COM's offset there is taken at the link scale of the touchdown, which the flight may change)."""
+def nearer_apex(best: tuple[float, float, float, float], terms: ComTerms, scale: float, liftoff: Liftoff,
+                g_up: float, x: Sample) -> tuple[float, float, float, float]:
+    """(the COM's apex time, |x's time to it|, q1, q2) of the flight sample nearest the apex so far:
+    the apex time from the liftoff's COM speed once, at the flight's first sample; the joints, so
+    that the COM's offset there is taken at the link scale of the touchdown, which the flight may
+    change."""
     if not math.isfinite(x.q1_rad):
         return best
-    end, speed = liftoff_end(terms, scale, liftoff, 0.0)
-    distance = abs(x.t_s - (end.t_s + speed / g_up))
-    if distance >= best[0]:
+    t_apex = best[0]
+    if not math.isfinite(t_apex):
+        t_apex = liftoff.t_s + (liftoff.speed_m_s + _liftoff_com(terms, scale, liftoff)[1]) / g_up
+    distance = abs(x.t_s - t_apex)
+    if distance >= best[1]:   # never at the first sample: NO_APEX's distance is infinite
         return best
-    return distance, x.q1_rad, x.q2_rad
+    return t_apex, distance, x.q1_rad, x.q2_rad

@@ -98,7 +98,7 @@ class PlannerState:
     extrapolated: bool = False                         # this hop's bottom was outside the map's domain
     landed_disturbed: bool = False                     # this hop began with the landing of a disturbed one
     flight_gap: tuple[float, float] = (-math.inf, 0.0)  # (end [s], length [s]) of the last long flight interval
-    apex: tuple[float, float, float] = NO_APEX         # (|t - apex| [s], q1, q2) of the sample nearest the apex
+    apex: tuple[float, float, float, float] = NO_APEX  # 'com': (t_apex, |t - t_apex| [s], q1, q2), nearest sample
     rail: RailFilter | None = None                     # 'com' with summit.rail_online: the rail's f/M
 
     @property

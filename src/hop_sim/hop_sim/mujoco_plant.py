@@ -19,29 +19,35 @@ from typing import Any
 import numpy as np
 
 from hop_sim.dynamics import GroundParams, ScalarDynamics
+from hop_sim.parameters import SPECS
 from hop_vmc.config import RobotModel
+from hop_vmc.parameters import Binding, tuple_of
 
 HINGE_AXIS = "0 -1 0"   # a positive angle turns the downward link towards +x, as in kinematics.py
 JOINTS = ("z", "q1", "knee", "q2", "elbow")
+#: The loop-closing constraint's solref time constant, in time steps (the linkage check's too)
+LOOP_TIMECONST_STEPS = 4.0
+
+_FLOATS = ("foot_radius_m", "contact_timeconst_s", "contact_dampratio", "passive_damping_nms_per_rad",
+           "friction_timeconst_s")
+MUJOCO = Binding(SPECS, {**{f: (f"mujoco.{f}", float) for f in _FLOATS},
+                         "contact_solimp": ("mujoco.contact_solimp", tuple_of(float))})
 
 
 @dataclass(frozen=True)
 class MujocoParams:
-    """What MuJoCo's plant has that robot.yaml's model has not (sim.yaml's mujoco.*)."""
+    """What MuJoCo's plant has that robot.yaml's model has not (sim.yaml's mujoco.*; the defaults
+    and ranges are their declarations')."""
 
-    foot_radius_m: float = 0.025
-    contact_timeconst_s: float = 0.005    # solref[0]: the contact's time constant
-    contact_dampratio: float = 1.0        # solref[1]
-    contact_solimp: tuple[float, float, float] = (0.9, 0.95, 0.001)
-    passive_damping_nms_per_rad: float = 0.01   # knee and elbow hinges
-    friction_timeconst_s: float = 0.002   # solreffriction of the rail's and the hinges' dry friction
-    loop_timeconst_periods: float = 4.0   # the closing constraint's solref, in time steps
+    foot_radius_m: float = MUJOCO.default("foot_radius_m")
+    contact_timeconst_s: float = MUJOCO.default("contact_timeconst_s")   # solref[0]
+    contact_dampratio: float = MUJOCO.default("contact_dampratio")       # solref[1]
+    contact_solimp: tuple[float, ...] = MUJOCO.default("contact_solimp")
+    passive_damping_nms_per_rad: float = MUJOCO.default("passive_damping_nms_per_rad")   # knee and elbow
+    friction_timeconst_s: float = MUJOCO.default("friction_timeconst_s")   # solreffriction of the dry friction
 
     def __post_init__(self) -> None:
-        if not (self.foot_radius_m > 0.0 and self.contact_timeconst_s > 0.0 and self.contact_dampratio > 0.0):
-            raise ValueError(f"mujoco: radius, time constant and damping ratio must be > 0: {self}")
-        if self.friction_timeconst_s <= 0.0:
-            raise ValueError(f"mujoco.friction_timeconst_s must be > 0, got {self.friction_timeconst_s}")
+        MUJOCO.check(self)
         if len(self.contact_solimp) != 3 or not 0.0 < self.contact_solimp[0] <= self.contact_solimp[1] < 1.0:
             raise ValueError(f"mujoco.contact_solimp must be (d0, dwidth, width), 0 < d0 <= dwidth < 1: "
                              f"{self.contact_solimp}")
@@ -114,7 +120,7 @@ def mjcf(model: RobotModel, timestep_s: float, contact: MujocoParams | None = No
   </worldbody>
   <equality>
     <connect body1="coupler" body2="shank" anchor="0 0 {-g.l3_m}"
-             solref="{(contact.loop_timeconst_periods if contact else 4.0) * timestep_s} 1"
+             solref="{LOOP_TIMECONST_STEPS * timestep_s} 1"
              solimp="0.9999 0.9999 0.001"/>
   </equality>
 </mujoco>"""

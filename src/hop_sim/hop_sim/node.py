@@ -38,7 +38,7 @@ from hop_sim.dynamics import (
     step,
     toe_world,
 )
-from hop_sim.mujoco_plant import MujocoParams, plant_dynamics
+from hop_sim.mujoco_plant import MUJOCO, MujocoParams, plant_dynamics
 from hop_sim.parameters import SPECS as SIM_OWN_SPECS
 from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
 from hop_vmc.cdr import HeaderCdr, JointStateCdr, JointStateView, LabelledCdr, joint_state_of
@@ -118,6 +118,15 @@ class SimParams:
     def substeps(self) -> int:
         return max(1, int(round(self.plant.control_period_s / self.dt_s)))
 
+    @property
+    def step_s(self) -> float:
+        """The integration step: sim.dt_s made a whole fraction of the control period [s]."""
+        return self.plant.control_period_s / self.substeps
+
+    @property
+    def sensing(self) -> Sensing:
+        return Sensing(self.angle_noise_rad, self.velocity_noise_rad_s, self.counts_per_rev, self.seed)
+
     @classmethod
     def from_values(cls, values: dict[str, Any]) -> "SimParams":
         """From the sim's flat parameters: the plant's robot model (all of it), and the sim's own,
@@ -154,9 +163,7 @@ def mujoco_from_values(v: dict[str, Any]) -> MujocoParams | None:
         raise ValueError(f"sim.engine must be one of {ENGINES}, got {engine!r}")
     if engine == "hop":
         return None
-    return MujocoParams(float(v["mujoco.foot_radius_m"]), float(v["mujoco.contact_timeconst_s"]),
-                        float(v["mujoco.contact_dampratio"]), tuple(float(x) for x in v["mujoco.contact_solimp"]),
-                        float(v["mujoco.passive_damping_nms_per_rad"]), float(v["mujoco.friction_timeconst_s"]))
+    return MujocoParams(**MUJOCO.read(v))
 
 
 def ground_lift_m(plant: RobotModel, old_height_m: float, new_height_m: float, state: PlantState) -> float:
@@ -214,10 +221,10 @@ class SimNode(Node):
         self._p = SimParams.from_values(values)
         p = self._p
         self._ground = p.ground
-        self._dynamics = plant_dynamics(p.plant, self._ground, p.plant.control_period_s / p.substeps, p.mujoco)
+        self._dynamics = plant_dynamics(p.plant, self._ground, p.step_s, p.mujoco)
         self._reference_dynamics = p.mujoco is None and os.environ.get(DYNAMICS_ENV, "scalar") == "reference"
         self._rng = np.random.default_rng(p.seed)
-        self._sensing = Sensing(p.angle_noise_rad, p.velocity_noise_rad_s, p.counts_per_rev, p.seed)
+        self._sensing = p.sensing
         self._delay: deque[np.ndarray] = deque(np.zeros(2) for _ in range(p.command_delay_periods))
         self._state = flight_state(p.plant, np.array([self._ground.height_m + p.initial_hip_m]),
                                    p.initial_leg_m).floats()
@@ -317,7 +324,7 @@ class SimNode(Node):
         lift = ground_lift_m(self._p.plant, self._ground.height_m, height, self._state)
         self._ground = replace(self._ground, height_m=height)
         p = self._p
-        self._dynamics = plant_dynamics(p.plant, self._ground, p.plant.control_period_s / p.substeps, p.mujoco,
+        self._dynamics = plant_dynamics(p.plant, self._ground, p.step_s, p.mujoco,
                                         self._dynamics)
         if lift > 0.0:   # raised into the foot: the robot stands on its top
             self._state = replace(self._state, z_m=self._state.z_m + lift)
@@ -403,7 +410,7 @@ class SimNode(Node):
         if self._stale >= STALE_STEPS:
             applied = np.zeros(2)
             self._counts["zero_current_steps"] += 1
-        dt = p.plant.control_period_s / p.substeps
+        dt = p.step_s
         t0 = self._t_ns * 1e-9
         i1, i2 = float(applied[0]), float(applied[1])
         dynamics, track = self._dynamics, self._truth.update
