@@ -25,7 +25,7 @@
       rpdo_timeout_ms: 20.0            # 0x1400:5 on the drives: no set point this long (our cycle late or dead): they hold zero current until the next
       abort_connection_option: 1.0     # 0x6007: their reaction, 1 = fault (motor off); 2 disable voltage, 3 quick stop
       tpdo_timeout_cycles: 10.0        # no TPDO1 or TPDO2 for this many SYNCs on the bus (20 ms): fault
-      receive_lag_timeout_s: 0.1       # our own SYNCs not seen back on the bus for this long (receive thread stalled): fault
+      receive_lag_timeout_s: 0.1       # the cycle this late, or our SYNCs not seen back on the bus this long (receive thread stalled): fault
       enable_timeout_s: 1.0            # CiA 402 enable sequence must finish within this
       fault_reset_timeout_s: 0.1       # ~/reset_fault: a drive still in Fault this long after the reset edge: the fault is latched again
       sdo_timeout_s: 0.3

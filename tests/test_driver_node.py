@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import itertools
 import math
 import struct
@@ -72,6 +73,11 @@ class Rig:
     def __init__(self, overrides: list[Parameter]) -> None:
         from hop_driver.node import DriverNode
 
+        # as every node's main does (ros_common.run): what earlier tests left collected now, and
+        # frozen, so that no full collection of it stalls the cycle (seen: 123 ms on the receive
+        # thread, which the cycle runs on, in the 25th test of this file)
+        gc.collect()
+        gc.freeze()
         self.ctx = Context()
         rclpy.init(context=self.ctx)
         channel = Parameter("can.channel", value=f"node{next(CHANNELS)}")
@@ -100,14 +106,14 @@ class Rig:
     def start(self) -> None:
         assert self.node.trigger_configure().value == 1 or self.node.master is not None
         master = self.node.master
-        original, original_reading = master.cycle, master.reading
+        # every set point sent, and the reading its safety decision used (on the sample, composed,
+        # or at the cycle): the decision's, not a later sample's
+        original, original_decide = master.send_set_points, self.node._decide
         last = []
 
-        def reading():
-            out = original_reading()
-            if threading.current_thread().name == "hop-cycle":   # not the receive thread's (each sample's)
-                last[:] = [out]
-            return out
+        def decide(reading, sampled, now):
+            last[:] = [reading]
+            return original_decide(reading, sampled, now)
 
         def recorded(current, controlwords):
             # stamped with the time the node's safety decision used, not when the frame went out
@@ -116,8 +122,8 @@ class Rig:
             self.sent_s.append(time.monotonic())
             return original(current, controlwords)
 
-        master.reading = reading
-        master.cycle = recorded
+        self.node._decide = decide
+        master.send_set_points = recorded
         # activate once the command topic is matched both ways (as autostart does): discovery on
         # a loaded machine can take longer than the command watchdog's 0.5 s
         assert self.spin_until(lambda: self.pub.get_subscription_count() > 0
@@ -150,6 +156,7 @@ class Rig:
         self.node.destroy_node()
         self.client.destroy_node()
         rclpy.shutdown(context=self.ctx)
+        gc.unfreeze()
 
 
 @pytest.fixture
@@ -576,7 +583,6 @@ class ReceiveStall:
     would be held: frames on time on the bus reach the driver late."""
 
     def __init__(self, master) -> None:
-        import threading
 
         from hop_driver.protocol import Cob
 
@@ -594,36 +600,28 @@ class ReceiveStall:
         self._handler(can_id, data, timestamp)
 
 
-def _stall_receive(r, cycles: int, done=lambda: False) -> int:
-    """Stall the receive thread while the node cycles, until it lags `cycles` SYNCs (counted, not
-    timed: a loaded machine runs fewer cycles in a given time) or `done()` holds; the most SYNCs
-    it lagged."""
-    stall = ReceiveStall(r.node.master)
-    stall.armed = True
-    assert r.spin_until(stall.entered.is_set)
-    most = 0
-    end = time.monotonic() + 30.0   # a generous bound only
-    try:
-        while most < cycles and not done() and time.monotonic() < end:
-            r.executor.spin_once(timeout_sec=0.002)
-            most = max(most, r.node.master.receive_lag_cycles())
-    finally:
-        stall.release.set()
-    return most
-
-
 def test_a_stalled_receive_thread_is_not_a_silent_drive(rig):
     """TPDOs that were on time on the bus but reach the driver late (its receive thread starved,
     seen with real drives under load: 24-61 ms) are not a silent drive: the watchdog counts SYNCs
-    in bus order. The stall here is longer than tpdo_timeout_cycles, shorter than the receive lag
-    time-out."""
+    in bus order. Here the receive thread (and the cycle on it) is held while SYNCs go on out on
+    its bus, as socketcan's kernel sends them (counted: tpdo_timeout_cycles + 10 of them, and the
+    drives answer each); then it takes the backlog in bus order."""
     r = rig(NO_SOFT_START)
     r.start()
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     r.command = [1.0, 1.0]
-    lagged = _stall_receive(r, r.node.config.tpdo_timeout_cycles + 10)   # 40 ms < receive_lag_timeout_s
-    r.spin_for(0.3)
-    assert lagged >= r.node.config.tpdo_timeout_cycles + 10, lagged
+    master = r.node.master
+    stall = ReceiveStall(master)
+    stall.armed = True
+    assert r.spin_until(stall.entered.is_set)
+    cycles = master.cycles
+    try:
+        for _ in range(r.node.config.tpdo_timeout_cycles + 10):   # the kernel's SYNCs; the drives answer
+            master.bus.send(can.Message(arbitration_id=0x080, data=b"", is_extended_id=False))
+        assert master.cycles == cycles            # no cycle ran while its thread was held
+    finally:
+        stall.release.set()
+    assert r.spin_until(lambda: master.cycles > cycles + 20)
     assert r.node.fault is None, r.node.fault
     assert all(s is State.OPERATION_ENABLED for s in r.emulated_states())
     # the commands go through again (waited for: a cycle more than command_timeout_s after the last
@@ -633,14 +631,24 @@ def test_a_stalled_receive_thread_is_not_a_silent_drive(rig):
 
 
 def test_a_receive_thread_stalled_too_long_latches(rig):
-    """Joint states older than drives.receive_lag_timeout_s must not drive the motors."""
+    """Joint states older than drives.receive_lag_timeout_s must not drive the motors: the cycle,
+    on the receive thread, held past it, latches before it sends anything."""
     r = rig(NO_SOFT_START, Parameter("drives.receive_lag_timeout_s", value=0.05))
     r.start()
     assert r.spin_until(lambda: all(s is State.OPERATION_ENABLED for s in r.emulated_states()))
     r.command = [1.0, 1.0]
-    _stall_receive(r, 1000, done=lambda: r.node.fault is not None)
+    assert r.spin_until(lambda: r.log and r.log[-1][1] == [1.0, 1.0])
+    stall = ReceiveStall(r.node.master)
+    stall.armed = True
+    assert r.spin_until(stall.entered.is_set)
+    sent = len(r.log)
+    try:
+        time.sleep(0.06)   # past the 0.05 s above (a loaded machine only makes it longer)
+    finally:
+        stall.release.set()
     assert r.spin_until(lambda: r.node.fault is not None)
     assert "receive path" in r.node.fault
+    assert r.log[sent][1] == [0.0, 0.0] and r.log[sent][2] == [0, 0]   # the first set point after it
     r.spin_for(0.05)
     assert r.log[-1][1] == [0.0, 0.0] and r.log[-1][2] == [0, 0]
 

@@ -1,4 +1,4 @@
-"""The driver's cyclic path without ROS: the cycle's deadline grid (hop_driver.cycle_thread), the
+"""The driver's cyclic path without ROS: the cycle's deadline grid (hop_driver.grid), the
 receive thread's dispatch (hop_driver.receiver), the acceptance filters the master asks the bus
 for (the hop_unix hub filters as socketcan's kernel does), and the command message filled again
 for every sample (hop_vmc.conversions.CurrentCmdOut)."""
@@ -6,11 +6,12 @@ for every sample (hop_vmc.conversions.CurrentCmdOut)."""
 from __future__ import annotations
 
 import threading
+import time
 
 import can
 import pytest
 
-from hop_driver.cycle_thread import CycleThread, due_grid_point
+from hop_driver.grid import Tick, due_grid_point
 from hop_driver.master import receive_filters
 from hop_driver.protocol import Cob
 from hop_driver.receiver import Receiver
@@ -28,21 +29,17 @@ def test_a_step_less_than_a_period_late_keeps_its_grid_point_one_later_skips_to_
 class FakeTime:
     def __init__(self) -> None:
         self.now = 100.0
-        self.sleeps: list[float] = []
 
     def clock(self) -> float:
         return self.now
 
-    def sleep(self, s: float) -> None:
-        self.sleeps.append(s)
-        self.now += s
 
-
-def test_the_cycle_thread_steps_on_the_grid_skips_after_a_late_step_and_reports_an_error():
+def test_the_cycle_steps_on_the_grid_skips_after_a_late_step_and_reports_an_error():
+    """As the receive thread drives it: run what is due, then wait for a frame no longer than
+    the next grid point (here no frame comes: the wait is the whole of it)."""
     t = FakeTime()
     steps: list[float] = []
     errors: list[BaseException] = []
-    done = threading.Event()
 
     def step() -> None:
         steps.append(t.now)
@@ -53,16 +50,63 @@ def test_the_cycle_thread_steps_on_the_grid_skips_after_a_late_step_and_reports_
         if len(steps) == 6:
             raise RuntimeError("bus gone")
 
-    thread = CycleThread(0.002, step, lambda err: (errors.append(err), done.set()), clock=t.clock, sleep=t.sleep)
-    thread.start()
-    assert done.wait(WAIT_S)
-    thread.stop()
-    assert not thread.running
+    tick = Tick(0.002, step, errors.append)
+    for _ in range(20):
+        tick.run_due(t.now)
+        if not tick.running:
+            break
+        t.now += tick.wait_s(t.now)
+    assert not tick.running
     assert [round(s - 100.0, 4) for s in steps] == [0.0, 0.002, 0.004, 0.0071, 0.0113, 0.012]
-    assert thread.skipped == 1
+    assert tick.skipped == 1
     assert len(errors) == 1 and "bus gone" in str(errors[0])
     with pytest.raises(ValueError, match="positive"):
-        CycleThread(0.0, step, errors.append)
+        Tick(0.0, step, errors.append)
+
+
+def test_the_receive_thread_steps_the_cycle_between_frames_and_ends_it_when_its_bus_fails():
+    channel = f"receive-tick-{id(object())}"
+    rx_bus = can.Bus(interface="virtual", channel=channel)
+    tx_bus = can.Bus(interface="virtual", channel=channel)
+    frames: list[int] = []
+    steps: list[int] = []
+    errors: list[BaseException] = []
+    failed = threading.Event()
+    receiver = Receiver(rx_bus, lambda *a: None, {0x181: lambda can_id, data, ts: frames.append(can_id)})
+    tick = Tick(0.002, lambda: steps.append(len(frames)), lambda err: (errors.append(err), failed.set()))
+    receiver.set_tick(tick)
+    receiver.start()
+    try:
+        for _ in range(50):
+            tx_bus.send(can.Message(arbitration_id=0x181, data=b"", is_extended_id=False))
+        assert until(lambda: len(frames) == 50 and len(steps) > 5)   # steps go on beside the frames
+        receiver.set_tick(None)              # no step after this
+        n = len(steps)
+        tx_bus.send(can.Message(arbitration_id=0x181, data=b"", is_extended_id=False))
+        assert until(lambda: len(frames) == 51)
+        assert len(steps) == n and not tick.running
+        tick2 = Tick(0.002, lambda: None, lambda err: (errors.append(err), failed.set()))
+        receiver.set_tick(tick2)
+
+        def broken(timeout=None):
+            raise can.CanOperationError("bus-off")
+
+        rx_bus._recv_internal = broken   # what BusABC.recv, which the thread holds, calls
+        assert failed.wait(WAIT_S)
+        assert "bus-off" in str(errors[0]) and not tick2.running
+    finally:
+        receiver.stop()
+        rx_bus.shutdown()
+        tx_bus.shutdown()
+
+
+def until(cond, timeout_s: float = WAIT_S) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.005)
+    return cond()
 
 
 def test_the_receive_thread_hands_cyclic_frames_to_their_handlers_drops_echoes_and_passes_on_the_rest():

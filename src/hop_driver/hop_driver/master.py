@@ -209,6 +209,14 @@ def cob_id_flags(comm: int) -> int:
     return TPDO_NO_RTR if Obj.TPDO1_COMM <= comm < Obj.TPDO1_COMM + 0x200 else 0
 
 
+def filters_natively(bus: can.BusABC) -> bool:
+    """The interface filters in its kernel, hub or hardware (it has python-can's `_apply_filters`).
+    Where python-can would filter in Python instead, the receive thread takes every frame (and drops
+    what it does not read): python-can's filtered recv(0) answers None with frames still waiting,
+    which would look to the thread like a bus gone quiet."""
+    return type(bus)._apply_filters is not can.BusABC._apply_filters
+
+
 def receive_filters(node_ids: Sequence[int]) -> list[dict[str, Any]]:
     """python-can acceptance filters for what the master reads: the SYNC's echo (its time on the
     bus), and of each drive its TPDOs, EMCY, SDO answers and heartbeat; not our set points' echoes."""
@@ -236,6 +244,7 @@ class ElmoMaster:
         self.latest = [_Latest() for _ in config.node_ids]
         self.mode: Mode | None = None
         self.cycles = 0
+        self.set_points_for = -1   # the cycle (the SYNC's number from ours) the last set points were sent for
         self._sync_task: Any = None
         self.receiver: Receiver | None = None   # the receive thread, from open() to close()
         self.rated_current_a = [config.rated_current_a] * len(config.node_ids)
@@ -284,7 +293,8 @@ class ElmoMaster:
             self.network.subscribe(Cob.EMCY + node_id, self._emcy_callback(i))
             self.network.subscribe(Cob.HEARTBEAT + node_id, self._heartbeat_callback(i))
         try:   # the bus (the kernel, the hub) hands us only what we read: no wake-up for our own set points
-            self.bus.set_filters(receive_filters(c.node_ids))
+            if filters_natively(self.bus):
+                self.bus.set_filters(receive_filters(c.node_ids))
         except can.CanError as err:
             self.close()
             raise DriveError(f"cannot set CAN filters on {c.interface}:{c.channel}: {err}") from err
@@ -525,11 +535,26 @@ class ElmoMaster:
     def cycle(self, current_a: Sequence[float], controlwords: Sequence[int]) -> None:
         """Send set points and SYNC (`reading()` has what the drives sent). Raises DriveError when a
         write to the bus fails (bus-off and the like)."""
+        self.send_set_points(current_a, controlwords)
+        self.sync()
+
+    def send_set_points(self, current_a: Sequence[float], controlwords: Sequence[int]) -> None:
+        """The RPDOs alone: the drives take them at the next SYNC (synchronous RPDOs, CST)."""
         assert self.bus is not None
+        send, rpdo1 = self.bus.send, Cob.RPDO1
         try:
             for i, node_id in enumerate(self.config.node_ids):
                 data = encode_rpdo1(Rpdo1(controlwords[i], self.to_permille(i, current_a[i])))
-                self.bus.send(can.Message(arbitration_id=Cob.RPDO1 + node_id, data=data, is_extended_id=False))
+                send(can.Message(arbitration_id=rpdo1 + node_id, data=data, is_extended_id=False))
+        except can.CanError as err:
+            raise DriveError(f"CAN write failed: {err}") from err
+        self.set_points_for = self.cycles
+
+    def sync(self) -> None:
+        """The SYNC (where no kernel task sends it) and our heartbeat when it is due: the end of a
+        cycle."""
+        assert self.bus is not None
+        try:
             if self._sync_task is None:
                 self.bus.send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
             if self.cycles % self.heartbeat_every == 0:
@@ -540,7 +565,7 @@ class ElmoMaster:
 
     def reading(self) -> Reading:
         c = self.config
-        q, qd, cur, sw, st, age = [], [], [], [], [], []
+        q, qd, cur, sw, st = [], [], [], [], []
         for i, latest in enumerate(self.latest):
             pol = c.polarity[i]
             q.append(pol * latest.position / c.counts_per_rad - c.zero_offsets_rad[i])
@@ -548,14 +573,26 @@ class ElmoMaster:
             cur.append(pol * latest.current / 1000.0 * self.rated_current_a[i])
             sw.append(latest.statusword)
             st.append(state_from_statusword(latest.statusword))
-            last = max(latest.tpdo_sync, latest.watch_from_sync) if latest.tpdo_sync >= 0 else -1
-            age.append(self.bus_syncs - last if last >= 0 else self.bus_syncs)
         # the values are from the SYNC of the oldest TPDO: the drives sampled them when it was on the bus
         sync = min(latest.tpdo_sync for latest in self.latest)
         known = 0 < sync and self.bus_syncs - sync < SYNC_TIMES - 1
         sampled = self._sync_time_s[sync % SYNC_TIMES] if known else math.nan
-        return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(age), sampled, max(sync,
-                                                                                                                0))
+        return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(self.tpdo_age_cycles()),
+                       sampled, max(sync, 0))
+
+    def tpdo_age_cycles(self) -> list[int]:
+        """Per drive, SYNCs seen on the bus since its older TPDO came (or since it was configured
+        again, or since the first SYNC when it never sent one)."""
+        ages = []
+        for latest in self.latest:
+            last = max(latest.tpdo_sync, latest.watch_from_sync) if latest.tpdo_sync >= 0 else -1
+            ages.append(self.bus_syncs - last if last >= 0 else self.bus_syncs)
+        return ages
+
+    @property
+    def sampled_sync(self) -> int:
+        """The bus's number of the SYNC of the newest complete sample handed on (0: none yet)."""
+        return self._sampled_sync
 
     def receive_lag_cycles(self) -> int:
         """SYNCs sent that the receive thread has not yet seen on the bus: how old the readings are."""

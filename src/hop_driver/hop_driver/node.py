@@ -3,12 +3,12 @@
 configure: open the bus, configure the drives over SDO, start the 2 ms cycle (drives disabled,
            /joint_states published); activate: enable the drives (CiA 402 path), soft start;
 deactivate: zero current, disable; cleanup: stop the cycle, close the bus; shutdown (from any
-state, and on Ctrl-C): zero current, disable, close.
-
-Every cycle the newest valid /hop/current_cmd goes through the safety layer (safety.py) and out in
-the RPDOs with a SYNC. Faults (EMCY, a fault bit, a drive silent for N cycles, a lost heartbeat,
-a failed CAN write, a joint limit, no command for disable_timeout_s, ~/estop) are latched until
-~/reset_fault and published on /diagnostics with the drive's error code.
+state, and on Ctrl-C): zero current, disable, close. The cycle runs on the bus's receive thread
+(hop_driver.grid): the newest valid command through the safety layer (safety.py) and out in the
+RPDOs with the SYNC; composed with the VMC, decided as its answer to each sample comes. Faults
+(EMCY, a fault bit, a drive silent for N cycles, a lost heartbeat, a failed CAN write, a joint
+limit, no command for disable_timeout_s, ~/estop) are latched until ~/reset_fault and published
+on /diagnostics with the drive's error code.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from hop_driver.cycle_thread import CycleThread
+from hop_driver.grid import Tick
 from hop_driver.master import (
     BusFactory,
     DriveError,
@@ -70,6 +70,18 @@ STARTUP_CYCLES = 250  # a drive must send its first TPDO within this many cycles
 #: The watchdogs count in bus order (master.py) and so do not fault on that; the readings are
 #: fresher with a shorter interval.
 GIL_SWITCH_INTERVAL_S = 0.0005
+
+
+class Decision(NamedTuple):
+    """The safety layer's set points for one SYNC: for our `cycle`-th, taken on this SafetyState
+    and enable request (a change of either since: decided again), and the drives' states read."""
+
+    cycle: int
+    safety: SafetyState
+    want_enabled: bool
+    current_a: Any
+    controlwords: list[int]
+    states: tuple[State, ...]
 
 
 class Mail(NamedTuple):
@@ -127,8 +139,8 @@ class DriverNode(LifecycleNode):
         self._reset_started_s: float | None = None   # a fault reset in progress since (monotonic)
         self._last_warning = ""
         self._reset_cycle = 0
-        self._cycle_thread: CycleThread | None = None
-        # the cycle runs on its own thread (CycleThread); this lock serialises it with the
+        self._tick: Tick | None = None
+        # the cycle runs on the bus's receive thread (a Tick); this lock serialises it with the
         # executor's callbacks (commands, services, lifecycle, diagnostics) that change its state
         self._lock = threading.RLock()
         self.finished = False   # ros_common.run ends the process when the cycle thread failed
@@ -141,6 +153,7 @@ class DriverNode(LifecycleNode):
         # the bus's receive thread only, taken by the cycle
         self._local_controller: Callable[[JointState], tuple[Float64MultiArray, Callable[[], None]]] | None = None
         self._mail: Mail | None = None
+        self._decided: Decision | None = None   # the set points for the coming SYNC, decided on a sample
         self._mail_taken = 0
         self._cycle_sync = 0       # the bus's number of the SYNC of the newest sample the last cycle saw
         self._last_current = np.zeros(2)
@@ -259,8 +272,10 @@ class DriverNode(LifecycleNode):
         self._cycle_sync = 0
         master.on_sample = self._on_sample
         self._safety = SafetyState()
-        self._cycle_thread = CycleThread(self._p.config.cycle_period_s, self._cycle, self._cycle_failed)
-        self._cycle_thread.start()
+        self._decided = None
+        self._tick = Tick(self._p.config.cycle_period_s, self._cycle, self._cycle_failed)
+        assert master.receiver is not None   # open() started it
+        master.receiver.set_tick(self._tick)
         c = self._p.config
         where = f"{c.interface}:{c.channel}" if self._open_bus is None else getattr(master.bus, "channel_info", "")
         self.get_logger().info(f"drives {list(c.node_ids)} on {where} configured, mode {int(master.mode or 0)}")
@@ -321,9 +336,9 @@ class DriverNode(LifecycleNode):
 
     def _close(self) -> None:
         self._want_enabled = False
-        if self._cycle_thread is not None:   # not under the lock: its last step may wait for it
-            self._cycle_thread.stop()
-            self._cycle_thread = None
+        if self._tick is not None:   # not under the lock: its last step may wait for it
+            self._tick.stop()
+            self._tick = None
         with self._lock:
             if self._master is not None:
                 self._send_disable()
@@ -415,7 +430,9 @@ class DriverNode(LifecycleNode):
         return resp
 
     # --- the 2 ms cycle
-    def _check_drives(self, reading: Any) -> None:
+    def _check_drives(self, reading: Reading) -> None:
+        """What the drives said since the last check (EMCY, boot-ups) and in this sample (a fault
+        state, the limit bit): before each set point."""
         p, master = self._p, self._master
         assert p is not None and master is not None
         for node_id, code, register in master.pop_emcy():
@@ -437,7 +454,17 @@ class DriverNode(LifecycleNode):
             if state in FAULT_STATES and self._reset_started_s is None:
                 self._latch(f"drive {p.config.node_ids[i]} reports a fault (statusword 0x{reading.statusword[i]:04X})",
                             DISABLE)
-        for i, age in enumerate(reading.tpdo_age_cycles):
+        for i, word in enumerate(reading.statusword):
+            if word & STATUSWORD_LIMIT_ACTIVE:   # the drive clamps the set point: say so
+                self._counts["drive_limit_cycles"] += 1
+                self._last_warning = f"drive {p.config.node_ids[i]} limits the set point (statusword bit 11)"
+                self.get_logger().warning(self._last_warning, throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _check_watchdogs(self) -> None:
+        """Every cycle: a drive silent (no TPDO, no heartbeat), our own receive path behind."""
+        p, master = self._p, self._master
+        assert p is not None and master is not None
+        for i, age in enumerate(master.tpdo_age_cycles()):
             if master.latest[i].tpdo_sync < 0:
                 if master.cycles > STARTUP_CYCLES:
                     self._latch(f"drive {p.config.node_ids[i]} sends no TPDO after configure", DISABLE)
@@ -448,11 +475,6 @@ class DriverNode(LifecycleNode):
         if lag_s > p.config.receive_lag_timeout_s:
             self._latch(f"CAN receive path {lag_s * 1000:.0f} ms behind the cycle (our SYNCs not seen on the bus: "
                         f"receive thread stalled, or an interface that does not echo sent frames)", DISABLE)
-        for i, word in enumerate(reading.statusword):
-            if word & STATUSWORD_LIMIT_ACTIVE:   # the drive clamps the set point: say so
-                self._counts["drive_limit_cycles"] += 1
-                self._last_warning = f"drive {p.config.node_ids[i]} limits the set point (statusword bit 11)"
-                self.get_logger().warning(self._last_warning, throttle_duration_sec=LOG_THROTTLE_S)
         for i, age in enumerate(master.heartbeat_age_s()):
             if age > p.config.heartbeat_timeout_s:
                 self._latch(f"drive {p.config.node_ids[i]} heartbeat lost ({age * 1000:.0f} ms)", DISABLE)
@@ -462,23 +484,49 @@ class DriverNode(LifecycleNode):
             self._cycle_locked()
 
     def _cycle_locked(self) -> None:
+        """At each grid point: the set points (decided on this period's sample when composed, else
+        now on the newest reading and command), out with the SYNC; then the watchdogs."""
         p, master = self._p, self._master
         if p is None or master is None:
             return
         cpu0 = time.process_time()
+        late_s = self._tick.late_s if self._tick is not None else 0.0
+        if late_s > p.config.receive_lag_timeout_s:   # before any set point: the readings are that old
+            self._latch(f"CAN receive path stalled: the cycle (on the receive thread) ran {late_s * 1000:.0f} ms "
+                        f"late; readings that old do not drive the motors", DISABLE)
+        decided = self._decided
+        if decided is None or decided.cycle != master.cycles or decided.safety is not self._safety \
+                or decided.want_enabled != self._want_enabled:
+            # no limit is judged on a drive that has not sampled yet: its position reads 0 counts,
+            # which with a zero offset is a joint angle the leg is not at. Judged before the reading is
+            # taken: the receive thread sets a TPDO's values before its SYNC count, so a drive seen
+            # sampled here has its values in the reading (the other way round, a TPDO coming in between
+            # made a reading of 0 counts look sampled)
+            sampled = all(latest.tpdo_sync >= 0 for latest in master.latest)
+            decided = self._decide(master.reading(), sampled, time.monotonic())
+        self._decided = None
+        try:
+            master.cycle(decided.current_a, decided.controlwords)
+        except DriveError as err:
+            self._latch(f"CAN error: {err}", DISABLE)
+        self._last_current = decided.current_a
+        self._last_states = decided.states
+        self._check_watchdogs()
+        if master.sampled_sync <= self._cycle_sync:   # no complete sample came in the last period
+            self._counts["stale_readings"] += 1
+        self._cycle_sync = master.sampled_sync
+        self._counts["cycles"] += 1
+        self._cycle_cpu_s += time.process_time() - cpu0
+
+    def _decide(self, reading: Reading, sampled: bool, now: float) -> "Decision":
+        """The safety layer's decision on the newest command and `reading` for the coming SYNC."""
+        p, master = self._p, self._master
+        assert p is not None and master is not None
         mail = self._mail   # one read: the receive thread replaces it, never changes it
         if mail is not None and mail.number != self._mail_taken:
             self._mail_taken = mail.number
             self._take_command(mail.currents_a, mail.received_s)
-        now = time.monotonic()
         self.cycle_time_s = now  # the time this cycle's safety decision used
-        # no limit is judged on a drive that has not sampled yet: its position reads 0 counts,
-        # which with a zero offset is a joint angle the leg is not at. Judged before the reading is
-        # taken: the receive thread sets a TPDO's values before its SYNC count, so a drive seen
-        # sampled here has its values in the reading (the other way round, a TPDO coming in between
-        # made a reading of 0 counts look sampled)
-        sampled = all(latest.tpdo_sync >= 0 for latest in master.latest)
-        reading = master.reading()
         self._check_drives(reading)
         verdict = safe_output(p.safety, self._safety, now, reading.q_rad, reading.qd_rad_s, sampled)
         if verdict.new_fault:
@@ -509,25 +557,16 @@ class DriverNode(LifecycleNode):
             controlwords = disable_controlwords(2)
         operating = enabled and all(s is State.OPERATION_ENABLED for s in reading.states)
         current = verdict.current_a if operating else np.zeros(2)
-        try:
-            master.cycle(current, controlwords)
-        except DriveError as err:
-            self._latch(f"CAN error: {err}", DISABLE)
-        self._last_current = current
-        self._last_states = reading.states
-        if reading.sample_sync <= self._cycle_sync:   # no complete sample came in the last period
-            self._counts["stale_readings"] += 1
-        self._cycle_sync = reading.sample_sync
-        self._counts["cycles"] += 1
-        self._cycle_cpu_s += time.process_time() - cpu0
+        return Decision(master.cycles, self._safety, self._want_enabled, current, controlwords, reading.states)
 
     def _on_sample(self, reading: Reading) -> None:
         """A complete sample (both drives' TPDOs of one SYNC), on the bus's receive thread: published
-        at once, not at our next cycle, so that the VMC's answer is back before the next SYNC (one
-        period from sample to set point, as the simulator has it). Each sample once, stamped when
-        the drives took it (their SYNC), not when we got round to publishing: the planner
-        differentiates the rates over these stamps, and a late thread must not look like a longer
-        sample interval."""
+        at once, not at our next cycle. Composed with the VMC, its answer goes through the safety
+        layer here too, while this thread has the sample in hand, and the cycle sends the set points
+        with the next SYNC (one period from sample to set point, as the simulator has it). Each
+        sample once, stamped when the drives took it (their SYNC), not when we got round to
+        publishing: the planner differentiates the rates over these stamps, and a late thread must
+        not look like a longer sample interval."""
         p = self._p   # the master hands each SYNC's sample on once (ElmoMaster._maybe_sample)
         if math.isfinite(reading.sample_time_s):
             ns = int(reading.sample_time_s * 1e9)
@@ -553,8 +592,18 @@ class DriverNode(LifecycleNode):
                                     f"{err!r}", throttle_duration_sec=LOG_THROTTLE_S)
             self._js_pub.publish(raw)
             return
+        now = time.monotonic()
         number = self._mail.number + 1 if self._mail is not None else 1
-        self._mail = Mail(number, list(command.data), time.monotonic())
+        self._mail = Mail(number, list(command.data), now)
+        with self._lock:
+            master = self._master
+            # decided while this thread has the sample in hand, sent with the SYNC; once per period
+            # (a second sample in one period, after a stall, waits for the next: the fault reset's
+            # controlwords go one per SYNC)
+            if master is not None and (self._decided is None or self._decided.cycle != master.cycles):
+                cpu0 = time.process_time()
+                self._decided = self._decide(reading, True, now)
+                self._cycle_cpu_s += time.process_time() - cpu0
         if self._timing is not None:
             self._timing.answered(command_stamp_ns(command))
         self._js_pub.publish(raw)
@@ -586,7 +635,7 @@ class DriverNode(LifecycleNode):
                 "current_a": list(np.round(self._last_current, 3)),
                 "cycle_cpu_us": f"{self._cycle_cpu_s / cycles * 1e6:.0f}",
                 "late_syncs": self._master.late_syncs if self._master is not None else 0,
-                "skipped_cycles": self._cycle_thread.skipped if self._cycle_thread is not None else 0}
+                "skipped_cycles": self._tick.skipped if self._tick is not None else 0}
 
     # --- what tests and tools read (documented hooks; /diagnostics publishes the same values)
     def status_values(self) -> dict[str, Any]:

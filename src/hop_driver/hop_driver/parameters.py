@@ -40,7 +40,11 @@ SPECS: dict[str, ParamSpec] = {
         10.0, "no TPDO1 or TPDO2 for this many SYNCs seen on the bus: fault", 1.0, 1000.0
     ),
     "drives.receive_lag_timeout_s": ParamSpec(
-        0.1, "our own SYNCs not seen back on the bus for this long (receive thread stalled): fault [s]", 0.004, 10.0
+        0.1,
+        "the cycle this late, or our own SYNCs not seen back on the bus for this long "
+        "(the receive thread, which runs the cycle, stalled): fault [s]",
+        0.004,
+        10.0,
     ),
     "drives.fault_reset_timeout_s": ParamSpec(
         0.1,

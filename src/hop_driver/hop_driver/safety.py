@@ -68,6 +68,20 @@ class SafetyState:
     rejected: int = 0
 
 
+class _Zeros(dict):
+    """Read-only zero currents by joint count (one array each, never written: a Verdict's
+    current is only read)."""
+
+    def __missing__(self, count: int) -> FloatArray:
+        zero = np.zeros(count)
+        zero.flags.writeable = False
+        self[count] = zero
+        return zero
+
+
+_ZERO = _Zeros()
+
+
 class Verdict(NamedTuple):
     current_a: FloatArray
     enable: bool
@@ -79,10 +93,13 @@ def validate_command(values: Sequence[float], count: int) -> FloatArray:
     """The command as an array, or CommandError (wrong length, NaN, inf)."""
     if len(values) != count:
         raise CommandError(f"current command has {len(values)} values for {count} joints")
-    current = np.asarray(values, dtype=float)
-    if not np.all(np.isfinite(current)):
+    try:   # in floats: two values every 2 ms, where numpy's per-call cost is most of the check
+        current = [float(v) for v in values]
+    except (TypeError, ValueError) as err:
+        raise CommandError(f"current command holds a value that is no number: {err}") from err
+    if not all(map(math.isfinite, current)):
         raise CommandError("current command holds NaN or inf")
-    return current
+    return np.array(current)
 
 
 def accept_command(state: SafetyState, values: Sequence[float], count: int, t_s: float) -> SafetyState:
@@ -91,7 +108,7 @@ def accept_command(state: SafetyState, values: Sequence[float], count: int, t_s:
         current = validate_command(values, count)
     except CommandError:
         return replace(state, rejected=state.rejected + 1)
-    return replace(state, command_a=current, command_t_s=t_s)
+    return SafetyState(current, t_s, state.activated_t_s, state.fault, state.fault_action, state.rejected)
 
 
 def latch(state: SafetyState, fault: str, action: str) -> SafetyState:
@@ -118,7 +135,7 @@ def damping_current(params: SafetyParams, qd: FloatArray) -> FloatArray:
 def safe_output(params: SafetyParams, state: SafetyState, t_s: float, q: FloatArray, qd: FloatArray,
                 sampled: bool = True) -> Verdict:
     """`sampled`: every drive has sent its joint's state at least once (rule 0)."""
-    zero = np.zeros(len(params.min_position_rad))
+    zero = _ZERO[len(params.min_position_rad)]
     if not sampled:
         return Verdict(zero, False, None)
     if state.fault is not None:
@@ -144,4 +161,4 @@ def safe_output(params: SafetyParams, state: SafetyState, t_s: float, q: FloatAr
     if age > params.command_timeout_s:
         return Verdict(zero, True, None)
     limit = current_limit_a(params, state, t_s)
-    return Verdict(np.clip(state.command_a, -limit, limit), True, None)
+    return Verdict(np.array([min(max(c, -limit), limit) for c in state.command_a.tolist()]), True, None)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import collections
 import os
+import select
 import selectors
 import socket
 import struct
@@ -272,7 +273,6 @@ class UnixSocketBus(can.BusABC):
     def __init__(self, channel: str, receive_own_messages: bool = False, connect_timeout_s: float = 30.0,
                  **kwargs: Any) -> None:
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-        self._timeout: float | None = -1.0   # what settimeout was last given (-1: never)
         # frames the hub's socket had no room for, oldest first: sent before any newer one
         self._tx_queue: collections.deque[bytes] = collections.deque()
         self._tx_lock = threading.Lock()
@@ -345,13 +345,22 @@ class UnixSocketBus(can.BusABC):
         if self._tx_queue:   # the hub reads again: what waits goes out
             with self._tx_lock:
                 self._flush_locked()
-        if timeout != self._timeout:   # settimeout costs a system call: only when it changes
-            self._sock.settimeout(timeout)
-            self._timeout = timeout
+        # the frame if one is there, else wait for it in select (a timeout to the microsecond: the
+        # driver's cycle waits here to its next grid point; a socket's own timeout is in whole ms)
         try:
-            raw = self._sock.recv(FRAME.size)
-        except (socket.timeout, BlockingIOError):   # timeout 0: the socket does not wait at all
-            return None, False
+            raw = self._sock.recv(FRAME.size, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            if timeout is not None and timeout <= 0.0:
+                return None, False
+            try:
+                ready, _, _ = select.select([self._sock], [], [], timeout)
+                if not ready:
+                    return None, False
+                raw = self._sock.recv(FRAME.size, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                return None, False
+            except (OSError, ValueError) as err:
+                raise can.CanOperationError(f"hop_unix receive failed: {err}") from err
         except OSError as err:
             raise can.CanOperationError(f"hop_unix receive failed: {err}") from err
         if len(raw) != FRAME.size:

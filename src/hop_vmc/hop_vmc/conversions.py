@@ -40,13 +40,19 @@ def joint_indices(msg_names: Sequence[str], joints: Sequence[str]) -> tuple[int,
 def joints_from_msg(msg: JointState, index: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
     """Joint positions [rad] and velocities [rad/s] at `index`; MessageError if any is missing or
     not finite."""
+    q, qd = joint_lists(msg, index)
+    return np.array(q), np.array(qd)
+
+
+def joint_lists(msg: JointState, index: Sequence[int]) -> tuple[list[float], list[float]]:
+    """joints_from_msg as lists of floats (the 2 ms path: numpy's per-call cost on two values)."""
     if len(msg.velocity) != len(msg.position) or max(index) >= len(msg.position):
         raise MessageError(f"joint state has {len(msg.position)} positions and {len(msg.velocity)} velocities")
-    q = [msg.position[i] for i in index]
-    qd = [msg.velocity[i] for i in index]
+    q = [float(msg.position[i]) for i in index]
+    qd = [float(msg.velocity[i]) for i in index]
     if not (all(map(math.isfinite, q)) and all(map(math.isfinite, qd))):
         raise MessageError("joint state holds NaN or inf")
-    return np.array(q), np.array(qd)
+    return q, qd
 
 
 def joint_state_to_msg(stamp: Time, names: Sequence[str], q: Sequence[float], qd: Sequence[float],
@@ -73,7 +79,7 @@ class CurrentCmdOut:
 
     def fill(self, current_a: Sequence[float], sec: int, nanosec: int) -> Float64MultiArray:
         self._stamp.size, self._stamp.stride = sec, nanosec
-        self.msg.data = array("d", current_a)
+        self.msg.data = array("d", [float(c) for c in current_a])
         return self.msg
 
 

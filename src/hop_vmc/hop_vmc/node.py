@@ -11,6 +11,7 @@ current. On shutdown it publishes zero currents.
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -29,7 +30,7 @@ from hop_vmc.conversions import (
     MessageError,
     current_cmd_to_msg,
     joint_indices,
-    joints_from_msg,
+    joint_lists,
     labelled_from_msg,
     stamp_ns,
 )
@@ -51,13 +52,14 @@ from hop_vmc.ros_common import (
     status,
 )
 from hop_vmc.vmc import (
+    STAMP_CLOCK_LIMIT_S,
     VMC_TARGET_FIELDS,
     VmcLimits,
     VmcTarget,
     command_lead_s,
     predicted_joints,
     validate_target,
-    vmc_step,
+    vmc_step_1,
 )
 
 NODE_NAME = "hop_vmc"
@@ -133,7 +135,7 @@ class VmcNode(Node):
 
     def __init__(self, joint_states_topic: bool = True, **kwargs: Any) -> None:
         self._params: VmcNodeParams | None = None
-        self._gains = np.zeros(6)
+        self._gains: tuple[float, ...] = (0.0,) * 6   # the target in effect, VMC_TARGET_FIELDS order
         self._index: tuple[int, ...] | None = None
         self._index_names: tuple[str, ...] = ()
         self._counts = {"joint_states": 0, "saturated": 0, "bad_joint_states": 0, "rejected_targets": 0,
@@ -144,7 +146,7 @@ class VmcNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_all(self, vmc_defaults(), SPECS)
         self._params = VmcNodeParams.from_values(self._values)
-        self._gains = np.array(self._params.initial.as_tuple())
+        self._gains = tuple(float(v) for v in self._params.initial.as_tuple())
         live_update_callback(self, self._values, self._rebuild)
         self._cmd_pub = self.create_publisher(Float64MultiArray, "/hop/current_cmd", CONTROL_QOS)
         self._leg_pub = self.create_publisher(JointState, "/hop/leg_state", CONTROL_QOS)
@@ -203,8 +205,17 @@ class VmcNode(Node):
         except ValueError as err:
             self._reject_target(err)
             return False
-        self._gains = np.array(target.as_tuple())
+        self._gains = tuple(float(v) for v in target.as_tuple())
         return True
+
+    def _age_s(self, stamp_ns: int) -> float:
+        """How old a sample stamped `stamp_ns` is now. A stamp on the system's clock (the drives'
+        bus times) is read against it without rclpy's clock and Time objects (20-70 µs a call on
+        the 2 ms path here); any other (a simulator's time from 0) against the node's clock."""
+        age_s = (time.time_ns() - stamp_ns) * 1e-9
+        if 0.0 <= age_s <= STAMP_CLOCK_LIMIT_S:
+            return age_s
+        return (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
 
     def _reject_target(self, err: Exception) -> None:
         self._counts["rejected_targets"] += 1
@@ -235,7 +246,7 @@ class VmcNode(Node):
             names = tuple(msg.name)
             if names != self._index_names:
                 self._index, self._index_names = joint_indices(names, params.joints), names
-            q, qd = joints_from_msg(msg, self._index)
+            q, qd = joint_lists(msg, self._index)
         except MessageError as err:
             self._counts["bad_joint_states"] += 1
             zero = current_cmd_to_msg([0.0, 0.0], msg.header.stamp)
@@ -247,13 +258,13 @@ class VmcNode(Node):
                                           throttle_duration_sec=LOG_THROTTLE_S)
             return zero, publish_zero
         if params.max_lead_s > 0.0:   # a late answer: the leg as it will be when the set point acts
-            age_s = (self.get_clock().now().nanoseconds - stamp_ns(msg.header.stamp)) * 1e-9
+            age_s = self._age_s(stamp_ns(msg.header.stamp))
             lead_s = command_lead_s(age_s, params.period_s, params.max_lead_s)
             if lead_s > 0.0:
                 self._counts["late_answers"] += 1
-                q = predicted_joints(q, qd, lead_s)
-        out = vmc_step(params.geometry, params.actuator, q, qd, self._gains)
-        if out.saturated.any():
+                q = [float(v) for v in predicted_joints(q, qd, lead_s)]
+        out = vmc_step_1(params.geometry, params.actuator, q[0], q[1], qd[0], qd[1], self._gains)
+        if out.saturated[0] or out.saturated[1]:
             self._counts["saturated"] += 1
         stamp = msg.header.stamp
         sec, nanosec = stamp.sec, stamp.nanosec
