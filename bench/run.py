@@ -52,6 +52,8 @@ SAMPLE_S = 0.5   # the processes' CPU is read this often, so that a run that end
 PARTS = ("loop", "driver", "calibration", "lockstep")
 PID_LINE = re.compile(r"launcher: started (\S+) \(pid (\d+)\)")
 PERIOD_S = float(load_parameters(REPO / "config" / "robot.yaml")["control_period_s"])   # 2 ms
+FAST_PERIOD_S = 0.001   # issue 26: the default layout at 1 kHz as well
+FAST_LABEL = "the default layout at 1 kHz (control_period_s: 0.001)"
 WARMUP_S = 6.0
 
 
@@ -111,7 +113,7 @@ class Run:
 
 
 def measured_loop(script: str, args: list[str], env: dict[str, str], timing: Path, seconds: float,
-                  name: str) -> dict[str, Any]:
+                  name: str, period_s: float = PERIOD_S) -> dict[str, Any]:
     """Run the graph, wait for the warm-up, measure `seconds`, stop; stats of that window. A run that
     ends by itself (a fall ends it) is measured up to its end, from its start when that came in the
     warm-up (no CPU then), and the row says so (`ended_after_s`)."""
@@ -131,7 +133,7 @@ def measured_loop(script: str, args: list[str], env: dict[str, str], timing: Pat
     if not timing.exists():
         raise RuntimeError(f"{name}: no timing file (launcher exit {code}); see {log}")
     data = np.load(timing)
-    stats = loop_stats(data, PERIOD_S, t0, t1)
+    stats = loop_stats(data, period_s, t0, t1)
     cycles = stats["cycles"]
     stats["cpu_us_per_cycle"] = {n: (cpu1[n] - cpu0[n]) * 1e6 / cycles for n in cpu1}
     stats["cpu_pct"] = {n: 100.0 * (cpu1[n] - cpu0[n]) / ((t1 - t0) * 1e-9) for n in cpu1}
@@ -204,7 +206,12 @@ def bench_driver(seconds: float, env: dict[str, str]) -> dict[str, Any]:
                                ("the default recording, without the CAN log (--record DIR --no-can-log)", "rec",
                                 ["--record", str(OUT / "rec_bags"), "--no-can-log"]),
                                ("the default recording, with the CAN log (--record DIR)", "rec_can",
-                                ["--record", str(OUT / "rec_can_bags")])):
+                                ["--record", str(OUT / "rec_can_bags")]),
+                               # issue 26: the default layout at 1 kHz, every node's control period halved
+                               (FAST_LABEL, "loop_1khz", ["--layout", "loop", "--handoff", "direct", "--robot-params",
+                                                          str(params_file(REPO / "config" / "robot.yaml",
+                                                                          OUT / "robot_1khz.yaml",
+                                                                          {"control_period_s": FAST_PERIOD_S}))])):
         timing = OUT / f"loop_driver_{tag}.npz"
         timing.unlink(missing_ok=True)
         if "--record" in layout:   # a bag of this run only
@@ -213,7 +220,8 @@ def bench_driver(seconds: float, env: dict[str, str]) -> dict[str, Any]:
                           {"bench.timing_file": str(timing)})
         print(f"bench: driver with emulated drives, {label}, {seconds:.0f} s ...", flush=True)
         results[label] = measured_loop("robot.py", ["--emulate", *layout, "--targets", "0.5@0", "--driver-params",
-                                                    str(drv)], env, timing, seconds, f"loop_driver_{tag}")
+                                                    str(drv)], env, timing, seconds, f"loop_driver_{tag}",
+                                       FAST_PERIOD_S if label == FAST_LABEL else PERIOD_S)
     return results
 
 

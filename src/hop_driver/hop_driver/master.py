@@ -528,9 +528,9 @@ class ElmoMaster:
         """The target torque 0x6071 for a current: per mille of the motor's rated torque 0x6076,
         the current clamped to what the drive allows (0x6072, 0x6073)."""
         limit = self.drive_max_current_a[i]
-        current = min(max(current_a, -limit), limit)
-        torque = current * self.config.torque_constant_nm_per_a
-        return int(round(self.config.polarity[i] * torque / self.rated_torque_nm[i] * 1000.0))
+        c = self.config
+        torque = min(max(current_a, -limit), limit) * c.torque_constant_nm_per_a
+        return int(round(c.polarity[i] * torque / self.rated_torque_nm[i] * 1000.0))
 
     def cycle(self, current_a: Sequence[float], controlwords: Sequence[int]) -> None:
         """Send set points and SYNC (`reading()` has what the drives sent). Raises DriveError when a
@@ -541,10 +541,10 @@ class ElmoMaster:
     def send_set_points(self, current_a: Sequence[float], controlwords: Sequence[int]) -> None:
         """The RPDOs alone: the drives take them at the next SYNC (synchronous RPDOs, CST)."""
         assert self.bus is not None
-        send, rpdo1 = self.bus.send, Cob.RPDO1
+        send, rpdo1, permille = self.bus.send, Cob.RPDO1, self.to_permille
         try:
-            for i, node_id in enumerate(self.config.node_ids):
-                data = encode_rpdo1(Rpdo1(controlwords[i], self.to_permille(i, current_a[i])))
+            for i, (node_id, word, current) in enumerate(zip(self.config.node_ids, controlwords, current_a)):
+                data = encode_rpdo1(Rpdo1(word, permille(i, float(current))))
                 send(can.Message(arbitration_id=rpdo1 + node_id, data=data, is_extended_id=False))
         except can.CanError as err:
             raise DriveError(f"CAN write failed: {err}") from err
@@ -565,12 +565,12 @@ class ElmoMaster:
 
     def reading(self) -> Reading:
         c = self.config
+        per_rad = c.counts_per_rad
         q, qd, cur, sw, st = [], [], [], [], []
-        for i, latest in enumerate(self.latest):
-            pol = c.polarity[i]
-            q.append(pol * latest.position / c.counts_per_rad - c.zero_offsets_rad[i])
-            qd.append(pol * latest.velocity / c.counts_per_rad)
-            cur.append(pol * latest.current / 1000.0 * self.rated_current_a[i])
+        for latest, pol, offset, rated in zip(self.latest, c.polarity, c.zero_offsets_rad, self.rated_current_a):
+            q.append(pol * latest.position / per_rad - offset)
+            qd.append(pol * latest.velocity / per_rad)
+            cur.append(pol * latest.current / 1000.0 * rated)
             sw.append(latest.statusword)
             st.append(state_from_statusword(latest.statusword))
         # the values are from the SYNC of the oldest TPDO: the drives sampled them when it was on the bus
