@@ -42,7 +42,7 @@ def main() -> int:
             late += 1
     wall = time.perf_counter() - wall0
     proc = time.process_time() - proc0
-    stale = max(reading.tpdo_age_cycles)
+    stale = max(master.tpdo_age_cycles())
     master.close()
     n = args.cycles
     print(f"cycles {n}, rate {n / wall:.0f} Hz (target {1 / period:.0f}), overran {100 * late / n:.1f} %")

@@ -108,7 +108,7 @@ class Rig:
         master = self.node.master
         # every set point sent, and the reading its safety decision used (on the sample, composed,
         # or at the cycle): the decision's, not a later sample's
-        original, original_decide = master.send_set_points, self.node._decide
+        original, original_decide = master.cycle, self.node._decide
         last = []
 
         def decide(reading, sampled, now):
@@ -123,7 +123,7 @@ class Rig:
             return original(current, controlwords)
 
         self.node._decide = decide
-        master.send_set_points = recorded
+        master.cycle = recorded
         # activate once the command topic is matched both ways (as autostart does): discovery on
         # a loaded machine can take longer than the command watchdog's 0.5 s
         assert self.spin_until(lambda: self.pub.get_subscription_count() > 0

@@ -177,7 +177,6 @@ class Reading(NamedTuple):
     current_a: np.ndarray
     statusword: tuple[int, ...]
     states: tuple[State, ...]
-    tpdo_age_cycles: tuple[int, ...]
     sample_time_s: float = math.nan   # when the drives sampled these values: their SYNC on the bus [s, time.time()]
     sample_sync: int = 0              # that SYNC's number on the bus (0: none yet)
 
@@ -244,7 +243,6 @@ class ElmoMaster:
         self.latest = [_Latest() for _ in config.node_ids]
         self.mode: Mode | None = None
         self.cycles = 0
-        self.set_points_for = -1   # the cycle (the SYNC's number from ours) the last set points were sent for
         self._sync_task: Any = None
         self.receiver: Receiver | None = None   # the receive thread, from open() to close()
         self.rated_current_a = [config.rated_current_a] * len(config.node_ids)
@@ -535,28 +533,14 @@ class ElmoMaster:
     def cycle(self, current_a: Sequence[float], controlwords: Sequence[int]) -> None:
         """Send set points and SYNC (`reading()` has what the drives sent). Raises DriveError when a
         write to the bus fails (bus-off and the like)."""
-        self.send_set_points(current_a, controlwords)
-        self.sync()
-
-    def send_set_points(self, current_a: Sequence[float], controlwords: Sequence[int]) -> None:
-        """The RPDOs alone: the drives take them at the next SYNC (synchronous RPDOs, CST)."""
         assert self.bus is not None
         send, rpdo1, permille = self.bus.send, Cob.RPDO1, self.to_permille
         try:
             for i, (node_id, word, current) in enumerate(zip(self.config.node_ids, controlwords, current_a)):
                 data = encode_rpdo1(Rpdo1(word, permille(i, float(current))))
                 send(can.Message(arbitration_id=rpdo1 + node_id, data=data, is_extended_id=False))
-        except can.CanError as err:
-            raise DriveError(f"CAN write failed: {err}") from err
-        self.set_points_for = self.cycles
-
-    def sync(self) -> None:
-        """The SYNC (where no kernel task sends it) and our heartbeat when it is due: the end of a
-        cycle."""
-        assert self.bus is not None
-        try:
             if self._sync_task is None:
-                self.bus.send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
+                send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
             if self.cycles % self.heartbeat_every == 0:
                 self._send_heartbeat()
         except can.CanError as err:
@@ -577,8 +561,7 @@ class ElmoMaster:
         sync = min(latest.tpdo_sync for latest in self.latest)
         known = 0 < sync and self.bus_syncs - sync < SYNC_TIMES - 1
         sampled = self._sync_time_s[sync % SYNC_TIMES] if known else math.nan
-        return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), tuple(self.tpdo_age_cycles()),
-                       sampled, max(sync, 0))
+        return Reading(np.array(q), np.array(qd), np.array(cur), tuple(sw), tuple(st), sampled, max(sync, 0))
 
     def tpdo_age_cycles(self) -> list[int]:
         """Per drive, SYNCs seen on the bus since its older TPDO came (or since it was configured

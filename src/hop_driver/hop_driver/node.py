@@ -85,8 +85,9 @@ class Decision(NamedTuple):
 
 
 class Mail(NamedTuple):
-    """The composed VMC's answer to one sample, from the bus's receive thread to the cycle: its
-    number (the cycle takes each once), the joint currents [A] and when it came (monotonic [s])."""
+    """The composed VMC's answer to one sample, to the next safety decision (on the sample, or at
+    the cycle when that period's decision was taken already): its number (each is taken once), the
+    joint currents [A] and when it came (monotonic [s])."""
 
     number: int
     currents_a: list[float]
@@ -143,14 +144,14 @@ class DriverNode(LifecycleNode):
         # the cycle runs on the bus's receive thread (a Tick); this lock serialises it with the
         # executor's callbacks (commands, services, lifecycle, diagnostics) that change its state
         self._lock = threading.RLock()
-        self.finished = False   # ros_common.run ends the process when the cycle thread failed
+        self.finished = False   # ros_common.run ends the process when the cycle failed
         self.exit_code = 0
         self._fault_code: dict[str, str] = {}
         self._rebooted: set[int] = set()   # drives that sent a boot-up while configured: ~/reset_fault configures them
         self._counts = {"cycles": 0, "rejected_commands": 0, "faults": 0, "emcy_warnings": 0,
                         "drive_limit_cycles": 0, "stale_readings": 0, "controller_errors": 0}
-        # composed with the VMC (use_local_controller): its answer to each sample (Mail), written by
-        # the bus's receive thread only, taken by the cycle
+        # composed with the VMC (use_local_controller): its answer to each sample (Mail), written and
+        # taken on the bus's receive thread, by the next safety decision
         self._local_controller: Callable[[JointState], tuple[Float64MultiArray, Callable[[], None]]] | None = None
         self._mail: Mail | None = None
         self._decided: Decision | None = None   # the set points for the coming SYNC, decided on a sample
@@ -284,8 +285,8 @@ class DriverNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def _cycle_failed(self, err: BaseException) -> None:
-        """The cycle thread's end on an exception: said, and the process ends (run() sees
-        `finished`); the drives, without SYNC and heartbeat, stop by themselves."""
+        """The cycle's end on an exception (its own or its bus's): said, and the process ends (run()
+        sees `finished`); the drives, without SYNC and heartbeat, stop by themselves."""
         self.get_logger().fatal(f"the driver's cycle failed, stopping: {err!r}")
         self.exit_code, self.finished = 1, True
 

@@ -40,11 +40,10 @@ def _decade(count: int) -> bool:
 
 class Receiver:
     def __init__(self, bus: can.BusABC, notify: Handler, fast: dict[int, Handler], drop: Iterable[int] = (),
-                 name: str = "hop-can-rx", clock: Callable[[], float] = time.monotonic) -> None:
+                 name: str = "hop-can-rx") -> None:
         self.bus = bus
         #: the cycle this thread steps between frames (set_tick), or None
         self.tick: Tick | None = None
-        self._clock = clock
         self.handler_errors = 0
         self.exception: BaseException | None = None
         #: can id -> handler, read by the thread for each frame (a test may wrap one)
@@ -68,7 +67,7 @@ class Receiver:
             self._thread.join(timeout_s)
 
     def _run(self) -> None:
-        fast, drop, notify, recv, clock = self.fast, self._drop, self._notify, self.bus.recv, self._clock
+        fast, drop, notify, recv, clock = self.fast, self._drop, self._notify, self.bus.recv, time.monotonic
         drained, taken = True, 0   # the bus had nothing waiting at the last look; frames since the last step
         while not self._stop.is_set():
             tick = self.tick

@@ -68,20 +68,6 @@ class SafetyState:
     rejected: int = 0
 
 
-class _Zeros(dict):
-    """Read-only zero currents by joint count (one array each, never written: a Verdict's
-    current is only read)."""
-
-    def __missing__(self, count: int) -> FloatArray:
-        zero = np.zeros(count)
-        zero.flags.writeable = False
-        self[count] = zero
-        return zero
-
-
-_ZERO = _Zeros()
-
-
 class Verdict(NamedTuple):
     current_a: FloatArray
     enable: bool
@@ -135,7 +121,7 @@ def damping_current(params: SafetyParams, qd: FloatArray) -> FloatArray:
 def safe_output(params: SafetyParams, state: SafetyState, t_s: float, q: FloatArray, qd: FloatArray,
                 sampled: bool = True) -> Verdict:
     """`sampled`: every drive has sent its joint's state at least once (rule 0)."""
-    zero = _ZERO[len(params.min_position_rad)]
+    zero = np.zeros(len(params.min_position_rad))
     if not sampled:
         return Verdict(zero, False, None)
     if state.fault is not None:
