@@ -184,6 +184,49 @@ def test_the_hop_unix_hub_hands_a_filtered_client_only_the_frames_it_accepts_its
         hub.close()
 
 
+def test_the_hub_hands_a_rounds_frames_to_each_client_in_one_datagram_in_bus_order(tmp_path):
+    """What the hub's thread puts on the bus in one round (a SYNC's echo and the drives' answers
+    to it) reaches a client as one datagram, and the client's bus gives the frames one by one, in
+    bus order; a frame sent from another thread goes out at once."""
+    import socket
+
+    from hop_driver import unixbus
+
+    hub = unixbus.Hub(str(tmp_path / "bus.sock"))
+
+    def answer(msg: can.Message) -> None:   # two drives answer a SYNC at once, on the hub's thread
+        if msg.arbitration_id == Cob.SYNC:
+            for n in (1, 2):
+                hub.send(can.Message(arbitration_id=Cob.TPDO1 + n, data=bytes([n]), is_extended_id=False))
+
+    hub.listeners = [answer]
+    raw = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    raw.connect(hub.path)
+    raw.settimeout(WAIT_S)
+    bus = can.Bus(interface="hop_unix", channel=hub.path, receive_own_messages=True)
+    try:
+        deadline = time.monotonic() + WAIT_S
+        while hub.client_count < 2 and time.monotonic() < deadline:
+            time.sleep(0.001)
+        raw.send(unixbus.HELLO_ECHO)
+        raw.send(unixbus.encode(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False)))
+        datagram = raw.recv(4096)
+        assert len(datagram) == 3 * unixbus.FRAME.size   # the echo and both answers, one wake-up
+        ids = [unixbus.FRAME.unpack_from(datagram, k * unixbus.FRAME.size)[0] for k in range(3)]
+        assert ids == [Cob.SYNC, Cob.TPDO1 + 1, Cob.TPDO1 + 2]
+        # the other client (it asked for no echo of its own frames: it gets the raw client's SYNC)
+        got = [bus.recv(WAIT_S) for _ in range(3)]
+        assert [m.arbitration_id for m in got] == [Cob.SYNC, Cob.TPDO1 + 1, Cob.TPDO1 + 2]
+        assert [bytes(m.data) for m in got] == [b"", b"\x01", b"\x02"]
+        hub.send(can.Message(arbitration_id=0x123, data=b"", is_extended_id=False))   # from this thread
+        assert len(raw.recv(4096)) == unixbus.FRAME.size
+        assert bus.recv(WAIT_S).arbitration_id == 0x123
+    finally:
+        raw.close()
+        bus.shutdown()
+        hub.close()
+
+
 def test_the_filled_command_carries_each_samples_values_and_stamp():
     from hop_vmc.conversions import CurrentCmdOut, command_stamp_ns, current_cmd_from_msg
 

@@ -29,6 +29,11 @@ MAX_FILTERS = 64
 _ID_MASK = 0x1FFF_FFFF   # the 29 bits of an extended identifier
 _DATAGRAM = max(FRAME.size, 1 + MAX_FILTERS * FILTER.size)   # the longest datagram a client sends
 PENDING_FRAMES = 4096   # frames queued for a client that does not read; beyond: lost (counted)
+#: The frames the hub puts on the bus in one round of its thread (a SYNC, the drives' answers to it,
+#: the master's set points) go to each client as one datagram of up to this many frames: one
+#: wake-up of its reader instead of one per frame, as a socketcan reader that wakes to a queue
+BATCH_FRAMES = 16
+_RX_DATAGRAM = BATCH_FRAMES * FRAME.size
 #: A client's frames that the hub has not taken yet (its socket holds ~10), queued in the client as
 #: a CAN controller's transmit queue holds them; beyond: lost, counted in `tx_dropped` (socketcan: ENOBUFS)
 TX_QUEUE_FRAMES = 4096
@@ -108,6 +113,9 @@ class Hub:
         self._wake_r.setblocking(False)
         self._wake_w.setblocking(False)
         self._selector.register(self._wake_r, selectors.EVENT_READ)
+        # frames put on the bus during the hub thread's current round, per client (None: no round)
+        self._round: dict[socket.socket, list[bytes]] | None = None
+        self._thread_id: int | None = None
         self._running = True
         self._thread = threading.Thread(target=self._run, name="hop-can-hub", daemon=True)
         self._thread.start()
@@ -127,6 +135,7 @@ class Hub:
         with self._lock:
             clients = list(self._clients)
             filters = self._filters
+        round_ = self._round if threading.get_ident() == self._thread_id else None
         can_id = extended = None
         for client in clients:
             if client is source and client not in self._echo:
@@ -140,21 +149,36 @@ class Hub:
                 if (can_id, extended) not in exact and not any(
                         (can_id & mask) == (fid & mask) and ext in (None, extended) for fid, mask, ext in general):
                     continue
-            with self._lock:
-                queue = self._pending.get(client)
-                if queue:   # frames already wait for it: in order, behind them
-                    if len(queue) < PENDING_FRAMES:
-                        queue.append(raw)
-                    else:
-                        self.dropped += 1
-                    continue
-                try:
-                    client.send(raw)
-                except BlockingIOError:   # its socket is full: queue, and send when it is writable
-                    self._pending[client] = collections.deque([raw])
-                    self._watch(client, selectors.EVENT_READ | selectors.EVENT_WRITE)
-                except OSError:
-                    self._drop(client)
+            if round_ is not None:   # the hub's own round: handed on when it ends, in one datagram
+                round_.setdefault(client, []).append(raw)
+            else:
+                self._deliver(client, [raw])
+
+    def _deliver(self, client: socket.socket, frames: list[bytes]) -> None:
+        """Frames to one client, in order: at once, up to BATCH_FRAMES in a datagram, or queued
+        behind the frames that already wait for it (up to PENDING_FRAMES; beyond: lost, counted)."""
+        with self._lock:
+            queue = self._pending.get(client)
+            if not queue:
+                sent = 0
+                while sent < len(frames):
+                    chunk = frames[sent:sent + BATCH_FRAMES]
+                    try:
+                        client.send(b"".join(chunk))
+                    except BlockingIOError:   # its socket is full: queue, and send when it is writable
+                        queue = self._pending[client] = collections.deque()
+                        self._watch(client, selectors.EVENT_READ | selectors.EVENT_WRITE)
+                        break
+                    except OSError:
+                        self._drop(client)
+                        return
+                    sent += len(chunk)
+                else:
+                    return
+                frames = frames[sent:]
+            room = max(0, PENDING_FRAMES - len(queue))
+            queue.extend(frames[:room])
+            self.dropped += max(0, len(frames) - room)
 
     def _watch(self, client: socket.socket, events: int) -> None:
         try:
@@ -172,14 +196,16 @@ class Hub:
         with self._lock:
             queue = self._pending.get(client)
             while queue:
+                chunk = [queue[k] for k in range(min(BATCH_FRAMES, len(queue)))]
                 try:
-                    client.send(queue[0])
+                    client.send(b"".join(chunk))
                 except BlockingIOError:
                     return
                 except OSError:
                     self._drop(client)
                     return
-                queue.popleft()
+                for _ in chunk:
+                    queue.popleft()
             self._pending.pop(client, None)
             self._watch(client, selectors.EVENT_READ)
 
@@ -197,31 +223,46 @@ class Hub:
                 client.close()
 
     def _run(self) -> None:
+        self._thread_id = threading.get_ident()
         while self._running:
-            for key, events in self._selector.select(timeout=self.idle_s if self.on_idle else 0.5):
-                sock = key.fileobj
-                if sock is self._wake_r:
-                    if not self._running:
-                        return
-                    try:
-                        self._wake_r.recv(4096)
-                    except BlockingIOError:
-                        pass
+            ready = self._selector.select(timeout=self.idle_s if self.on_idle else 0.5)
+            self._round = {}
+            try:
+                if not self._take(ready):
+                    return
+                if self.on_idle is not None:
+                    self.on_idle()
+            finally:   # what the round put on the bus, to each client in one datagram (in bus order)
+                round_, self._round = self._round, None
+                for client, frames in round_.items():
+                    if client in self._clients:
+                        self._deliver(client, frames)
+
+    def _take(self, ready: list) -> bool:
+        """Read every socket select found ready; False: the hub is closing."""
+        for key, events in ready:
+            sock = key.fileobj
+            if sock is self._wake_r:
+                if not self._running:
+                    return False
+                try:
+                    self._wake_r.recv(4096)
+                except BlockingIOError:
+                    pass
+                continue
+            if events & selectors.EVENT_WRITE:
+                self._flush(sock)
+                if not events & selectors.EVENT_READ:
                     continue
-                if events & selectors.EVENT_WRITE:
-                    self._flush(sock)
-                    if not events & selectors.EVENT_READ:
-                        continue
-                if sock is self._server:
-                    client, _ = self._server.accept()
-                    client.setblocking(False)
-                    with self._lock:
-                        self._clients.append(client)
-                    self._selector.register(client, selectors.EVENT_READ)
-                    continue
-                self._drain(sock)
-            if self.on_idle is not None:
-                self.on_idle()
+            if sock is self._server:
+                client, _ = self._server.accept()
+                client.setblocking(False)
+                with self._lock:
+                    self._clients.append(client)
+                self._selector.register(client, selectors.EVENT_READ)
+                continue
+            self._drain(sock)
+        return True
 
     def _drain(self, sock: Any) -> None:
         """Hand on every frame waiting on one client's socket, in order."""
@@ -276,6 +317,7 @@ class UnixSocketBus(can.BusABC):
         # frames the hub's socket had no room for, oldest first: sent before any newer one
         self._tx_queue: collections.deque[bytes] = collections.deque()
         self._tx_lock = threading.Lock()
+        self._rx_frames: collections.deque[bytes] = collections.deque()   # the rest of the last datagram
         self.tx_dropped = 0
         self._hub_filters = False            # the hub filters for us (set_filters)
         deadline = time.monotonic() + connect_timeout_s
@@ -345,10 +387,12 @@ class UnixSocketBus(can.BusABC):
         if self._tx_queue:   # the hub reads again: what waits goes out
             with self._tx_lock:
                 self._flush_locked()
+        if self._rx_frames:   # the rest of a datagram of several
+            return decode(self._rx_frames.popleft(), self._channel), self._hub_filters
         # the frame if one is there, else wait for it in select (a timeout to the microsecond: the
         # driver's cycle waits here to its next grid point; a socket's own timeout is in whole ms)
         try:
-            raw = self._sock.recv(FRAME.size, socket.MSG_DONTWAIT)
+            raw = self._sock.recv(_RX_DATAGRAM, socket.MSG_DONTWAIT)
         except BlockingIOError:
             if timeout is not None and timeout <= 0.0:
                 return None, False
@@ -356,15 +400,19 @@ class UnixSocketBus(can.BusABC):
                 ready, _, _ = select.select([self._sock], [], [], timeout)
                 if not ready:
                     return None, False
-                raw = self._sock.recv(FRAME.size, socket.MSG_DONTWAIT)
+                raw = self._sock.recv(_RX_DATAGRAM, socket.MSG_DONTWAIT)
             except BlockingIOError:
                 return None, False
             except (OSError, ValueError) as err:
                 raise can.CanOperationError(f"hop_unix receive failed: {err}") from err
         except OSError as err:
             raise can.CanOperationError(f"hop_unix receive failed: {err}") from err
-        if len(raw) != FRAME.size:
+        size = len(raw)
+        if not size or size % FRAME.size:
             raise can.CanOperationError("hop_unix bus closed")
+        if size > FRAME.size:
+            self._rx_frames.extend(raw[k:k + FRAME.size] for k in range(FRAME.size, size, FRAME.size))
+            raw = raw[:FRAME.size]
         return decode(raw, self._channel), self._hub_filters
 
     def shutdown(self) -> None:
