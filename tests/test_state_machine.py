@@ -18,6 +18,15 @@ def run(samples, state=None):
     return state, phases
 
 
+def phases_of(state, samples):
+    """The phase after each of `samples`, Inputs' fields each."""
+    phases = []
+    for x in samples:
+        state = step(state, Inputs(*x), P)
+        phases.append(state.phase)
+    return phases
+
+
 def test_every_phase_has_transitions_and_every_target_is_a_phase():
     assert set(TRANSITIONS) == set(Phase)
     assert all(nxt in Phase for rows in TRANSITIONS.values() for _, nxt in rows)
@@ -49,6 +58,23 @@ def test_no_touchdown_right_after_liftoff():
     assert phases == [Phase.FLIGHT]
     state, phases = run([(1.0 + P.min_flight_s, 0.45, 0.0)], state)
     assert phases == [Phase.TOUCHDOWN]
+
+
+def test_with_the_leg_short_the_force_ends_a_takeoff_only_if_it_stays_low_for_a_second_sample():
+    """Seen on the robot path with the host stalling the loop: the unfiltered estimate dipped
+    below the liftoff threshold for one sample 14 ms into a takeoff with the leg at ~0.3 m, and a
+    "flight" began in stance. A dip there is no liftoff; a force that stays low (the ground gone
+    under a compressed leg) is, a sample later; past the flight length (every liftoff measured on
+    the plants: 0.56-0.59 m) one low sample is a liftoff, as before; the length alone is too."""
+    low, high = P.liftoff_force_n - 25.0, 200.0
+    takeoff = MachineState(Phase.TAKEOFF, 0.0)
+    dip = [(0.014, 0.30, 0.3, 200.0, low), (0.016, 0.31, 0.4, 190.0, high), (0.018, 0.32, 0.5, 190.0, high)]
+    assert phases_of(takeoff, dip) == [Phase.TAKEOFF] * 3
+    gone = [(0.014, 0.30, 0.3, 200.0, low), (0.016, 0.33, 1.0, 120.0, low)]
+    assert phases_of(takeoff, gone) == [Phase.TAKEOFF, Phase.LIFTOFF]
+    assert step(takeoff, Inputs(0.1, 0.56, 2.5, 30.0, low), P).phase is Phase.LIFTOFF
+    assert step(takeoff, Inputs(0.1, 0.56, 2.5, 60.0, P.liftoff_force_n + 5.0), P).phase is Phase.TAKEOFF
+    assert step(takeoff, Inputs(0.1, P.liftoff_length_m, 3.0, 60.0, 100.0), P).phase is Phase.LIFTOFF   # length alone
 
 
 def test_timeouts():

@@ -77,7 +77,8 @@ class Inputs:
 class MachineState:
     phase: Phase = Phase.FLIGHT
     entered_s: float = 0.0
-    slow_since_s: float | None = None
+    slow_since_s: float | None = None       # touchdown: the trunk slow since (the bottom's dwell)
+    unloaded_since_s: float | None = None   # takeoff: the unfiltered force below the liftoff threshold since
 
 
 Guard = Callable[[MachineState, Inputs, StateMachineParams], bool]
@@ -102,9 +103,19 @@ def _touchdown_timed_out(s: MachineState, x: Inputs, p: StateMachineParams) -> b
 
 def _lifted_off(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
     # unfiltered: the low-pass would add its ~3 ms lag to the flight time; a false liftoff in
-    # stance needs a noise excursion of hundreds of newtons
+    # stance needs a noise excursion of hundreds of newtons. With the leg still shorter than its
+    # flight length (the thrust extends it from the bottom, ~0.3 m; the foot leaves at 0.56-0.59 m
+    # on every plant measured) the force must stay low for a second sample: a one-sample dip of
+    # the estimate there (seen after a late cycle, 14 ms into a takeoff: a "flight" in stance and
+    # a touchdown declared with the foot on the ground) is no liftoff, a ground that went away
+    # under a compressed leg is one, a sample later (the liftoff's time comes from the force's
+    # history, hop_height.liftoff, not from this sample)
     return x.leg_length_m >= p.liftoff_length_m or (
-        math.isfinite(x.contact_force_raw_n) and x.contact_force_raw_n < p.liftoff_force_n)
+        _unloaded(x, p) and (x.leg_length_m > p.flight_length_m or s.unloaded_since_s is not None))
+
+
+def _unloaded(x: Inputs, p: StateMachineParams) -> bool:
+    return math.isfinite(x.contact_force_raw_n) and x.contact_force_raw_n < p.liftoff_force_n
 
 
 def _takeoff_timed_out(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
@@ -134,7 +145,11 @@ def step(state: MachineState, inputs: Inputs, params: StateMachineParams) -> Mac
         return state  # a non-finite sample carries no information; keep the phase
     for guard, nxt in TRANSITIONS[state.phase]:
         if guard(state, inputs, params):
-            return MachineState(phase=nxt, entered_s=inputs.t_s, slow_since_s=None)
+            return MachineState(phase=nxt, entered_s=inputs.t_s)
+    if state.phase is Phase.TAKEOFF:
+        unloaded = _unloaded(inputs, params)
+        if unloaded != (state.unloaded_since_s is not None):
+            return replace(state, unloaded_since_s=inputs.t_s if unloaded else None)
     if state.phase is Phase.TOUCHDOWN:
         slow = abs(inputs.trunk_rate_m_s) < params.bottom_speed_m_s
         if slow and state.slow_since_s is None:
