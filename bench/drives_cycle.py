@@ -18,17 +18,16 @@ import subprocess
 import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
-from hop_driver.master import DriverConfig, ElmoMaster, enable_controlwords
-from hop_vmc.config import config_path, load_parameters
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "launch"))
+from hop_driver.master import DriverConfig, ElmoMaster, enable_controlwords  # noqa: E402
+from hop_vmc.config import config_path, load_parameters  # noqa: E402
+
+from launcher import cpu_s  # noqa: E402
 
 WARMUP_CYCLES = 1000   # 2 s: configured, enabled, the leg let go (soft start + release margin)
 CURRENT_A = 0.5
-
-
-def _cpu_s(pid: int) -> float:
-    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def measure(exe: str, physics: bool, cycles: int) -> float:
@@ -52,14 +51,14 @@ def measure(exe: str, physics: bool, cycles: int) -> float:
             cpu0 = 0.0
             for k in range(WARMUP_CYCLES + cycles):
                 if k == WARMUP_CYCLES:
-                    cpu0 = _cpu_s(proc.pid)
+                    cpu0 = cpu_s(proc.pid)
                 next_t += period
                 master.cycle([CURRENT_A, -CURRENT_A], enable_controlwords(reading.states))
                 reading = master.reading()
                 delay = next_t - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
-            return (_cpu_s(proc.pid) - cpu0) / cycles * 1e6
+            return (cpu_s(proc.pid) - cpu0) / cycles * 1e6
         finally:
             master.close()
     finally:

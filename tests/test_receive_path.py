@@ -205,9 +205,7 @@ def test_the_hub_hands_a_rounds_frames_to_each_client_in_one_datagram_in_bus_ord
     raw.settimeout(WAIT_S)
     bus = can.Bus(interface="hop_unix", channel=hub.path, receive_own_messages=True)
     try:
-        deadline = time.monotonic() + WAIT_S
-        while hub.client_count < 2 and time.monotonic() < deadline:
-            time.sleep(0.001)
+        until(lambda: hub.client_count == 2)   # both accepted: the hub hands them what comes from now on
         raw.send(unixbus.HELLO_ECHO)
         raw.send(unixbus.encode(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False)))
         datagram = raw.recv(4096)

@@ -519,7 +519,7 @@ class DriverNode(LifecycleNode):
         self._counts["cycles"] += 1
         self._cycle_cpu_s += time.process_time() - cpu0
 
-    def _decide(self, reading: Reading, sampled: bool, now: float) -> "Decision":
+    def _decide(self, reading: Reading, sampled: bool, now: float) -> Decision:
         """The safety layer's decision on the newest command and `reading` for the coming SYNC."""
         p, master = self._p, self._master
         assert p is not None and master is not None

@@ -94,7 +94,8 @@ def accept_command(state: SafetyState, values: Sequence[float], count: int, t_s:
         current = validate_command(values, count)
     except CommandError:
         return replace(state, rejected=state.rejected + 1)
-    return SafetyState(current, t_s, state.activated_t_s, state.fault, state.fault_action, state.rejected)
+    return SafetyState(command_a=current, command_t_s=t_s, activated_t_s=state.activated_t_s, fault=state.fault,
+                       fault_action=state.fault_action, rejected=state.rejected)
 
 
 def latch(state: SafetyState, fault: str, action: str) -> SafetyState:

@@ -78,7 +78,7 @@ class MachineState:
     phase: Phase = Phase.FLIGHT
     entered_s: float = 0.0
     slow_since_s: float | None = None       # touchdown: the trunk slow since (the bottom's dwell)
-    unloaded_since_s: float | None = None   # takeoff: the unfiltered force below the liftoff threshold since
+    unloaded: bool = False                  # takeoff: the last sample's unfiltered force below the liftoff threshold
 
 
 Guard = Callable[[MachineState, Inputs, StateMachineParams], bool]
@@ -111,7 +111,7 @@ def _lifted_off(s: MachineState, x: Inputs, p: StateMachineParams) -> bool:
     # under a compressed leg is one, a sample later (the liftoff's time comes from the force's
     # history, hop_height.liftoff, not from this sample)
     return x.leg_length_m >= p.liftoff_length_m or (
-        _unloaded(x, p) and (x.leg_length_m > p.flight_length_m or s.unloaded_since_s is not None))
+        _unloaded(x, p) and (x.leg_length_m > p.flight_length_m or s.unloaded))
 
 
 def _unloaded(x: Inputs, p: StateMachineParams) -> bool:
@@ -148,8 +148,8 @@ def step(state: MachineState, inputs: Inputs, params: StateMachineParams) -> Mac
             return MachineState(phase=nxt, entered_s=inputs.t_s)
     if state.phase is Phase.TAKEOFF:
         unloaded = _unloaded(inputs, params)
-        if unloaded != (state.unloaded_since_s is not None):
-            return replace(state, unloaded_since_s=inputs.t_s if unloaded else None)
+        if unloaded != state.unloaded:
+            return replace(state, unloaded=unloaded)
     if state.phase is Phase.TOUCHDOWN:
         slow = abs(inputs.trunk_rate_m_s) < params.bottom_speed_m_s
         if slow and state.slow_since_s is None:
