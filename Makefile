@@ -12,7 +12,7 @@ PACKAGES := src/hop_vmc src/hop_height src/hop_driver src/hop_sim
 # Fast DDS must not multicast out of this machine; a user's own setting wins.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: all venv test test-inner realtime realtime-inner test-loaded robustness adaptation demo calibrate bench stalls docs identify clean
+.PHONY: all venv test test-inner realtime realtime-inner test-loaded robustness adaptation demo calibrate bench stalls planar docs identify clean
 
 all: test
 
@@ -99,6 +99,13 @@ demo: venv
 # drives, the calibration sweep against a solve_ivp loop, lockstep speed. build/bench/results.md.
 bench: venv
 	$(BIN)/python bench/run.py
+
+# Forward hopping on the planar boom (issue 25) in the core's closed loop: the speed schedule
+# 0 -> 0.5 -> 1.0 -> 0.3 -> -0.5 -> 0 m/s at 0.45 m, per hop and per segment, on our leg and on MuJoCo's:
+# docs/forward_results.md, docs/forward_results_mujoco.md (~1 minute)
+planar: venv
+	$(BIN)/python bench/planar.py --out docs/forward_results.md
+	$(BIN)/python bench/planar.py --mujoco --out docs/forward_results_mujoco.md
 
 # The robot path (emulated drives, wall-clock leg) quiet and with stalls of the loop's process and of
 # the planner's (launch/stall.py, SIGSTOP/SIGCONT by PID): docs/stalls.md, the runs' logs in build/stalls (~5 minutes)

@@ -38,8 +38,8 @@ def run_plant(name: str, variant: tuple[str, bool], duration_s: float) -> dict:
     """One plant, one estimator: est - true per hop from the 3rd, and the reported standard errors."""
     from hop_height.contact import ContactParams
     from hop_height.height_map import load_height_map
-    from hop_height.planner import HOP_REPORT_FIELDS
     from hop_height.planner_params import planner_params_from_parameters
+    from hop_height.report import HOP_REPORT_FIELDS
     from hop_sim.closed_loop import run_closed_loop, true_rise_before
     from hop_sim.node import NODE_NAME, SIM_PREFIXES, SIM_SPECS, SimParams
     from hop_sim.schedule import parse_schedule

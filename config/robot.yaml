@@ -85,6 +85,18 @@
       rail_online: false               # learn the rail's friction from flight time and liftoff speed: off: the speed reads low where the ground is compliant (0.04 m/s on the nominal plant), the summits 2-5 mm high with it (docs/summit.md)
       timing_floor_s: 0.0003           # the least standard deviation of a liftoff's or touchdown's time (the summit's standard error)
       chatter_margin_n: 10.0           # the unfiltered force rising again by this on its way down to the liftoff: the foot left and came back, its last touch anywhere since (MuJoCo's ball foot; velocity noise scatters it by ~6 N)
+    forward:                           # forward speed on a planar boom (issue 25; hop_height/forward.py)
+      enabled: false                   # true with a boom (sim.planar): the foot at the neutral point, the stance's angle spring driving the hip
+      speed_gain_s: 0.0                # Raibert's k on the foot placement [m per m/s]; 0: the stance spring corrects
+      max_angle_rad: 0.35              # the touchdown angle at most
+      learn_weight: 0.5                # the newest stance's share in the mean stance time
+      stance_k_nm_per_rad: 100.0       # the stance's angle spring (the compressed leg falls without it)
+      stance_c_nms_per_rad: 4.0
+      speed_per_rad_m_s: 4.6           # G: steady speed per radian of the stance spring's rest angle (feed-forward)
+      stance_gain_rad_s_per_m: 0.05    # k_s: rest angle per m/s of speed error
+      integral_gain_rad_s_per_m: 0.15  # k_i: each hop's speed error moves the rest angle this much
+      max_stance_angle_rad: 0.5        # the rest angle at most
+      max_speed_m_s: 1.2               # /hop/target_speed accepted within +- this
     vmc_limits:                        # the VMC node rejects targets above these
       max_k_length_n_per_m: 5000.0
       max_c_length_ns_per_m: 200.0

@@ -51,7 +51,13 @@
       contact_solimp: [0.9, 0.95, 0.001]
       passive_damping_nms_per_rad: 0.01   # knee and elbow hinges
       friction_timeconst_s: 0.002      # dry friction (rail, hinges) as MuJoCo's soft constraint: Coulomb above ~0.02 m/s
+    boom:                              # sim.planar only: the planarizing boom at the hip (hop_sim/planar.py)
+      mass_kg: 0.5                     # its inertia about its pivot over its length squared
+      weight_n: 4.905                  # the part of its weight the hip carries (0: counterweighted)
+      friction_n: 2.0                  # Coulomb friction in x
+      friction_velocity_eps_m_s: 0.01
     sim:
+      planar: false                    # true: the trunk on the boom (moves in x too), planner forward.enabled with it
       engine: "hop"                    # the plant: "hop" (hop_sim.dynamics) or "mujoco" (MuJoCo's leg, hop_sim/mujoco_plant.py)
       dt_s: 1.0e-4                     # internal integration step
       initial_hip_height_m: 0.8        # dropped from here at start, leg at the flight length

@@ -2,12 +2,14 @@
 """The simulated robot: sim, VMC and planner nodes, plus a scenario that commands targets.
 
     launch/sim.py [--lockstep | --realtime] [--duration S] [--targets 0.5@0,0.3@8] [--grounds 0.48@0,0@3]
-                  [--report FILE] [--sim-params FILE] [--robot-params FILE] [--compose | --separate]
+                  [--planar [--speeds 0@0,0.5@10]] [--report FILE] [--sim-params FILE] [--robot-params FILE]
+                  [--compose | --separate]
                   [--handoff direct|topics]
                   [--record DIR [--record-storage mcap|sqlite3] [--analyze [--animate]]]
 
-Target and ground schedules are value@seconds lists in sim time; entries at 0 s become the planner's
-initial target and the simulator's initial ground. Without --duration it runs until Ctrl-C.
+Target, ground and speed schedules are value@seconds lists in sim time; entries at 0 s become the
+planner's initial target and the simulator's initial ground. --planar puts the trunk on a boom
+(sim.planar) and steers the forward speed (forward.enabled). Without --duration it runs until Ctrl-C.
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--duration", type=float, default=0.0, help="sim seconds to run; 0: until Ctrl-C")
     ap.add_argument("--targets", default="", help="target summit heights, value@seconds,... [m]")
     ap.add_argument("--grounds", default="", help="ground heights, value@seconds,... [m]")
+    ap.add_argument("--planar", action="store_true", help="the trunk on a planar boom, the forward speed steered")
+    ap.add_argument("--speeds", default="", help="forward speeds, value@seconds,... [m/s] (with --planar)")
     ap.add_argument("--report", default="", help="write the per-hop report as JSON here")
     ap.add_argument("--sim-params", default=str(CONFIG / "sim.yaml"), help="the plant (default config/sim.yaml)")
     ap.add_argument("--robot-params", default=str(CONFIG / "robot.yaml"),
@@ -65,9 +69,11 @@ def build(args: argparse.Namespace, recorder: Proc | None = None, scenario: bool
     """The processes of the run; scenario=False: without the scenario (the benchmarks time the loop alone)."""
     from hop_sim.schedule import format_schedule, parse_schedule  # validates the schedules early
 
-    targets, grounds = parse_schedule(args.targets), parse_schedule(args.grounds)
+    targets, grounds, speeds = parse_schedule(args.targets), parse_schedule(args.grounds), parse_schedule(args.speeds)
+    if speeds and not args.planar:
+        raise ValueError("--speeds needs --planar (on the vertical rail there is no forward speed)")
     mode = args.mode
-    sim_args = ["--ros-args", "--params-file", args.sim_params]
+    sim_args = ["--ros-args", "--params-file", args.sim_params] + (["-p", "sim.planar:=true"] if args.planar else [])
     if mode:
         sim_args += ["-p", f"sim.clock_mode:={mode}"]
     initial_ground = [v for t, v in grounds if t == 0.0]
@@ -91,13 +97,15 @@ def build(args: argparse.Namespace, recorder: Proc | None = None, scenario: bool
     if lockstep:
         common += ["-p", "use_sim_time:=true"]
     planner_args = list(common) + ["-p", f"planner.publish_tick:={'true' if lockstep else 'false'}"]
+    if args.planar:
+        planner_args += ["-p", "forward.enabled:=true"]
     initial_target = [v for t, v in targets if t == 0.0]
     if initial_target:
         planner_args += ["-p", f"planner.initial_target_m:={initial_target[-1]}"]
     if args.height_map:
         planner_args += ["-p", f"planner.height_map_file:={args.height_map}"]
     scenario_args = ["--targets", format_schedule(targets), "--grounds", format_schedule(grounds),
-                     "--duration", str(args.duration)]
+                     "--speeds", format_schedule(speeds), "--duration", str(args.duration)]
     if lockstep:
         scenario_args.append("--sim-time")
     if args.report:

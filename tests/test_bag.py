@@ -224,7 +224,7 @@ def _ros2_bag_record_layout(folder: Path, messages: list[tuple[str, str, object,
 
 
 def test_a_bag_in_the_layout_of_ros2_bag_record_is_analysed(tmp_path):
-    from hop_height.planner import HOP_REPORT_FIELDS
+    from hop_height.report import HOP_REPORT_FIELDS
     labels = lambda names: {"dim": [{"label": n, "size": 1, "stride": 1} for n in names], "data_offset": 0}  # noqa: E731
     msgs = []
     t0 = 1_700_000_000_000_000_000

@@ -155,7 +155,8 @@ def test_each_parameter_is_declared_once_with_a_default_of_its_type_in_its_range
 
 
 #: A name's unit suffix and the unit its description must give (the longer suffixes first)
-UNITS = (("_nm_per_a", "N m/A"), ("_a_per_rad_s", "A s/rad"), ("_m_s2", "m/s^2"), ("_m_s", "m/s"), ("_rad_s", "rad/s"),
+UNITS = (("_rad_s_per_m", "rad s/m"),
+         ("_nm_per_a", "N m/A"), ("_a_per_rad_s", "A s/rad"), ("_m_s2", "m/s^2"), ("_m_s", "m/s"), ("_rad_s", "rad/s"),
          ("_ns_per_m", "N s/m"), ("_n_per_m", "N/m"),
          ("_nms_per_rad", "N m s/rad"), ("_nm_per_rad", "N m/rad"), ("_kgm2", "kg m^2"), ("_nm", "N m"),
          ("_n2", "N^2"), ("_ms", "ms"), ("_hz", "Hz"), ("_kg", "kg"), ("_rad", "rad"), ("_m", "m"), ("_s", "s"),

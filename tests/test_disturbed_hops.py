@@ -12,8 +12,9 @@ import pytest
 
 from hop_height.contact import ContactParams
 from hop_height.height_map import load_height_map, solve_stiffness
-from hop_height.planner import HOP_REPORT_FIELDS, PlannerState, planner_step
+from hop_height.planner import PlannerState, planner_step
 from hop_height.planner_params import planner_params_from_parameters
+from hop_height.report import HOP_REPORT_FIELDS
 from hop_height.sample import Sample
 from hop_height.state_machine import MachineState, Phase
 from hop_sim.closed_loop import run_closed_loop, true_rise_before

@@ -268,6 +268,30 @@ def test_bad_schedules_are_refused(tmp_path):
     proc = subprocess.run([sys.executable, str(REPO / "launch/sim.py"), "--targets", "0.5@x"],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "not value@seconds" in proc.stderr
+    proc = subprocess.run([sys.executable, str(REPO / "launch/sim.py"), "--speeds", "0.5@1"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "--speeds needs --planar" in proc.stderr
+    from hop_height.target import main as hop_target
+    assert hop_target([]) == 2 and hop_target(["--speed", "nan"]) == 2   # nothing, or nothing finite, to send
+
+
+def test_on_the_boom_the_robot_hops_forward_at_the_commanded_speed(tmp_path):
+    """launch/sim.py --planar (sim.planar, forward.enabled) with /hop/target_speed from the scenario:
+    in place, then 0.5 m/s. From the 6th hop at 0.5 m/s the measured speed within 0.1 m/s (the
+    core's test holds 0.06 on its plant), the height within 2 cm from the 4th; no fall."""
+    report = tmp_path / "report.json"
+    args = ["--lockstep", "--planar", "--duration", "16", "--targets", "0.45@0", "--speeds", "0@0,0.5@5",
+            "--report", str(report)]
+    with launched("sim.py", args, tmp_path / "log.txt") as graph:
+        code = graph.wait(timeout_s=300)
+        log = graph.output()
+    assert code == 0, log[-3000:]
+    result = json.loads(report.read_text())
+    fast = [s for s in result["speeds"] if s["speed_target_m_s"] == 0.5]
+    hops = [h for h in result["hops"] if h["t_landing_s"] >= fast[0]["t_landing_s"]]
+    assert len(fast) >= 10 and result["sim_diagnostics"].get("falls") == "0", log[-3000:]
+    assert all(abs(s["speed_measured_m_s"] - 0.5) < 0.1 for s in fast[5:]), fast
+    assert all(abs(h["true_m"] - 0.45) < 0.02 for h in hops[3:]), hops
 
 
 def test_composed_lockstep_repeats_bit_for_bit_through_dds_and_by_function_calls(tmp_path):

@@ -1,7 +1,7 @@
 """Forward speed (hop_height.forward, issue 25): the foot placement law against the analytic neutral
 point of a spring-loaded inverted pendulum (SLIP: a point mass on a massless spring leg, the model
-Raibert's law is made for), the speed estimate from synthetic stances, the stance time learnt, a
-SLIP that hops to a schedule of speeds under the law, and bad parameters refused.
+Raibert's law is made for), the speed estimates from synthetic stances and hops, the stance's
+rest angle and its learning, bad parameters. The law on the leg: tests/test_planar.py.
 """
 
 from __future__ import annotations
@@ -14,13 +14,17 @@ import pytest
 from hop_height.forward import (
     ForwardParams,
     ForwardState,
-    Stance,
+    Stride,
     hop_speed_m_s,
-    learn,
+    learn_hop,
+    learn_stance,
     neutral_point_m,
+    stance_angle_rad,
     stance_speed_m_s,
+    steered,
     touchdown_angle_rad,
 )
+from hop_vmc.vmc import VmcTarget
 
 G = 9.81
 MASS_KG, REST_M, STIFF_N_M = 5.2, 0.5, 3000.0   # about the leg's mass, flight length, stance stiffness
@@ -77,95 +81,84 @@ def _symmetric_angle(apex_z_m: float, vx: float) -> tuple[float, dict]:
     return theta, _stance(z, vx, vz, theta)
 
 
-PARAMS = ForwardParams(speed_gain_s=0.06, max_angle_rad=0.6, learn_weight=0.5, min_speed_m_s=0.05)
+def _params(**changes) -> ForwardParams:
+    values = dict(speed_gain_s=0.06, max_angle_rad=0.6, learn_weight=0.5, stance_k_nm_per_rad=100.0,
+                  stance_c_nms_per_rad=4.0, speed_per_rad_m_s=4.6, stance_gain_rad_s_per_m=0.05,
+                  integral_gain_rad_s_per_m=0.15, max_stance_angle_rad=0.5)
+    return ForwardParams(**{**values, **changes})
 
 
-def _observed(out: dict, speed_before: float) -> Stance:
-    return Stance(out["toe_td"], out["toe_lo"], out["stance_s"], speed_before, out["vx"])
+PARAMS = _params()
 
 
 @pytest.mark.parametrize("speed_m_s", [0.5, 1.0, 1.5])
 def test_the_neutral_point_is_the_slips_symmetric_stance(speed_m_s):
-    """Taught the symmetric stance itself, the law with no correction (the target is the speed)
-    puts the foot where that stance had it. The ratio matters: the hip slows in mid-stance, and
-    the neutral point of the flight speed alone (rho 1) is further off than the law by 10x."""
+    """Taught the symmetric stance itself (its mean speed and time), the law with no correction
+    (the target is the speed) puts the foot where that stance had it; the flight speed's neutral
+    point is further off by over 10x (the hip slows in mid-stance)."""
     theta, out = _symmetric_angle(0.62, speed_m_s)
     assert out["vz"] == pytest.approx(-_landing(0.62, speed_m_s, theta)[1], rel=1e-3)   # symmetric indeed
     assert out["vx"] == pytest.approx(speed_m_s, rel=1e-4)
-    state = learn(PARAMS, ForwardState(), _observed(out, speed_m_s))
-    law = touchdown_angle_rad(PARAMS, state, speed_m_s, REST_M)
+    state = learn_stance(PARAMS, ForwardState(), out["toe_td"], out["toe_lo"], out["stance_s"], out["vx"])
+    law = touchdown_angle_rad(PARAMS, state._replace(speed_m_s=speed_m_s), speed_m_s, REST_M)
     by_flight_speed = math.asin(neutral_point_m(speed_m_s, out["stance_s"]) / REST_M)
-    print(f"v {speed_m_s}: symmetric {theta:.5f} rad, law {law:.5f}, rho 1 {by_flight_speed:.5f}, "
-          f"stance mean {state.stance_speed_m_s:.4f} m/s, rho {state.ratio:.4f}, T_s {out['stance_s']:.4f} s")
+    print(f"v {speed_m_s}: symmetric {theta:.5f} rad, law {law:.5f}, by the flight speed {by_flight_speed:.5f}, "
+          f"stance mean {state.stance_speed_m_s:.4f} m/s, T_s {out['stance_s']:.4f} s")
     assert law == pytest.approx(theta, abs=2e-4)
-    assert state.ratio < 1.0 and abs(by_flight_speed - theta) > 10 * abs(law - theta)
+    assert state.stance_speed_m_s < speed_m_s and abs(by_flight_speed - theta) > 10 * abs(law - theta)
 
 
-def test_the_speed_estimate_is_the_stances_mean():
+def test_the_speed_estimates_are_the_stances_and_the_hops_means():
     """A synthetic stance: the hip at a speed that dips and recovers, the toe's x read through
-    encoder-sized steps; the estimate is the travel over the time, whatever the profile."""
+    encoder-sized steps: its mean is the travel over the time, whatever the profile; the hop's adds
+    the flight at the mean of the hip's rates at its two ends."""
     t = np.linspace(0.0, 0.18, 91)
     v = 0.8 - 0.15 * np.sin(np.pi * t / t[-1])
     hip_x = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))))
     toe_x = 0.07 - hip_x
     step = 2 * math.pi / (4 * 4096 * 31) * 0.35      # a count at the toe, about
     toe_read = np.round(toe_x / step) * step
-    measured = stance_speed_m_s(toe_read[0], toe_read[-1], t[-1] - t[0])
-    assert measured == pytest.approx(hip_x[-1] / t[-1], abs=1e-4)
-    state = learn(PARAMS, ForwardState(), Stance(toe_read[0], toe_read[-1], t[-1], v[0], v[-1]))
-    assert state.ratio == pytest.approx(measured / 0.8, abs=1e-3) and state.speed_m_s == v[-1]
+    state = learn_stance(PARAMS, ForwardState(), toe_read[0], toe_read[-1], t[-1] - t[0], v[-1])
+    assert state.stance_speed_m_s == pytest.approx(hip_x[-1] / t[-1], abs=1e-4)
+    hop = learn_hop(PARAMS, state, 0.6, 0.7, 0.5)
+    assert hop.speed_m_s == pytest.approx((hip_x[-1] + 0.5 * (0.8 + 0.7) * 0.6) / (t[-1] + 0.6), abs=1e-4)
+    assert hop.offset_rad == pytest.approx(0.15 * (0.5 - hop.speed_m_s))
     assert math.isnan(stance_speed_m_s(0.1, 0.0, 0.0)) and math.isnan(stance_speed_m_s(math.nan, 0.0, 0.1))
-    assert hop_speed_m_s(0.7, 0.2, 0.8, 0.6) == pytest.approx((0.14 + 0.48) / 0.8)
+    assert learn_stance(PARAMS, state, 0.1, 0.0, 0.0, 0.5) == state    # no stance time: nothing learnt
+    assert learn_hop(PARAMS, ForwardState(), 0.6, 0.7, 0.5) == ForwardState()   # no stance before: no hop
+    assert hop_speed_m_s(0.14, 0.2, 0.8, 0.6) == pytest.approx((0.14 + 0.48) / 0.8)
 
 
-def test_the_stance_is_learnt_and_bad_stances_leave_it():
-    state = learn(PARAMS, ForwardState(), Stance(0.05, -0.05, 0.2, 0.55, 0.55))
-    assert state.stance_s == 0.2 and state.ratio == pytest.approx(0.5 / 0.55)
-    for _ in range(30):
-        state = learn(PARAMS, state, Stance(0.05, -0.05, 0.16, 0.7, 0.7))
-    assert state.stance_s == pytest.approx(0.16, abs=1e-6) and state.ratio == pytest.approx(0.625 / 0.7, abs=1e-6)
-    assert learn(PARAMS, state, Stance(0.05, -0.05, math.nan, 0.7, 0.7)) == state
-    assert learn(PARAMS, state, Stance(0.05, -0.05, -0.1, 0.7, 0.7)) == state
-    standing = learn(PARAMS, state, Stance(0.0, 0.0, 0.16, 0.0, 0.0))   # hopping in place: no ratio to learn
-    assert standing.ratio == state.ratio and standing.speed_m_s == 0.0
-    assert math.isnan(learn(PARAMS, ForwardState(), Stance(0.0, 0.0, 0.16, 0.0, 0.0)).ratio)
-
-
-def test_a_slip_hops_to_the_commanded_speeds():
-    """The law in a loop on the SLIP, taught by each stance: speeds 0 -> 0.5 -> 1.0 -> 0.3 -> -0.5
-    -> 0 m/s, 12 hops each: the mean speed over a hop within 0.05 m/s of the target from the 6th hop
-    after each change (the issue's goal), the SLIP's energy kept (it has no losses)."""
-    apex_z, vx, state = 0.65, 0.0, ForwardState()
-    energy = G * apex_z
-    for target in (0.0, 0.5, 1.0, 0.3, -0.5, 0.0):
-        speeds = []
-        for _ in range(12):
-            theta = touchdown_angle_rad(PARAMS, state, target, REST_M)
-            z, vz = _landing(apex_z, vx, theta)
-            out = _stance(z, vx, vz, theta)
-            state = learn(PARAMS, state, _observed(out, vx))
-            vx = out["vx"]
-            apex_z = out["z"] + out["vz"] ** 2 / (2.0 * G)
-            assert out["vz"] > 0.0 and apex_z > REST_M, "the SLIP fell"
-            flight_s = 2.0 * out["vz"] / G    # to the next touchdown at the same leg angle, about
-            speeds.append(hop_speed_m_s(state.stance_speed_m_s, out["stance_s"], vx, flight_s))
-        print(f"target {target:+.1f}: " + " ".join(f"{s:+.3f}" for s in speeds))
-        assert all(abs(s - target) < 0.05 for s in speeds[5:]), (target, speeds)
-        # no losses: what the speed takes, the height gives
-        assert G * apex_z + 0.5 * vx ** 2 == pytest.approx(energy, rel=2e-3)
+def test_the_stance_spring_drives_toward_the_target_and_learns_its_rest():
+    """theta_s < 0 (toe behind: the spring pushes the hip forward) for a forward target, more so
+    while the speed is short of it; a hop short of its target moves the rest the same way; within
+    its limit; steered() gives the stance the spring, the flight the touchdown angle, the rail
+    (None) the gains unchanged."""
+    slow = ForwardState(speed_m_s=0.2, stance_speed_m_s=0.2, stance_s=0.25)
+    at_speed = slow._replace(speed_m_s=0.5)
+    assert stance_angle_rad(PARAMS, slow, 0.5) < stance_angle_rad(PARAMS, at_speed, 0.5) < 0.0
+    assert stance_angle_rad(PARAMS, at_speed, 0.5) == pytest.approx(-0.5 / 4.6)
+    assert stance_angle_rad(PARAMS, at_speed._replace(speed_m_s=-0.5), -0.5) == pytest.approx(0.5 / 4.6)
+    assert stance_angle_rad(PARAMS, slow, 50.0) == -PARAMS.max_stance_angle_rad
+    state = learn_stance(PARAMS, ForwardState(), 0.05, -0.05, 0.25, 0.3)
+    short = learn_hop(PARAMS, state, 0.6, 0.3, 0.5)
+    assert short.offset_rad > 0.0 and stance_angle_rad(PARAMS, short, 0.5) < stance_angle_rad(PARAMS, at_speed, 0.5)
+    flight = VmcTarget(0.5, 0.0, 400.0, 10.0, 100.0, 4.0)
+    stride = Stride(learnt=at_speed, target_m_s=0.5)
+    in_stance = steered(PARAMS, stride, flight, True, 0.5)
+    assert in_stance.leg_angle_rad == stance_angle_rad(PARAMS, at_speed, 0.5) and in_stance.k_angle_nm_per_rad == 100.0
+    assert steered(PARAMS, stride, flight, False, 0.5).leg_angle_rad == touchdown_angle_rad(PARAMS, at_speed, 0.5, 0.5)
+    assert steered(None, stride, flight, True, 0.5) == flight
 
 
 def test_bad_parameters_are_refused():
-    with pytest.raises(ValueError, match="speed_gain_s"):
-        ForwardParams(speed_gain_s=-0.1, max_angle_rad=0.5, learn_weight=0.5, min_speed_m_s=0.05)
-    with pytest.raises(ValueError, match="max_angle_rad"):
-        ForwardParams(speed_gain_s=0.05, max_angle_rad=2.0, learn_weight=0.5, min_speed_m_s=0.05)
-    with pytest.raises(ValueError, match="learn_weight"):
-        ForwardParams(speed_gain_s=0.05, max_angle_rad=0.5, learn_weight=0.0, min_speed_m_s=0.05)
-    with pytest.raises(ValueError, match="min_speed_m_s"):
-        ForwardParams(speed_gain_s=0.05, max_angle_rad=0.5, learn_weight=0.5, min_speed_m_s=0.0)
-    params = ForwardParams(speed_gain_s=0.05, max_angle_rad=0.3, learn_weight=0.5, min_speed_m_s=0.05)
+    for name, value in (("speed_gain_s", -0.1), ("max_angle_rad", 2.0), ("learn_weight", 0.0),
+                        ("speed_per_rad_m_s", 0.0), ("integral_gain_rad_s_per_m", math.nan),
+                        ("max_stance_angle_rad", 0.0)):
+        with pytest.raises(ValueError, match=name):
+            _params(**{name: value})
+    params = _params(max_angle_rad=0.3)
     assert touchdown_angle_rad(params, ForwardState(), 0.5, 0.5) == 0.0       # no stance seen yet: straight down
-    fast = ForwardState(speed_m_s=5.0, stance_s=0.2)
+    fast = ForwardState(speed_m_s=5.0, stance_speed_m_s=5.0, stance_s=0.2)
     assert touchdown_angle_rad(params, fast, 0.0, 0.5) == 0.3                 # clipped
-    assert touchdown_angle_rad(params, fast._replace(speed_m_s=-5.0), 0.0, 0.5) == -0.3
+    assert touchdown_angle_rad(params, fast._replace(speed_m_s=-5.0, stance_speed_m_s=-5.0), 0.0, 0.5) == -0.3

@@ -224,7 +224,7 @@ def _write_bag(bag, trace, phases=True, joint_states=True, flush_period_s=0.5):
     planner's phases when they changed, its hop reports (without joint states: the rest alone),
     flushed to the disk every flush_period_s of the trace (record.flush_period_s)."""
     from hop_height.bag import DurableWriter, typestore
-    from hop_height.planner import HOP_REPORT_FIELDS
+    from hop_height.report import HOP_REPORT_FIELDS
 
     ts = typestore()
     T = ts.types

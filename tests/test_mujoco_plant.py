@@ -15,9 +15,9 @@ pytest.importorskip("mujoco")
 
 from hop_height.contact import ContactParams  # noqa: E402
 from hop_height.height_map import load_height_map  # noqa: E402
-from hop_height.planner import HOP_REPORT_FIELDS  # noqa: E402
 from hop_height.planner_params import planner_params_from_parameters  # noqa: E402
-from hop_sim.closed_loop import run_closed_loop, true_rise_before  # noqa: E402
+from hop_height.report import HOP_REPORT_FIELDS  # noqa: E402
+from hop_sim.closed_loop import hops_with_truth, run_closed_loop, true_rise_before  # noqa: E402
 from hop_sim.dynamics import FlightTruth, GroundParams, flight_state  # noqa: E402
 from hop_sim.mujoco_plant import MujocoDynamics, MujocoParams, plant_dynamics  # noqa: E402
 from hop_sim.node import SimParams, sim_defaults  # noqa: E402
@@ -113,3 +113,27 @@ def test_bad_engine_or_contact_is_refused():
         MujocoParams(contact_solimp=(0.99, 0.9, 0.001))
     with pytest.raises(ValueError):
         MujocoParams(foot_radius_m=0.0)
+
+
+def test_on_mujocos_boom_the_leg_hops_at_a_commanded_speed(loop_setup):
+    """MuJoCo's leg with a slide joint in x (hop_sim/planar.py's boom), the planner with
+    forward.enabled: in place, then 0.5 m/s. From the 6th hop whose stance came after the change
+    the measured and the true speed within 0.1 m/s (the issue's MuJoCo tolerance), the true summit
+    within 3 cm from the 4th; no fall, no touchdown in the air."""
+    from hop_height.planner_params import planner_params_from_parameters as from_parameters
+    from hop_sim.planar import BoomParams
+
+    model, _ = loop_setup
+    robot = {**load_parameters(config_path("robot.yaml")), "forward.enabled": True}
+    params = from_parameters(robot, load_height_map())
+    boom = BoomParams(mass_kg=0.5, friction_n=2.0, friction_velocity_eps_m_s=0.01, weight_n=0.5 * 9.81)
+    trace = run_closed_loop(model, model, params, GroundParams(friction_coefficient=0.8), 16.0, contact=ContactParams(),
+                            mujoco=MujocoParams(), boom=boom, target_schedule=[(0.0, 0.45)], initial_target_m=0.45,
+                            speed_schedule=[(0.0, 0.0), (4.0, 0.5)])
+    hops = [hop for hop in hops_with_truth(trace) if hop[0]["t_bottom_s"] > 4.0]   # its stance after the change
+    for h, v, rise in hops:
+        print(f"{h['t_landing_s']:6.2f} measured {h['speed_measured_m_s']:+.3f} true {v:+.3f} rise {rise:.3f}")
+    print(f"slipping steps {trace.slip_steps}")
+    assert trace.touchdowns_in_air == 0 and min(trace.hip_m) > 0.25 and len(hops) >= 10
+    assert all(abs(h["speed_measured_m_s"] - 0.5) < 0.1 and abs(v - 0.5) < 0.1 for h, v, _ in hops[5:])
+    assert all(abs(rise - 0.45) < 0.03 for _, _, rise in hops[3:])

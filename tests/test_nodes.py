@@ -179,6 +179,27 @@ def test_planner_node_validates_targets_and_sets_the_flight_vmc(ros):
     assert [d.label for d in targets[-1].layout.dim] == list(VMC_TARGET_FIELDS)
 
 
+def test_planner_node_takes_speed_targets_only_on_the_boom_and_in_range(ros):
+    """/hop/target_speed: refused with a log on the rail (forward.enabled false) and, on the boom,
+    when not finite or beyond forward.max_speed_m_s; taken otherwise."""
+    from hop_height.node import PlannerNode
+
+    ctx, add, spin_until = ros
+    rail = add(PlannerNode(context=ctx))
+    boom = add(PlannerNode(context=ctx, namespace="boom", parameter_overrides=[
+        Parameter("forward.enabled", value=True)]))
+    client = add(_client(ctx))
+    pub = client.create_publisher(Float64, "/hop/target_speed", SETPOINT_QOS)
+    assert spin_until(lambda: pub.get_subscription_count() >= 2)
+    for value in (math.nan, 5.0, -1.3, 0.5):
+        pub.publish(Float64(data=value))
+    assert spin_until(lambda: rail.counts["rejected_targets"] == 4 and boom.counts["rejected_targets"] == 3
+                      and boom.state.stride.target_m_s == 0.5)
+    assert rail.state.stride.target_m_s == 0.0
+    pub.publish(Float64(data=-1.2))
+    assert spin_until(lambda: boom.state.stride.target_m_s == -1.2)
+
+
 def test_planner_node_draws_the_leg_only_while_someone_looks(ros):
     """/hop/leg_markers: nothing is built without a subscriber; with one, a MarkerArray in frame
     world at markers.rate_hz of the joint states' time (not of the wall clock), with the toe where

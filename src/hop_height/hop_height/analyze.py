@@ -21,10 +21,12 @@ from hop_height.bag import BagError, open_reader
 from hop_height.contact import CONTACT_FORCE_FIELDS
 from hop_height.leg_markers import Shape, leg_shapes
 from hop_height.leg_view import STANCE_PHASES, TrunkEstimate, ViewParams, track, view_params
-from hop_height.planner import HOP_REPORT_ADDED, HOP_REPORT_FIELDS
 from hop_height.report import (
+    HOP_REPORT_ADDED,
+    HOP_REPORT_FIELDS,
     SETTLE_HOP,
     TOLERANCE_M,
+    TRUTH_ADDED,
     TRUTH_FIELDS,
     HopRow,
     Segment,
@@ -140,7 +142,7 @@ class _Rows:
 
     def truth(self, d: RunData, msg: Any, recv: int) -> None:
         try:
-            d.truths.append(labelled_from_msg(msg, TRUTH_FIELDS))
+            d.truths.append(labelled_from_msg(msg, TRUTH_FIELDS, TRUTH_ADDED))
             d.truth_recv_ns.append(recv)
         except MessageError:
             self.bad["truth"] += 1

@@ -1,65 +1,68 @@
-"""Forward speed on a planar boom (issue 25): the speed the robot measures and where it puts its
-foot down. Pure Python; the planner's glue and the planar plant are not in yet.
+"""Forward speed on a planar boom (issue 25): the speed the robot measures, where it puts its foot
+down, how its stance drives it, the planner's part of it (Stride). Pure Python, encoders only.
 
-All from the encoders, the hip relative to the standing toe: the flight speed v is the hip's
-forward rate at the liftoff (constant in the air, the boom's friction aside); a stance's mean
-speed is the toe's travel back in the hip frame over the stance time. The foot lands at the
-neutral point, half a stance's hip travel ahead of the hip, plus Raibert's correction (further
-ahead the stance brakes, nearer it drives):
-    x_f = rho v T_s / 2 + k (v - v_target),   theta_td = asin(x_f / l_td)   (theta > 0: toe ahead),
-rho the stance's mean speed over its ends' mean (the hip slows in mid-stance), T_s and rho
-learnt over the hops as exponential means.
+A stance's mean speed v_s is the standing toe's travel back in the hip frame over the stance time;
+a hop's speed v adds the flight at the mean of the hip's rates at its liftoff and next touchdown.
+The foot lands at the neutral point plus Raibert's correction (theta > 0: toe ahead):
+    x_f = v_s T_s / 2 + k (v - v_target),   theta_td = asin(x_f / l_td).
+The leg is no SLIP: with the angle free the compressed leg falls like an inverted pendulum, so
+the stance keeps the angle spring, its rest angle driving the hip (the boom holds the trunk level):
+    theta_s = -(v_target / G + k_s (v_target - v) + b),   b += k_i (v_target - v) per hop,
+G the speed a rest angle gives (feed-forward), b learnt; T_s learnt as a mean. docs/forward.md.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
+
+from hop_height.sample import Sample
+from hop_vmc.vmc import VmcTarget
 
 
 @dataclass(frozen=True)
 class ForwardParams:
-    """speed_gain_s: k, the foot placed this much further ahead per m/s of speed above the target
-    [m per m/s]; max_angle_rad: |theta_td| at most this; learn_weight: the newest hop's share in
-    the learnt stance time and speed ratio, in (0, 1]; min_speed_m_s: a stance whose ends are
-    slower than this on average teaches no speed ratio (0/0)."""
+    """speed_gain_s: Raibert's k [m per m/s]; max_angle_rad: |theta_td| at most; learn_weight: the
+    newest stance's share in the mean stance time, (0, 1]; stance_k_nm_per_rad, stance_c_nms_per_rad:
+    the stance's angle spring and damper; speed_per_rad_m_s: G; stance_gain_rad_s_per_m: k_s;
+    integral_gain_rad_s_per_m: k_i; max_stance_angle_rad: |theta_s| and |b| at most."""
 
     speed_gain_s: float
     max_angle_rad: float
     learn_weight: float
-    min_speed_m_s: float
+    stance_k_nm_per_rad: float
+    stance_c_nms_per_rad: float
+    speed_per_rad_m_s: float
+    stance_gain_rad_s_per_m: float
+    integral_gain_rad_s_per_m: float
+    max_stance_angle_rad: float
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.speed_gain_s) and self.speed_gain_s >= 0.0):
-            raise ValueError(f"speed_gain_s must be finite and >= 0, got {self.speed_gain_s}")
-        if not 0.0 < self.max_angle_rad < math.pi / 2:
-            raise ValueError(f"max_angle_rad must be in (0, pi/2), got {self.max_angle_rad}")
+        for name in ("speed_gain_s", "stance_k_nm_per_rad", "stance_c_nms_per_rad", "stance_gain_rad_s_per_m",
+                     "integral_gain_rad_s_per_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"ForwardParams.{name} must be finite and >= 0, got {value}")
+        for name in ("max_angle_rad", "max_stance_angle_rad"):
+            if not 0.0 < getattr(self, name) < math.pi / 2:
+                raise ValueError(f"ForwardParams.{name} must be in (0, pi/2), got {getattr(self, name)}")
         if not 0.0 < self.learn_weight <= 1.0:
-            raise ValueError(f"learn_weight must be in (0, 1], got {self.learn_weight}")
-        if not (math.isfinite(self.min_speed_m_s) and self.min_speed_m_s > 0.0):
-            raise ValueError(f"min_speed_m_s must be finite and > 0, got {self.min_speed_m_s}")
-
-
-class Stance(NamedTuple):
-    """One stance as the encoders saw it: the toe's x in the hip frame at its two ends [m], its
-    time [s], the hip's forward rate relative to the toe at the touchdown and the liftoff [m/s]."""
-
-    toe_x_touchdown_m: float
-    toe_x_liftoff_m: float
-    stance_s: float
-    speed_touchdown_m_s: float
-    speed_liftoff_m_s: float
+            raise ValueError(f"ForwardParams.learn_weight must be in (0, 1], got {self.learn_weight}")
+        if not (math.isfinite(self.speed_per_rad_m_s) and self.speed_per_rad_m_s > 0.0):
+            raise ValueError(f"ForwardParams.speed_per_rad_m_s must be finite and > 0, got {self.speed_per_rad_m_s}")
 
 
 class ForwardState(NamedTuple):
-    """What the hops have taught: the flight speed now, the stance time and the speed ratio rho
-    (NaN until a stance has taught them; rho counts as 1 until then), the last stance's mean speed."""
+    """What the hops have taught: the last hop's speed and its stance's (0 before one), the mean
+    stance time (NaN before one), the stance's learnt rest angle b, and the last stance (its toe
+    travel [m], time [s], the hip's rate at its liftoff [m/s]) until its flight has been timed."""
 
     speed_m_s: float = 0.0
+    stance_speed_m_s: float = 0.0
     stance_s: float = math.nan
-    ratio: float = math.nan
-    stance_speed_m_s: float = math.nan
+    offset_rad: float = 0.0
+    last_stance: tuple[float, float, float] = (math.nan, math.nan, math.nan)
 
 
 def stance_speed_m_s(toe_x_touchdown_m: float, toe_x_liftoff_m: float, stance_s: float) -> float:
@@ -76,36 +79,98 @@ def neutral_point_m(speed_m_s: float, stance_s: float) -> float:
     return 0.5 * speed_m_s * stance_s
 
 
-def _mean(params: ForwardParams, old: float, new: float) -> float:
-    return new if not math.isfinite(old) else old + params.learn_weight * (new - old)
-
-
-def learn(params: ForwardParams, state: ForwardState, stance: Stance) -> ForwardState:
-    """The state after one more stance: its liftoff rate is the flight speed now; its time and
-    speed ratio join the means (a stance without a positive finite time teaches nothing)."""
-    mean_speed = stance_speed_m_s(stance.toe_x_touchdown_m, stance.toe_x_liftoff_m, stance.stance_s)
-    if not (math.isfinite(mean_speed) and math.isfinite(stance.speed_liftoff_m_s)):
+def learn_stance(params: ForwardParams, state: ForwardState, toe_x_touchdown_m: float, toe_x_liftoff_m: float,
+                 stance_s: float, liftoff_rate_m_s: float) -> ForwardState:
+    """The state after one more stance: its mean speed, its time into the mean, the stance kept
+    for its hop (a stance without a positive time teaches nothing)."""
+    speed = stance_speed_m_s(toe_x_touchdown_m, toe_x_liftoff_m, stance_s)
+    if not math.isfinite(speed):
         return state
-    ends = 0.5 * (stance.speed_touchdown_m_s + stance.speed_liftoff_m_s)
-    ratio = state.ratio
-    if math.isfinite(ends) and abs(ends) >= params.min_speed_m_s:
-        ratio = _mean(params, ratio, mean_speed / ends)
-    return ForwardState(stance.speed_liftoff_m_s, _mean(params, state.stance_s, stance.stance_s), ratio, mean_speed)
+    mean_s = stance_s if not math.isfinite(state.stance_s) else state.stance_s + params.learn_weight * (
+        stance_s - state.stance_s)
+    return state._replace(stance_speed_m_s=speed, stance_s=mean_s,
+                          last_stance=(toe_x_touchdown_m - toe_x_liftoff_m, stance_s, liftoff_rate_m_s))
+
+
+def learn_hop(params: ForwardParams, state: ForwardState, flight_s: float, touchdown_rate_m_s: float,
+              target_m_s: float) -> ForwardState:
+    """The hop's speed once its flight of flight_s has ended (touchdown_rate_m_s: the hip's rate
+    at the touchdown), and its error into the rest angle: b += k_i (v_target - v)."""
+    travel, stance_s, liftoff_rate = state.last_stance
+    speed = hop_speed_m_s(travel, stance_s, 0.5 * (liftoff_rate + touchdown_rate_m_s), flight_s)
+    if not math.isfinite(speed):
+        return state
+    b = state.offset_rad + params.integral_gain_rad_s_per_m * (target_m_s - speed)
+    return state._replace(speed_m_s=speed, offset_rad=_clip(b, params.max_stance_angle_rad),
+                          last_stance=(math.nan, math.nan, math.nan))
+
+
+def hop_speed_m_s(stance_travel_m: float, stance_s: float, flight_speed_m_s: float, flight_s: float) -> float:
+    """The mean forward speed over a hop [m/s]: a stance's travel and a flight at its speed."""
+    total = stance_s + flight_s
+    return (stance_travel_m + flight_speed_m_s * flight_s) / total if total > 0.0 else math.nan
+
+
+def _clip(value: float, limit: float) -> float:
+    return max(-limit, min(limit, value))
 
 
 def touchdown_angle_rad(params: ForwardParams, state: ForwardState, target_m_s: float, leg_length_m: float) -> float:
-    """theta_td = asin((rho v T_s / 2 + k (v - v_target)) / l_td), within +-max_angle_rad; 0
+    """theta_td = asin((v_s T_s / 2 + k (v - v_target)) / l_td), within +-max_angle_rad; 0
     (straight down) before a stance has been seen."""
     if not (math.isfinite(state.stance_s) and math.isfinite(state.speed_m_s) and leg_length_m > 0.0):
         return 0.0
-    rho = state.ratio if math.isfinite(state.ratio) else 1.0
-    x_f = (neutral_point_m(rho * state.speed_m_s, state.stance_s)
-           + params.speed_gain_s * (state.speed_m_s - target_m_s))
-    sine = max(-1.0, min(1.0, x_f / leg_length_m))
-    return max(-params.max_angle_rad, min(params.max_angle_rad, math.asin(sine)))
+    x_f = neutral_point_m(state.stance_speed_m_s, state.stance_s) + params.speed_gain_s * (state.speed_m_s - target_m_s)
+    return _clip(math.asin(_clip(x_f / leg_length_m, 1.0)), params.max_angle_rad)
 
 
-def hop_speed_m_s(stance_speed: float, stance_s: float, flight_speed: float, flight_s: float) -> float:
-    """The mean forward speed over a hop, a stance and the flight after it [m/s]."""
-    total = stance_s + flight_s
-    return (stance_speed * stance_s + flight_speed * flight_s) / total if total > 0.0 else math.nan
+def stance_angle_rad(params: ForwardParams, state: ForwardState, target_m_s: float) -> float:
+    """theta_s = -(v_target / G + k_s (v_target - v) + b), within +-max_stance_angle_rad."""
+    drive = (target_m_s / params.speed_per_rad_m_s + params.stance_gain_rad_s_per_m * (target_m_s - state.speed_m_s)
+             + state.offset_rad)
+    return _clip(-drive, params.max_stance_angle_rad)
+
+
+class Stride(NamedTuple):
+    """The planner's forward speed (PlannerState.stride): what the hops taught, the speed target,
+    this stance's touchdown (time, the toe's x)."""
+
+    learnt: ForwardState = ForwardState()
+    target_m_s: float = 0.0
+    touchdown: tuple[float, float] = (math.nan, math.nan)
+
+
+def at_touchdown(params: ForwardParams, stride: Stride, t_s: float, x: Sample, flight_s: float) -> Stride:
+    """A stance begins at t_s (x: its first sample) after a flight of flight_s: the hop before it
+    is measured."""
+    learnt = learn_hop(params, stride.learnt, flight_s, -x.toe_x_rate_m_s, stride.target_m_s)
+    return stride._replace(learnt=learnt, touchdown=(t_s, x.toe_x_m))
+
+
+def at_liftoff(params: ForwardParams, stride: Stride, t_s: float, p: Sample | None) -> Stride:
+    """The stance ended at t_s (p: the stance sample the liftoff was dated from, carried to t_s):
+    what it teaches."""
+    t_td, toe_td = stride.touchdown
+    if p is None or not math.isfinite(p.toe_x_m):
+        return stride
+    toe_lo = p.toe_x_m + p.toe_x_rate_m_s * (t_s - p.t_s)
+    return stride._replace(learnt=learn_stance(params, stride.learnt, toe_td, toe_lo, t_s - t_td, -p.toe_x_rate_m_s))
+
+
+def hop_speeds(stride: Stride, angle_rad: float) -> tuple[float, float, float]:
+    """(the speed target, the measured speed [m/s] of the hop that this touchdown ends, angle_rad:
+    the leg's at it) for /hop/hop_report."""
+    return stride.target_m_s, stride.learnt.speed_m_s, angle_rad
+
+
+def steered(params: ForwardParams | None, stride: Stride, gains: VmcTarget, in_stance: bool,
+            leg_length_m: float) -> VmcTarget:
+    """The VMC target with the angle as forward speed wants it: in a stance the angle spring at
+    theta_s, in the flight the foot at theta_td for a leg of leg_length_m; unchanged on the rail
+    (None)."""
+    if params is None:
+        return gains
+    if in_stance:
+        return replace(gains, leg_angle_rad=stance_angle_rad(params, stride.learnt, stride.target_m_s),
+                       k_angle_nm_per_rad=params.stance_k_nm_per_rad, c_angle_nms_per_rad=params.stance_c_nms_per_rad)
+    return replace(gains, leg_angle_rad=touchdown_angle_rad(params, stride.learnt, stride.target_m_s, leg_length_m))

@@ -1,13 +1,13 @@
 """Planner node: the hopping state machine and the stiffness solver (paper 4.2, 4.3).
 
 Subscribes /joint_states (a hop's peak current from their effort, not /hop/current_cmd: one
-500 Hz topic) and /hop/target_height; publishes /hop/vmc_target and /hop/phase (transient local)
-on every change, /hop/summit_height and /hop/hop_report once per hop, /diagnostics at 1 Hz, and,
+500 Hz topic), /hop/target_height and /hop/target_speed (forward.enabled); publishes
+/hop/vmc_target and /hop/phase (transient local) on every change, /hop/summit_height and
+/hop/hop_report once per hop, /diagnostics at 1 Hz, and,
 for a lockstep simulator, /hop/planner/tick (std_msgs/Header with the stamp of each joint state
 it has handled), and /hop/leg_markers (visualization_msgs/MarkerArray in frame `world`, the leg
 to look at, at markers.rate_hz) only while someone subscribes.
-A target height that is not finite or outside what the height map reaches is rejected with a log
-and the previous target is kept.
+A target that is not finite or out of range is rejected with a log, the previous one kept.
 """
 
 from __future__ import annotations
@@ -31,8 +31,15 @@ from hop_height.height_map import HeightMap, load_height_map
 from hop_height.leg_markers import FRAME_ID, Shape, leg_shapes
 from hop_height.leg_view import STANCE_PHASES, TrunkTracker, leg_measures_at, view_params
 from hop_height.parameters import SPECS as HEIGHT_SPECS
-from hop_height.planner import HOP_REPORT_FIELDS, PlannerOutput, PlannerState, planner_step, stop_planning
-from hop_height.planner_params import PlannerParams, TargetRejected, check_target, planner_params_from_parameters
+from hop_height.planner import PlannerOutput, PlannerState, planner_step, stop_planning
+from hop_height.planner_params import (
+    PlannerParams,
+    TargetRejected,
+    check_speed_target,
+    check_target,
+    planner_params_from_parameters,
+)
+from hop_height.report import HOP_REPORT_FIELDS
 from hop_height.sample import current_abs_max_a, sample_from_joints
 from hop_height.state_machine import Phase
 from hop_vmc.cdr import HeaderCdr, JointStateDecoder, JointStateView, LabelledCdr
@@ -93,7 +100,7 @@ def markers_to_msg(shapes: list[Shape], stamp: Any) -> MarkerArray:
 PLANNER_SPECS = {**VMC_SPECS, **HEIGHT_SPECS}
 PLANNER_PREFIXES = ("joints", "control_period_s", "leg.", "mass.", "links.", "gravity_m_s2", "rail.", "actuator.",
                     "vmc.", "flight_vmc.", "takeoff_vmc.", "contact.", "markers.", "state_machine.", "summit.",
-                    "planner.")
+                    "planner.", "forward.")
 
 
 def planner_defaults() -> dict[str, Any]:
@@ -148,6 +155,7 @@ class PlannerNode(Node):
         self._tick_pub = (self.create_publisher(Header, "/hop/planner/tick", CONTROL_QOS)
                           if self._values["planner.publish_tick"] else None)
         self.create_subscription(Float64, "/hop/target_height", self._on_target, SETPOINT_QOS)
+        self.create_subscription(Float64, "/hop/target_speed", self._on_target_speed, SETPOINT_QOS)
         # the 500 Hz topic taken as its CDR bytes (hop_vmc.cdr): rclpy's conversion to message
         # objects cost ~100 µs a message here
         if samples_topic:
@@ -188,6 +196,17 @@ class PlannerNode(Node):
             return
         self._state = replace(self._state, target_m=target)
         self.get_logger().info(f"target summit height {target:.3f} m")
+
+    def _on_target_speed(self, msg: Float64) -> None:
+        assert self._params is not None
+        try:
+            target = check_speed_target(self._params, float(msg.data))
+        except TargetRejected as err:
+            self._counts["rejected_targets"] += 1
+            self.get_logger().warning(f"{err}; keeping {self._state.stride.target_m_s:.2f} m/s")
+            return
+        self._state = replace(self._state, stride=self._state.stride._replace(target_m_s=target))
+        self.get_logger().info(f"target forward speed {target:.2f} m/s")
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for st in msg.status:

@@ -111,6 +111,32 @@ SPECS: dict[str, ParamSpec] = {
         0.0,
         1000.0,
     ),
+    "forward.enabled": ParamSpec(
+        False, "steer the forward speed (a planar boom, sim.planar: hop_height/forward.py): the foot placed "
+        "at the neutral point, the stance's angle spring driving the hip; false: the vertical rail"
+    ),
+    "forward.speed_gain_s": ParamSpec(
+        0.0, "Raibert's k: the foot placed this much further ahead per m/s above the target [s] "
+        "(metres per m/s; 0: the stance's angle spring does the correcting)", 0.0, 1.0
+    ),
+    "forward.max_angle_rad": ParamSpec(0.35, "the touchdown angle at most [rad]", 0.01, 1.0),
+    "forward.learn_weight": ParamSpec(0.5, "the newest stance's share in the mean stance time (0-1]", 0.01, 1.0),
+    "forward.stance_k_nm_per_rad": ParamSpec(
+        100.0, "the stance's angle spring [N m/rad]: it holds the compressed leg, which falls without it", 0.0, 500.0
+    ),
+    "forward.stance_c_nms_per_rad": ParamSpec(4.0, "the stance's angle damper [N m s/rad]", 0.0, 50.0),
+    "forward.speed_per_rad_m_s": ParamSpec(
+        4.6, "G: the steady speed that one radian of the stance spring's rest angle gives (feed-forward) [m/s]",
+        0.1, 100.0
+    ),
+    "forward.stance_gain_rad_s_per_m": ParamSpec(
+        0.05, "k_s: the stance spring's rest angle per m/s of speed error [rad s/m]", 0.0, 5.0
+    ),
+    "forward.integral_gain_rad_s_per_m": ParamSpec(
+        0.15, "k_i: each hop's speed error moves the rest angle this much [rad s/m]", 0.0, 5.0
+    ),
+    "forward.max_stance_angle_rad": ParamSpec(0.5, "the stance spring's rest angle at most [rad]", 0.01, 1.0),
+    "forward.max_speed_m_s": ParamSpec(1.2, "/hop/target_speed accepted within +- this [m/s]", 0.0, 5.0),
     "summit.timing_floor_s": ParamSpec(
         0.0003, "'com': the least standard deviation of a liftoff's or touchdown's time [s]", 0.0, 0.01
     ),

@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 from hop_height.adaptation import RlsState, rls_goal_m, rls_update
 from hop_height.contact import LinkScaleFit, link_scale_at_touchdown, link_scale_flight_sample
 from hop_height.flight_arc import NO_APEX, RailFilter
+from hop_height.forward import Stride, at_liftoff, at_touchdown, hop_speeds, steered
 from hop_height.height_map import solve_stiffness
 from hop_height.liftoff import (
     ForceWindow,
@@ -31,37 +32,10 @@ from hop_height.liftoff import (
 )
 from hop_height.measure import apex_so_far, learn_rail, measure_summit, rail_now
 from hop_height.planner_params import PlannerParams
+from hop_height.report import HopReport
 from hop_height.sample import Sample
 from hop_height.state_machine import Inputs, MachineState, Phase, step
 from hop_vmc.vmc import VmcTarget
-
-
-class HopReport(NamedTuple):
-    """One hop, as /hop/hop_report labels it (HOP_REPORT_FIELDS): its target, the map's prediction for
-    the k used, the measured summit (measure.py), k, h_B, the times of the stance's touchdown, bottom and
-    liftoff and of the landing, the peak |current| of the hop, the correction the map was asked to add,
-    whether it was disturbed (1), the summit's standard error and the rail's f/M it was measured with."""
-
-    target_m: float
-    predicted_m: float
-    measured_m: float
-    k_n_per_m: float
-    h_b_m: float
-    t_touchdown_s: float
-    t_bottom_s: float
-    t_liftoff_s: float
-    t_landing_s: float
-    peak_current_a: float
-    correction_m: float
-    disturbed: float
-    summit_std_m: float = math.nan      # the measured summit's standard error (NaN with 'eq13')
-    rail_a_m_s2: float = math.nan       # the rail's deceleration f/M the summit was measured with
-
-
-#: Labels of /hop/hop_report, in order
-HOP_REPORT_FIELDS: tuple[str, ...] = HopReport._fields
-#: The fields that came after the first (a bag recorded before lacks them): disturbed, summit_std_m, rail_a_m_s2
-HOP_REPORT_ADDED = 3
 
 
 @dataclass(frozen=True)
@@ -100,6 +74,7 @@ class PlannerState:
     flight_gap: tuple[float, float] = (-math.inf, 0.0)  # (end [s], length [s]) of the last long flight interval
     apex: tuple[float, float, float, float] = NO_APEX  # 'com': (t_apex, |t - t_apex| [s], q1, q2), nearest sample
     rail: RailFilter | None = None                     # 'com' with summit.rail_online: the rail's f/M
+    stride: Stride = Stride()                          # forward.enabled: the forward speed (forward.py)
 
     @property
     def link_scale(self) -> float:
@@ -166,9 +141,28 @@ def planner_step(params: PlannerParams, state: PlannerState, x: Sample) -> tuple
             gains = params.flight_gains
     if machine.phase is Phase.TOUCHDOWN:
         s = _with(s, h_b_m=min(s.h_b_m, x.hip_height_m))
+    if params.forward is not None:
+        s, gains = _steer(params, state, s, phase, gains, x)
     if gains is not None:
         s = _with(s, gains=gains)
     return s, PlannerOutput(phase, gains, summit, report, tuple(notes))
+
+
+def _steer(params: PlannerParams, before: PlannerState, s: PlannerState, phase: Phase | None,
+           gains: VmcTarget | None, x: Sample) -> tuple[PlannerState, VmcTarget | None]:
+    """Forward speed (forward.py; the touchdown is noted in _landed): a settled liftoff learnt from
+    (and the flight's angle set again), the VMC's angle spring at the stance's rest angle in a
+    stance and at the touchdown angle in the flight."""
+    stride = s.stride
+    if phase is Phase.TOUCHDOWN and before.machine.phase is Phase.FLIGHT:
+        gains = gains or params.flight_gains
+    if before.liftoff is None and s.liftoff is not None:
+        stride = at_liftoff(params.forward, stride, s.liftoff.t_s, s.liftoff.sample)
+        gains = gains or params.flight_gains
+    if gains is not None:
+        in_stance = s.machine.phase in (Phase.TOUCHDOWN, Phase.BOTTOM, Phase.TAKEOFF)
+        gains = steered(params.forward, stride, gains, in_stance, params.machine.flight_length_m)
+    return _with(s, stride=stride), gains
 
 
 def _observe(params: PlannerParams, state: PlannerState, machine: MachineState, x: Sample) -> PlannerState:
@@ -209,6 +203,9 @@ def _landed(params: PlannerParams, s: PlannerState, prev: Sample | None, x: Samp
         if s.liftoff is not None and s.liftoff.search.scale != s.link_scale:
             # this flight has just taught the scale: when the force ran out, with it
             s = _settle_liftoff(s, date_liftoff(s.liftoff.search, s.liftoff.t_kin_s, s.link_scale))
+    if params.forward is not None:   # the hop that ends, measured before it is reported
+        t_td = touchdown_time(prev, x)[0]
+        s = _with(s, stride=at_touchdown(params.forward, s.stride, t_td, x, t_td - s.t_liftoff_s))
     s, summit, report = _on_touchdown(params, s, prev, x, notes)
     if summit is not None:
         s = _with(s, low_hops=s.low_hops + 1 if summit < params.down_summit_m else 0)
@@ -275,7 +272,8 @@ def _on_touchdown(params: PlannerParams, s: PlannerState, prev: Sample | None, x
                 rls = rls_update(params.rls, rls, s.predicted_m, measured, s.h_b_m)
             report = HopReport(s.takeoff_target_m, s.predicted_m, measured, s.k_n_per_m, s.h_b_m, s.t_touchdown_s,
                                s.t_bottom_s, s.t_liftoff_s, t_td, s.peak_current_a, s.goal_m - s.takeoff_target_m,
-                               1.0 if disturbed else 0.0, measured_std, rail_now(params, s.rail)[1])
+                               1.0 if disturbed else 0.0, measured_std, rail_now(params, s.rail)[1],
+                               *(hop_speeds(s.stride, x.leg_angle_rad) if params.forward else ()))
             rail = s.rail if skipped else learn_rail(params, s, prev, x, t_td, hip_td)
             s = _with(s, correction_ratio=ratio, hops=s.hops + 1, outliers_in_row=outliers,
                         last_target_m=s.takeoff_target_m, rls=rls, rail=rail)

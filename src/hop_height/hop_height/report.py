@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 TOLERANCE_M = 0.02
 SETTLE_HOP = 3
@@ -22,8 +22,42 @@ MATCH_S = 0.02   # a planner report's landing and the simulator's true touchdown
 # scenario and by hop-analyze, so it lives here with the rest of the run-report interface)
 TRUTH_FIELDS: tuple[str, ...] = (
     "trunk_height_m", "toe_height_m", "ground_height_m", "trunk_velocity_m_s", "contact", "apex_rise_m",
-    "last_liftoff_s", "last_touchdown_s",
+    "last_liftoff_s", "last_touchdown_s", "trunk_x_m", "trunk_forward_velocity_m_s",
 )
+#: The truth's fields that came later (a bag recorded before lacks them): the trunk's x and speed (sim.planar)
+TRUTH_ADDED = 2
+
+
+class HopReport(NamedTuple):
+    """One hop, as /hop/hop_report labels it (HOP_REPORT_FIELDS): its target, the map's prediction for
+    the k used, the measured summit (measure.py), k, h_B, the times of the stance's touchdown, bottom and
+    liftoff and of the landing, the peak |current| of the hop, the correction the map was asked to add,
+    whether it was disturbed (1), the summit's standard error, the rail's f/M it was measured with,
+    and the forward speed's target and measure with the leg's touchdown angle (forward.py)."""
+
+    target_m: float
+    predicted_m: float
+    measured_m: float
+    k_n_per_m: float
+    h_b_m: float
+    t_touchdown_s: float
+    t_bottom_s: float
+    t_liftoff_s: float
+    t_landing_s: float
+    peak_current_a: float
+    correction_m: float
+    disturbed: float
+    summit_std_m: float = math.nan      # the measured summit's standard error (NaN with 'eq13')
+    rail_a_m_s2: float = math.nan       # the rail's deceleration f/M the summit was measured with
+    speed_target_m_s: float = math.nan  # forward.enabled (forward.py): the speed steered to,
+    speed_measured_m_s: float = math.nan   # the mean over the last stance and the flight this touchdown ended,
+    touchdown_angle_rad: float = math.nan  # the leg's angle at this touchdown (NaN: not steered, the rail)
+
+
+#: Labels of /hop/hop_report, in order
+HOP_REPORT_FIELDS: tuple[str, ...] = HopReport._fields
+#: The fields that came after the first (a bag recorded before lacks them): from disturbed on
+HOP_REPORT_ADDED = 6
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,9 @@ class Sample:
     q2_rad: float = math.nan
     qd1_rad_s: float = math.nan
     qd2_rad_s: float = math.nan
+    toe_x_m: float = math.nan          # the toe ahead of the hip, and its rate (forward.py: the stance's speed)
+    toe_x_rate_m_s: float = math.nan
+    leg_angle_rad: float = math.nan    # theta of kinematics.py (> 0: toe ahead)
 
 
 def current_abs_max_a(actuator: ActuatorParams, effort_nm: Sequence[float], qd_rad_s: Sequence[float]) -> float:
@@ -46,8 +49,8 @@ def sample_from_joints(geometry: LegGeometry, q_rad: np.ndarray, qd_rad_s: np.nd
                        current_abs_max_a: float = 0.0, contact_force_n: float = math.nan,
                        contact_force_raw_n: float = math.nan, contact_force_links_raw_n: float = math.nan) -> Sample:
     """The planner's view of one joint sample: leg length, the hip's height above the toe (-p_z)
-    and its rate, from the encoders only."""
+    and its rate, the toe's x and the leg's angle, from the encoders only."""
     pose = leg_pose(geometry, float(q_rad[0]), float(q_rad[1]), float(qd_rad_s[0]), float(qd_rad_s[1]))
     return Sample(t_s, pose.polar.length_m, -pose.z_m, -pose.z_rate_m_s, pose.polar.length_rate_m_s, current_abs_max_a,
                   contact_force_n, contact_force_raw_n, contact_force_links_raw_n, float(q_rad[0]), float(q_rad[1]),
-                  float(qd_rad_s[0]), float(qd_rad_s[1]))
+                  float(qd_rad_s[0]), float(qd_rad_s[1]), pose.x_m, pose.x_rate_m_s, pose.polar.angle_rad)

@@ -26,11 +26,12 @@ from hop_height.sample import current_abs_max_a, sample_from_joints
 from hop_height.state_machine import Phase
 from hop_sim.dynamics import IN_AIR_CLEARANCE_M, FlightTruth, GroundParams, Sensing, flight_state
 from hop_sim.mujoco_plant import MujocoParams, plant_dynamics
+from hop_sim.planar import BoomParams
 from hop_vmc.actuator import estimated_output_torque_nm
 from hop_vmc.config import RobotModel
 from hop_vmc.vmc import vmc_step
 
-__all__ = ["Sensing", "Trace", "run_closed_loop", "true_rise_before"]
+__all__ = ["Sensing", "Trace", "hops_with_truth", "run_closed_loop", "true_rise_before"]
 
 
 @dataclass
@@ -56,6 +57,9 @@ class Trace:
     adaptations: list[tuple[float, ...]] = field(default_factory=list)   # rls (a, b, c), correction ratio, per hop
     touchdowns_in_air: int = 0      # the planner entered touchdown with the toe > IN_AIR_CLEARANCE_M up
     max_current_a: float = 0.0
+    x_m: list[float] = field(default_factory=list)          # planar: the trunk's x and forward speed (truth)
+    xd_m_s: list[float] = field(default_factory=list)
+    slip_steps: int = 0             # planar: plant steps with the foot at the friction cap
 
 
 class _Plant:
@@ -63,8 +67,8 @@ class _Plant:
     noting each true liftoff and each landing's true rise in the trace."""
 
     def __init__(self, plant: RobotModel, ground: GroundParams, x: tuple, dt_s: float, trace: Trace,
-                 mujoco: MujocoParams | None = None) -> None:
-        self.plant, self.x, self.trace, self.t, self.mujoco = plant, x, trace, 0.0, mujoco
+                 mujoco: MujocoParams | None = None, boom: BoomParams | None = None) -> None:
+        self.plant, self.x, self.trace, self.t, self.mujoco, self.boom = plant, x, trace, 0.0, mujoco, boom
         self.substeps = max(1, int(round(plant.control_period_s / dt_s)))
         self.dt = plant.control_period_s / self.substeps
         self.truth = FlightTruth()
@@ -72,7 +76,9 @@ class _Plant:
         self.set_ground(ground)
 
     def set_ground(self, ground: GroundParams) -> None:
-        self.ground, self.dyn = ground, plant_dynamics(self.plant, ground, self.dt, self.mujoco, self.dyn)
+        if self.boom is not None and self.dyn is not None:
+            self.trace.slip_steps += self.dyn.slip_steps
+        self.ground, self.dyn = ground, plant_dynamics(self.plant, ground, self.dt, self.mujoco, self.dyn, self.boom)
 
     def advance(self, current: np.ndarray) -> None:
         i1, i2 = float(current[0]), float(current[1])
@@ -115,6 +121,22 @@ def _record(trace: Trace, t: float, x: tuple, ground_m: float, q: np.ndarray, qd
     trace.phase.append(planner.machine.phase.value)
     trace.force_n.append(force)
     trace.force_raw_n.append(force_raw)
+    if len(x) >= 10:   # on the boom
+        trace.x_m.append(float(x[8]))
+        trace.xd_m_s.append(float(x[9]))
+
+
+def _scheduled(planner: PlannerState, leg: _Plant, t: float, targets: list, speeds: list,
+               grounds: list) -> PlannerState:
+    """The schedules' changes due at t (each list of (t_s, value), consumed): the planner's targets,
+    the plant's ground."""
+    while targets and targets[0][0] <= t + 1e-9:
+        planner = replace(planner, target_m=targets.pop(0)[1])
+    while speeds and speeds[0][0] <= t + 1e-9:
+        planner = replace(planner, stride=planner.stride._replace(target_m_s=speeds.pop(0)[1]))
+    while grounds and grounds[0][0] <= t + 1e-9:
+        leg.set_ground(replace(leg.ground, height_m=grounds.pop(0)[1]))
+    return planner
 
 
 def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerParams,
@@ -124,20 +146,22 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
                     initial_hip_m: float = 0.8, initial_target_m: float = 0.5,
                     contact: ContactParams | None = None, sensing: Sensing = Sensing(),
                     extra_delay_periods: int = 0, stalls: Sequence[tuple[float, float]] = (),
-                    mujoco: MujocoParams | None = None) -> Trace:
+                    mujoco: MujocoParams | None = None, boom: BoomParams | None = None,
+                    speed_schedule: Sequence[tuple[float, float]] = ()) -> Trace:
     """Simulate `duration_s` of hopping; schedules are (t_s, value) pairs applied in order.
     `stalls`: (start [s], length [s]) windows in which the controller gets no sample (a stalled
     loop): the plant goes on with the last set point held, as a drive holds it.
     `contact` None: the kinematic touchdown and liftoff rules (robot.yaml contact.estimate false).
-    `mujoco`: the plant is MuJoCo's leg (hop_sim.mujoco_plant) instead of hop_sim.dynamics'."""
+    `mujoco`: the plant is MuJoCo's leg (hop_sim.mujoco_plant) instead of hop_sim.dynamics'.
+    `boom`: the trunk on a planar boom (hop_sim.planar), `speed_schedule` its speed targets [m/s]."""
     s0 = flight_state(plant, np.array([initial_hip_m]), params.machine.flight_length_m).floats()
     trace = Trace()
-    leg = _Plant(plant, ground, (s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s, s0.contact,
-                                 s0.anchor_x_m), dt_s, trace, mujoco)
+    x0 = (s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s, s0.contact, s0.anchor_x_m)
+    leg = _Plant(plant, ground, x0 + ((0.0, 0.0) if boom is not None else ()), dt_s, trace, mujoco, boom)
     rng = np.random.default_rng(sensing.seed)
     planner = PlannerState(target_m=initial_target_m)
     estimate = ForceEstimate()
-    targets, grounds = list(target_schedule), list(ground_schedule)
+    targets, grounds, speeds = list(target_schedule), list(ground_schedule), list(speed_schedule)
     pipe: deque[np.ndarray] = deque(np.zeros(2) for _ in range(1 + extra_delay_periods))
     l1, l2 = plant.geometry.l1_m, plant.geometry.l2_m
     for _ in range(int(round(duration_s / plant.control_period_s))):
@@ -145,10 +169,7 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         if any(t0 <= t + 1e-9 < t0 + length for t0, length in stalls):
             leg.advance(pipe[0])   # no sample, no new set point: the drives hold the last one
             continue
-        while targets and targets[0][0] <= t + 1e-9:
-            planner = replace(planner, target_m=targets.pop(0)[1])
-        while grounds and grounds[0][0] <= t + 1e-9:
-            leg.set_ground(replace(leg.ground, height_m=grounds.pop(0)[1]))
+        planner = _scheduled(planner, leg, t, targets, speeds, grounds)
         x, ground, applied = leg.x, leg.ground, pipe[0]
         q, qd = sensing.measure(rng, np.array([x[2], x[3]]), np.array([x[4], x[5]]))
         effort = estimated_output_torque_nm(controller.actuator, applied, qd)
@@ -175,7 +196,24 @@ def run_closed_loop(plant: RobotModel, controller: RobotModel, params: PlannerPa
         pipe.popleft()
         pipe.append(command)
         trace.max_current_a = max(trace.max_current_a, float(np.abs(command).max()))
+    if boom is not None:
+        trace.slip_steps += leg.dyn.slip_steps
     return trace
+
+
+def hops_with_truth(trace: Trace) -> list[tuple[dict[str, float], float, float]]:
+    """Per hop report (labelled): the report, the true mean forward speed over the hop (the
+    trunk's from the last landing to this one; NaN on the rail) and the true rise of its flight."""
+    from hop_height.report import HOP_REPORT_FIELDS
+
+    t, xd = np.array(trace.t_s), np.array(trace.xd_m_s)
+    out, last = [], 0.0
+    for report, t_report in zip(trace.reports, trace.report_t_s):
+        h = dict(zip(HOP_REPORT_FIELDS, report))
+        inside = (t[:len(xd)] >= last) & (t[:len(xd)] < h["t_landing_s"])
+        out.append((h, float(xd[inside].mean()) if inside.any() else math.nan, true_rise_before(trace, t_report)))
+        last = h["t_landing_s"]
+    return out
 
 
 def true_rise_before(trace: Trace, t_s: float) -> float:

@@ -13,6 +13,7 @@ what it shows. mujoco is imported only here (an optional dependency: requirement
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,11 +21,14 @@ import numpy as np
 
 from hop_sim.dynamics import GroundParams, ScalarDynamics
 from hop_sim.parameters import SPECS
+from hop_sim.planar import BoomParams, PlanarDynamics
 from hop_vmc.config import RobotModel
 from hop_vmc.parameters import Binding, tuple_of
 
 HINGE_AXIS = "0 -1 0"   # a positive angle turns the downward link towards +x, as in kinematics.py
 JOINTS = ("z", "q1", "knee", "q2", "elbow")
+#: A contact whose tangential force is this share of the friction cone's or more is sliding
+SLIP_CONE = 0.99
 #: The loop-closing constraint's solref time constant, in time steps (the linkage check's too)
 LOOP_TIMECONST_STEPS = 4.0
 
@@ -79,13 +83,21 @@ def _plant_parts(model: RobotModel, contact: MujocoParams | None) -> tuple[str, 
             'integrator="implicitfast">')
 
 
-def mjcf(model: RobotModel, timestep_s: float, contact: MujocoParams | None = None) -> str:
+def mjcf(model: RobotModel, timestep_s: float, contact: MujocoParams | None = None,
+         boom: BoomParams | None = None) -> str:
     """The leg's MJCF. contact None: no ground, no friction anywhere, RK4 (the linkage alone, for
     the cross-check of hop_sim.dynamics in tests/test_mujoco.py); else the full plant, its floor at
-    a ground height of 0."""
+    a ground height of 0. boom: the trunk on a planar boom, a slide joint in x too (with the boom's
+    friction; its mass rides on the trunk, MujocoDynamics takes off the part of its weight the hip
+    does not carry)."""
     g, k = model.geometry, model.links
     rotor = model.actuator.reflected_inertia_kgm2
     rail, hinge, passive, floor, foot, option = _plant_parts(model, contact)
+    slide_x, boom_kg = "", 0.0
+    if boom is not None and contact is not None:
+        slide_x = (f'<joint name="x" type="slide" axis="1 0 0" frictionloss="{boom.friction_n}" '
+                   f'solreffriction="{contact.friction_timeconst_s} 1"/>')
+        boom_kg = boom.mass_kg
     return f"""
 <mujoco model="hop_leg">
   <option timestep="{timestep_s}" gravity="0 0 {-model.gravity_m_s2}" {option}
@@ -93,8 +105,9 @@ def mjcf(model: RobotModel, timestep_s: float, contact: MujocoParams | None = No
   <worldbody>
     {floor}
     <body name="trunk">
+      {slide_x}
       <joint name="z" type="slide" axis="0 0 1" {rail}/>
-      <inertial pos="0 0 0" mass="{model.trunk_mass_kg}" diaginertia="1 1 1"/>
+      <inertial pos="0 0 0" mass="{model.trunk_mass_kg + boom_kg}" diaginertia="1 1 1"/>
       <body name="thigh">
         <joint name="q1" type="hinge" axis="{HINGE_AXIS}" armature="{rotor}" {hinge}/>
         {_inertial(k.thigh_kg, -k.thigh_com_m, k.thigh_inertia_kgm2)}
@@ -136,24 +149,29 @@ def loop_error_m(m: Any, d: Any, geometry: Any) -> float:
 
 class MujocoDynamics:
     """One leg in MuJoCo, stepped with held currents: ScalarDynamics' step() and normal_force_n.
-    The state tuple (z, zd, q1, q2, qd1, qd2, contact, toe_x) is read from MuJoCo after each step;
-    a state other than the last one returned (the initial state, a robot lifted onto a raised
-    ground) is written into MuJoCo first."""
+    The state tuple (z, zd, q1, q2, qd1, qd2, contact, toe_x), with a boom (x, xd) after it, is
+    read from MuJoCo after each step; a state other than the last one returned (the initial state,
+    a robot lifted onto a raised ground) is written into MuJoCo first."""
 
-    def __init__(self, model: RobotModel, ground: GroundParams, params: MujocoParams, timestep_s: float) -> None:
+    def __init__(self, model: RobotModel, ground: GroundParams, params: MujocoParams, timestep_s: float,
+                 boom: BoomParams | None = None) -> None:
         import mujoco
 
         self._mj = mujoco
-        self.model, self.params = model, params
-        self.m = mujoco.MjModel.from_xml_string(mjcf(model, timestep_s, params))
+        self.model, self.params, self.boom = model, params, boom
+        self.m = mujoco.MjModel.from_xml_string(mjcf(model, timestep_s, params, boom))
         self.d = mujoco.MjData(self.m)
         self._qpos = [self.m.joint(n).qposadr[0] for n in JOINTS]
         self._dof = [self.m.joint(n).dofadr[0] for n in JOINTS]
+        self._x = (self.m.joint("x").qposadr[0], self.m.joint("x").dofadr[0]) if boom is not None else None
+        # the boom's weight the hip does not carry, held up (its mass rides on the trunk in MuJoCo)
+        self._lift_n = boom.mass_kg * model.gravity_m_s2 - boom.weight_n if boom is not None else 0.0
         self._floor = self.m.geom("floor").id
         self._ball = self.m.geom("ball").id
         self._toe = self.m.site("toe").id
         self._tpa, self._limit = model.actuator.torque_per_amp_nm_per_a, model.actuator.current_limit_a
         self._force = np.zeros(6)
+        self.slip_steps = 0
         self._last: tuple | None = None
         self.normal_force_n = 0.0
         self.set_ground(ground)
@@ -172,15 +190,22 @@ class MujocoDynamics:
         d, qp, dof = self.d, self._qpos, self._dof
         for i, pos, vel in ((0, z, zd), (1, q1, qd1), (2, q2 - q1, qd2 - qd1), (3, q2, qd2), (4, q1 - q2, qd1 - qd2)):
             d.qpos[qp[i]], d.qvel[dof[i]] = pos, vel
+        if self._x is not None and len(s) >= 10:
+            d.qpos[self._x[0]], d.qvel[self._x[1]] = float(s[8]), float(s[9])
         self._mj.mj_forward(self.m, d)
 
     def _normal_force(self) -> float:
-        d, total = self.d, 0.0
+        """The ball's normal force [N]; a step whose tangential force reaches the friction cone
+        (SLIP_CONE of mu times the normal) counts in slip_steps."""
+        d, total, tangential = self.d, 0.0, 0.0
         for i in range(d.ncon):
             con = d.contact[i]
             if self._ball in (con.geom1, con.geom2):
                 self._mj.mj_contactForce(self.m, d, i, self._force)
                 total += self._force[0]
+                tangential += math.hypot(self._force[1], self._force[2])
+        if total > 0.0 and tangential >= SLIP_CONE * self.ground.friction_coefficient * total:
+            self.slip_steps += 1
         return total
 
     def step(self, s: tuple, i1: float, i2: float, dt: float) -> tuple[tuple, bool, bool]:
@@ -191,6 +216,7 @@ class MujocoDynamics:
         lim, d, dof = self._limit, self.d, self._dof
         d.qfrc_applied[dof[1]] = self._tpa * min(max(i1, -lim), lim)
         d.qfrc_applied[dof[3]] = self._tpa * min(max(i2, -lim), lim)
+        d.qfrc_applied[dof[0]] = self._lift_n
         before = bool(s[6])
         self._mj.mj_step(self.m, d)
         self.normal_force_n = fn = self._normal_force()
@@ -198,6 +224,8 @@ class MujocoDynamics:
         qp = self._qpos
         out = (float(d.qpos[qp[0]]), float(d.qvel[dof[0]]), float(d.qpos[qp[1]]), float(d.qpos[qp[3]]),
                float(d.qvel[dof[1]]), float(d.qvel[dof[3]]), contact, float(d.site_xpos[self._toe][0]))
+        if self._x is not None:
+            out += (float(d.qpos[self._x[0]]), float(d.qvel[self._x[1]]))
         self._last = out
         return out, before and not contact, contact and not before
 
@@ -205,12 +233,13 @@ class MujocoDynamics:
         return loop_error_m(self.m, self.d, self.model.geometry)
 
 def plant_dynamics(model: RobotModel, ground: GroundParams, dt_s: float, mujoco: MujocoParams | None = None,
-                   previous: Any = None) -> Any:
-    """The plant's integrator: hop_sim.dynamics' ScalarDynamics, or MuJoCo's leg with `mujoco`.
+                   previous: Any = None, boom: BoomParams | None = None) -> Any:
+    """The plant's integrator: hop_sim.dynamics' ScalarDynamics, or MuJoCo's leg with `mujoco`;
+    with `boom` the trunk on a planar boom (hop_sim.planar's, or MuJoCo's with a slide joint in x).
     With `previous` (a ground that moved) MuJoCo's leg keeps its state and only its floor moves."""
     if mujoco is None:
-        return ScalarDynamics(model, ground)
+        return ScalarDynamics(model, ground) if boom is None else PlanarDynamics(model, ground, boom)
     if isinstance(previous, MujocoDynamics):
         previous.set_ground(ground)
         return previous
-    return MujocoDynamics(model, ground, mujoco, dt_s)
+    return MujocoDynamics(model, ground, mujoco, dt_s, boom)

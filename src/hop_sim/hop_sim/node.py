@@ -40,6 +40,7 @@ from hop_sim.dynamics import (
 )
 from hop_sim.mujoco_plant import MUJOCO, MujocoParams, plant_dynamics
 from hop_sim.parameters import SPECS as SIM_OWN_SPECS
+from hop_sim.planar import BoomParams
 from hop_vmc.actuator import ActuatorParams, estimated_output_torque_nm
 from hop_vmc.cdr import HeaderCdr, JointStateCdr, JointStateView, LabelledCdr, joint_state_of
 from hop_vmc.config import RobotModel, config_path, load_parameters
@@ -113,6 +114,7 @@ class SimParams:
     command_delay_periods: int = 0
     effort_actuator: ActuatorParams | None = None   # the driver's model, for the joint states' effort
     mujoco: MujocoParams | None = None   # sim.engine mujoco: MuJoCo's leg (hop_sim.mujoco_plant)
+    boom: BoomParams | None = None       # sim.planar: the trunk on a boom (hop_sim.planar)
 
     @property
     def substeps(self) -> int:
@@ -149,11 +151,21 @@ class SimParams:
                 replace(plant.actuator,
                         viscous_friction_nms_per_rad=float(v["sim.effort_viscous_friction_nms_per_rad"]),
                         static_friction_nm=float(v["sim.effort_static_friction_nm"])),
-                mujoco_from_values(v))
+                mujoco_from_values(v), boom_from_values(v))
+        if p.boom is not None and os.environ.get(DYNAMICS_ENV, "scalar") == "reference":
+            raise ValueError(f"sim.planar needs the scalar dynamics ({DYNAMICS_ENV} unset)")
         if p.initial_hip_m <= p.initial_leg_m:
             raise ValueError(f"sim.initial_hip_height_m ({p.initial_hip_m} m above the ground) must exceed "
                              f"sim.initial_leg_length_m ({p.initial_leg_m} m), so that the foot starts in the air")
         return p
+
+
+def boom_from_values(v: dict[str, Any]) -> BoomParams | None:
+    """sim.planar: the boom's parameters, None on the vertical rail."""
+    if not bool(v["sim.planar"]):
+        return None
+    return BoomParams(float(v["boom.mass_kg"]), float(v["boom.friction_n"]), float(v["boom.friction_velocity_eps_m_s"]),
+                      float(v["boom.weight_n"]))
 
 
 def mujoco_from_values(v: dict[str, Any]) -> MujocoParams | None:
@@ -184,7 +196,7 @@ def toe_clearance_m(plant: RobotModel, ground_height_m: float, state: PlantState
 #: (hop_sim.parameters) but the emulated drives'; sim.yaml's values where it has them
 SIM_SPECS = {**VMC_SPECS, **SIM_OWN_SPECS}
 SIM_PREFIXES = ("joints", "control_period_s", "leg.", "mass.", "links.", "gravity_m_s2", "rail.", "actuator.",
-                "bench.", "ground.", "sim.", "mujoco.")
+                "bench.", "ground.", "sim.", "mujoco.", "boom.")
 
 
 def sim_defaults() -> dict[str, Any]:
@@ -221,7 +233,8 @@ class SimNode(Node):
         self._p = SimParams.from_values(values)
         p = self._p
         self._ground = p.ground
-        self._dynamics = plant_dynamics(p.plant, self._ground, p.step_s, p.mujoco)
+        self._dynamics = self._plant_dynamics(None)
+        self._boom_x = (0.0, 0.0)   # sim.planar: the trunk's x [m] and forward speed [m/s]
         self._reference_dynamics = p.mujoco is None and os.environ.get(DYNAMICS_ENV, "scalar") == "reference"
         self._rng = np.random.default_rng(p.seed)
         self._sensing = p.sensing
@@ -323,9 +336,7 @@ class SimNode(Node):
             return
         lift = ground_lift_m(self._p.plant, self._ground.height_m, height, self._state)
         self._ground = replace(self._ground, height_m=height)
-        p = self._p
-        self._dynamics = plant_dynamics(p.plant, self._ground, p.step_s, p.mujoco,
-                                        self._dynamics)
+        self._dynamics = self._plant_dynamics(self._dynamics)
         if lift > 0.0:   # raised into the foot: the robot stands on its top
             self._state = replace(self._state, z_m=self._state.z_m + lift)
             self._counts["ground_lifts"] += 1
@@ -334,6 +345,10 @@ class SimNode(Node):
                                       f"{lift * 1000:.1f} mm and stands on it")
         else:
             self.get_logger().info(f"ground moved to {height:.3f} m")
+
+    def _plant_dynamics(self, previous: Any) -> Any:
+        p = self._p
+        return plant_dynamics(p.plant, self._ground, p.step_s, p.mujoco, previous, p.boom)
 
     # --- stepping
     def _awaited_node_ready(self) -> bool:
@@ -425,10 +440,13 @@ class SimNode(Node):
         else:
             s0 = self._state
             x = (s0.z_m, s0.zd_m_s, s0.q1_rad, s0.q2_rad, s0.qd1_rad_s, s0.qd2_rad_s, s0.contact, s0.anchor_x_m)
+            if p.boom is not None:
+                x += self._boom_x
             for i in range(p.substeps):
                 x, liftoff, touchdown = dynamics.step(x, i1, i2, dt)
                 track(t0 + (i + 1) * dt, x[0], x[6], dynamics.normal_force_n, liftoff, touchdown)
-            self._state = state = PlantState(*x)
+            self._state = state = PlantState(*x[:8])
+            self._boom_x = x[8:] or self._boom_x
         self._delay.append(self._latest.copy())
         self._applied = self._delay.popleft()
         self._t_ns += self._period_ns
@@ -531,7 +549,7 @@ class SimNode(Node):
         if self._truth_listened():   # an observation topic: no work when nobody listens
             self._truth_pub.publish(self._truth_cdr.encode((
                 float(s.z_m), toe_z, self._ground.height_m, float(s.zd_m_s), float(bool(s.contact)), tr.rise_m,
-                tr.liftoff_s, tr.touchdown_s), stamp.sec, stamp.nanosec))
+                tr.liftoff_s, tr.touchdown_s, *self._boom_x), stamp.sec, stamp.nanosec))
         self._published_wall = time.monotonic()
 
     def _publish_diagnostics(self) -> None:

@@ -73,6 +73,18 @@ SPECS: dict[str, ParamSpec] = {
         "the plant's integrator: 'hop' (hop_sim.dynamics, the penalty ground of ground.*) or 'mujoco' (MuJoCo's "
         "leg with its own soft contact, mujoco.*: a plant the project did not write)",
     ),
+    "sim.planar": ParamSpec(
+        False, "the trunk on a planarizing boom (hop_sim/planar.py: it moves in x too, held level; boom.*) "
+        "instead of the vertical rail (hop_sim.dynamics' leg, or MuJoCo's with a slide joint in x)"
+    ),
+    "boom.mass_kg": ParamSpec(0.5, "sim.planar: the boom's inertia about its pivot over its length squared [kg]",
+                              0.0, 100.0),
+    "boom.weight_n": ParamSpec(4.905, "sim.planar: the part of the boom's weight the hip carries [N] "
+                               "(0: counterweighted)", 0.0, 1000.0),
+    "boom.friction_n": ParamSpec(2.0, "sim.planar: the boom's Coulomb friction in x [N]", 0.0, 100.0),
+    "boom.friction_velocity_eps_m_s": ParamSpec(
+        0.01, "sim.planar: the speed over which the boom friction's sign turns (tanh) [m/s]", 1e-5, 1.0
+    ),
     "mujoco.foot_radius_m": ParamSpec(0.025, "sim.engine mujoco: radius of the rubber ball foot [m]", 0.001, 0.2),
     "mujoco.contact_timeconst_s": ParamSpec(
         0.005, "sim.engine mujoco: the foot contact's solref time constant [s] (at least 2 sim.dt_s)", 1e-4, 1.0

@@ -24,8 +24,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray, String
 
-from hop_height.planner import HOP_REPORT_ADDED, HOP_REPORT_FIELDS
 from hop_height.report import (
+    HOP_REPORT_ADDED,
+    HOP_REPORT_FIELDS,
+    TRUTH_ADDED,
     TRUTH_FIELDS,
     HopRow,
     format_summary,
@@ -44,6 +46,8 @@ ENDED_EXIT_CODE = 3
 WATCHED_NODES = ("hop_driver", "hop_planner", "hop_sim")
 END_GRACE_S = 0.5
 PLANNER_STOPPED = "the planner stopped"   # until its /diagnostics give the reason
+#: The hop report's fields the JSON report's "speeds" keep (forward.enabled; NaN on the rail)
+SPEED_FIELDS = ("t_landing_s", "speed_target_m_s", "speed_measured_m_s", "touchdown_angle_rad")
 
 
 class ScenarioNode(Node):
@@ -51,6 +55,7 @@ class ScenarioNode(Node):
         self._args = args
         self._targets = parse_schedule(args.targets)
         self._grounds = parse_schedule(args.grounds)
+        self._speeds = parse_schedule(args.speeds)   # all sent when due, the one at 0 s at the start
         # (this node's time, label, the newest /hop/sim/truth stamp then: the hops' own time)
         self._changes: list[tuple[float, str, float | None]] = []
         self._stamp_s: float | None = None    # the newest /hop/sim/truth stamp [s]
@@ -73,6 +78,7 @@ class ScenarioNode(Node):
             Parameter("use_sim_time", Parameter.Type.BOOL, args.sim_time)])
         self._target_pub = self.create_publisher(Float64, "/hop/target_height", SETPOINT_QOS)
         self._ground_pub = self.create_publisher(Float64, "/hop/sim/ground_height", SETPOINT_QOS)
+        self._speed_pub = self.create_publisher(Float64, "/hop/target_speed", SETPOINT_QOS) if self._speeds else None
         self.create_subscription(Float64MultiArray, "/hop/hop_report", self._on_report, REPORT_QOS)
         self.create_subscription(Float64MultiArray, "/hop/sim/truth", self._on_truth, CONTROL_QOS)
         if args.watch_commands:  # every command at 500 Hz: costs a fourth process in each lockstep step
@@ -110,6 +116,11 @@ class ScenarioNode(Node):
             self._ground_pub.publish(Float64(data=v))
             self._changes.append((now, f"ground {v:.2f} m", self._stamp_s))
             self.get_logger().info(f"t = {now:.2f} s: ground {v:.3f} m")
+        while self._speeds and self._speeds[0][0] <= now and self._speed_pub is not None:
+            t, v = self._speeds.pop(0)
+            self._speed_pub.publish(Float64(data=v))
+            self._changes.append((now, f"speed {v:+.2f} m/s", self._stamp_s))
+            self.get_logger().info(f"t = {now:.2f} s: speed {v:+.3f} m/s")
         if self._args.duration and now >= self._args.duration:
             self.finished = True  # ends the spin loop; on_exit writes the report
         if self.ended is not None and now >= self._end_at_s:
@@ -123,7 +134,7 @@ class ScenarioNode(Node):
 
     def _on_truth(self, msg: Float64MultiArray) -> None:
         try:
-            truth = labelled_from_msg(msg, TRUTH_FIELDS)
+            truth = labelled_from_msg(msg, TRUTH_FIELDS, TRUTH_ADDED)
         except MessageError:
             return
         ns = command_stamp_ns(msg)
@@ -212,7 +223,13 @@ class ScenarioNode(Node):
             "phases_seen": sorted(set(self._phases)), "sim_diagnostics": self._sim_diag,
             "ended": self.ended,
             "ground_moves_s": [list(m) for m in self._ground_moves],   # truth stamps, as the hops' times
+            "speeds": [{k: r[k] for k in SPEED_FIELDS} for r in self._reports],   # NaN on the rail
         }
+        if self._args.speeds:
+            print("\n t_land [s]  speed target / measured [m/s]  touchdown angle [rad]")
+            for r in self._reports:
+                print(f"{r['t_landing_s']:11.2f}  {r['speed_target_m_s']:+6.2f} / {r['speed_measured_m_s']:+6.3f}"
+                      f"          {r['touchdown_angle_rad']:+.3f}")
         if self.ended is not None:
             print(f"\nthe run ended at t = {self.ended['t_s']:.2f} s: {self.ended['node']}: {self.ended['what']}")
         if self._args.out:
@@ -226,6 +243,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="hop-scenario", description=__doc__.splitlines()[0])
     parser.add_argument("--targets", default="", help="target heights, value@seconds,... [m]")
     parser.add_argument("--grounds", default="", help="ground heights, value@seconds,... [m]")
+    parser.add_argument("--speeds", default="", help="forward speeds, value@seconds,... [m/s] (a planar boom)")
     parser.add_argument("--duration", type=float, default=0.0, help="stop after this many (sim) seconds; 0: never")
     parser.add_argument("--sim-time", action="store_true", help="use /clock (lockstep simulator)")
     parser.add_argument("--out", default="", help="JSON file for the report")
@@ -234,6 +252,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     args, _ = parser.parse_known_args(argv)
     parse_schedule(args.targets)
     parse_schedule(args.grounds)
+    parse_schedule(args.speeds)
     return args
 
 
