@@ -278,10 +278,11 @@ def test_bad_schedules_are_refused(tmp_path):
 def test_on_the_boom_the_robot_hops_forward_at_the_commanded_speed(tmp_path):
     """launch/sim.py --planar (sim.planar, forward.enabled) with /hop/target_speed from the scenario:
     in place, then 0.5 m/s. From the 6th hop at 0.5 m/s the measured speed within 0.1 m/s (the
-    core's test holds 0.06 on its plant), the height within 2 cm from the 4th; no fall."""
+    core's test holds 0.06 on its plant), the height within 2 cm from the 4th; no fall; the bag's
+    analysis draws the speed."""
     report = tmp_path / "report.json"
     args = ["--lockstep", "--planar", "--duration", "16", "--targets", "0.45@0", "--speeds", "0@0,0.5@5",
-            "--report", str(report)]
+            "--report", str(report), "--record", str(tmp_path / "bags"), "--analyze"]
     with launched("sim.py", args, tmp_path / "log.txt") as graph:
         code = graph.wait(timeout_s=300)
         log = graph.output()
@@ -292,6 +293,7 @@ def test_on_the_boom_the_robot_hops_forward_at_the_commanded_speed(tmp_path):
     assert len(fast) >= 10 and result["sim_diagnostics"].get("falls") == "0", log[-3000:]
     assert all(abs(s["speed_measured_m_s"] - 0.5) < 0.1 for s in fast[5:]), fast
     assert all(abs(h["true_m"] - 0.45) < 0.02 for h in hops[3:]), hops
+    assert list(tmp_path.glob("bags/*-analysis/speed.png")), log[-2000:]
 
 
 def test_composed_lockstep_repeats_bit_for_bit_through_dds_and_by_function_calls(tmp_path):

@@ -287,6 +287,31 @@ def figure_summit(path: Path, rows: Sequence[HopRow], d: RunData) -> None:
     plt.close(fig)
 
 
+def figure_speed(path: Path, d: RunData) -> bool:
+    """The forward speed per hop (a planar boom): target, measured, and the simulator's trunk speed
+    where the bag has it; False (no figure) when no hop reported a speed target (the rail)."""
+    hops = [r for r in d.reports if math.isfinite(r.get("speed_target_m_s", math.nan))]
+    if not hops:
+        return False
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(9, 4))
+    t = np.array([r["t_landing_s"] for r in hops])
+    ax.step(t, [r["speed_target_m_s"] for r in hops], where="post", color="k", lw=1.2, label="target")
+    ax.plot(t, [r["speed_measured_m_s"] for r in hops], "o", ms=4, color="tab:blue", label="measured (the hop's)")
+    true = np.array([tr.get("trunk_forward_velocity_m_s", math.nan) for tr in d.truths])
+    if np.isfinite(true).any() and d.truth_recv_ns:
+        ax.plot(d.sim_time(d.truth_recv_ns), true, lw=0.6, color="tab:red", alpha=0.6, label="trunk (simulator)")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("forward speed [m/s]")
+    ax.set_title("Forward speed on the boom (docs/forward.md)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
 def figure_leg(path: Path, d: RunData, model: RobotModel, window: tuple[float, float]) -> None:
     import matplotlib.pyplot as plt
     t0, t1 = window
@@ -513,6 +538,8 @@ def analyze(bag: Path | str, out: Path | str | None = None, robot_params: Path |
         summary = format_table(rows) + "\n\n" + format_summary(segs)
         figure_summit(out / "summit.png", rows, d)
         figures.append("summit.png")
+        if figure_speed(out / "speed.png", d):
+            figures.append("speed.png")
     tm = None
     if len(d.js_t) > 1:
         figure_leg(out / "leg.png", d, model, window or default_window(rows, d))
@@ -546,6 +573,7 @@ def markdown(bag: Path, a: Analysis, d: RunData) -> str:
                          f"{meas:.4f} / {true:.4f} |")
         lines.append("")
     for name, title in (("summit.png", "Summit height against target (Fig. 10, 13)"),
+                        ("speed.png", "Forward speed on the boom"),
                         ("leg.png", "Leg length, current, toe velocity and estimated ground force (Fig. 8, 11)"),
                         ("timing.png", "Timing as recorded"),
                         ("leg.gif", "The leg (from the joint states and the phases)"),
