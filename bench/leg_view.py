@@ -47,7 +47,7 @@ def main() -> None:
         return
     d = read_run(bag, tuple(str(j) for j in params["joints"]))
     stance = np.array([p in STANCE_PHASES for p in phase_at(d, d.js_t)])
-    _, ground = track(view, model, d.js_t, d.q, d.qd, stance)
+    _, ground, _ = track(view, model, d.js_t, d.q, d.qd, stance)
     truth_t = d.sim_time(d.truth_recv_ns)
     truth_ground = np.array([row["ground_height_m"] for row in d.truths]) if d.truths else None
     first = int(np.argmax(stance))

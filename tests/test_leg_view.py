@@ -180,7 +180,7 @@ def test_on_the_rigid_body_leg_the_estimated_trunk_follows_the_true_one(rigid_mo
     err = np.abs(live[:, 0] - truth_hip)[first:]
     touchdowns = [i for i in range(first + 1, len(t)) if stance[i] and not stance[i - 1]]
     g_err = np.abs(live[touchdowns, 1] - truth_ground[touchdowns])
-    hip, _ = track(view, rigid_model, t, q, qd, stance)
+    hip, _, _ = track(view, rigid_model, t, q, qd, stance)
     batch = np.abs(hip - truth_hip)[first:]
     print(f"trunk estimate live: median {1000 * np.median(err):.1f} mm, worst {1000 * err.max():.1f} mm; "
           f"ground at touchdown worst {1000 * g_err.max():.1f} mm; whole recording worst {1000 * batch.max():.1f} mm")

@@ -98,17 +98,14 @@ def test_bad_boom_parameters_are_refused():
         replace(BOOM, friction_velocity_eps_m_s=0.0)
 
 
-def test_the_leg_on_the_boom_hops_at_a_commanded_speed():
-    """The planner with forward.enabled (hop_height/forward.py) on the boom, in the core's closed
-    loop: hopping in place, then 0.5 m/s. From the 6th hop after the change the measured speed
-    (report) within 0.06 m/s of the target and the true mean speed over each hop within 0.08; the
-    true summit within 2 cm of its 0.45 m target from the 3rd hop, but for the three after the change
-    (the first at the new speed rose 7.5 cm short: the stance that speeds the hip up takes it from
-    the height); no fall, no touchdown in the air."""
+@pytest.fixture(scope="module")
+def boom_run():
+    """The planner with forward.enabled on the boom, in the core's closed loop, 20 s: hopping in
+    place, then 0.5 m/s from 4 s: (robot.yaml's flat parameters with it, the model, the trace)."""
     from hop_height.contact import ContactParams
     from hop_height.height_map import load_height_map
     from hop_height.planner_params import planner_params_from_parameters
-    from hop_sim.closed_loop import hops_with_truth, run_closed_loop
+    from hop_sim.closed_loop import run_closed_loop
     from hop_vmc.config import RobotModel, config_path, load_parameters
 
     robot = {**load_parameters(config_path("robot.yaml")), "forward.enabled": True}
@@ -118,6 +115,19 @@ def test_the_leg_on_the_boom_hops_at_a_commanded_speed():
     trace = run_closed_loop(model, model, params, GroundParams(friction_coefficient=0.8), 20.0, contact=ContactParams(),
                             target_schedule=[(0.0, 0.45)], initial_target_m=0.45, boom=boom,
                             speed_schedule=[(0.0, 0.0), (4.0, 0.5)])
+    return robot, model, trace
+
+
+def test_the_leg_on_the_boom_hops_at_a_commanded_speed(boom_run):
+    """The planner with forward.enabled (hop_height/forward.py) on the boom, in the core's closed
+    loop: hopping in place, then 0.5 m/s. From the 6th hop after the change the measured speed
+    (report) within 0.06 m/s of the target and the true mean speed over each hop within 0.08; the
+    true summit within 2 cm of its 0.45 m target from the 3rd hop, but for the three after the change
+    (the first at the new speed rose 7.5 cm short: the stance that speeds the hip up takes it from
+    the height); no fall, no touchdown in the air."""
+    from hop_sim.closed_loop import hops_with_truth
+
+    _, _, trace = boom_run
     hops = hops_with_truth(trace)
     fast = [hop for hop in hops if hop[0]["speed_target_m_s"] == 0.5]
     for h, true_speed, rise in hops:
@@ -130,3 +140,24 @@ def test_the_leg_on_the_boom_hops_at_a_commanded_speed():
     assert all(abs(v - 0.5) < 0.08 for _, v, _ in fast[5:])
     slow = [hop for hop in hops if hop[0]["speed_target_m_s"] == 0.0]
     assert all(abs(rise - 0.45) < 0.02 for _, _, rise in slow[2:] + fast[3:])
+
+
+def test_the_picture_follows_the_trunk_along_x(boom_run):
+    """leg_view's tracker on the boom (ViewParams.planar, from forward.enabled): the hip's x from
+    the joints alone (the standing toe's anchor, the centre of mass in the flight) follows the true x
+    within 15 % of the distance travelled (dead reckoning: it drifts); on the rail it stays 0."""
+    import numpy as np
+
+    from hop_height.leg_view import STANCE_PHASES, track, view_params
+
+    robot, model, trace = boom_run
+    stance = np.array([p in STANCE_PHASES for p in trace.phase])
+    args = (model, np.array(trace.t_s), np.array(trace.q_rad), np.array(trace.qd_rad_s), stance)
+    hip, _, x = track(view_params(robot, model), *args)
+    true_x = np.array(trace.x_m)
+    travel = true_x[-1] - true_x[0]
+    print(f"travel {travel:.3f} m, x estimate off by {np.abs(x - true_x).max():.3f} m at most")
+    assert travel > 5.0 and np.abs(x - true_x).max() < 0.15 * travel
+    assert np.abs(hip - np.array(trace.hip_world_m))[len(hip) // 4:].max() < 0.05
+    _, _, rail_x = track(view_params({**robot, "forward.enabled": False}, model), *args)
+    assert not rail_x.any()

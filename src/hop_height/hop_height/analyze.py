@@ -11,7 +11,7 @@ import argparse
 import csv
 import math
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -443,7 +443,7 @@ def animate(out: Path, d: RunData, model: RobotModel, view: ViewParams, window: 
     t0, t1, frames = _animation_frames(d, window, fps)
     phases = phase_at(d, d.js_t)
     stance = np.array([p in STANCE_PHASES for p in phases])
-    hip, ground = track(view, model, d.js_t, d.q, d.qd, stance)
+    hip, ground, xs = track(view, model, d.js_t, d.q, d.qd, stance)
     reports = [r for r in d.reports if math.isfinite(r.get("t_liftoff_s", math.nan))]
     lo_idx = {id(r): int(np.searchsorted(d.js_t, r["t_liftoff_s"])) for r in reports}
     in_window = (d.js_t >= t0) & (d.js_t <= t1) & np.isfinite(hip)
@@ -455,12 +455,13 @@ def animate(out: Path, d: RunData, model: RobotModel, view: ViewParams, window: 
         t = t0 + k / fps
         i = min(int(np.searchsorted(d.js_t, t)), len(d.js_t) - 1)
         ax.clear()
-        ax.set_xlim(-0.35, 0.65)
+        x = float(xs[i]) if math.isfinite(xs[i]) else 0.0   # on a boom the view follows the trunk
+        ax.set_xlim(x - 0.35, x + 0.65)
         ax.set_ylim(z_lo, z_hi)
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("height [m]")
-        est = TrunkEstimate(float(hip[i]), float(ground[i]), bool(stance[i]))
+        est = TrunkEstimate(float(hip[i]), float(ground[i]), bool(stance[i]), x)
         if math.isfinite(est.hip_m):
             draw_shapes(ax, leg_shapes(model.geometry, d.q[i], est, phases[i]))
         current = [r for r in reports if r["t_liftoff_s"] - SUMMIT_LEAD_S <= t]
@@ -468,10 +469,11 @@ def animate(out: Path, d: RunData, model: RobotModel, view: ViewParams, window: 
             r = current[-1]
             base = float(hip[lo_idx[id(r)]])
             ax.axhline(base + r["target_m"], color="k", lw=0.8, ls="--")
-            ax.text(0.64, base + r["target_m"], f"target {r['target_m']:.2f} m", ha="right", va="bottom", fontsize=7)
+            ax.text(x + 0.64, base + r["target_m"], f"target {r['target_m']:.2f} m", ha="right", va="bottom",
+                    fontsize=7)
             if t >= r["t_landing_s"]:
-                ax.plot([0.05, 0.3], [base + r["measured_m"]] * 2, color="tab:blue", lw=2)
-                ax.text(0.64, base + r["measured_m"], f"measured {r['measured_m']:.2f} m", ha="right", va="top",
+                ax.plot([x + 0.05, x + 0.3], [base + r["measured_m"]] * 2, color="tab:blue", lw=2)
+                ax.text(x + 0.64, base + r["measured_m"], f"measured {r['measured_m']:.2f} m", ha="right", va="top",
                         fontsize=7, color="tab:blue")
         ax.set_title(f"t = {t:6.2f} s   {phases[i]}", fontsize=9, family="monospace")
 
@@ -548,7 +550,10 @@ def analyze(bag: Path | str, out: Path | str | None = None, robot_params: Path |
         figure_timing(out / "timing.png", tm, model.control_period_s)
         figures.append("timing.png")
     if animation:
-        figures.append(animate(out, d, model, view_params(params, model), window or default_window(rows, d), fps).name)
+        view = view_params(params, model)
+        if any(math.isfinite(r.get("speed_target_m_s", math.nan)) for r in d.reports):   # a run on a boom
+            view = replace(view, planar=True)
+        figures.append(animate(out, d, model, view, window or default_window(rows, d), fps).name)
     result = Analysis(out, rows, segs, tm, figures, notes, summary)
     (out / "report.md").write_text(markdown(bag, result, d))
     return result

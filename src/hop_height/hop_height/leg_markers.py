@@ -70,19 +70,20 @@ def spring_points(hip: FloatArray, toe: FloatArray, coils: int = SPRING_COILS,
 
 def leg_shapes(geometry: LegGeometry, q_rad: FloatArray, estimate: TrunkEstimate, phase: str) -> list[Shape]:
     """Every marker of the leg in one state: joint angles [rad], the trunk estimate, the phase."""
-    hip_world = np.array([0.0, estimate.hip_m])
+    x = estimate.x_m   # 0 on the rail; on a boom the trunk (and the rail's stand-in) moves along x
+    hip_world = np.array([x, estimate.hip_m])
     pts = linkage_points(geometry, np.asarray(q_rad, dtype=float)) + hip_world
     phase_rgba = PHASE_RGBA.get(phase, PHASE_RGBA["flight"])
     ground_z = estimate.ground_m
     shapes = [
-        Shape("rail", 0, "cylinder", (RAIL_X_M, 0.0, 0.5 * (ground_z + RAIL_TOP_M)),
+        Shape("rail", 0, "cylinder", (x + RAIL_X_M, 0.0, 0.5 * (ground_z + RAIL_TOP_M)),
               (0.02, 0.02, max(0.05, RAIL_TOP_M - ground_z)), RAIL_RGBA),
-        Shape("trunk", 0, "cube", (0.0, 0.0, estimate.hip_m), TRUNK_SIZE_M, phase_rgba),
-        Shape("ground", 0, "cube", (0.0, 0.0, ground_z - 0.5 * GROUND_SIZE_M[2]), GROUND_SIZE_M, GROUND_RGBA),
+        Shape("trunk", 0, "cube", (x, 0.0, estimate.hip_m), TRUNK_SIZE_M, phase_rgba),
+        Shape("ground", 0, "cube", (x, 0.0, ground_z - 0.5 * GROUND_SIZE_M[2]), GROUND_SIZE_M, GROUND_RGBA),
         Shape("foot", 0, "sphere", _xyz(pts[4]), (FOOT_DIAMETER_M,) * 3, LINK_RGBA["shank"]),
         Shape("spring", 0, "line_strip", (0.0, 0.0, 0.0), (SPRING_WIDTH_M, 0.0, 0.0), phase_rgba,
               spring_points(pts[0], pts[4])),
-        Shape("phase", 0, "text", (0.0, 0.0, estimate.hip_m + 0.15), (0.0, 0.0, TEXT_HEIGHT_M), phase_rgba,
+        Shape("phase", 0, "text", (x, 0.0, estimate.hip_m + 0.15), (0.0, 0.0, TEXT_HEIGHT_M), phase_rgba,
               text=phase),
     ]
     for i, (name, (a, b)) in enumerate(LINKS.items()):

@@ -58,6 +58,7 @@ class ViewParams:
     ground_step_m: float = VIEW.default("ground_step_m")
     bias_weight: float = VIEW.default("bias_weight")   # how much of a touchdown's reading error the bias learns
     max_liftoff_accel_m_s2: float = VIEW.default("max_liftoff_accel_m_s2")   # faster: the leg in the air
+    planar: bool = False   # on a boom (forward.enabled): the trunk's x tracked too; on the rail it stays 0
 
     def __post_init__(self) -> None:
         VIEW.check(self)
@@ -71,6 +72,7 @@ class TrunkEstimate(NamedTuple):
     hip_m: float      # the hip (trunk) height in the world [m]
     ground_m: float   # the ground's height under the leg [m]
     stance: bool
+    x_m: float = 0.0  # the hip's x in the world [m] (ViewParams.planar; 0 on the rail)
 
 
 class LegMeasures(NamedTuple):
@@ -80,6 +82,10 @@ class LegMeasures(NamedTuple):
     hip_rate_m_s: float        # -p_z_dot: the trunk's velocity while the toe stands
     com_below_hip_m: float     # the system's centre of mass below the hip, (A1 c1 + A2 c2) / m
     com_below_hip_rate_m_s: float
+    toe_x_m: float = 0.0       # p_x: the toe ahead of the hip, and its rate
+    toe_x_rate_m_s: float = 0.0
+    com_x_m: float = 0.0       # the centre of mass ahead of the hip, (A1 s1 + A2 s2) / m, and its rate
+    com_x_rate_m_s: float = 0.0
 
 
 def leg_measures(model: RobotModel, q_rad: FloatArray, qd_rad_s: FloatArray) -> LegMeasures:
@@ -91,7 +97,11 @@ def leg_measures(model: RobotModel, q_rad: FloatArray, qd_rad_s: FloatArray) -> 
     s1, c1, s2, c2 = np.sin(q[..., 0]), np.cos(q[..., 0]), np.sin(q[..., 1]), np.cos(q[..., 1])
     below = (terms.a1 * c1 + terms.a2 * c2) / terms.total
     below_rate = -(terms.a1 * s1 * qd[..., 0] + terms.a2 * s2 * qd[..., 1]) / terms.total
-    return LegMeasures(height, rate, below, below_rate)
+    l1, l2 = model.geometry.l1_m, model.geometry.l2_m
+    toe_x, toe_x_rate = l1 * s1 + l2 * s2, l1 * c1 * qd[..., 0] + l2 * c2 * qd[..., 1]
+    com_x = (terms.a1 * s1 + terms.a2 * s2) / terms.total
+    com_x_rate = (terms.a1 * c1 * qd[..., 0] + terms.a2 * c2 * qd[..., 1]) / terms.total
+    return LegMeasures(height, rate, below, below_rate, toe_x, toe_x_rate, com_x, com_x_rate)
 
 
 def leg_measures_at(model: RobotModel, q_rad: Sequence[float], qd_rad_s: Sequence[float]) -> LegMeasures:
@@ -103,7 +113,8 @@ def leg_measures_at(model: RobotModel, q_rad: Sequence[float], qd_rad_s: Sequenc
     rate = -(g.l1_m * s1 * w1 + g.l2_m * s2 * w2)         # -p_z_dot
     below = (t.a1 * c1 + t.a2 * c2) / t.total
     below_rate = -(t.a1 * s1 * w1 + t.a2 * s2 * w2) / t.total
-    return LegMeasures(height, rate, below, below_rate)
+    return LegMeasures(height, rate, below, below_rate, g.l1_m * s1 + g.l2_m * s2, g.l1_m * c1 * w1 + g.l2_m * c2 * w2,
+                       (t.a1 * s1 + t.a2 * s2) / t.total, (t.a1 * c1 * w1 + t.a2 * c2 * w2) / t.total)
 
 
 @dataclass
@@ -114,11 +125,16 @@ class TrunkTracker:
     ground_m: float = 0.0
     stance: bool | None = None      # None: nothing seen yet
     hip_m: float = math.nan
-    recent: deque[tuple[float, float, float]] = field(default_factory=lambda: deque(maxlen=LIFTOFF_SAMPLES))
-    # the last stance samples: (t [s], centre of mass [m], its vertical velocity [m/s])
+    recent: deque[tuple[float, ...]] = field(default_factory=lambda: deque(maxlen=LIFTOFF_SAMPLES))
+    # the last stance samples: (t [s], centre of mass [m], its vertical velocity [m/s], its x [m] and
+    # forward velocity [m/s])
     t_liftoff_s: float = math.nan
     com_liftoff_m: float = math.nan
     v_liftoff_m_s: float = 0.0
+    x_m: float = 0.0                # ViewParams.planar: the hip's x [m]
+    anchor_x_m: float = 0.0         # the standing toe's x [m]
+    com_x_liftoff_m: float = 0.0    # the centre of mass's x and forward velocity at the liftoff
+    vx_liftoff_m_s: float = 0.0
     bias_m: float = 0.0             # how far the flight estimate lands from the ground, learnt [m]
     landing_error_m: float = math.nan   # the last touchdown's reading less the ground it found [m]
 
@@ -133,10 +149,15 @@ class TrunkTracker:
         apex = self.com_liftoff_m + 0.5 * v0 * t_apex
         return apex - 0.5 * p.g_down_m_s2 * (tau - t_apex) ** 2
 
-    def _liftoff_sample(self) -> tuple[float, float, float]:
+    def flight_x_m(self, t_s: float, m: LegMeasures) -> float:
+        """The hip's x in the flight: its centre of mass on at the liftoff's forward velocity (dead
+        reckoning: the boom's friction and the estimate's errors add up hop by hop) [m]."""
+        return self.com_x_liftoff_m + self.vx_liftoff_m_s * max(0.0, t_s - self.t_liftoff_s) - m.com_x_m
+
+    def _liftoff_sample(self) -> tuple[float, ...]:
         samples = list(self.recent)
         while len(samples) > 1:
-            (t0, _, v0), (t1, _, v1) = samples[-2], samples[-1]
+            (t0, _, v0, *_), (t1, _, v1, *_) = samples[-2], samples[-1]
             if v1 - v0 <= self.params.max_liftoff_accel_m_s2 * max(t1 - t0, 0.0):
                 break
             samples.pop()
@@ -146,7 +167,7 @@ class TrunkTracker:
         """One sample: its time [s], what the joints say (leg_measures), the planner's phase."""
         values = (t_s, *m)
         if not all(math.isfinite(float(v)) for v in values):
-            return TrunkEstimate(self.hip_m, self.ground_m, bool(self.stance))
+            return TrunkEstimate(self.hip_m, self.ground_m, bool(self.stance), self.x_m)
         in_flight = self.stance is False and math.isfinite(self.t_liftoff_s)
         if stance:
             if in_flight:   # touchdown: the toe is where the ground is
@@ -156,24 +177,40 @@ class TrunkTracker:
                 else:
                     self.bias_m += self.params.bias_weight * (reading - self.ground_m - self.bias_m)
                 self.landing_error_m = reading - self.ground_m
+                self.anchor_x_m = self.flight_x_m(t_s, m) + m.toe_x_m
+            elif not self.stance:   # the first stance seen
+                self.anchor_x_m = self.x_m + m.toe_x_m
             self.hip_m = self.ground_m + m.hip_above_toe_m
-            self.recent.append((t_s, self.hip_m - m.com_below_hip_m, m.hip_rate_m_s - m.com_below_hip_rate_m_s))
+            self._stance_x(m)
+            self.recent.append((t_s, self.hip_m - m.com_below_hip_m, m.hip_rate_m_s - m.com_below_hip_rate_m_s,
+                                self.x_m + m.com_x_m, m.com_x_rate_m_s - m.toe_x_rate_m_s))
         elif self.stance:   # liftoff: ballistic from the last stance sample that the toe stood in
-            self.t_liftoff_s, self.com_liftoff_m, self.v_liftoff_m_s = self._liftoff_sample()
+            (self.t_liftoff_s, self.com_liftoff_m, self.v_liftoff_m_s, self.com_x_liftoff_m,
+             self.vx_liftoff_m_s) = self._liftoff_sample()
             self.recent.clear()
-            self.hip_m = self.flight_com_m(t_s) + m.com_below_hip_m
+            self._flight(t_s, m)
         elif in_flight:
-            self.hip_m = self.flight_com_m(t_s) + m.com_below_hip_m
+            self._flight(t_s, m)
         else:               # no stance seen yet: drawn standing
             self.hip_m = self.ground_m + m.hip_above_toe_m
         self.stance = stance
-        return TrunkEstimate(self.hip_m, self.ground_m, stance)
+        return TrunkEstimate(self.hip_m, self.ground_m, stance, self.x_m)
+
+    def _stance_x(self, m: LegMeasures) -> None:
+        if self.params.planar:
+            self.x_m = self.anchor_x_m - m.toe_x_m
+
+    def _flight(self, t_s: float, m: LegMeasures) -> None:
+        self.hip_m = self.flight_com_m(t_s) + m.com_below_hip_m
+        if self.params.planar:
+            self.x_m = self.flight_x_m(t_s, m)
 
 
 def view_params(values: Mapping[str, Any], model: RobotModel) -> ViewParams:
-    """ViewParams from the planner's parameters (markers.*) and the rail model's g_up, g_down: what
-    the planner node and hop-analyze --animate both use."""
-    return ViewParams(model.g_up_m_s2, model.g_down_m_s2, **VIEW.read(values))
+    """ViewParams from the planner's parameters (markers.*, forward.enabled: the boom) and the rail
+    model's g_up, g_down: what the planner node and hop-analyze --animate both use."""
+    return ViewParams(model.g_up_m_s2, model.g_down_m_s2, **VIEW.read(values),
+                      planar=bool(values.get("forward.enabled", False)))
 
 
 def hip_above_toe(geometry: LegGeometry, q_rad: FloatArray, qd_rad_s: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -185,18 +222,19 @@ def hip_above_toe(geometry: LegGeometry, q_rad: FloatArray, qd_rad_s: FloatArray
 
 
 def track(params: ViewParams, model: RobotModel, t_s: FloatArray, q_rad: FloatArray, qd_rad_s: FloatArray,
-          stance: np.ndarray) -> tuple[FloatArray, FloatArray]:
-    """The tracker over a recording: hip and ground heights [m] per sample (for the animation),
-    each flight's landing mismatch spread over it."""
+          stance: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The tracker over a recording: hip and ground heights [m] and the hip's x (0 on the rail) per
+    sample (for the animation), each flight's landing mismatch spread over it."""
     measures = leg_measures(model, q_rad, qd_rad_s)
     tracker = TrunkTracker(params)
     hip = np.empty(len(t_s))
     ground = np.empty(len(t_s))
+    x = np.empty(len(t_s))
     flight_start = None
     for i in range(len(t_s)):
         was_flying = tracker.stance is False and math.isfinite(tracker.t_liftoff_s)
         est = tracker.update(float(t_s[i]), LegMeasures(*(float(v[i]) for v in measures)), bool(stance[i]))
-        hip[i], ground[i] = est.hip_m, est.ground_m
+        hip[i], ground[i], x[i] = est.hip_m, est.ground_m, est.x_m
         if not est.stance and flight_start is None and math.isfinite(tracker.t_liftoff_s):
             flight_start = i
         if est.stance and was_flying and flight_start is not None:
@@ -205,4 +243,4 @@ def track(params: ViewParams, model: RobotModel, t_s: FloatArray, q_rad: FloatAr
                 share = (t_s[flight_start:i] - t0) / duration
                 hip[flight_start:i] -= tracker.landing_error_m * share
             flight_start = None
-    return hip, ground
+    return hip, ground, x
