@@ -20,7 +20,7 @@ from hop_height.report import HOP_REPORT_FIELDS  # noqa: E402
 from hop_sim.closed_loop import hops_with_truth, run_closed_loop, true_rise_before  # noqa: E402
 from hop_sim.dynamics import FlightTruth, GroundParams, flight_state  # noqa: E402
 from hop_sim.mujoco_plant import MujocoDynamics, MujocoParams, plant_dynamics  # noqa: E402
-from hop_sim.node import SimParams, sim_defaults  # noqa: E402
+from hop_sim.node import SimParams, boom_from_values, sim_defaults  # noqa: E402
 from hop_vmc.config import config_path, load_parameters  # noqa: E402
 
 DT_S = 1e-4
@@ -121,12 +121,11 @@ def test_on_mujocos_boom_the_leg_hops_at_a_commanded_speed(loop_setup):
     the measured and the true speed within 0.1 m/s (the issue's MuJoCo tolerance), the true summit
     within 3 cm from the 4th; no fall, no touchdown in the air."""
     from hop_height.planner_params import planner_params_from_parameters as from_parameters
-    from hop_sim.planar import BoomParams
 
     model, _ = loop_setup
     robot = {**load_parameters(config_path("robot.yaml")), "forward.enabled": True}
     params = from_parameters(robot, load_height_map())
-    boom = BoomParams(mass_kg=0.5, friction_n=2.0, friction_velocity_eps_m_s=0.01, weight_n=0.5 * 9.81)
+    boom = boom_from_values({**sim_defaults(), "sim.planar": True})   # sim.yaml's boom
     trace = run_closed_loop(model, model, params, GroundParams(friction_coefficient=0.8), 16.0, contact=ContactParams(),
                             mujoco=MujocoParams(), boom=boom, target_schedule=[(0.0, 0.45)], initial_target_m=0.45,
                             speed_schedule=[(0.0, 0.0), (4.0, 0.5)])

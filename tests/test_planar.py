@@ -106,12 +106,13 @@ def boom_run():
     from hop_height.height_map import load_height_map
     from hop_height.planner_params import planner_params_from_parameters
     from hop_sim.closed_loop import run_closed_loop
+    from hop_sim.node import boom_from_values, sim_defaults
     from hop_vmc.config import RobotModel, config_path, load_parameters
 
     robot = {**load_parameters(config_path("robot.yaml")), "forward.enabled": True}
     model = RobotModel.from_parameters(robot)
     params = planner_params_from_parameters(robot, load_height_map())
-    boom = BoomParams(mass_kg=0.5, friction_n=2.0, friction_velocity_eps_m_s=0.01, weight_n=0.5 * 9.81)
+    boom = boom_from_values({**sim_defaults(), "sim.planar": True})   # sim.yaml's boom
     trace = run_closed_loop(model, model, params, GroundParams(friction_coefficient=0.8), 20.0, contact=ContactParams(),
                             target_schedule=[(0.0, 0.45)], initial_target_m=0.45, boom=boom,
                             speed_schedule=[(0.0, 0.0), (4.0, 0.5)])

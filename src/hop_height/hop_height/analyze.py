@@ -267,6 +267,19 @@ def _shade(ax: Any, spans: Sequence[tuple[float, float, str]], t0: float, t1: fl
         ax.axvspan(max(a, t0), min(b, t1), color=PHASE_COLOURS.get(name, "#eeeeee"), lw=0, zorder=0)
 
 
+def _finish(fig: Any, ax: Any, path: Path, xlabel: str, ylabel: str, title: str) -> None:
+    """A per-hop figure's labels, grid and legend; saved to path and closed."""
+    import matplotlib.pyplot as plt
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def figure_summit(path: Path, rows: Sequence[HopRow], d: RunData) -> None:
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(9, 4))
@@ -277,14 +290,8 @@ def figure_summit(path: Path, rows: Sequence[HopRow], d: RunData) -> None:
     true = np.array([r.true_m for r in rows])
     if np.isfinite(true).any():
         ax.plot(t, true, "x", ms=5, color="tab:red", label="true (simulator)")
-    ax.set_xlabel("time of landing [s]")
-    ax.set_ylabel("summit height [m]")
-    ax.set_title("Summit height against target (paper Fig. 10 and 13)")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, path, "time of landing [s]", "summit height [m]",
+            "Summit height against target (paper Fig. 10 and 13)")
 
 
 def figure_speed(path: Path, d: RunData) -> bool:
@@ -301,14 +308,7 @@ def figure_speed(path: Path, d: RunData) -> bool:
     true = np.array([tr.get("trunk_forward_velocity_m_s", math.nan) for tr in d.truths])
     if np.isfinite(true).any() and d.truth_recv_ns:
         ax.plot(d.sim_time(d.truth_recv_ns), true, lw=0.6, color="tab:red", alpha=0.6, label="trunk (simulator)")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("forward speed [m/s]")
-    ax.set_title("Forward speed on the boom (docs/forward.md)")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, path, "time [s]", "forward speed [m/s]", "Forward speed on the boom (docs/forward.md)")
     return True
 
 

@@ -17,8 +17,17 @@ import math
 from dataclasses import dataclass, replace
 from typing import NamedTuple
 
+from hop_height.parameters import SPECS
 from hop_height.sample import Sample
+from hop_vmc.parameters import Binding
 from hop_vmc.vmc import VmcTarget
+
+#: Each ForwardParams field is the parameter forward.<field>: its declaration gives the default and the range
+FORWARD = Binding(SPECS, {f: (f"forward.{f}", float) for f in (
+    "speed_gain_s", "max_angle_rad", "learn_weight", "stance_k_nm_per_rad", "stance_c_nms_per_rad",
+    "speed_per_rad_m_s", "stance_gain_rad_s_per_m", "integral_gain_rad_s_per_m", "max_stance_angle_rad",
+    "max_speed_m_s")})
+_d = FORWARD.default
 
 
 @dataclass(frozen=True)
@@ -26,31 +35,22 @@ class ForwardParams:
     """speed_gain_s: Raibert's k [m per m/s]; max_angle_rad: |theta_td| at most; learn_weight: the
     newest stance's share in the mean stance time, (0, 1]; stance_k_nm_per_rad, stance_c_nms_per_rad:
     the stance's angle spring and damper; speed_per_rad_m_s: G; stance_gain_rad_s_per_m: k_s;
-    integral_gain_rad_s_per_m: k_i; max_stance_angle_rad: |theta_s| and |b| at most."""
+    integral_gain_rad_s_per_m: k_i; max_stance_angle_rad: |theta_s| and |b| at most; max_speed_m_s:
+    the speed targets taken."""
 
-    speed_gain_s: float
-    max_angle_rad: float
-    learn_weight: float
-    stance_k_nm_per_rad: float
-    stance_c_nms_per_rad: float
-    speed_per_rad_m_s: float
-    stance_gain_rad_s_per_m: float
-    integral_gain_rad_s_per_m: float
-    max_stance_angle_rad: float
+    speed_gain_s: float = _d("speed_gain_s")
+    max_angle_rad: float = _d("max_angle_rad")
+    learn_weight: float = _d("learn_weight")
+    stance_k_nm_per_rad: float = _d("stance_k_nm_per_rad")
+    stance_c_nms_per_rad: float = _d("stance_c_nms_per_rad")
+    speed_per_rad_m_s: float = _d("speed_per_rad_m_s")
+    stance_gain_rad_s_per_m: float = _d("stance_gain_rad_s_per_m")
+    integral_gain_rad_s_per_m: float = _d("integral_gain_rad_s_per_m")
+    max_stance_angle_rad: float = _d("max_stance_angle_rad")
+    max_speed_m_s: float = _d("max_speed_m_s")
 
     def __post_init__(self) -> None:
-        for name in ("speed_gain_s", "stance_k_nm_per_rad", "stance_c_nms_per_rad", "stance_gain_rad_s_per_m",
-                     "integral_gain_rad_s_per_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"ForwardParams.{name} must be finite and >= 0, got {value}")
-        for name in ("max_angle_rad", "max_stance_angle_rad"):
-            if not 0.0 < getattr(self, name) < math.pi / 2:
-                raise ValueError(f"ForwardParams.{name} must be in (0, pi/2), got {getattr(self, name)}")
-        if not 0.0 < self.learn_weight <= 1.0:
-            raise ValueError(f"ForwardParams.learn_weight must be in (0, 1], got {self.learn_weight}")
-        if not (math.isfinite(self.speed_per_rad_m_s) and self.speed_per_rad_m_s > 0.0):
-            raise ValueError(f"ForwardParams.speed_per_rad_m_s must be finite and > 0, got {self.speed_per_rad_m_s}")
+        FORWARD.check(self)
 
 
 class ForwardState(NamedTuple):

@@ -162,7 +162,7 @@ def _steer(params: PlannerParams, before: PlannerState, s: PlannerState, phase: 
     if gains is not None:
         in_stance = s.machine.phase in (Phase.TOUCHDOWN, Phase.BOTTOM, Phase.TAKEOFF)
         gains = steered(params.forward, stride, gains, in_stance, params.machine.flight_length_m)
-    return _with(s, stride=stride), gains
+    return (s if stride is s.stride else _with(s, stride=stride)), gains
 
 
 def _observe(params: PlannerParams, state: PlannerState, machine: MachineState, x: Sample) -> PlannerState:

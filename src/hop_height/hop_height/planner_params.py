@@ -11,7 +11,7 @@ from typing import Any, Mapping, NamedTuple
 from hop_height.adaptation import ADAPTATIONS, RLS, RlsParams
 from hop_height.contact import LinkScaleRule
 from hop_height.flight_arc import ComTerms, RailParams
-from hop_height.forward import ForwardParams
+from hop_height.forward import FORWARD, ForwardParams
 from hop_height.height_map import HeightMap
 from hop_height.liftoff import LiftoffRule
 from hop_height.parameters import SPECS
@@ -48,7 +48,6 @@ PLANNER = Binding({**VMC_SPECS, **SPECS}, {
     "rail_online": ("summit.rail_online", bool),
     "timing_floor_s": ("summit.timing_floor_s", float),
     "chatter_margin_n": ("summit.chatter_margin_n", float),
-    "max_speed_m_s": ("forward.max_speed_m_s", float),
     **{f"link_scale_{f}": (f"contact.link_scale_{f}", float) for f in (
         "prior_weight_n2", "forgetting", "max", "guard_s", "min_links_force_n")},
 })
@@ -99,7 +98,6 @@ class PlannerParams:
     timing_floor_s: float = _d("timing_floor_s")
     chatter_margin_n: float = _d("chatter_margin_n")   # a force rising again this much before liftoff: chatter
     forward: ForwardParams | None = None          # forward.enabled: the speed steered (forward.py); None: the rail
-    max_speed_m_s: float = _d("max_speed_m_s")    # /hop/target_speed within +- this
 
     def __post_init__(self) -> None:
         PLANNER.check(self)
@@ -132,18 +130,13 @@ class PlannerParams:
                              self.link_scale_guard_s, self.link_scale_min_links_force_n)
 
 
-#: ForwardParams' fields, each the parameter forward.<field>
-FORWARD_FIELDS = ("speed_gain_s", "max_angle_rad", "learn_weight", "stance_k_nm_per_rad", "stance_c_nms_per_rad",
-                  "speed_per_rad_m_s", "stance_gain_rad_s_per_m", "integral_gain_rad_s_per_m", "max_stance_angle_rad")
-
-
 def check_speed_target(params: PlannerParams, target_m_s: float) -> float:
     """The speed target if it is acceptable, else TargetRejected with the reason."""
     if params.forward is None:
         raise TargetRejected("forward speed is not steered here (forward.enabled false: the vertical rail)")
-    if not math.isfinite(target_m_s) or abs(target_m_s) > params.max_speed_m_s:
-        raise TargetRejected(f"target speed {target_m_s} m/s outside [-{params.max_speed_m_s:.2f}, "
-                             f"{params.max_speed_m_s:.2f}] m/s")
+    limit = params.forward.max_speed_m_s
+    if not math.isfinite(target_m_s) or abs(target_m_s) > limit:
+        raise TargetRejected(f"target speed {target_m_s} m/s outside [-{limit:.2f}, {limit:.2f}] m/s")
     return float(target_m_s)
 
 
@@ -209,7 +202,7 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
                           float(value_of(flat, "summit.liftoff_speed_std_m_s", SPECS)))
         forward = None
         if bool(value_of(flat, "forward.enabled", SPECS)):
-            forward = ForwardParams(*(float(value_of(flat, f"forward.{f}", SPECS)) for f in FORWARD_FIELDS))
+            forward = ForwardParams(**FORWARD.read(flat))
         return PlannerParams(machine=machine, height_map=height_map, g_up_m_s2=model.g_up_m_s2,
                              g_down_m_s2=model.g_down_m_s2, rls=RlsParams(**RLS.read(flat)),
                              com_terms=ComTerms.of(model), rail=rail, forward=forward, **values)

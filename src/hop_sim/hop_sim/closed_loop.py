@@ -76,9 +76,10 @@ class _Plant:
         self.set_ground(ground)
 
     def set_ground(self, ground: GroundParams) -> None:
-        if self.boom is not None and self.dyn is not None:
+        dyn = plant_dynamics(self.plant, ground, self.dt, self.mujoco, self.dyn, self.boom)
+        if self.boom is not None and self.dyn is not None and dyn is not self.dyn:   # MuJoCo's leg stays, its count too
             self.trace.slip_steps += self.dyn.slip_steps
-        self.ground, self.dyn = ground, plant_dynamics(self.plant, ground, self.dt, self.mujoco, self.dyn, self.boom)
+        self.ground, self.dyn = ground, dyn
 
     def advance(self, current: np.ndarray) -> None:
         i1, i2 = float(current[0]), float(current[1])
