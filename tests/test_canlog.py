@@ -22,13 +22,15 @@ REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 
 
-def test_the_log_holds_every_frame_on_the_bus_with_its_time_on_the_bus(tmp_path):
+@pytest.mark.parametrize("batch", [[], ["--batch-s", "0"]], ids=["queue every 10 ms", "each frame"])
+def test_the_log_holds_every_frame_on_the_bus_with_its_time_on_the_bus(tmp_path, batch):
     """A hub with a master-like client and frames of its own (the drives'): the logger, a client of
-    its own, writes every frame both sent, in bus order, stamped as the bus stamped them."""
+    its own, writes every frame both sent, in bus order, stamped as the bus stamped them; reading
+    its queue every 10 ms (the default: a burst of 400 frames waits in the hub) or woken by each."""
     hub = Hub(str(tmp_path / "bus.sock"))
     out = tmp_path / "run.log"
     logger = subprocess.Popen([str(BIN / "hop-can-log"), "--interface", "hop_unix", "--channel", hub.path,
-                               "--out", str(out)], stdout=subprocess.PIPE, text=True)
+                               "--out", str(out), *batch], stdout=subprocess.PIPE, text=True)
     master = None
     try:
         assert READY_LINE.split("{")[0] in logger.stdout.readline()
@@ -52,7 +54,7 @@ def test_the_log_holds_every_frame_on_the_bus_with_its_time_on_the_bus(tmp_path)
     assert logger.returncode == 0
     frames = list(can.LogReader(str(out)))
     assert DONE_LINE.format(count=len(frames), out=out) in done
-    assert len(frames) == hub.frames == 400                      # the drives' own count: every frame
+    assert len(frames) == hub.frames == 400 and hub.dropped == 0  # the drives' own count: every frame
     ours = [m for m in frames if m.arbitration_id in (0x201, 0x202)]
     theirs = [m for m in frames if m.arbitration_id in (0x181, 0x182)]
     assert [m.data[0] for m in ours] == [m.data[0] for m in theirs] == [i % 256 for i in sent]

@@ -99,6 +99,7 @@ class Hub:
                                                                                     ...]]] = {}
         self._pending: dict[socket.socket, collections.deque[bytes]] = {}   # frames waiting for a slow client
         self.dropped = 0   # frames a client lost because it did not read (its queue was full)
+        self.queued = 0    # times a client's socket was full and its frames waited in the hub
         self.frames = 0    # frames on the bus: every one a client sent, and the hub's own
         self._lock = threading.RLock()
         self.listeners: list[Callable[[can.Message], None]] = []
@@ -166,6 +167,7 @@ class Hub:
                     try:
                         client.send(b"".join(chunk))
                     except BlockingIOError:   # its socket is full: queue, and send when it is writable
+                        self.queued += 1
                         queue = self._pending[client] = collections.deque()
                         self._watch(client, selectors.EVENT_READ | selectors.EVENT_WRITE)
                         break

@@ -37,7 +37,8 @@ LATE_SYNC_S = 0.005
 LATE_LINE = ("hop-emulated-drives: late: a SYNC taken {lag_ms:.1f} ms after it was on the bus "
              "(drives' clock {clock_s:.3f} s)")
 #: At the end: every frame the bus carried (the master's and the drives'), for a CAN log to be counted against
-FRAMES_LINE = "hop-emulated-drives: {count} frames on the bus"
+FRAMES_LINE = ("hop-emulated-drives: {count} frames on the bus (a reader's socket full {queued} times, "
+               "{dropped} frames lost)")
 #: Each landing of the leg, as printed (the drives' clock is the bus's, as the joint states' stamps)
 LANDING_LINE = ("hop-emulated-drives: hop {n}: true rise {rise_m:.4f} m, landed at {t_s:.3f} s "
                 "(drives' clock {clock_s:.3f} s)")
@@ -165,7 +166,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         stop.wait()
     finally:
         hub.close()
-    print(FRAMES_LINE.format(count=hub.frames), flush=True)
+    print(FRAMES_LINE.format(count=hub.frames, queued=hub.queued, dropped=hub.dropped), flush=True)
     print("hop-emulated-drives: stopped", flush=True)
     return 0
 
