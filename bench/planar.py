@@ -37,13 +37,16 @@ def run(segment_s: float, speeds: list[float], mujoco: bool = False) -> tuple[li
     robot = {**load_parameters(config_path("robot.yaml")), "forward.enabled": True}
     sim = {**node_values(SIM_SPECS, SIM_PREFIXES, load_parameters(config_path("sim.yaml"), NODE_NAME)),
            "sim.planar": True}
+    plant_mujoco = MujocoParams(**MUJOCO.read(sim)) if mujoco else None
+    if plant_mujoco is not None:   # the robot described as that leg is: a ball foot
+        robot["forward.foot_radius_m"] = plant_mujoco.foot_radius_m
     model = RobotModel.from_parameters(robot)
     params = planner_params_from_parameters(robot, load_height_map())
     schedule = [(i * segment_s, v) for i, v in enumerate(speeds)]
     trace = run_closed_loop(model, model, params, GroundParams(friction_coefficient=MU), segment_s * len(speeds),
                             contact=ContactParams(), target_schedule=[(0.0, TARGET_M)], initial_target_m=TARGET_M,
                             boom=boom_from_values(sim), speed_schedule=schedule,
-                            mujoco=MujocoParams(**MUJOCO.read(sim)) if mujoco else None)
+                            mujoco=plant_mujoco)
     rows = [{**h, "true_speed_m_s": v, "true_rise_m": rise} for h, v, rise in hops_with_truth(trace)]
     return rows, trace.slip_steps
 

@@ -97,6 +97,10 @@
       integral_gain_rad_s_per_m: 0.15  # k_i: each hop's speed error moves the rest angle this much
       max_stance_angle_rad: 0.5        # the rest angle at most
       max_speed_m_s: 1.2               # /hop/target_speed accepted within +- this
+      stick_force_n: 50.0              # the flight's speed from the last stance sample loaded above this (the unloading foot slides); 0: from the liftoff's sample
+      boom_mass_kg: 0.5                # the boom's mass moving with the hip in x (inertia about the pivot / length^2)
+      boom_friction_n: 2.0             # the boom's Coulomb friction in x
+      foot_radius_m: 0.0               # a ball foot rolls with the shank (its centre moves by -r dq2); 0: a point foot
     vmc_limits:                        # the VMC node rejects targets above these
       max_k_length_n_per_m: 5000.0
       max_c_length_ns_per_m: 200.0

@@ -7,6 +7,7 @@ rest angle and its learning, bad parameters. The law on the leg: tests/test_plan
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -15,7 +16,12 @@ from hop_height.forward import (
     ForwardParams,
     ForwardState,
     Stride,
+    at_liftoff,
+    at_touchdown,
+    com_ahead_m,
+    flight_speed_m_s,
     hop_speed_m_s,
+    in_stance,
     learn_hop,
     learn_stance,
     neutral_point_m,
@@ -24,6 +30,7 @@ from hop_height.forward import (
     steered,
     touchdown_angle_rad,
 )
+from hop_height.sample import Sample
 from hop_vmc.vmc import VmcTarget
 
 G = 9.81
@@ -149,6 +156,55 @@ def test_the_stance_spring_drives_toward_the_target_and_learns_its_rest():
     assert in_stance.leg_angle_rad == stance_angle_rad(PARAMS, at_speed, 0.5) and in_stance.k_angle_nm_per_rad == 100.0
     assert steered(PARAMS, stride, flight, False, 0.5).leg_angle_rad == touchdown_angle_rad(PARAMS, at_speed, 0.5, 0.5)
     assert steered(None, stride, flight, True, 0.5) == flight
+
+
+def test_the_flights_speed_is_the_coms_less_the_booms_friction_and_the_legs_swing():
+    """A flight the COM begins at v: with the boom's Coulomb friction a = f / m it slows at a (and
+    stays put once stopped); the hip's mean speed is the COM's less the COM's move relative to the
+    hip over the flight time. Against the closed forms, and a numeric integration of the COM."""
+    params = ForwardParams(boom_friction_n=2.0, boom_mass_kg=0.5, mass_kg=5.5)
+    a = 2.0 / 6.0
+    flight_s = 0.6
+    for v in (1.2, -0.7):
+        t = np.linspace(0.0, flight_s, 60001)
+        com_v = v - np.sign(v) * a * t
+        assert flight_speed_m_s(params, v, 0.01, 0.04, flight_s) == pytest.approx(
+            np.trapezoid(com_v, t) / flight_s - 0.03 / flight_s, abs=1e-6)
+    slow = 0.1   # stops after 0.3 s: the mean over the flight is half of it over the stop time
+    assert flight_speed_m_s(params, slow, 0.0, 0.0, flight_s) == pytest.approx(slow * (slow / a) / 2 / flight_s)
+    assert flight_speed_m_s(replace(params, boom_friction_n=0.0), 0.8, 0.0, 0.0, flight_s) == 0.8
+    assert math.isnan(flight_speed_m_s(params, 0.8, 0.0, 0.0, 0.0))
+
+
+def _sample(t_s: float, toe_x_m: float, toe_x_rate_m_s: float, force_n: float, q2_rad: float = 0.3) -> Sample:
+    return Sample(t_s=t_s, leg_length_m=0.5, hip_height_m=0.5, trunk_rate_m_s=0.0, leg_length_rate_m_s=0.0,
+                  contact_force_n=force_n, q1_rad=-0.3, q2_rad=q2_rad, qd1_rad_s=0.5, qd2_rad_s=1.0,
+                  toe_x_m=toe_x_m, toe_x_rate_m_s=toe_x_rate_m_s)
+
+
+def test_the_flight_is_counted_from_the_last_loaded_stance_sample():
+    """The unloading foot slides: its last samples' rates are not the hip's. The hop's flight counts
+    from the last sample loaded above stick_force_n (its COM speed, its place), the stance's travel
+    up to it, its time to the touchdown; a stance that never loaded it: from the liftoff's sample."""
+    params = ForwardParams(stick_force_n=50.0, boom_friction_n=0.0, mass_kg=5.5, a1_kg_m=0.2, a2_kg_m=0.1)
+    stride = at_touchdown(params, Stride(target_m_s=1.0), 1.0, _sample(1.0, 0.15, -1.0, 200.0, 0.2), 0.6)
+    assert stride.touchdown == (1.0, 0.15, 0.2) and stride.stick is None
+    loaded = _sample(1.2, -0.05, -1.0, 120.0)
+    stride = in_stance(params, stride, loaded)
+    stride = in_stance(params, stride, _sample(1.23, -0.08, -0.6, 10.0))   # sliding: not kept
+    assert stride.stick is loaded
+    lifted = at_liftoff(params, stride, 1.24, _sample(1.23, -0.08, -0.6, 10.0))
+    com_x, com_rate = com_ahead_m(params, loaded)
+    assert lifted.learnt.last_stance == pytest.approx((0.2, 0.2, 1.0 + com_rate, com_x, 0.04))
+    x = _sample(2.0, 0.15, -0.9, 150.0)
+    hop = at_touchdown(params, lifted, 2.0, x, 0.76).learnt
+    flight = 1.0 + com_rate - (com_ahead_m(params, x)[0] - com_x) / 0.8
+    assert hop.speed_m_s == pytest.approx((0.2 + flight * 0.8) / 1.0)
+    # a ball foot rolls with the shank: its centre (the kinematics' toe) moves by -r dq2 over the ground
+    ball = at_liftoff(replace(params, foot_radius_m=0.025), stride, 1.24, _sample(1.23, -0.08, -0.6, 10.0))
+    assert ball.learnt.last_stance[:3] == pytest.approx((0.2 - 0.025 * (0.3 - 0.2), 0.2, 1.0 - 0.025 + com_rate))
+    never = at_liftoff(params, stride._replace(stick=None), 1.24, _sample(1.23, -0.08, -0.6, 10.0))
+    assert never.learnt.last_stance[2:4] == (0.6, pytest.approx(math.nan, nan_ok=True))
 
 
 def test_bad_parameters_are_refused():

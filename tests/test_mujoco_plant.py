@@ -123,7 +123,9 @@ def test_on_mujocos_boom_the_leg_hops_at_a_commanded_speed(loop_setup):
     from hop_height.planner_params import planner_params_from_parameters as from_parameters
 
     model, _ = loop_setup
-    robot = {**load_parameters(config_path("robot.yaml")), "forward.enabled": True}
+    # the robot described as MuJoCo's leg is: its ball foot (the flight's speed counts its rolling)
+    robot = {**load_parameters(config_path("robot.yaml")), "forward.enabled": True,
+             "forward.foot_radius_m": MujocoParams().foot_radius_m}
     params = from_parameters(robot, load_height_map())
     boom = boom_from_values({**sim_defaults(), "sim.planar": True})   # sim.yaml's boom
     trace = run_closed_loop(model, model, params, GroundParams(friction_coefficient=0.8), 16.0, contact=ContactParams(),

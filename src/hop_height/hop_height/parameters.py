@@ -137,6 +137,20 @@ SPECS: dict[str, ParamSpec] = {
     ),
     "forward.max_stance_angle_rad": ParamSpec(0.5, "the stance spring's rest angle at most [rad]", 0.01, 1.0),
     "forward.max_speed_m_s": ParamSpec(1.2, "/hop/target_speed accepted within +- this [m/s]", 0.0, 5.0),
+    "forward.stick_force_n": ParamSpec(
+        50.0, "the flight's speed is taken from the last stance sample with the contact force above this [N] "
+        "(below it the unloading foot slides: the hip's rate over the toe read 0.3-0.4 m/s low at 1 m/s); "
+        "0: from the sample the liftoff is dated from, the hip's rates at both ends", 0.0, 1000.0
+    ),
+    "forward.boom_mass_kg": ParamSpec(
+        0.5, "the boom's mass moving with the hip in x (its inertia about the pivot over its length squared) [kg]",
+        0.0, 100.0
+    ),
+    "forward.boom_friction_n": ParamSpec(2.0, "the boom's Coulomb friction in x [N]", 0.0, 100.0),
+    "forward.foot_radius_m": ParamSpec(
+        0.0, "a ball foot's radius [m]: it rolls with the shank, its centre (the toe of the kinematics) "
+        "moving by -r dq2 over the ground; 0: a point foot", 0.0, 0.2
+    ),
     "summit.timing_floor_s": ParamSpec(
         0.0003, "'com': the least standard deviation of a liftoff's or touchdown's time [s]", 0.0, 0.01
     ),

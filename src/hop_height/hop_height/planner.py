@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 from hop_height.adaptation import RlsState, rls_goal_m, rls_update
 from hop_height.contact import LinkScaleFit, link_scale_at_touchdown, link_scale_flight_sample
 from hop_height.flight_arc import NO_APEX, RailFilter
-from hop_height.forward import Stride, at_liftoff, at_touchdown, hop_speeds, steered
+from hop_height.forward import Stride, at_liftoff, at_touchdown, hop_speeds, in_stance, steered
 from hop_height.height_map import solve_stiffness
 from hop_height.liftoff import (
     ForceWindow,
@@ -153,15 +153,15 @@ def _steer(params: PlannerParams, before: PlannerState, s: PlannerState, phase: 
     """Forward speed (forward.py; the touchdown is noted in _landed): a settled liftoff learnt from
     (and the flight's angle set again), the VMC's angle spring at the stance's rest angle in a
     stance and at the touchdown angle in the flight."""
-    stride = s.stride
+    stance = s.machine.phase in (Phase.TOUCHDOWN, Phase.BOTTOM, Phase.TAKEOFF)
+    stride = in_stance(params.forward, s.stride, x) if stance else s.stride
     if phase is Phase.TOUCHDOWN and before.machine.phase is Phase.FLIGHT:
         gains = gains or params.flight_gains
     if before.liftoff is None and s.liftoff is not None:
         stride = at_liftoff(params.forward, stride, s.liftoff.t_s, s.liftoff.sample)
         gains = gains or params.flight_gains
     if gains is not None:
-        in_stance = s.machine.phase in (Phase.TOUCHDOWN, Phase.BOTTOM, Phase.TAKEOFF)
-        gains = steered(params.forward, stride, gains, in_stance, params.machine.flight_length_m)
+        gains = steered(params.forward, stride, gains, stance, params.machine.flight_length_m)
     return (s if stride is s.stride else _with(s, stride=stride)), gains
 
 

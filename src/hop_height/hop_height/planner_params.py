@@ -202,7 +202,8 @@ def planner_params_from_parameters(flat: Mapping[str, Any], height_map: HeightMa
                           float(value_of(flat, "summit.liftoff_speed_std_m_s", SPECS)))
         forward = None
         if bool(value_of(flat, "forward.enabled", SPECS)):
-            forward = ForwardParams(**FORWARD.read(flat))
+            terms = model.mass_terms()
+            forward = ForwardParams(**FORWARD.read(flat), mass_kg=terms.total, a1_kg_m=terms.a1, a2_kg_m=terms.a2)
         return PlannerParams(machine=machine, height_map=height_map, g_up_m_s2=model.g_up_m_s2,
                              g_down_m_s2=model.g_down_m_s2, rls=RlsParams(**RLS.read(flat)),
                              com_terms=ComTerms.of(model), rail=rail, forward=forward, **values)
