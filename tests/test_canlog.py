@@ -113,3 +113,32 @@ def test_robot_py_records_the_can_bus_beside_the_bag(tmp_path, emulate):
     assert not [p for p in without if p.name == "canlog"]
     args = robot.parse((["--emulate"] if emulate else []) + ["--record", str(tmp_path), "--no-can-log"])
     assert not [p for p in robot.build(args, recorder(args)[0]) if p.name == "canlog"]
+
+
+
+def test_the_summary_of_a_runs_bag_reads_the_can_log_beside_it(tmp_path):
+    """hop-can-log --summary BAG: the CAN log beside a robot run's bag (BAG_can.log, python-can's
+    writer), what it says about the drives, of a window; a bag without one, a bad window: a clear
+    message and exit 2, no traceback."""
+    bag = tmp_path / "hop_20261221_120000"
+    bag.mkdir()
+    writer = can.Logger(str(tmp_path / "hop_20261221_120000_can.log"))
+    for msg in (_frame(100.000, 0x282, bytes([0x27, 0x02, 0, 0])),
+                _frame(100.500, 0x081, bytes([0x30, 0x81, 0x11, 0, 0, 0, 0, 0]))):
+        writer.on_message_received(msg)
+    writer.stop()
+
+    def summary(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([str(BIN / "hop-can-log"), "--summary", *args], capture_output=True, text=True,
+                              timeout=60)
+
+    out = summary(str(bag))
+    assert out.returncode == 0 and "drive 2: operation enabled" in out.stdout and "EMCY 0x8130" in out.stdout
+    out = summary(str(bag) + "/", "--window", "0.4-0.6")
+    assert out.returncode == 0 and "EMCY 0x8130" in out.stdout and "operation enabled" not in out.stdout
+    other = tmp_path / "hop_20261221_130000"
+    other.mkdir()
+    out = summary(str(other))
+    assert out.returncode == 2 and "no CAN log" in out.stderr and "Traceback" not in out.stderr
+    out = summary(str(bag), "--window", "soon")
+    assert out.returncode != 0 and "Traceback" not in out.stderr

@@ -2,6 +2,7 @@
 
     hop-can-log --interface socketcan --channel can0 --out run.log     (.log candump, .asc, .blf: python-can's writers)
     hop-can-log --summary run.log [--window 2.0-3.5]                   the drive states, EMCYs and SDO aborts in it
+    hop-can-log --summary runs/hop_<time>                              ... of the log beside a robot run's bag
 
 A reader of its own on the bus (socketcan: another raw socket, which the kernel hands every frame
 sent on the machine and received; hop_unix: a client of the hub without echo), so the driver's
@@ -108,6 +109,18 @@ def _run_idle() -> None:
         os.nice(LOG_NICE)
 
 
+def can_log_of(path: str) -> Path:
+    """The log itself, or the CAN log beside a robot run's bag (BAG_can.log, launch/robot.py
+    --record); OSError if there is none."""
+    given = Path(path.rstrip("/"))
+    if given.is_file():
+        return given
+    beside = given.with_name(given.name + "_can.log")
+    if beside.is_file():
+        return beside
+    raise OSError(f"no CAN log at {given} nor beside it ({beside.name}): recorded with --no-can-log?")
+
+
 def _window(text: str) -> tuple[float, float]:
     lo, _, hi = text.partition("-")
     return float(lo), float(hi)
@@ -124,12 +137,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                          f"socket's queue (niceness {LOG_NICE} where SCHED_IDLE is not allowed); normal: as started")
     ap.add_argument("--batch-s", type=float, default=LOG_BATCH_S,
                     help=f"read the bus's queue this often (default {LOG_BATCH_S}); 0: wake to each frame")
-    ap.add_argument("--summary", metavar="LOG", default="", help="print what a log says about the drives")
+    ap.add_argument("--summary", metavar="LOG", default="",
+                    help="print what a log (or the one beside a robot run's bag) says about the drives")
     ap.add_argument("--window", default="", help="with --summary: s0-s1 from the log's first frame")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     if args.summary:
         try:
-            lines = summary_lines(can.LogReader(args.summary), _window(args.window) if args.window else None)
+            lines = summary_lines(can.LogReader(str(can_log_of(args.summary))),
+                                  _window(args.window) if args.window else None)
         except (OSError, ValueError) as err:
             print(f"hop-can-log: {args.summary}: {err}", file=sys.stderr)
             return 2
