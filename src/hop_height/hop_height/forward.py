@@ -214,9 +214,8 @@ def at_liftoff(params: ForwardParams, stride: Stride, t_s: float, p: Sample | No
     if k is not None and math.isfinite(params.mass_kg) and t_td < k.t_s <= t_s and math.isfinite(k.toe_x_m):
         com_x, com_rate = com_ahead_m(params, k)
         r = params.foot_radius_m   # a ball foot rolls with the shank (q2): its centre moves by -r dq2
-        travel = toe_td - k.toe_x_m - r * (k.q2_rad - q2_td) if r > 0.0 else toe_td - k.toe_x_m
-        hip_rate = -k.toe_x_rate_m_s - r * k.qd2_rad_s
-        flight_from = (travel, k.t_s - t_td, hip_rate + com_rate, com_x, t_s - k.t_s)
+        travel = toe_td - k.toe_x_m - r * (k.q2_rad - q2_td)   # t_td finite above: so is the q2 noted with it
+        flight_from = (travel, k.t_s - t_td, -k.toe_x_rate_m_s - r * k.qd2_rad_s + com_rate, com_x, t_s - k.t_s)
     return stride._replace(learnt=learn_stance(params, stride.learnt, toe_td, toe_lo, t_s - t_td, -p.toe_x_rate_m_s,
                                                flight_from))
 
