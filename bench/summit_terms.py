@@ -9,7 +9,10 @@ estimator: 'asymmetric' (the trunk's ballistic arc), 'com' (the leg's centre of 
 offset below the hip from the encoders), 'com' with summit.rail_online (the rail's friction learnt
 from the flight time and the COM's liftoff speed). Per plant and estimator: the mean and the worst
 estimate - true rise [mm] from the 3rd hop (the hop the ground moved under left out), the mean
-standard error the planner reported with them, and how many errors were within twice theirs.
+standard error the planner reported with them, and how many errors were within twice theirs. A
+second table splits the error: the liftoff's dating (the planner's liftoff time - the true last
+touch, d) and what is left of the error with the dating's first-order part taken out (estimate -
+true + v d, v the trunk's true speed there: a liftoff dated d late counts the rise from v d higher).
 """
 
 from __future__ import annotations
@@ -63,7 +66,9 @@ def run_plant(name: str, variant: tuple[str, bool], duration_s: float) -> dict:
                             initial_hip_m=ground0 + sim.initial_hip_m, contact=ContactParams(), sensing=sim.sensing,
                             extra_delay_periods=sim.command_delay_periods, mujoco=sim.mujoco)
     moves = [t for t, _ in grounds if t > 0.0]
-    errors, stds, last_landing, seen = [], [], 0.0, 0
+    errors, stds, last_landing, seen, dating, rest = [], [], 0.0, 0, [], []
+    t_s, z = np.array(trace.t_s), np.array(trace.hip_world_m)
+    speed = np.gradient(z, t_s)
     targets = [t for t, _ in parse_schedule(robustness.TARGETS)]
     for report, t in zip(trace.reports, trace.report_t_s):
         hop = dict(zip(HOP_REPORT_FIELDS, report))
@@ -75,11 +80,20 @@ def run_plant(name: str, variant: tuple[str, bool], duration_s: float) -> dict:
         if seen >= 3 and not moved and math.isfinite(true):
             errors.append(hop["measured_m"] - true)
             stds.append(hop["summit_std_m"])
+            touchdowns = [a for a, _ in trace.apexes if a <= t + 1e-9]
+            lo = max((a for a in trace.liftoffs_s if touchdowns and a < touchdowns[-1]), default=math.nan)
+            d = hop["t_liftoff_s"] - lo
+            dating.append(d)
+            rest.append(errors[-1] + float(np.interp(lo, t_s, speed)) * d)
     e, sd = np.array(errors) * 1000.0, np.array(stds) * 1000.0
+    d_ms, r_mm = np.array(dating) * 1000.0, np.array(rest) * 1000.0
     return {"hops": len(e), "mean_mm": float(e.mean()) if len(e) else math.nan,
             "worst_mm": float(np.abs(e).max()) if len(e) else math.nan,
             "std_mm": float(np.nanmean(sd)) if len(sd) else math.nan,
-            "within_2std": float(np.mean(np.abs(e) <= 2.0 * sd)) if len(e) else math.nan}
+            "within_2std": float(np.mean(np.abs(e) <= 2.0 * sd)) if len(e) else math.nan,
+            "dating_ms": ((float(np.median(d_ms)), float(np.percentile(np.abs(d_ms), 90))) if len(d_ms)
+                          else (math.nan,) * 2),
+            "rest_mm": (float(r_mm.mean()), float(r_mm.std())) if len(r_mm) else (math.nan,) * 2}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -104,6 +118,17 @@ def main(argv: list[str] | None = None) -> int:
     for n in names:
         cells = [f"{r['mean_mm']:+.1f} / {r['worst_mm']:.1f} ({r['std_mm']:.1f}, {100 * r['within_2std']:.0f} %)"
                  for r in (results[(n, v)] for v in VARIANTS)]
+        lines.append(f"| {n} | " + " | ".join(cells) + " |")
+    split = VARIANTS[:2]
+    lines += ["", "The liftoff's dating d (median / 90 % of |d| [ms]) and the error with its part taken out "
+              "(estimate - true + v d: mean (sd) [mm]):", "",
+              "| plant | " + " | ".join(f"{_name(v)}: d [ms] | {_name(v)}: rest [mm]" for v in split) + " |",
+              "|---|" + "---|" * (2 * len(split))]
+    for n in names:
+        cells = []
+        for r in (results[(n, v)] for v in split):
+            cells += [f"{r['dating_ms'][0]:+.2f} / {r['dating_ms'][1]:.2f}",
+                      f"{r['rest_mm'][0]:+.1f} ({r['rest_mm'][1]:.1f})"]
         lines.append(f"| {n} | " + " | ".join(cells) + " |")
     table = "\n".join(lines) + "\n"
     print(table)

@@ -60,6 +60,21 @@ def test_the_standard_error_is_the_scatter_the_timing_noise_gives():
     assert np.std(rises) == pytest.approx(std, rel=0.1)
 
 
+def test_a_liftoff_dated_off_counts_from_higher_up_the_stance_and_its_error_says_so():
+    """The planner's liftoff height is the stance sample's, carried to the dated time at its rate:
+    a liftoff dated e late counts the rise from v e higher, so the rise's error is -v e (3.1 mm per
+    ms here), not the flight time's -dh/dT e (1.6 mm per ms); the standard error holds the first."""
+    rng = np.random.default_rng(5)
+    z, c, v, a, sigma = 0.60, -0.045, 3.1, 1.2, 1e-3
+    t = _flight(z, c, v, c, z, a)
+    rise, std = arc_summit(ArcEnd(0.0, z, c, sigma, v), ArcEnd(t, z, c, 1e-9), c, G, a)
+    _, flight_only = arc_summit(ArcEnd(0.0, z, c, sigma), ArcEnd(t, z, c, 1e-9), c, G, a)
+    errors = np.array([arc_summit(ArcEnd(e, z + v * e, c, sigma, v), ArcEnd(t, z, c, 1e-9), c, G, a)[0] - rise
+                       for e in rng.normal(0.0, sigma, 2000)])
+    assert np.std(errors) == pytest.approx(std, rel=0.1)
+    assert std == pytest.approx(v * sigma, rel=0.05) and flight_only < 0.6 * std
+
+
 def test_the_rail_filter_recovers_a_known_friction_from_noisy_flights():
     """Flights at a = 1.6 m/s^2 (a rail 35 % stiffer than the prior's 1.19), each end dated with
     0.3 ms of noise, heights at the encoder's step (4 um at the hip), the COM's liftoff speed with

@@ -40,9 +40,10 @@ def _stance(t):
     return HIP0_M + RATE0_M_S * tau - 0.5 * STANCE_DECEL_M_S2 * tau * tau, RATE0_M_S - STANCE_DECEL_M_S2 * tau
 
 
-def _run(params, t_off_s, t_pull_s, rate_noise_m_s=0.0, seed=0, n=20):
-    """The planner through a takeoff whose stance ends at t_off_s (force zero from there) and whose
-    foot is pulled up from t_pull_s (>= t_off_s). Returns its state after n samples."""
+def _run(params, t_off_s, t_pull_s, rate_noise_m_s=0.0, seed=0, n=20, force_fn=None):
+    """The planner through a takeoff whose stance ends at t_off_s (force zero from there, or
+    force_fn's) and whose foot is pulled up from t_pull_s (>= t_off_s). Returns its state after n
+    samples."""
     g = params.g_up_m_s2
     hip_off, rate_off = _stance(t_off_s)
     rng = np.random.default_rng(seed)
@@ -65,7 +66,7 @@ def _run(params, t_off_s, t_pull_s, rate_noise_m_s=0.0, seed=0, n=20):
         t = T0_S + i * DT_S
         hip, rate = truth(t)
         grid = np.linspace(t - DT_S, t, 41)   # the interval's mean force
-        raw = float(np.mean([force(x) for x in grid]))
+        raw = float(np.mean([(force_fn or force)(x) for x in grid]))
         x = Sample(t, hip, hip, rate + rng.normal(0.0, rate_noise_m_s) if rate_noise_m_s else rate, 0.0,
                    0.0, raw, raw)
         state, _ = planner_step(params, state, x)
@@ -106,6 +107,45 @@ def test_without_a_drop_of_the_rate_the_liftoff_is_where_the_force_ran_out_at_mo
     assert t_decided <= state.t_liftoff_s <= t_decided + DT_S + 1e-9
 
 
+def _bouncing(t_last_s, flight_level_n):
+    """MuJoCo's ball foot on its way off: in the stance's last 8 ms it leaves and comes back twice
+    (touches of 2.5 ms every 4) while the leg still pushes (the ramp, from 50 N), the last touch
+    ending at t_last_s; once off, the estimate reads the joint friction the model lacks."""
+    def force(t):
+        if t >= t_last_s:
+            return flight_level_n
+        ramp = max(0.0, 50.0 - RAMP_N_PER_S * (t - t_last_s + 0.008))
+        return ramp if t < t_last_s - 0.008 or (t_last_s - t) % 0.004 < 0.0025 else 0.0
+    return force
+
+
+@pytest.mark.parametrize("t_last_ms", [8.3, 9.1, 9.9, 10.7])
+def test_a_foot_that_bounces_off_is_dated_at_its_last_touch(params, t_last_ms):
+    """Where the force rose again on its way down, the liftoff is dated in the last interval the
+    foot touched in, or early in the next: within one interval (the standard error half of one),
+    where a line through the last values, which the bounces bend, dated it 3-7 ms off. Where the
+    bounces fall in phase with the sampling and no value rises (9.1 ms), nothing says the foot
+    bounced: the line dates it, 2.8 ms late. The foot hovers until the flight VMC pulls it, 3 ms
+    after its last touch."""
+    from dataclasses import replace
+
+    from hop_height.flight_arc import liftoff_time_std_s
+
+    t_last = T0_S + t_last_ms / 1000.0
+    state, _ = _run(params, t_last, t_last + 0.003, force_fn=_bouncing(t_last, 8.0))
+    line, _ = _run(replace(params, chatter_margin_n=1000.0), t_last, t_last + 0.003,
+                   force_fn=_bouncing(t_last, 8.0))
+    print(f"last touch {t_last:.4f}, dated {state.t_liftoff_s:.4f}, by the line {line.t_liftoff_s:.4f}")
+    assert line.liftoff.touch_interval_s == 0.0
+    if t_last_ms == 9.1:
+        assert state.liftoff.touch_interval_s == 0.0 and state.t_liftoff_s == line.t_liftoff_s
+        return
+    assert state.liftoff.touch_interval_s == pytest.approx(DT_S)
+    assert abs(state.t_liftoff_s - t_last) <= DT_S
+    assert abs(line.t_liftoff_s - t_last) >= 2.5e-3
+    assert liftoff_time_std_s(state.liftoff, params.chatter_margin_n) == pytest.approx(DT_S / 2.0)
+
+
 def test_the_rate_drop_is_found_through_velocity_noise(params):
     """0.03 m/s of noise on the hip's rate (0.05 rad/s on each joint): the liftoff still within
     0.3 ms in most takeoffs and never off by a sample."""
@@ -125,7 +165,7 @@ def test_the_liftoff_search_parameters_are_checked(params):
             replace(params, **bad)
 
 
-def test_a_landing_that_taught_the_link_scale_dates_its_liftoff_again_with_it():
+def test_a_landing_that_taught_the_link_scale_dates_its_liftoff_again_with_it(params):
     """The force values up to the decision read 10 N low at the link scale they were estimated at
     (their links' part is -10 N, links that are not there): the force seems to run out 2 ms before
     the flight current cut the stance. With the scale the flight then taught (0), the ramp runs
@@ -138,6 +178,7 @@ def test_a_landing_that_taught_the_link_scale_dates_its_liftoff_again_with_it():
     stance = tuple(Sample(t, 0.55, 0.55 + 3.4 * (t - 1.0), 3.4, 0.0) for t in (0.998, 1.000, 1.002))
     search = LiftoffSearch(1.000, window, 1.0, stance)
     t_cut = 1.0015
-    assert date_liftoff(search, t_cut, 1.0).t_s == pytest.approx(1.001, abs=1e-9)   # 10 N low: 2 ms early
-    again = date_liftoff(search, t_cut, 0.0)
+    # 10 N low: 2 ms early
+    assert date_liftoff(params.liftoff_rule, search, t_cut, 1.0).t_s == pytest.approx(1.001, abs=1e-9)
+    again = date_liftoff(params.liftoff_rule, search, t_cut, 0.0)
     assert again.t_s == pytest.approx(t_cut) and again.hip_m == pytest.approx(0.55 + 3.4 * 0.0015)

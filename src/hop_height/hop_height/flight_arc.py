@@ -7,7 +7,8 @@ COM's offset below it (ComTerms, at the planner's link scale): two points of the
 time between them give its rise (summit_asymmetric), and the trunk's rise is that plus the offset
 at liftoff minus the offset at the apex. A point dated late but on the arc changes nothing. The
 standard error comes from how well each end is dated (the liftoff's two clocks, the touchdown's
-interval) and from a's. RailFilter estimates a from the flight time and the COM's liftoff speed.
+interval; a liftoff dated later also counts from higher up) and from a's. RailFilter estimates a
+from the flight time and the COM's liftoff speed.
 """
 
 from __future__ import annotations
@@ -49,12 +50,16 @@ def com_offset_m(terms: ComTerms, scale: float, q1: float, q2: float, qd1: float
 
 class ArcEnd(NamedTuple):
     """One end of the flight: its time, the hip above the toe, the COM's offset below the hip,
-    and the standard deviation of its time [s]."""
+    the standard deviation of its time [s], and how the hip's height and the COM's offset move
+    with that time [m/s] (a liftoff dated later is a point higher up the stance: its height comes
+    from the stance sample's, extrapolated at its rate)."""
 
     t_s: float
     hip_m: float
     com_m: float
     t_std_s: float
+    hip_rate_m_s: float = 0.0
+    com_rate_m_s: float = 0.0
 
 
 #: RailFilter leaves out a hop whose a is this many standard deviations from its own (a skim, a moved ground)
@@ -70,6 +75,16 @@ def _span(lo: ArcEnd, td: ArcEnd) -> tuple[float, float]:
     return td.t_s - lo.t_s, (lo.hip_m + lo.com_m) - (td.hip_m + td.com_m)
 
 
+def _moved(lo: ArcEnd, td: ArcEnd, d_lo: float, d_td: float, apex_com_m: float, g: float, a: float) -> float:
+    """The trunk's rise with each end dated d later, its heights moved at their rates."""
+    def at(end: ArcEnd, d: float) -> ArcEnd:
+        return end._replace(t_s=end.t_s + d, hip_m=end.hip_m + end.hip_rate_m_s * d,
+                            com_m=end.com_m + end.com_rate_m_s * d)
+    lo, td = at(lo, d_lo), at(td, d_td)
+    flight, drop = _span(lo, td)
+    return _com_rise(flight, drop, g, a) + lo.com_m - apex_com_m
+
+
 def arc_summit(lo: ArcEnd, td: ArcEnd, apex_com_m: float, g: float, a: float,
                a_std: float = 0.0) -> tuple[float, float]:
     """(the trunk's rise above its liftoff point [m], its standard error [m]); NaN when no arc
@@ -81,9 +96,10 @@ def arc_summit(lo: ArcEnd, td: ArcEnd, apex_com_m: float, g: float, a: float,
     if not math.isfinite(rise):
         return math.nan, math.nan
     dt, da = 1e-4, 0.05
-    d_flight = (_com_rise(flight + dt, drop, g, a) - _com_rise(flight - dt, drop, g, a)) / (2.0 * dt)
+    d_lo = (_moved(lo, td, dt, 0.0, apex_com_m, g, a) - _moved(lo, td, -dt, 0.0, apex_com_m, g, a)) / (2.0 * dt)
+    d_td = (_moved(lo, td, 0.0, dt, apex_com_m, g, a) - _moved(lo, td, 0.0, -dt, apex_com_m, g, a)) / (2.0 * dt)
     d_a = (_com_rise(flight, drop, g, a + da) - _com_rise(flight, drop, g, a - da)) / (2.0 * da)
-    var = d_flight ** 2 * (lo.t_std_s ** 2 + td.t_std_s ** 2) + d_a ** 2 * a_std ** 2
+    var = d_lo ** 2 * lo.t_std_s ** 2 + d_td ** 2 * td.t_std_s ** 2 + d_a ** 2 * a_std ** 2
     if not math.isfinite(var):
         var = math.nan
     return rise + lo.com_m - apex_com_m, math.sqrt(var)
@@ -158,10 +174,13 @@ def rail_update(params: RailParams, state: RailFilter, lo: ArcEnd, td: ArcEnd, s
 
 
 def liftoff_time_std_s(liftoff: Liftoff, chatter_margin_n: float) -> float:
-    """How uncertain the liftoff's time is: as its two clocks (the rate's drop, the force's end)
-    disagree, or, with one, as a stance interval; and where the force rose again by more than
-    chatter_margin_n on its way down (a foot that left and came back), over half the time from
-    there to the liftoff: the last touch may have been anywhere in it."""
+    """How uncertain the liftoff's time is: dated at the last touch of a foot that bounced, as half
+    that interval (it is anywhere in it, or early in the next); else as its two clocks (the rate's
+    drop, the force's end) disagree, or, with one, as a stance interval; and where the force rose
+    again by more than chatter_margin_n on its way down but no touch was found, over half the time
+    from there to the liftoff: the last touch may have been anywhere in it."""
+    if liftoff.touch_interval_s > 0.0:
+        return liftoff.touch_interval_s / 2.0
     if math.isfinite(liftoff.t_kin_s) and math.isfinite(liftoff.t_force_s):
         std = abs(liftoff.t_kin_s - liftoff.t_force_s) / 2.0
     else:
@@ -180,7 +199,7 @@ def liftoff_end(terms: ComTerms, scale: float, liftoff: Liftoff, floor_s: float,
     deviation from liftoff_time_std_s, at least floor_s."""
     std = max(liftoff_time_std_s(liftoff, chatter_margin_n), floor_s)
     c, c_rate = _liftoff_com(terms, scale, liftoff)
-    return ArcEnd(liftoff.t_s, liftoff.hip_m, c, std), liftoff.speed_m_s + c_rate
+    return ArcEnd(liftoff.t_s, liftoff.hip_m, c, std, liftoff.speed_m_s, c_rate), liftoff.speed_m_s + c_rate
 
 
 def _liftoff_com(terms: ComTerms, scale: float, liftoff: Liftoff) -> tuple[float, float]:
@@ -202,7 +221,8 @@ def touchdown_end(terms: ComTerms, scale: float, prev: Sample | None, x: Sample,
         return ArcEnd(t_td, hip_td, 0.0, floor_s)
     c, c_rate = com_offset_m(terms, scale, p.q1_rad, p.q2_rad, p.qd1_rad_s, p.qd2_rad_s)
     interval = x.t_s - p.t_s
-    return ArcEnd(t_td, hip_td, c + c_rate * (t_td - p.t_s), max(interval / math.sqrt(12.0), floor_s))
+    return ArcEnd(t_td, hip_td, c + c_rate * (t_td - p.t_s), max(interval / math.sqrt(12.0), floor_s),
+                  p.trunk_rate_m_s if math.isfinite(p.trunk_rate_m_s) else 0.0, c_rate)
 
 
 #: PlannerState.apex before a flight's first sample: (the COM's apex time, not yet known; no sample

@@ -4,9 +4,10 @@ decisions. Pure Python.
 The liftoff is settled over the samples after the decision (LiftoffSearch): the hip's rate
 relative to the toe, which follows the trunk while the toe stands, drops away from the ballistic
 continuation once the flight VMC pulls the foot up (the kinematic liftoff, extrapolated back to
-where the drop began), unless the force ran out before (a line through the last unfiltered values
-reached zero first). The touchdown is back-dated within the last sample interval from the leg's
-rate before and after the impact (touchdown_time).
+where the drop began), unless the force ran out before: a line through the last unfiltered values
+reached zero first or, where the force rose again on its way down (a foot that bounces), the
+interval of its last touch. The touchdown is back-dated within the last
+sample interval from the leg's rate before and after the impact (touchdown_time).
 """
 
 from __future__ import annotations
@@ -34,19 +35,26 @@ class LiftoffRule(NamedTuple):
     rate_drop_m_s: float          # the hip's rate below the ballistic by this: the foot is off
     search_s: float               # how long after the liftoff decision the drop is looked for
     fit_samples: int              # unfiltered force values in the line that says when the force ran out
+    level_s: float = 0.0          # the flight's level of the force estimate: its values up to this after the decision
+    chatter_n: float = math.inf   # a force value above the one before by this: the foot left and came back
+    touch_n: float = math.inf     # a force value this far above the flight's level: the foot touched in its interval
 
 
 class LiftoffSearch(NamedTuple):
     """From the liftoff decision until the liftoff's time is settled: the decision's time, the
     last unfiltered force values up to it (estimated at link scale `scale`), the samples known to
-    be stance (the decision's and the one before it, then each that stayed on the ballistic), and
-    the first sample whose rate dropped away from it (None: not yet)."""
+    be stance (the decision's and the one before it, then each that stayed on the ballistic), the
+    first sample whose rate dropped away from it (None: not yet), the unfiltered force values after
+    the decision, and where the drop began once found (inf: not yet; the search waits for the
+    force's flight level, LiftoffRule.level_s)."""
 
     t_decided_s: float
     window: ForceWindow
     scale: float
     stance: tuple[Sample, ...]
     dropped: Sample | None = None
+    after: ForceWindow = ()
+    t_kin_s: float = math.inf
 
 
 class Liftoff(NamedTuple):
@@ -60,6 +68,7 @@ class Liftoff(NamedTuple):
     t_kin_s: float            # where the rate's drop began; inf: no drop found
     t_force_s: float = math.inf   # where the force ran out (inf: it was not falling)
     sample: Sample | None = None  # the stance sample the hip's height and rate come from
+    touch_interval_s: float = 0.0  # > 0: the force bounced, t_force_s is in the last touch's interval, this long
 
 
 def force_window(window: ForceWindow, prev: Sample | None, x: Sample, fit_samples: int) -> ForceWindow:
@@ -72,20 +81,62 @@ def force_window(window: ForceWindow, prev: Sample | None, x: Sample, fit_sample
     return (window + ((mid, x.contact_force_raw_n, links),))[-fit_samples:]
 
 
-def force_ran_out_s(search: LiftoffSearch, scale: float) -> float:
-    """Where a straight line through the unfiltered force values up to the decision (at link scale
-    `scale`) reaches zero (least squares; the velocity noise differentiated in the estimate averages
-    down over the samples), not before the interval that ended at the decision began; inf when the
-    force was not falling."""
+def _at(search: LiftoffSearch, scale: float, w: tuple[float, float, float]) -> float:
+    """A force value of the search at link scale `scale` (its links' part rescaled)."""
+    return w[1] + (scale - search.scale) * w[2]
+
+
+def flight_level_n(rule: LiftoffRule, search: LiftoffSearch, scale: float) -> float:
+    """What the force estimate reads once the foot is off (joint friction and link inertia the
+    model lacks; 10 N on a plant with 30 % more friction): the median of the values after the
+    decision's next one, up to rule.level_s after the decision; 0 without any."""
+    values = [_at(search, scale, w) for w in search.after[1:] if w[0] <= search.t_decided_s + rule.level_s]
+    return float(np.median(values)) if values else 0.0
+
+
+def last_touch_s(rule: LiftoffRule, search: LiftoffSearch, scale: float, level: float) -> tuple[float, float]:
+    """(where the foot last left, the interval it was dated in) when the force bounced on its way
+    down (a value above the one before by rule.chatter_n, up to the second after the decision);
+    (inf, 0) otherwise. The last touch is in the last interval whose value is rule.touch_n above the
+    flight's level (up to the third value after the decision): where the line from the value before
+    reaches the level when it was falling into it, else the interval's middle."""
+    series = search.window + search.after[:3]
+    f = [_at(search, scale, w) for w in series]
+    upto = len(search.window) + 2
+    if not any(b > a + rule.chatter_n for a, b in zip(f[:upto], f[1:upto])):
+        return math.inf, 0.0
+    touched = [j for j in range(1, len(f)) if f[j] - level > rule.touch_n]
+    if not touched:
+        return math.inf, 0.0
+    j = touched[-1]
+    mid0, mid1 = series[j - 1][0], series[j][0]
+    dt = mid1 - mid0
+    if f[j - 1] > f[j]:
+        t = mid1 + (f[j] - level) * dt / (f[j - 1] - f[j])
+        return min(max(t, mid1 - 0.5 * dt), mid1 + dt), dt
+    return mid1, dt
+
+
+def force_ran_out_s(rule: LiftoffRule, search: LiftoffSearch, scale: float) -> tuple[float, float]:
+    """(where the force ran out, the touch interval: > 0 where it bounced, last_touch_s) at link
+    scale `scale`: else where a straight line through the unfiltered values up to the decision
+    reaches zero (least squares; the velocity noise differentiated in the estimate averages down
+    over the samples), not before the interval that ended at the decision began; inf when the force
+    was not falling. Zero, not the flight's level: what the estimate reads in the flight, where the
+    flight VMC swings the links, is not what it read in the stance (massless links: 12 N in the
+    flight, 0 at the end of the stance)."""
+    touch = last_touch_s(rule, search, scale, flight_level_n(rule, search, scale))
+    if math.isfinite(touch[0]):
+        return touch
     window = search.window
     if len(window) < 2:
-        return math.inf
+        return math.inf, 0.0
     t = np.array([w[0] for w in window])
-    f = np.array([w[1] + (scale - search.scale) * w[2] for w in window])
+    f = np.array([_at(search, scale, w) for w in window])
     slope, offset = np.polyfit(t - t[-1], f, 1)
     if not slope < 0.0:
-        return math.inf
-    return max(float(t[-1] - offset / slope), search.stance[0].t_s)
+        return math.inf, 0.0
+    return max(float(t[-1] - offset / slope), search.stance[0].t_s), 0.0
 
 
 def rate_drop_m_s(g_up_m_s2: float, ref: Sample, x: Sample) -> float:
@@ -95,13 +146,13 @@ def rate_drop_m_s(g_up_m_s2: float, ref: Sample, x: Sample) -> float:
     return ref.trunk_rate_m_s - g_up_m_s2 * (x.t_s - ref.t_s) - x.trunk_rate_m_s
 
 
-def date_liftoff(search: LiftoffSearch, t_kin: float, scale: float) -> Liftoff:
+def date_liftoff(rule: LiftoffRule, search: LiftoffSearch, t_kin: float, scale: float) -> Liftoff:
     """The liftoff from the rate's drop (t_kin) unless the force, at link scale `scale`, ran out
     first; without a drop (t_kin inf), where the force ran out, at most one period after the
     decision (the earliest the flight current reaches the motors). The hip's height and rate
     there: the last stance sample at or before it, extrapolated with its rate (the earliest one
     backwards)."""
-    t_force = force_ran_out_s(search, scale)
+    t_force, touch_s = force_ran_out_s(rule, search, scale)
     stance = search.stance
     if math.isfinite(t_kin):
         t_lo = min(t_kin, t_force)
@@ -112,12 +163,20 @@ def date_liftoff(search: LiftoffSearch, t_kin: float, scale: float) -> Liftoff:
     before = [p for p in stance if p.t_s <= t_lo + 1e-12]
     p = before[-1] if before else stance[0]
     return Liftoff(t_lo, p.hip_height_m + p.trunk_rate_m_s * (t_lo - p.t_s), p.trunk_rate_m_s, search, t_kin,
-                   t_force, p)
+                   t_force, p, touch_s if t_force <= t_lo else 0.0)
 
 
-def advance_liftoff_search(rule: LiftoffRule, search: LiftoffSearch, x: Sample) -> LiftoffSearch | Liftoff:
-    """One more sample after the decision: the search goes on, or the liftoff is settled."""
+def advance_liftoff_search(rule: LiftoffRule, search: LiftoffSearch, x: Sample,
+                           force: ForceWindow = ()) -> LiftoffSearch | Liftoff:
+    """One more sample after the decision (`force`: its unfiltered force value, force_window's
+    last): the search goes on, or the liftoff is settled."""
     if not (math.isfinite(x.trunk_rate_m_s) and x.t_s > search.stance[-1].t_s):
+        return search
+    search = search._replace(after=search.after + tuple(force[-1:]))
+    timed_out = x.t_s - search.t_decided_s > rule.search_s
+    if math.isfinite(search.t_kin_s):   # the drop dated: waiting for the force's flight level
+        if timed_out or x.t_s - search.t_decided_s >= rule.level_s:
+            return date_liftoff(rule, search, search.t_kin_s, search.scale)
         return search
     ref = search.stance[-1]
     if search.dropped is not None:
@@ -130,12 +189,14 @@ def advance_liftoff_search(rule: LiftoffRule, search: LiftoffSearch, x: Sample) 
         d1, d2 = rate_drop_m_s(rule.g_up_m_s2, base, search.dropped), rate_drop_m_s(rule.g_up_m_s2, base, x)
         growth = (d2 - d1) / (x.t_s - search.dropped.t_s)
         t_kin = search.dropped.t_s - d1 / growth if growth > 0.0 else base.t_s
-        t_kin = min(max(t_kin, base.t_s), search.dropped.t_s)
-        return date_liftoff(search, t_kin, search.scale)
+        search = search._replace(t_kin_s=min(max(t_kin, base.t_s), search.dropped.t_s))
+        if timed_out or x.t_s - search.t_decided_s >= rule.level_s:
+            return date_liftoff(rule, search, search.t_kin_s, search.scale)
+        return search
     if rate_drop_m_s(rule.g_up_m_s2, ref, x) > rule.rate_drop_m_s:
         return search._replace(dropped=x)
-    if x.t_s - search.t_decided_s > rule.search_s:
-        return date_liftoff(search, math.inf, search.scale)
+    if timed_out:
+        return date_liftoff(rule, search, math.inf, search.scale)
     return search._replace(stance=search.stance + (x,))
 
 

@@ -59,7 +59,7 @@ def measure_summit(params: PlannerParams, s: Any, prev: Sample | None, x: Sample
     apex = com_offset_m(params.com_terms, s.link_scale, s.apex[2], s.apex[3])[0] if math.isfinite(s.apex[1]) \
         else td.com_m
     if params.estimator == "asymmetric":   # the trunk's own arc: the same with no COM below the hip
-        lo, td, apex = lo._replace(com_m=0.0), td._replace(com_m=0.0), 0.0
+        lo, td, apex = lo._replace(com_m=0.0, com_rate_m_s=0.0), td._replace(com_m=0.0, com_rate_m_s=0.0), 0.0
     return arc_summit(lo, td, apex, g, a, a_std if params.rail_online else 0.0)
 
 

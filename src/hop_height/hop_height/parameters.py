@@ -107,7 +107,8 @@ SPECS: dict[str, ParamSpec] = {
     "summit.chatter_margin_n": ParamSpec(
         10.0,
         "the unfiltered force rising again by more than this on its way down to the liftoff (a foot that "
-        "left and came back): the liftoff's time as uncertain as half the time since [N]",
+        "left and came back): the liftoff dated at the last touch (planner.liftoff_touch_n), as uncertain "
+        "as half that interval; where no touch is found, as half the time since the rise [N]",
         0.0,
         1000.0,
     ),
@@ -229,6 +230,23 @@ SPECS: dict[str, ParamSpec] = {
         "the liftoff is where the force ran out [s]",
         0.0,
         1.0,
+        True,
+    ),
+    "planner.liftoff_level_s": ParamSpec(
+        0.01,
+        "the force estimate's level in the flight (joint friction and link inertia the model lacks): the "
+        "median of its values from the second sample after the liftoff decision up to this after it; the "
+        "line through the last values dates the liftoff where it reaches that level [s]",
+        0.0,
+        1.0,
+        True,
+    ),
+    "planner.liftoff_touch_n": ParamSpec(
+        5.0,
+        "where the force bounced on its way down (summit.chatter_margin_n), the foot's last touch is in the "
+        "last interval whose unfiltered value is this far above the flight's level [N]",
+        0.0,
+        1000.0,
         True,
     ),
     "planner.liftoff_fit_samples": ParamSpec(

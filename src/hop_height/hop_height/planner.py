@@ -180,7 +180,7 @@ def _observe(params: PlannerParams, state: PlannerState, machine: MachineState, 
               flight_gap=(x.t_s, gap) if not counts and gap > params.disturbed_gap_s else state.flight_gap)
     s = _with(s, apex=apex_so_far(params, s, machine.phase is Phase.FLIGHT, x))
     if s.liftoff_search is not None:
-        return _settle_liftoff(s, advance_liftoff_search(params.liftoff_rule, s.liftoff_search, x))
+        return _settle_liftoff(s, advance_liftoff_search(params.liftoff_rule, s.liftoff_search, x, window))
     if (params.link_scale_identify and machine.phase is Phase.FLIGHT and s.liftoff is not None
             and math.isfinite(s.liftoff.t_kin_s)   # the foot seen leaving, not only the force
             and math.isfinite(x.contact_force_raw_n) and math.isfinite(x.contact_force_links_raw_n)):
@@ -197,12 +197,12 @@ def _landed(params: PlannerParams, s: PlannerState, prev: Sample | None, x: Samp
     if x.t_s - s.flight_gap[0] <= TOUCHDOWN_LOOKBACK_S:   # a gap just before it dates it too
         s = _with(s, max_gap_s=max(s.max_gap_s, s.flight_gap[1]))
     if s.liftoff_search is not None:   # a flight shorter than the search: what the force said
-        s = _settle_liftoff(s, date_liftoff(s.liftoff_search, math.inf, s.liftoff_search.scale))
+        s = _settle_liftoff(s, date_liftoff(params.liftoff_rule, s.liftoff_search, math.inf, s.liftoff_search.scale))
     if params.link_scale_identify and not (s.landed_disturbed or _own_disturbance(params, s)):
         s = _with(s, link_fit=link_scale_at_touchdown(params.link_scale_rule, s.link_fit))
         if s.liftoff is not None and s.liftoff.search.scale != s.link_scale:
             # this flight has just taught the scale: when the force ran out, with it
-            s = _settle_liftoff(s, date_liftoff(s.liftoff.search, s.liftoff.t_kin_s, s.link_scale))
+            s = _settle_liftoff(s, date_liftoff(params.liftoff_rule, s.liftoff.search, s.liftoff.t_kin_s, s.link_scale))
     if params.forward is not None:   # the hop that ends, measured before it is reported
         t_td = touchdown_time(prev, x)[0]
         s = _with(s, stride=at_touchdown(params.forward, s.stride, t_td, x, t_td - s.t_liftoff_s))

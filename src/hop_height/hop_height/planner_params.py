@@ -41,7 +41,8 @@ PLANNER = Binding({**VMC_SPECS, **SPECS}, {
     "k_max_n_per_m": ("takeoff_vmc.max_k_n_per_m", float),
     **{f: (f"planner.{f}", float) for f in (
         "min_target_m", "max_target_m", "correction_gain", "max_correction_ratio", "outlier_m", "flight_check_ratio",
-        "liftoff_rate_drop_m_s", "liftoff_search_s", "down_summit_m", "disturbed_gap_s")},
+        "liftoff_rate_drop_m_s", "liftoff_search_s", "liftoff_level_s", "liftoff_touch_n", "down_summit_m",
+        "disturbed_gap_s")},
     **{f: (f"planner.{f}", str) for f in ("estimator", "adaptation")},
     **{f: (f"planner.{f}", int) for f in ("liftoff_fit_samples", "down_hops")},
     "link_scale_identify": ("contact.identify_link_scale", bool),
@@ -83,6 +84,8 @@ class PlannerParams:
     liftoff_rate_drop_m_s: float = _d("liftoff_rate_drop_m_s")
     liftoff_search_s: float = _d("liftoff_search_s")
     liftoff_fit_samples: int = _d("liftoff_fit_samples")
+    liftoff_level_s: float = _d("liftoff_level_s")
+    liftoff_touch_n: float = _d("liftoff_touch_n")
     link_scale_identify: bool = _d("link_scale_identify")
     link_scale_prior_weight_n2: float = _d("link_scale_prior_weight_n2")
     link_scale_forgetting: float = _d("link_scale_forgetting")
@@ -122,7 +125,8 @@ class PlannerParams:
 
     @cached_property
     def liftoff_rule(self) -> LiftoffRule:
-        return LiftoffRule(self.g_up_m_s2, self.liftoff_rate_drop_m_s, self.liftoff_search_s, self.liftoff_fit_samples)
+        return LiftoffRule(self.g_up_m_s2, self.liftoff_rate_drop_m_s, self.liftoff_search_s, self.liftoff_fit_samples,
+                           self.liftoff_level_s, self.chatter_margin_n, self.liftoff_touch_n)
 
     @cached_property
     def link_scale_rule(self) -> LinkScaleRule:
