@@ -100,6 +100,24 @@ def windows(run: Run, sock: str, kinds: list[str], rounds: int, window_s: float)
     return out
 
 
+def measure(env: dict[str, str], kinds: list[str], rounds: int, window_s: float) -> dict[str, Any] | None:
+    """Up to `rounds` rounds of windows over one robot run or more (a run that faults is followed
+    by another, at most MAX_RESTARTS); report()'s figures, None without a complete round."""
+    OUT.mkdir(parents=True, exist_ok=True)
+    runs: list[tuple[list[Span], Any]] = []
+    done = 0
+    for attempt in range(MAX_RESTARTS + 1):
+        spans, data = robot_run(env, kinds, rounds - done, window_s, attempt)
+        runs.append((spans, data))
+        done += len(spans) // len(kinds)
+        if done >= rounds:
+            break
+    if not done:
+        print("no complete round: nothing to compare", flush=True)
+        return None
+    return report(runs, kinds) | {"runs": len(runs), "window_s": window_s}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(prog="bench/can_log_cost.py", description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=12, help="windows of each kind")
@@ -109,21 +127,8 @@ def main() -> int:
     kinds = args.kinds.split(",")
     if kinds[0] != "off" or not set(kinds) <= set(KINDS):
         ap.error(f"--kinds: off first, then any of {', '.join(KINDS)}")
-    OUT.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
-    runs: list[tuple[list[Span], Any]] = []
-    rounds = 0
-    for attempt in range(MAX_RESTARTS + 1):   # a run that faults is followed by another
-        spans, data = robot_run(env, kinds, args.rounds - rounds, args.window_s, attempt)
-        runs.append((spans, data))
-        rounds += len(spans) // len(kinds)
-        if rounds >= args.rounds:
-            break
-    if not rounds:
-        print("no complete round: nothing to compare", flush=True)
-        return 1
-    report(runs, kinds)
-    return 0
+    return 0 if measure(env, kinds, args.rounds, args.window_s) is not None else 1
 
 
 #: a window: (kind, start ns, end ns, the logger's CPU share of one core)
@@ -155,9 +160,10 @@ def robot_run(env: dict[str, str], kinds: list[str], rounds: int, window_s: floa
     return spans, (np.load(timing) if spans else None)
 
 
-def report(runs: list[tuple[list[Span], Any]], kinds: list[str]) -> None:
+def report(runs: list[tuple[list[Span], Any]], kinds: list[str]) -> dict[str, Any]:
     """Each window's p99, each logger kind's per-round ratio to the round's window without one
-    (median, bootstrap interval), and the pooled p99 of each kind."""
+    (median, bootstrap interval), and the pooled p99 of each kind: printed, and per kind returned
+    (rounds, pooled_p99_ms, cpu_pct; the loggers' ratio_median, ratio_lo, ratio_hi, pooled_ratio)."""
     n = len(kinds)
     rounds: list[dict[str, float]] = []
     latency: dict[str, list] = {k: [] for k in kinds}
@@ -175,11 +181,16 @@ def report(runs: list[tuple[list[Span], Any]], kinds: list[str]) -> None:
             latency[kind].append((ans[got] - pub[got]) * 1e-6)
             cpu[kind].append(share)
     pooled = {k: float(np.percentile(np.concatenate(latency[k]), 99)) for k in kinds}
+    out: dict[str, Any] = {}
     for kind in kinds:
         print(f"{kind}: pooled p99 {pooled[kind]:.3f} ms, the logger {100 * np.mean(cpu[kind]):.1f} % of a core")
+        out[kind] = {"rounds": len(rounds), "pooled_p99_ms": pooled[kind], "cpu_pct": 100 * float(np.mean(cpu[kind]))}
     for kind in kinds[1:]:
-        summarize(kind, [r[kind] / r["off"] for r in rounds])
+        med, lo, hi = summarize(kind, [r[kind] / r["off"] for r in rounds])
+        out[kind] |= {"ratio_median": med, "ratio_lo": lo, "ratio_hi": hi,
+                      "pooled_ratio": pooled[kind] / pooled["off"]}
         print(f"  pooled ratio {pooled[kind] / pooled['off']:.3f}", flush=True)
+    return out
 
 
 def summarize(kind: str, ratios: list[float], draws: int = 10000, seed: int = 1) -> tuple[float, float, float]:

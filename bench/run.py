@@ -4,7 +4,7 @@ simulator, measured side by side in one run. Writes build/bench/results.{md,json
 part ran, docs/bench_results.md (the generated tables that docs/benchmarks.md explains).
 
     bench/run.py [--seconds 60] [--driver-seconds 30] [--lockstep-seconds 20] [--ivp-budget-s 150]
-                 [--only loop,driver,calibration,lockstep]
+                 [--canlog-rounds 8] [--only loop,driver,canlog,calibration,lockstep]
 
 1. Control-loop latency (sim in real time, 500 Hz): from the sim publishing a joint state to the
    matching current command arriving back (`bench.timing_file` of the sim), p50/p99/max and deadline
@@ -15,6 +15,8 @@ part ran, docs/bench_results.md (the generated tables that docs/benchmarks.md ex
 2. The same with the CAN driver against two emulated drives and the leg in their own process
    (launch/robot.py --emulate): from the driver publishing a complete sample to the command back at
    the driver, with each node in its own process and with driver, VMC and planner composed.
+   The CAN log's cost inside one such run (bench/can_log_cost.py): hop-can-log started and stopped
+   on the bus, the loop's p99 with it over the p99 without, round by round.
 3. The calibration sweep: the vectorised batch against a loop of scipy's solve_ivp (bench/takeoff_ivp.py).
 4. Lockstep speed of sim + VMC + planner: simulated seconds per wall second, separate and composed.
 Everything runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a domain of its own.
@@ -49,7 +51,7 @@ from launcher import cpu_s  # noqa: E402
 OUT = REPO / "build" / "bench"
 DOC = REPO / "docs" / "bench_results.md"
 SAMPLE_S = 0.5   # the processes' CPU is read this often, so that a run that ends early still has its window
-PARTS = ("loop", "driver", "calibration", "lockstep")
+PARTS = ("loop", "driver", "canlog", "calibration", "lockstep")
 PID_LINE = re.compile(r"launcher: started (\S+) \(pid (\d+)\)")
 PERIOD_S = float(load_parameters(REPO / "config" / "robot.yaml")["control_period_s"])   # 2 ms
 FAST_PERIOD_S = 0.001   # issue 26: the default layout at 1 kHz as well
@@ -279,6 +281,21 @@ def bench_calibration(budget_s: float) -> dict[str, Any] | None:
     return compare(budget_s)
 
 
+#: The CAN log's windows as the table names them
+CANLOG_KINDS = {"off": "none", "on": "hop-can-log (as --record starts it)", "per-frame": "woken by each frame"}
+
+
+def bench_canlog(rounds: int, env: dict[str, str]) -> dict[str, Any] | None:
+    """The CAN log's cost inside one robot run, the logger as --record starts it against none."""
+    import can_log_cost
+
+    return can_log_cost.measure(env, ["off", "on"], rounds, CANLOG_WINDOW_S)
+
+
+#: each window of the CAN log's comparison [s]
+CANLOG_WINDOW_S = 8.0
+
+
 def fmt(v: float, digits: int = 2) -> str:
     return "-" if v is None or not np.isfinite(v) else f"{v:.{digits}f}"
 
@@ -326,6 +343,22 @@ def markdown(res: dict[str, Any]) -> str:
                          f"{fmt(s['deadline_miss_pct'])} % | "
                          f"{fmt(s['period_p50_ms'])} / {fmt(s['period_p99_ms'])} / {fmt(s['period_max_ms'])} | {cpu} |")
         lines.append("")
+    if res.get("canlog"):
+        c = res["canlog"]
+        lines += ["**The CAN log inside one robot run** (bench/can_log_cost.py: launch/robot.py --emulate --record "
+                  "--no-can-log, hop-can-log started on its bus and stopped again, a window of each kind per round, "
+                  f"{c['window_s']:.0f} s each, the order rotated; {c['runs']} run(s))", "",
+                  "| logger | rounds | p99 with / without, per round: median [90 % interval] | pooled p99 [ms] | "
+                  "pooled ratio | logger CPU [% of a core] |", "|---|---:|---|---:|---:|---:|"]
+        for kind in ("off", "on", "per-frame"):
+            s = c.get(kind)
+            if s is None:
+                continue
+            ratio = (f"{s['ratio_median']:.3f} [{s['ratio_lo']:.3f}, {s['ratio_hi']:.3f}]" if "ratio_median" in s
+                     else "1 (the baseline)")
+            lines.append(f"| {CANLOG_KINDS[kind]} | {s['rounds']} | {ratio} | {s['pooled_p99_ms']:.3f} | "
+                         f"{s.get('pooled_ratio', 1.0):.3f} | {s['cpu_pct']:.1f} |")
+        lines.append("")
     if "calibration" in res:
         c = res["calibration"]
         lines += ["**Calibration sweep** (the takeoff simulations of hop-calibrate)", "",
@@ -353,6 +386,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--driver-seconds", type=float, default=30.0)
     ap.add_argument("--lockstep-seconds", type=float, default=12.0, help="wall seconds per lockstep run")
     ap.add_argument("--ivp-budget-s", type=float, default=100.0, help="wall time for the solve_ivp loop [s]")
+    ap.add_argument("--canlog-rounds", type=int, default=8, help="rounds of the CAN log's comparison")
     ap.add_argument("--only", default=",".join(PARTS))
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
@@ -370,6 +404,8 @@ def main(argv: list[str] | None = None) -> int:
         res["loop"], res["loop_seconds"] = bench_loop(args.seconds, env), args.seconds
     if "driver" in only:
         res["driver"], res["driver_seconds"] = bench_driver(args.driver_seconds, env), args.driver_seconds
+    if "canlog" in only:
+        res["canlog"] = bench_canlog(args.canlog_rounds, env)
     if "calibration" in only:
         calibration = bench_calibration(args.ivp_budget_s)
         if calibration is not None:

@@ -122,8 +122,9 @@ PLANTS: dict[str, tuple[str, Callable[[Params], None]]] = {
 
 
 def _file_stem(name: str) -> str:
-    """A plant's (or an adaptation's) name as a file name: every character but letters and digits a dash."""
-    return "".join(c if c.isalnum() else "-" for c in name)
+    """A plant's (or an adaptation's) name as a file name: + and - spelt out ("trunk -10 %" and
+    "trunk +10 %" apart), every other character but letters and digits a dash."""
+    return "".join(c if c.isalnum() else {"+": "plus", "-": "minus"}.get(c, "-") for c in name)
 
 
 def plant_names(ap: argparse.ArgumentParser, only: str) -> list[str]:
