@@ -75,6 +75,31 @@ def test_a_liftoff_dated_off_counts_from_higher_up_the_stance_and_its_error_says
     assert std == pytest.approx(v * sigma, rel=0.05) and flight_only < 0.6 * std
 
 
+def test_a_liftoff_where_the_force_ran_out_is_as_uncertain_as_that_line():
+    """Dated by the force's line (before the rate's clock, which waits for the flight current): its
+    time's standard deviation is the fit's: the scatter of the zero over noisy ramps (3 N of noise
+    on 5 values falling by 10 N each, the zero 1.5 ms past the last: ~0.6 ms), not the 5 ms by
+    which the two clocks differ here."""
+    from hop_height.flight_arc import liftoff_time_std_s
+    from hop_height.liftoff import LiftoffRule, LiftoffSearch, date_liftoff
+    from hop_height.sample import Sample
+
+    rule, rng = LiftoffRule(11.0, 0.2, 0.012, 5), np.random.default_rng(11)
+    stance = tuple(Sample(t, 0.57, 0.57, 3.0, 3.0) for t in (0.998, 1.000))
+    mids = 0.991 + 0.002 * np.arange(5)
+    zeros, stds = [], []
+    for _ in range(2000):
+        window = tuple((t, 5000.0 * (1.0005 - t) + rng.normal(0.0, 3.0), 0.0) for t in mids)
+        lo = date_liftoff(rule, LiftoffSearch(1.000, window, 1.0, stance), 1.0055, 1.0)
+        assert lo.t_s == lo.t_force_s
+        zeros.append(lo.t_s)
+        stds.append(liftoff_time_std_s(lo, math.inf))
+    print(f"zero's scatter {np.std(zeros) * 1e3:.3f} ms, reported {np.mean(stds) * 1e3:.3f} ms")
+    assert np.mean(zeros) == pytest.approx(1.0005, abs=1e-4)
+    assert np.mean(stds) == pytest.approx(np.std(zeros), rel=0.15)
+    assert 4e-4 < np.std(zeros) < 8e-4
+
+
 def test_the_rail_filter_recovers_a_known_friction_from_noisy_flights():
     """Flights at a = 1.6 m/s^2 (a rail 35 % stiffer than the prior's 1.19), each end dated with
     0.3 ms of noise, heights at the encoder's step (4 um at the hip), the COM's liftoff speed with
@@ -129,10 +154,10 @@ def test_a_foot_that_came_back_makes_the_liftoff_uncertain():
 
     stance = (Sample(0.998, 0.57, 0.57, 3.0, 3.0), Sample(1.000, 0.576, 0.576, 3.0, 3.0))
 
-    def liftoff(forces):
+    def liftoff(forces):   # dated by the rate's drop, the force's line 0.2 ms later
         window = tuple((0.991 + 0.002 * i, f, 0.0) for i, f in enumerate(forces))
         search = LiftoffSearch(1.000, window, 1.0, stance)
-        return Liftoff(1.0005, 0.577, 3.0, search, 1.0006, 1.0004, stance[-1])
+        return Liftoff(1.0005, 0.577, 3.0, search, 1.0005, 1.0007, stance[-1])
 
     steady = liftoff_time_std_s(liftoff((50.0, 40.0, 30.0, 20.0, 10.0)), 10.0)
     assert steady == pytest.approx(1e-4)

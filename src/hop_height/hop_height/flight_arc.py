@@ -6,8 +6,8 @@ At the dated liftoff and touchdown the toe stands, so the encoders give the hip'
 COM's offset below it (ComTerms, at the planner's link scale): two points of the COM's arc and the
 time between them give its rise (summit_asymmetric), and the trunk's rise is that plus the offset
 at liftoff minus the offset at the apex. A point dated late but on the arc changes nothing. The
-standard error comes from how well each end is dated (the liftoff's two clocks, the touchdown's
-interval; a liftoff dated later also counts from higher up) and from a's. RailFilter estimates a
+standard error comes from how well each end is dated (the liftoff's force line, bounce or clocks,
+the touchdown's interval; a liftoff dated later also counts from higher up) and from a's. RailFilter estimates a
 from the flight time and the COM's liftoff speed.
 """
 
@@ -175,13 +175,17 @@ def rail_update(params: RailParams, state: RailFilter, lo: ArcEnd, td: ArcEnd, s
 
 def liftoff_time_std_s(liftoff: Liftoff, chatter_margin_n: float) -> float:
     """How uncertain the liftoff's time is: dated at the last touch of a foot that bounced, as half
-    that interval (it is anywhere in it, or early in the next); else as its two clocks (the rate's
-    drop, the force's end) disagree, or, with one, as a stance interval; and where the force rose
-    again by more than chatter_margin_n on its way down but no touch was found, over half the time
-    from there to the liftoff: the last touch may have been anywhere in it."""
+    that interval (it is anywhere in it, or early in the next); dated where the force's line ran
+    out, as that line's standard error (the rate's clock comes a period or more later: the flight
+    current's delay, not a doubt); dated by the rate's drop, as the two clocks disagree, or, with
+    one, as a stance interval; and where the force rose again by more than chatter_margin_n on its
+    way down but no touch was found, over half the time from there to the liftoff: the last touch
+    may have been anywhere in it."""
     if liftoff.touch_interval_s > 0.0:
         return liftoff.touch_interval_s / 2.0
-    if math.isfinite(liftoff.t_kin_s) and math.isfinite(liftoff.t_force_s):
+    if math.isfinite(liftoff.t_force_s) and liftoff.t_force_s <= liftoff.t_s:
+        std = liftoff.t_force_std_s
+    elif math.isfinite(liftoff.t_kin_s) and math.isfinite(liftoff.t_force_s):
         std = abs(liftoff.t_kin_s - liftoff.t_force_s) / 2.0
     else:
         stance = liftoff.search.stance

@@ -69,6 +69,7 @@ class Liftoff(NamedTuple):
     t_force_s: float = math.inf   # where the force ran out (inf: it was not falling)
     sample: Sample | None = None  # the stance sample the hip's height and rate come from
     touch_interval_s: float = 0.0  # > 0: the force bounced, t_force_s is in the last touch's interval, this long
+    t_force_std_s: float = 0.0    # the standard error of t_force_s where the line dated it (its fit's)
 
 
 def force_window(window: ForceWindow, prev: Sample | None, x: Sample, fit_samples: int) -> ForceWindow:
@@ -117,26 +118,32 @@ def last_touch_s(rule: LiftoffRule, search: LiftoffSearch, scale: float, level: 
     return mid1, dt
 
 
-def force_ran_out_s(rule: LiftoffRule, search: LiftoffSearch, scale: float) -> tuple[float, float]:
-    """(where the force ran out, the touch interval: > 0 where it bounced, last_touch_s) at link
-    scale `scale`: else where a straight line through the unfiltered values up to the decision
-    reaches zero (least squares; the velocity noise differentiated in the estimate averages down
-    over the samples), not before the interval that ended at the decision began; inf when the force
-    was not falling. Zero, not the flight's level: what the estimate reads in the flight, where the
+def force_ran_out_s(rule: LiftoffRule, search: LiftoffSearch, scale: float) -> tuple[float, float, float]:
+    """(where the force ran out, the touch interval: > 0 where it bounced, last_touch_s; the line's
+    standard error) at link scale `scale`: else where a straight line through the unfiltered values
+    up to the decision reaches zero (least squares; the velocity noise differentiated in the
+    estimate averages down over the samples), not before the interval that ended at the decision
+    began, with the standard error of that zero from the fit's residuals; inf when the force was
+    not falling. Zero, not the flight's level: what the estimate reads in the flight, where the
     flight VMC swings the links, is not what it read in the stance (massless links: 12 N in the
     flight, 0 at the end of the stance)."""
     touch = last_touch_s(rule, search, scale, flight_level_n(rule, search, scale))
     if math.isfinite(touch[0]):
-        return touch
+        return (*touch, 0.0)
     window = search.window
     if len(window) < 2:
-        return math.inf, 0.0
+        return math.inf, 0.0, 0.0
     t = np.array([w[0] for w in window])
     f = np.array([_at(search, scale, w) for w in window])
-    slope, offset = np.polyfit(t - t[-1], f, 1)
+    tau = t - t[-1]
+    slope, offset = np.polyfit(tau, f, 1)
     if not slope < 0.0:
-        return math.inf, 0.0
-    return max(float(t[-1] - offset / slope), search.stance[0].t_s), 0.0
+        return math.inf, 0.0, 0.0
+    zero = -offset / slope
+    n, spread = len(tau), float(np.sum((tau - tau.mean()) ** 2))
+    resid = f - (slope * tau + offset)
+    var = float(resid @ resid) / (n - 2) / slope ** 2 * (1.0 / n + (zero - tau.mean()) ** 2 / spread) if n > 2 else 0.0
+    return max(float(t[-1] + zero), search.stance[0].t_s), 0.0, math.sqrt(var)
 
 
 def rate_drop_m_s(g_up_m_s2: float, ref: Sample, x: Sample) -> float:
@@ -152,7 +159,7 @@ def date_liftoff(rule: LiftoffRule, search: LiftoffSearch, t_kin: float, scale: 
     decision (the earliest the flight current reaches the motors). The hip's height and rate
     there: the last stance sample at or before it, extrapolated with its rate (the earliest one
     backwards)."""
-    t_force, touch_s = force_ran_out_s(rule, search, scale)
+    t_force, touch_s, force_std = force_ran_out_s(rule, search, scale)
     stance = search.stance
     if math.isfinite(t_kin):
         t_lo = min(t_kin, t_force)
@@ -163,7 +170,7 @@ def date_liftoff(rule: LiftoffRule, search: LiftoffSearch, t_kin: float, scale: 
     before = [p for p in stance if p.t_s <= t_lo + 1e-12]
     p = before[-1] if before else stance[0]
     return Liftoff(t_lo, p.hip_height_m + p.trunk_rate_m_s * (t_lo - p.t_s), p.trunk_rate_m_s, search, t_kin,
-                   t_force, p, touch_s if t_force <= t_lo else 0.0)
+                   t_force, p, touch_s if t_force <= t_lo else 0.0, force_std)
 
 
 def advance_liftoff_search(rule: LiftoffRule, search: LiftoffSearch, x: Sample,
