@@ -58,6 +58,35 @@ def test_the_correct_setup_passes_every_check_and_is_learnt_back():
     assert len(stops) == 2
 
 
+def test_a_master_that_stalls_in_a_step_repeats_it_and_blames_nothing(monkeypatch):
+    """This process stops for 1 s in the middle of joint 1's current step (a loaded machine: once
+    in the suite it stopped for 0.35 s): both drives fault by themselves (no heartbeat), so that
+    step moved nothing. The tool resets and enables them and repeats the step, says so, and learns
+    the joint as without the stall; no polarity blamed."""
+    from hop_driver.commission import Commissioner
+
+    cycles, stalled = Commissioner._cycles, []
+
+    def stalling(self, master, count, command, until=None):
+        def late(k, r):
+            if k == 20 and not stalled and getattr(master, "on_sample", None) is not None:
+                stalled.append(True)
+                import time
+
+                time.sleep(1.0)
+            return command(k, r)
+        return cycles(self, master, count, late, until)
+
+    monkeypatch.setattr(Commissioner, "_cycles", stalling)
+    result = commission("none", PARAMS, log=lambda s: None)
+    assert stalled
+    assert [c for c in result.checks if c.status is not Status.PASS] == []
+    steps = [c.what for c in result.checks if c.step == "step"]
+    assert len(steps) == 2 and "repeated: a drive left operation enabled" in steps[0], steps
+    joint = emulator_defaults().motor
+    assert result.fits[0].inertia_kgm2 == pytest.approx(joint["inertia_kgm2"], rel=0.15)
+
+
 @pytest.mark.parametrize("mistake", sorted(EXPECTED))
 def test_each_mistake_is_named_with_its_fix_and_nothing_else_fails(mistake):
     step, what, fix = EXPECTED[mistake]

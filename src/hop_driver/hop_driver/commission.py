@@ -318,7 +318,10 @@ class Commissioner:
                            "" if ok else "read 0x603F (the error code) of the drive that did not enable")])
         return ok
 
-    def _step(self, master: ElmoMaster, j: int) -> None:
+    def _step(self, master: ElmoMaster, j: int, repeated: str = "") -> None:
+        """One joint's current step and its fit. A drive that left operation enabled during it (its
+        consumer heartbeat timed out: this process stalled, a loaded laptop) applied no step: the
+        drives are reset and enabled again and the step repeated once, said in its check."""
         c, s = master.config, self.settings
         n, period = len(c.node_ids), c.cycle_period_s
         on = int(round(s.step_s / period))
@@ -336,6 +339,15 @@ class Commissioner:
         finally:
             master.on_sample = None
         rows = [r for r in rows if math.isfinite(r.sample_time_s)]
+        left = next((r.states for r in rows if any(st is not State.OPERATION_ENABLED for st in r.states)), None)
+        if left is not None:
+            what = f"a drive left operation enabled during the step ({[st.value for st in left]})"
+            if not repeated and self._reenable(master):
+                return self._step(master, j, f" (repeated: {what})")
+            self._check([Check("step", Status.FAIL, f"{c.joints[j]}: {what}",
+                               "the drives stop when the master's heartbeat or set points stop: run the tool "
+                               "where nothing else loads the machine, check the bus (candump)")])
+            return
         if len(rows) < on:
             self._check([Check("step", Status.FAIL, f"{c.joints[j]}: {len(rows)} samples in {2 * on} cycles",
                                "the drives' TPDOs do not come at every SYNC: check the bus load and wiring")])
@@ -358,7 +370,8 @@ class Commissioner:
         self._check([Check("step", Status.PASS if good else Status.WARN,
                            f"{name}: {step_a:+.1f} A moved it {moved:+.4f} rad; fit J {fit.inertia_kgm2:.4f} kg m^2, "
                            f"B {fit.viscous_nms_per_rad:.3f} N m s/rad, S {fit.static_nm:.3f} N m, "
-                           f"K {fit.stiffness_nm_per_rad:.2f} N m/rad (R^2 {fit.r_squared:.3f}, {fit.samples} samples)",
+                           f"K {fit.stiffness_nm_per_rad:.2f} N m/rad (R^2 {fit.r_squared:.3f}, {fit.samples} "
+                           f"samples){repeated}",
                            "" if good else "the fit is poor: a longer commission.step_s or a larger step current")])
 
     def _actuator_fit(self, joints: int) -> None:
@@ -368,6 +381,14 @@ class Commissioner:
             self.result.actuator_fit = {
                 "viscous_friction_nms_per_rad": round(float(np.mean([f.viscous_nms_per_rad for f in fits])), 4),
                 "static_friction_nm": round(float(np.mean([f.static_nm for f in fits])), 4)}
+
+    def _reenable(self, master: ElmoMaster) -> bool:
+        """Faults reset as after the supervision check, then enabled again."""
+        n, period = len(master.config.node_ids), master.config.cycle_period_s
+        self._cycles(master, int(master.config.fault_reset_timeout_s / period) + 5,
+                     lambda k, r: ([0.0] * n, fault_reset_controlwords(k, r.states)))
+        master.pop_emcy()
+        return self._enable(master)
 
     def _supervision(self, master: ElmoMaster) -> None:
         """Our heartbeat and SYNC stop: each drive must report 0x8130 within its consumer time,
