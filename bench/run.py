@@ -285,15 +285,15 @@ def bench_calibration(budget_s: float) -> dict[str, Any] | None:
 CANLOG_KINDS = {"off": "none", "on": "hop-can-log (as --record starts it)", "per-frame": "woken by each frame"}
 
 
+#: each window of the CAN log's comparison [s]
+CANLOG_WINDOW_S = 8.0
+
+
 def bench_canlog(rounds: int, env: dict[str, str]) -> dict[str, Any] | None:
     """The CAN log's cost inside one robot run, the logger as --record starts it against none."""
     import can_log_cost
 
     return can_log_cost.measure(env, ["off", "on"], rounds, CANLOG_WINDOW_S)
-
-
-#: each window of the CAN log's comparison [s]
-CANLOG_WINDOW_S = 8.0
 
 
 def fmt(v: float, digits: int = 2) -> str:

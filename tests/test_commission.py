@@ -6,6 +6,7 @@ synthetic data."""
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -71,8 +72,6 @@ def test_a_master_that_stalls_in_a_step_repeats_it_and_blames_nothing(monkeypatc
         def late(k, r):
             if k == 20 and not stalled and getattr(master, "on_sample", None) is not None:
                 stalled.append(True)
-                import time
-
                 time.sleep(1.0)
             return command(k, r)
         return cycles(self, master, count, late, until)

@@ -384,9 +384,7 @@ class Commissioner:
 
     def _reenable(self, master: ElmoMaster) -> bool:
         """Faults reset as after the supervision check, then enabled again."""
-        n, period = len(master.config.node_ids), master.config.cycle_period_s
-        self._cycles(master, int(master.config.fault_reset_timeout_s / period) + 5,
-                     lambda k, r: ([0.0] * n, fault_reset_controlwords(k, r.states)))
+        self._fault_reset_cycles(master)
         master.pop_emcy()
         return self._enable(master)
 
@@ -428,11 +426,16 @@ class Commissioner:
         master.pop_emcy()
         self._reset(master)
 
-    def _reset(self, master: ElmoMaster) -> None:
+    def _fault_reset_cycles(self, master: ElmoMaster) -> None:
+        """The drives' fault reset (DS402 transition 15) over a fixed number of cycles: the readings
+        before the first new SYNC are from before the silence."""
         n, period = len(master.config.node_ids), master.config.cycle_period_s
-        # a fixed number of cycles: the readings before the first new SYNC are from before the silence
         self._cycles(master, int(master.config.fault_reset_timeout_s / period) + 5,
                      lambda k, r: ([0.0] * n, fault_reset_controlwords(k, r.states)))
+
+    def _reset(self, master: ElmoMaster) -> None:
+        n = len(master.config.node_ids)
+        self._fault_reset_cycles(master)
         rows = self._cycles(master, 5, lambda k, r: ([0.0] * n, disable_controlwords(n)))
         states = rows[-1].states
         ok = not any(s in FAULT_STATES for s in states)

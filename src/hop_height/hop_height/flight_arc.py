@@ -7,8 +7,8 @@ COM's offset below it (ComTerms, at the planner's link scale): two points of the
 time between them give its rise (summit_asymmetric), and the trunk's rise is that plus the offset
 at liftoff minus the offset at the apex. A point dated late but on the arc changes nothing. The
 standard error comes from how well each end is dated (the liftoff's force line, bounce or clocks,
-the touchdown's interval; a liftoff dated later also counts from higher up) and from a's. RailFilter estimates a
-from the flight time and the COM's liftoff speed.
+the touchdown's interval; a liftoff dated later also counts from higher up) and from a's.
+RailFilter estimates a from the flight time and the COM's liftoff speed.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from hop_height.liftoff import Liftoff
+from hop_height.liftoff import Liftoff, first_rise
 from hop_height.sample import Sample
 from hop_height.summit import summit_asymmetric
 from hop_vmc.config import RobotModel
@@ -191,9 +191,9 @@ def liftoff_time_std_s(liftoff: Liftoff, chatter_margin_n: float) -> float:
         stance = liftoff.search.stance
         std = (stance[-1].t_s - stance[0].t_s) / max(1, len(stance) - 1) / math.sqrt(12.0)
     window = liftoff.search.window
-    rose = [w0[0] for w0, w1 in zip(window, window[1:]) if w1[1] > w0[1] + chatter_margin_n]
-    if rose:
-        std = max(std, (liftoff.t_s - rose[0]) / 2.0)
+    rose = first_rise([w[1] for w in window], chatter_margin_n)
+    if rose is not None:
+        std = max(std, (liftoff.t_s - window[rose][0]) / 2.0)
     return std
 
 

@@ -6,14 +6,14 @@ relative to the toe, which follows the trunk while the toe stands, drops away fr
 continuation once the flight VMC pulls the foot up (the kinematic liftoff, extrapolated back to
 where the drop began), unless the force ran out before: a line through the last unfiltered values
 reached zero first or, where the force rose again on its way down (a foot that bounces), the
-interval of its last touch. The touchdown is back-dated within the last
-sample interval from the leg's rate before and after the impact (touchdown_time).
+interval of its last touch. The touchdown is back-dated within the last sample interval from the
+leg's rate before and after the impact (touchdown_time).
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -23,6 +23,10 @@ from hop_height.sample import Sample
 #: the sample before is this fraction of the rate drop threshold (0.05 m/s at 0.2: above the
 #: stance's few hundredths, below a quarter interval of the pull's ~0.5 m/s per 2 ms)
 BEGUN_DROP_FRACTION = 0.25
+
+#: A bounce is looked for up to this many force values after the decision, its last touch up to
+#: one more (MuJoCo's ball: the decision came 1-3.4 ms before the last touch)
+BOUNCE_AFTER_VALUES = 2
 
 #: (interval middle [s], unfiltered F_z, its links' part [N]) of one sample, newest last
 ForceWindow = tuple[tuple[float, float, float], ...]
@@ -95,16 +99,21 @@ def flight_level_n(rule: LiftoffRule, search: LiftoffSearch, scale: float) -> fl
     return float(np.median(values)) if values else 0.0
 
 
+def first_rise(values: Sequence[float], margin: float) -> int | None:
+    """The index of the first value the next one exceeds by more than margin (a foot that left
+    and came back); None where none does."""
+    return next((k for k, (a, b) in enumerate(zip(values, values[1:])) if b > a + margin), None)
+
+
 def last_touch_s(rule: LiftoffRule, search: LiftoffSearch, scale: float, level: float) -> tuple[float, float]:
     """(where the foot last left, the interval it was dated in) when the force bounced on its way
-    down (a value above the one before by rule.chatter_n, up to the second after the decision);
-    (inf, 0) otherwise. The last touch is in the last interval whose value is rule.touch_n above the
-    flight's level (up to the third value after the decision): where the line from the value before
-    reaches the level when it was falling into it, else the interval's middle."""
-    series = search.window + search.after[:3]
+    down (a value above the one before by rule.chatter_n, up to BOUNCE_AFTER_VALUES after the
+    decision); (inf, 0) otherwise. The last touch is in the last interval whose value is
+    rule.touch_n above the flight's level (up to one value more): where the line from the value
+    before reaches the level when it was falling into it, else the interval's middle."""
+    series = search.window + search.after[:BOUNCE_AFTER_VALUES + 1]
     f = [_at(search, scale, w) for w in series]
-    upto = len(search.window) + 2
-    if not any(b > a + rule.chatter_n for a, b in zip(f[:upto], f[1:upto])):
+    if first_rise(f[:len(search.window) + BOUNCE_AFTER_VALUES], rule.chatter_n) is None:
         return math.inf, 0.0
     touched = [j for j in range(1, len(f)) if f[j] - level > rule.touch_n]
     if not touched:
@@ -181,12 +190,8 @@ def advance_liftoff_search(rule: LiftoffRule, search: LiftoffSearch, x: Sample,
         return search
     search = search._replace(after=search.after + tuple(force[-1:]))
     timed_out = x.t_s - search.t_decided_s > rule.search_s
-    if math.isfinite(search.t_kin_s):   # the drop dated: waiting for the force's flight level
-        if timed_out or x.t_s - search.t_decided_s >= rule.level_s:
-            return date_liftoff(rule, search, search.t_kin_s, search.scale)
-        return search
     ref = search.stance[-1]
-    if search.dropped is not None:
+    if search.dropped is not None and not math.isfinite(search.t_kin_s):
         # the drop grows linearly from the liftoff: back along the line through the two samples,
         # measured from the stance sample before ref when ref itself had begun to drop (the pull
         # began inside ref's interval, too little to cross the threshold by ref)
@@ -197,6 +202,7 @@ def advance_liftoff_search(rule: LiftoffRule, search: LiftoffSearch, x: Sample,
         growth = (d2 - d1) / (x.t_s - search.dropped.t_s)
         t_kin = search.dropped.t_s - d1 / growth if growth > 0.0 else base.t_s
         search = search._replace(t_kin_s=min(max(t_kin, base.t_s), search.dropped.t_s))
+    if math.isfinite(search.t_kin_s):   # the drop dated: the liftoff once the force's flight level is in
         if timed_out or x.t_s - search.t_decided_s >= rule.level_s:
             return date_liftoff(rule, search, search.t_kin_s, search.scale)
         return search

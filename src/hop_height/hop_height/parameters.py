@@ -235,8 +235,9 @@ SPECS: dict[str, ParamSpec] = {
     "planner.liftoff_level_s": ParamSpec(
         0.01,
         "the force estimate's level in the flight (joint friction and link inertia the model lacks): the "
-        "median of its values from the second sample after the liftoff decision up to this after it; the "
-        "line through the last values dates the liftoff where it reaches that level [s]",
+        "median of its values from the second sample after the liftoff decision up to this after it, which "
+        "a bouncing foot's last touch is measured from (planner.liftoff_touch_n); the search waits that "
+        "long [s]",
         0.0,
         1.0,
         True,
