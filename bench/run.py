@@ -4,7 +4,7 @@ simulator, measured side by side in one run. Writes build/bench/results.{md,json
 part ran, docs/bench_results.md (the generated tables that docs/benchmarks.md explains).
 
     bench/run.py [--seconds 60] [--driver-seconds 30] [--lockstep-seconds 20] [--ivp-budget-s 150]
-                 [--canlog-rounds 8] [--only loop,driver,canlog,calibration,lockstep]
+                 [--canlog-rounds 8] [--only loop,floor,driver,canlog,calibration,lockstep]
 
 1. Control-loop latency (sim in real time, 500 Hz): from the sim publishing a joint state to the
    matching current command arriving back (`bench.timing_file` of the sim), p50/p99/max and deadline
@@ -12,13 +12,16 @@ part ran, docs/bench_results.md (the generated tables that docs/benchmarks.md ex
    rclpy's default executor (the baseline), the same with the EventsExecutor, and sim + VMC +
    planner composed in one process. Also the CPU of every process per cycle and the period jitter
    of the sim's loop.
-2. The same with the CAN driver against two emulated drives and the leg in their own process
+2. What one message costs any rclpy node here (bench/dds_floor.py: a 500 Hz JointState to a raw
+   EventsExecutor reader that does nothing, reliable and best effort), the floor under the CPU
+   figures of 3, and the machine's speed (a Python loop) beside them.
+3. The same with the CAN driver against two emulated drives and the leg in their own process
    (launch/robot.py --emulate): from the driver publishing a complete sample to the command back at
    the driver, with each node in its own process and with driver, VMC and planner composed.
    The CAN log's cost inside one such run (bench/can_log_cost.py): hop-can-log started and stopped
    on the bus, the loop's p99 with it over the p99 without, round by round.
-3. The calibration sweep: the vectorised batch against a loop of scipy's solve_ivp (bench/takeoff_ivp.py).
-4. Lockstep speed of sim + VMC + planner: simulated seconds per wall second, separate and composed.
+4. The calibration sweep: the vectorised batch against a loop of scipy's solve_ivp (bench/takeoff_ivp.py).
+5. Lockstep speed of sim + VMC + planner: simulated seconds per wall second, separate and composed.
 Everything runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a domain of its own.
 """
 
@@ -51,7 +54,7 @@ from launcher import cpu_s  # noqa: E402
 OUT = REPO / "build" / "bench"
 DOC = REPO / "docs" / "bench_results.md"
 SAMPLE_S = 0.5   # the processes' CPU is read this often, so that a run that ends early still has its window
-PARTS = ("loop", "driver", "canlog", "calibration", "lockstep")
+PARTS = ("loop", "floor", "driver", "canlog", "calibration", "lockstep")
 PID_LINE = re.compile(r"launcher: started (\S+) \(pid (\d+)\)")
 PERIOD_S = float(load_parameters(REPO / "config" / "robot.yaml")["control_period_s"])   # 2 ms
 FAST_PERIOD_S = 0.001   # issue 26: the default layout at 1 kHz as well
@@ -285,6 +288,8 @@ def bench_calibration(budget_s: float) -> dict[str, Any] | None:
 CANLOG_KINDS = {"off": "none", "on": "hop-can-log (as --record starts it)", "per-frame": "woken by each frame"}
 
 
+#: the floor's runs: each reader this many times, alternated, for this long each [s]
+FLOOR_ROUNDS, FLOOR_SECONDS = 2, 10.0
 #: each window of the CAN log's comparison [s]
 CANLOG_WINDOW_S = 8.0
 
@@ -330,6 +335,20 @@ def markdown(res: dict[str, Any]) -> str:
                 us, pct = s["cpu_us_per_cycle"].get(n), s["cpu_pct"].get(n)
                 cells.append("" if us is None else f"{us:.0f} ({pct:.0f} %)")
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append("")
+    if "floor" in res:
+        f = res["floor"]
+        loop_s = f["python_loop_s"]
+        lines += ["**What one message costs** (bench/dds_floor.py: serialized JointStates every 2 ms to a raw "
+                  "EventsExecutor reader of depth 50 in another process that does nothing with them; each process's "
+                  f"CPU per message, every thread; {f['seconds']:.0f} s per run, the readers alternated; a "
+                  f"1e7-iteration Python loop {loop_s[0]:.2f} s before, {loop_s[1]:.2f} s after, 0.67 s on a quiet "
+                  "host)", "", "| reader | publisher [µs] | reader [µs] | lost / taken |", "|---|---|---|---|"]
+        for reader, runs in f["runs"].items():
+            pub = ", ".join(f"{x['publisher_us']:.0f}" for x in runs)
+            sub = ", ".join(f"{x['subscriber_us']:.0f}" for x in runs)
+            taken = ", ".join(f"{x['lost']} / {x['taken']}" for x in runs)
+            lines.append(f"| {reader.replace('_', ' ')} | {pub} | {sub} | {taken} |")
         lines.append("")
     if "driver" in res:
         lines += ["**Driver with two emulated drives** (launch/robot.py --emulate; joint state published -> command "
@@ -402,6 +421,10 @@ def main(argv: list[str] | None = None) -> int:
     start = time.monotonic()
     if "loop" in only:
         res["loop"], res["loop_seconds"] = bench_loop(args.seconds, env), args.seconds
+    if "floor" in only:
+        import dds_floor
+        print("bench: what one message costs a publisher and a reader (bench/dds_floor.py) ...", flush=True)
+        res["floor"] = dds_floor.measure_all(FLOOR_SECONDS, FLOOR_ROUNDS, env)
     if "driver" in only:
         res["driver"], res["driver_seconds"] = bench_driver(args.driver_seconds, env), args.driver_seconds
     if "canlog" in only:

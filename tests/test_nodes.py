@@ -200,6 +200,35 @@ def test_planner_node_takes_speed_targets_only_on_the_boom_and_in_range(ros):
     assert spin_until(lambda: boom.state.stride.target_m_s == -1.2)
 
 
+def test_planner_node_reads_joint_states_best_effort_on_the_wall_clock_and_reliable_in_lockstep(ros):
+    """A reliable reader costs the driver acknowledgements (docs/topics.md, "QoS"): the planner's
+    queue is best effort unless the sim waits for its tick; both take the driver's reliable
+    /joint_states."""
+    from rclpy.qos import ReliabilityPolicy
+
+    from hop_height.node import PlannerNode
+
+    ctx, add, spin_until = ros
+    wall = add(PlannerNode(context=ctx, namespace="wall"))
+    lockstep = add(PlannerNode(context=ctx, namespace="lockstep", parameter_overrides=[
+        Parameter("planner.publish_tick", value=True)]))
+    client = add(_client(ctx))
+    js = client.create_publisher(JointState, "/joint_states", CONTROL_QOS)   # as the driver offers them
+    assert spin_until(lambda: js.get_subscription_count() >= 2)
+    infos = client.get_subscriptions_info_by_topic("/joint_states")
+    readers = {i.node_namespace: i.qos_profile.reliability for i in infos}
+    assert readers == {"/wall": ReliabilityPolicy.BEST_EFFORT, "/lockstep": ReliabilityPolicy.RELIABLE}
+    model = load_robot_model(CONFIG / "robot.yaml")
+    q = inverse_kinematics(model.geometry, 0.45, 0.05)
+    t_ns = [1_000_000_000]
+
+    def publish_and_count() -> bool:
+        t_ns[0] += 2_000_000
+        js.publish(joint_state_to_msg(time_from_ns(t_ns[0]), ["joint1", "joint2"], q, [0.0, 0.0], [0.0, 0.0]))
+        return wall.counts["joint_states"] >= 3 and lockstep.counts["joint_states"] >= 3
+    assert spin_until(publish_and_count)
+
+
 def test_planner_node_draws_the_leg_only_while_someone_looks(ros):
     """/hop/leg_markers: nothing is built without a subscriber; with one, a MarkerArray in frame
     world at markers.rate_hz of the joint states' time (not of the wall clock), with the toe where

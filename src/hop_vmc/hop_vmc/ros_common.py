@@ -27,13 +27,19 @@ from rclpy.signals import SignalHandlerOptions
 from hop_vmc.parameters import ParamSpec, Specs, defaults
 
 #: /joint_states and /hop/current_cmd: reliable, newest only. Measured here between two processes
-#: at 500 Hz, best effort lost 3-12 % of the messages and reliable ~0 %; with depth 1 a late
-#: retransmission never queues behind a newer sample (docs/topics.md, "QoS").
+#: at 500 Hz with the default executor, best effort lost 3-12 % of the messages and reliable ~0 %;
+#: with depth 1 a late retransmission never queues behind a newer sample (docs/topics.md, "QoS").
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
-#: The planner's joint states: reliable and 100 ms deep (it catches up on a backlog; see its node).
+#: The planner's joint states in lockstep: reliable and 100 ms deep (it catches up on a backlog;
+#: see its node), as the sim waits for its answer to each.
 SAMPLE_QUEUE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.VOLATILE)
+#: ... on the wall clock: best effort, as deep. A reliable reader costs the writer (the loop's
+#: process) its acknowledgements: bench/dds_floor.py, 2026-12-22, the publisher ~200 µs of CPU per
+#: message with a reliable reader, ~160 with this one; 0 lost by either (docs/topics.md, "QoS").
+SAMPLE_STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
+                               durability=DurabilityPolicy.VOLATILE)
 #: Targets, reports, summit heights: reliable, a few deep.
 SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
