@@ -94,7 +94,7 @@ demo: venv
 	$(BIN)/python launch/sim.py --lockstep --compose --duration $(DEMO_DURATION) --targets $(DEMO_TARGETS) \
 	  --grounds $(DEMO_GROUNDS) --report build/demo/report.json --record build/demo/bags --analyze --animate
 
-# Benchmarks (about 16 minutes on this 2-core machine): the 2 ms loop in real time with each node
+# Benchmarks (about 17 minutes on this 2-core machine): the 2 ms loop in real time with each node
 # in its own process (default executor, EventsExecutor) and composed, the driver with emulated
 # drives, the CAN log's cost inside one robot run, the calibration sweep against a solve_ivp loop,
 # lockstep speed. build/bench/results.md.

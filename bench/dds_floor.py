@@ -32,8 +32,8 @@ SEQ_OFFSET = 4
 
 
 def python_loop_s() -> float:
-    """Seconds of a 1e7-iteration Python loop: the machine's speed now (0.67 s on this 2-core
-    machine when quiet, 1-6 s when shared)."""
+    """Seconds of a 1e7-iteration Python loop: the machine's speed now (on this 2-core machine
+    0.29-6.0 s on one day, 2026-12-22, as the host beneath it was shared)."""
     t0, s = time.perf_counter(), 0
     for i in range(SPEED_LOOP):
         s += i

@@ -342,8 +342,9 @@ def markdown(res: dict[str, Any]) -> str:
         lines += ["**What one message costs** (bench/dds_floor.py: serialized JointStates every 2 ms to a raw "
                   "EventsExecutor reader of depth 50 in another process that does nothing with them; each process's "
                   f"CPU per message, every thread; {f['seconds']:.0f} s per run, the readers alternated; a "
-                  f"1e7-iteration Python loop {loop_s[0]:.2f} s before, {loop_s[1]:.2f} s after, 0.67 s on a quiet "
-                  "host)", "", "| reader | publisher [µs] | reader [µs] | lost / taken |", "|---|---|---|---|"]
+                  f"1e7-iteration Python loop {loop_s[0]:.2f} s before, {loop_s[1]:.2f} s after: the host's speed, "
+                  "which every CPU figure here scales with)", "",
+                  "| reader | publisher [µs] | reader [µs] | lost / taken |", "|---|---|---|---|"]
         for reader, runs in f["runs"].items():
             pub = ", ".join(f"{x['publisher_us']:.0f}" for x in runs)
             sub = ", ".join(f"{x['subscriber_us']:.0f}" for x in runs)
