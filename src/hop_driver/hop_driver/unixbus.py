@@ -105,8 +105,10 @@ class Hub:
         self.listeners: list[Callable[[can.Message], None]] = []
         # called on the hub's thread after every round in which all waiting frames were handed
         # on, and at least every idle_s: the drives' clock (their supervision then judges the
-        # master's heartbeat only after every frame that had arrived has been read)
-        self.on_idle: Callable[[], None] | None = None
+        # master's heartbeat only after every frame that had arrived has been read). What it
+        # returns, if not None, is the next idle_s: how long it may wait for frames before it wants
+        # to be called again [s]
+        self.on_idle: Callable[[], float | None] | None = None
         self.idle_s = 0.001
         self._selector = selectors.DefaultSelector()
         self._selector.register(self._server, selectors.EVENT_READ)
@@ -233,7 +235,9 @@ class Hub:
                 if not self._take(ready):
                     return
                 if self.on_idle is not None:
-                    self.on_idle()
+                    wait_s = self.on_idle()
+                    if wait_s is not None:
+                        self.idle_s = wait_s
             finally:   # what the round put on the bus, to each client in one datagram (in bus order)
                 round_, self._round = self._round, None
                 for client, frames in round_.items():

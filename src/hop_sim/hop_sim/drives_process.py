@@ -27,7 +27,14 @@ from hop_sim.leg_load import LegLoad
 from hop_vmc.config import config_path, load_parameters
 from hop_vmc.realtime import real_time
 
-TICK_S = 0.001   # the drives' clock
+TICK_S = 0.001   # the hub's first wait for frames, before the drives' clock has ticked [s]
+#: ... and at its coarsest: it ticks when its next event is due (a set point's deadline, the leg
+#: moving on without SYNCs, a heartbeat missing or due, a fault reaction ending) and at least this
+#: often. Ticking every 1 ms instead cost the drives' process more CPU (bench/drives_cycle.py,
+#: docs/benchmarks.md)
+MAX_TICK_S = 0.005
+#: A due event already past is taken at once; the wait until it never goes below this [s]
+MIN_TICK_S = 0.0002
 RELEASE_MARGIN_S = 0.5   # the leg is let go this long after the driver's soft start is over
 #: No SYNC for this many periods: the leg moves on by the wall clock (the set points held)
 LEG_HOLD_PERIODS = 2.0
@@ -81,19 +88,37 @@ def cut_landings_from_log(text: str, min_current_a: float) -> list[float]:
 class DrivesClock:
     """The drives' own clock, on the hub's thread after every frame that had arrived was handed on
     (`tick`): their supervision, the leg moved on by the wall clock when no SYNC comes, and what
-    they report printed, a line each."""
+    they report printed, a line each. It ticks when its next event is due (a set point's deadline,
+    the leg's hold running out) and at least every MAX_TICK_S, not at every frame."""
 
     def __init__(self, drives: list[EmulatedDrive], leg: LegLoad | None, clock: str, hold_s: float) -> None:
         self.drives, self.leg, self.clock, self.hold_s = drives, leg, clock, hold_s
         self._states = [d.state for d in drives]
         self._reported = [0, 0]   # hops and falls printed
-        self._last_tick_s = -math.inf
+        self._next_tick_s = -math.inf   # monotonic
 
-    def tick(self) -> None:
-        now, bus_now = time.monotonic(), time.time()
-        if now - self._last_tick_s < TICK_S:   # the drives' clock ticks at TICK_S, not at every frame
-            return
-        self._last_tick_s = now
+    def tick(self) -> float:
+        """Tick if due; the seconds until the next tick is due (the hub's wait for frames)."""
+        now = time.monotonic()
+        if now < self._next_tick_s:
+            return self._next_tick_s - now
+        bus_now = time.time()
+        self._tick(now, bus_now)
+        wait_s = min(MAX_TICK_S, self._next_due_bus_s() - bus_now, min(d.clock_due_s() for d in self.drives) - now)
+        wait_s = max(MIN_TICK_S, wait_s)
+        self._next_tick_s = now + wait_s
+        return wait_s
+
+    def _next_due_bus_s(self) -> float:
+        """The bus time of the drives' next event on the bus's clock: a set point's deadline
+        (0x1400:5), or with the leg on that clock the end of its hold (no SYNC for hold_s: it moves
+        on by the wall clock). Their own clock's events: EmulatedDrive.clock_due_s."""
+        due = min(d.rpdo_deadline_s() for d in self.drives)
+        if self.leg is not None and self.clock == "bus":
+            due = min(due, max(d.drive_time_s for d in self.drives) + self.hold_s)
+        return due
+
+    def _tick(self, now: float, bus_now: float) -> None:
         drives, leg = self.drives, self.leg
         if leg is not None and self.clock == "bus" and bus_now - max(d.drive_time_s for d in drives) > self.hold_s:
             # no SYNC: the leg does not wait for one. A set point's deadline (a timer in the drive's

@@ -445,6 +445,22 @@ class EmulatedDrive:
                 self._master_heartbeat_s = None   # one event; monitoring again from the next heartbeat
                 self._heartbeat_event(silent_ms)
 
+    def clock_due_s(self) -> float:
+        """When tick() next has something to do by the drive's own clock (monotonic; inf: nothing):
+        the master's heartbeat counted missing (0x1016), its own heartbeat due without SYNCs
+        (0x1017), a fault reaction ending. The set point's deadline is on the bus's clock:
+        rpdo_deadline_s."""
+        due = math.inf
+        time_ms = self._get(Obj.CONSUMER_HEARTBEAT, 1) & 0xFFFF
+        if time_ms and self._master_heartbeat_s is not None:
+            due = self._master_heartbeat_s + time_ms / 1000.0
+        heartbeat_s = self._get(Obj.HEARTBEAT_PRODUCER) / 1000.0
+        if heartbeat_s:
+            due = min(due, max(self._heartbeat_sent_s, self.last_sync_read_s) + heartbeat_s)
+        if self.state is State.FAULT_REACTION_ACTIVE and self._fault_at_s is not None:
+            due = min(due, self.last_sync_read_s + self.motor.fault_reaction_s)
+        return due
+
     def _heartbeat_event(self, silent_ms: float) -> None:
         """CiA 301 heartbeat event: EMCY 0x8130, then the reaction of 0x6007."""
         option = self._get(Obj.ABORT_CONNECTION)
