@@ -225,6 +225,39 @@ def test_the_hub_hands_a_rounds_frames_to_each_client_in_one_datagram_in_bus_ord
         hub.close()
 
 
+def test_a_clients_batch_goes_to_the_hub_in_one_datagram_and_onto_the_bus_frame_by_frame(tmp_path):
+    """The driver's cycle sends its set points, SYNC and heartbeat together (send_batch): one
+    datagram to the hub, which puts each frame on the bus in order, to its listeners and to the
+    other clients, each with the batch's time, and counts each."""
+    import socket
+
+    from hop_driver import unixbus
+
+    hub = unixbus.Hub(str(tmp_path / "bus.sock"))
+    heard: list[int] = []
+    hub.listeners = [lambda m: heard.append(m.arbitration_id)]
+    other = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    other.connect(hub.path)
+    other.settimeout(WAIT_S)
+    bus = can.Bus(interface="hop_unix", channel=hub.path)
+    try:
+        until(lambda: hub.client_count == 2)
+        ids = [Cob.RPDO1 + 1, Cob.RPDO1 + 2, Cob.SYNC, Cob.HEARTBEAT + 127]
+        before = hub.frames
+        bus.send_batch([can.Message(arbitration_id=i, data=bytes([k]), is_extended_id=False)
+                        for k, i in enumerate(ids)])
+        assert until(lambda: len(heard) == 4)
+        assert heard == ids and hub.frames - before == 4
+        datagram = other.recv(4096)   # the other client: the four frames of the hub's round, in order
+        frames = [unixbus.FRAME.unpack_from(datagram, k * unixbus.FRAME.size) for k in range(4)]
+        assert len(datagram) == 4 * unixbus.FRAME.size and [f[0] for f in frames] == ids
+        assert len({f[4] for f in frames}) == 1 and frames[0][4] > 0   # one time on the bus for all
+    finally:
+        other.close()
+        bus.shutdown()
+        hub.close()
+
+
 def test_the_filled_command_carries_each_samples_values_and_stamp():
     from hop_vmc.conversions import CurrentCmdOut, command_stamp_ns, current_cmd_from_msg
 

@@ -349,11 +349,10 @@ class ElmoMaster:
                 latest.boot_ups += 1
         return cb
 
-    def _send_heartbeat(self) -> None:
+    def _heartbeat_message(self) -> can.Message:
         """Our heartbeat (NMT state operational), which the drives consume (0x1016)."""
-        assert self.bus is not None
-        self.bus.send(can.Message(arbitration_id=Cob.HEARTBEAT + self.config.master_node_id,
-                                  data=bytes([NmtState.OPERATIONAL]), is_extended_id=False))
+        return can.Message(arbitration_id=Cob.HEARTBEAT + self.config.master_node_id,
+                           data=bytes([NmtState.OPERATIONAL]), is_extended_id=False)
 
     def _sdo_write(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str, value: int,
                    attempts: int = SDO_ATTEMPTS) -> None:
@@ -534,15 +533,23 @@ class ElmoMaster:
         """Send set points and SYNC (`reading()` has what the drives sent). Raises DriveError when a
         write to the bus fails (bus-off and the like)."""
         assert self.bus is not None
-        send, rpdo1, permille = self.bus.send, Cob.RPDO1, self.to_permille
+        rpdo1, permille = Cob.RPDO1, self.to_permille
+        frames = [can.Message(arbitration_id=rpdo1 + node_id, is_extended_id=False,
+                              data=encode_rpdo1(Rpdo1(word, permille(i, float(current)))))
+                  for i, (node_id, word, current) in enumerate(zip(self.config.node_ids, controlwords, current_a))]
+        if self._sync_task is None:
+            frames.append(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
+        if self.cycles % self.heartbeat_every == 0:
+            frames.append(self._heartbeat_message())
         try:
-            for i, (node_id, word, current) in enumerate(zip(self.config.node_ids, controlwords, current_a)):
-                data = encode_rpdo1(Rpdo1(word, permille(i, float(current))))
-                send(can.Message(arbitration_id=rpdo1 + node_id, data=data, is_extended_id=False))
-            if self._sync_task is None:
-                send(can.Message(arbitration_id=Cob.SYNC, data=b"", is_extended_id=False))
-            if self.cycles % self.heartbeat_every == 0:
-                self._send_heartbeat()
+            # an interface that takes frames together (hop_unix: one datagram, one wake-up of the
+            # hub) gets them so, in the same order; any other one frame by frame
+            send_batch = getattr(self.bus, "send_batch", None)
+            if send_batch is not None:
+                send_batch(frames)
+            else:
+                for frame in frames:
+                    self.bus.send(frame)
         except can.CanError as err:
             raise DriveError(f"CAN write failed: {err}") from err
         self.cycles += 1

@@ -27,7 +27,10 @@ FILTER = struct.Struct("<II")
 _EXTENDED_FLAG, _EXTENDED_GIVEN = 0x8000_0000, 0x4000_0000   # in a filter's id: the frame type it takes, if given
 MAX_FILTERS = 64
 _ID_MASK = 0x1FFF_FFFF   # the 29 bits of an extended identifier
-_DATAGRAM = max(FRAME.size, 1 + MAX_FILTERS * FILTER.size)   # the longest datagram a client sends
+#: A client's frames sent together (the master's set points and SYNC of one cycle: send_batch) go
+#: to the hub as one datagram of up to this many: one wake-up of the hub's thread, not one per frame
+TX_BATCH_FRAMES = 8
+_DATAGRAM = max(TX_BATCH_FRAMES * FRAME.size, 1 + MAX_FILTERS * FILTER.size)   # the longest datagram a client sends
 PENDING_FRAMES = 4096   # frames queued for a client that does not read; beyond: lost (counted)
 #: The frames the hub puts on the bus in one round of its thread (a SYNC, the drives' answers to it,
 #: the master's set points) go to each client as one datagram of up to this many frames: one
@@ -290,16 +293,21 @@ class Hub:
                     else:
                         self._filters = {k: v for k, v in self._filters.items() if k is not sock}
                 continue
-            if len(raw) != FRAME.size:   # closed (or garbage): the client is gone
+            if not raw or len(raw) % FRAME.size:   # closed (or garbage): the client is gone
                 self._drop(sock)
                 return
-            if not FRAME.unpack(raw)[4]:   # a sender that gave no time: now
-                raw = stamped(raw, time.time())
-            self.frames += 1
-            self._broadcast(raw, sock)
-            msg = decode(raw, self.path)
-            for listener in self.listeners:
-                listener(msg)
+            for k in range(0, len(raw), FRAME.size):   # one frame, or a client's batch (send_batch) in order
+                self._take_frame(raw[k:k + FRAME.size], sock)
+
+    def _take_frame(self, raw: bytes, sock: Any) -> None:
+        """One frame from a client onto the bus: to the other clients and to the hub's listeners."""
+        if not FRAME.unpack(raw)[4]:   # a sender that gave no time: now
+            raw = stamped(raw, time.time())
+        self.frames += 1
+        self._broadcast(raw, sock)
+        msg = decode(raw, self.path)
+        for listener in self.listeners:
+            listener(msg)
 
     def close(self) -> None:
         self._running = False
@@ -347,6 +355,14 @@ class UnixSocketBus(can.BusABC):
         the hub's socket has no room for is queued here, stamped with the time it was sent, and
         goes out before any newer one (at the next send or receive)."""
         self._transmit(encode(msg, time.time()))
+
+    def send_batch(self, msgs: list[can.Message]) -> None:
+        """Frames sent together, in order, as send() sends each (one time stamp for all): one
+        datagram of up to TX_BATCH_FRAMES to the hub, where send() takes one each. The driver's
+        cycle sends its set points and SYNC so (hop_driver.master.ElmoMaster.cycle)."""
+        now = time.time()
+        for k in range(0, len(msgs), TX_BATCH_FRAMES):
+            self._transmit(b"".join(encode(m, now) for m in msgs[k:k + TX_BATCH_FRAMES]))
 
     def _transmit(self, raw: bytes) -> None:
         with self._tx_lock:
