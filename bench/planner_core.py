@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """The planner's core per joint state, without ROS: the wall time of each core function per call
-inside hop_sim.closed_loop (10 s of hopping at 0.5 m on config/sim.yaml's plant), a warm loop
-with no sleep between samples. What the planner node's own work costs at best, beside the floor
-of bench/dds_floor.py (what taking a message costs).
+inside hop_sim.closed_loop (10 s of hopping at 0.5 m on config/sim.yaml's plant, the force
+estimate filtered as robot.yaml's contact.filter_hz), a warm loop with no sleep between samples.
+What the planner node's own work costs at best, beside the floor of bench/dds_floor.py (what
+taking a message costs).
 
     .venv/bin/python bench/planner_core.py [--seconds 10]
 """
@@ -22,7 +23,6 @@ from hop_sim.calibrate import ground_from_parameters
 from hop_vmc.config import RobotModel, config_path, load_parameters
 
 TIMED = ("planner_step", "estimate_step", "sample_from_joints", "current_abs_max_a", "vmc_step")
-CONTACT_CUTOFF_HZ = 60.0   # as tests/test_adaptation.py runs the closed loop
 
 
 def main() -> int:
@@ -48,7 +48,7 @@ def main() -> int:
     params = planner_params_from_parameters(robot, load_height_map())
     trace = closed_loop.run_closed_loop(RobotModel.from_parameters(sim), RobotModel.from_parameters(robot), params,
                                         ground_from_parameters(sim), args.seconds, target_schedule=[(0.0, 0.5)],
-                                        contact=ContactParams(CONTACT_CUTOFF_HZ))
+                                        contact=ContactParams(float(robot["contact.filter_hz"])))
     print(f"{len(trace.reports)} hops; µs per call:")
     for name in TIMED:
         print(f"  {name:20s} {spent[name] / max(calls[name], 1) * 1e6:6.1f}  ({calls[name]} calls)")

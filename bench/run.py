@@ -284,12 +284,20 @@ def bench_calibration(budget_s: float) -> dict[str, Any] | None:
     return compare(budget_s)
 
 
-#: The CAN log's windows as the table names them
-CANLOG_KINDS = {"off": "none", "on": "hop-can-log (as --record starts it)", "per-frame": "woken by each frame"}
-
-
 #: the floor's runs: each reader this many times, alternated, for this long each [s]
 FLOOR_ROUNDS, FLOOR_SECONDS = 2, 10.0
+
+
+def bench_floor(env: dict[str, str]) -> dict[str, Any]:
+    """What one message costs a publisher and a reader here, and the host's speed (bench/dds_floor.py)."""
+    import dds_floor
+
+    print("bench: what one message costs a publisher and a reader (bench/dds_floor.py) ...", flush=True)
+    return dds_floor.measure_all(FLOOR_SECONDS, FLOOR_ROUNDS, env)
+
+
+#: The CAN log's windows as the table names them
+CANLOG_KINDS = {"off": "none", "on": "hop-can-log (as --record starts it)", "per-frame": "woken by each frame"}
 #: each window of the CAN log's comparison [s]
 CANLOG_WINDOW_S = 8.0
 
@@ -423,9 +431,7 @@ def main(argv: list[str] | None = None) -> int:
     if "loop" in only:
         res["loop"], res["loop_seconds"] = bench_loop(args.seconds, env), args.seconds
     if "floor" in only:
-        import dds_floor
-        print("bench: what one message costs a publisher and a reader (bench/dds_floor.py) ...", flush=True)
-        res["floor"] = dds_floor.measure_all(FLOOR_SECONDS, FLOOR_ROUNDS, env)
+        res["floor"] = bench_floor(env)
     if "driver" in only:
         res["driver"], res["driver_seconds"] = bench_driver(args.driver_seconds, env), args.driver_seconds
     if "canlog" in only:

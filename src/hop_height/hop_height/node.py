@@ -162,8 +162,8 @@ class PlannerNode(Node):
         if samples_topic:
             # a queue, not the latest sample only: the planner works in the samples' own time, so a
             # backlog after a stall is caught up on, while an overwritten sample is a hole in the
-            # force estimate and the liftoff's dating. Reliable only in lockstep (the tick: the sim
-            # waits for the answer to each); on the wall clock a reliable reader costs the driver
+            # force estimate and the liftoff's dating. Reliable only in lockstep (the sim waits for
+            # each answer); else best effort: a reliable reader costs the driver acknowledgements
             qos = SAMPLE_QUEUE_QOS if self._values["planner.publish_tick"] else SAMPLE_STREAM_QOS
             self.create_subscription(JointState, "/joint_states", self._on_joint_state, qos, raw=True)
         # the run ends when the driver latches a fault: no more planning on a leg without motors

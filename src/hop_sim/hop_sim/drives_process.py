@@ -88,8 +88,8 @@ def cut_landings_from_log(text: str, min_current_a: float) -> list[float]:
 class DrivesClock:
     """The drives' own clock, on the hub's thread after every frame that had arrived was handed on
     (`tick`): their supervision, the leg moved on by the wall clock when no SYNC comes, and what
-    they report printed, a line each. It ticks when its next event is due (a set point's deadline,
-    the leg's hold running out) and at least every MAX_TICK_S, not at every frame."""
+    they report printed, a line each. It ticks when its next event is due (_next_due_bus_s and
+    EmulatedDrive.clock_due_s) and at least every MAX_TICK_S, not at every frame."""
 
     def __init__(self, drives: list[EmulatedDrive], leg: LegLoad | None, clock: str, hold_s: float) -> None:
         self.drives, self.leg, self.clock, self.hold_s = drives, leg, clock, hold_s
